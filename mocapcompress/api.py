@@ -1,0 +1,139 @@
+"""The Python API: :func:`read`, :func:`write`, :func:`convert`, :func:`compress`."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from . import compress as _compress
+from .atomic import OutputStage
+from .errors import MocapError
+from .metrics import CompressionStats
+from .model import Clip, KeyframedClip
+from .options import resolve_options
+from .registry import get_registry
+
+__all__ = ["read", "write", "convert", "compress", "to_keyframed"]
+
+PathLike = str | os.PathLike[str]
+
+
+def read(path: PathLike, format: str | None = None, **options: Any) -> Clip | KeyframedClip:
+    """Read a motion file.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    format : str, optional
+        Reader name; by default resolved from the extension, then the content.
+    **options
+        The reader's own options (see ``mocapcompress formats --options``).
+
+    Returns
+    -------
+    Clip or KeyframedClip
+        Formats that store sparse keys (sparse BVH with its sidecar, USD time
+        samples) come back as a :class:`KeyframedClip`; call ``.sample()`` for
+        the dense clip.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MocapError(f"{path}: no such file" if not path.exists() else f"{path}: not a file")
+    provided = get_registry().reader_for(path, format)
+    reader = provided.item
+    opts = resolve_options(f"reader {reader.name!r}", reader.options, options)
+    try:
+        return reader.read(path, **opts)
+    except MocapError:
+        raise
+    except OSError as exc:
+        raise MocapError(f"{path}: {exc.strerror or exc}") from exc
+
+
+def to_keyframed(clip: Clip | KeyframedClip) -> KeyframedClip:
+    """A sparse clip as is, or a dense clip with every frame a key."""
+    if isinstance(clip, KeyframedClip):
+        return clip
+    import numpy as np
+
+    return clip.keyframed(np.arange(clip.num_frames))
+
+
+def write(path: PathLike, clip: Clip | KeyframedClip, format: str | None = None, **options: Any) -> list[Path]:
+    """Write ``clip`` to ``path``, all or nothing.
+
+    The writer writes to temporary files beside the target; they replace the
+    target (and its side files) only when the whole write succeeded, so an
+    existing file is never lost or truncated by a failed write.
+
+    Returns
+    -------
+    list of Path
+        Every file written (the target first, then side files).
+    """
+    path = Path(path)
+    provided = get_registry().writer_for(path, format)
+    writer = provided.item
+    opts = resolve_options(f"writer {writer.name!r}", writer.options, options)
+    if not path.parent.is_dir():
+        raise MocapError(f"{path}: the folder {path.parent} does not exist")
+    kclip = to_keyframed(clip)
+    with OutputStage() as stage:
+        try:
+            writer.write(path, kclip, stage=stage, **opts)
+        except OSError as exc:
+            raise MocapError(f"{path}: {exc.strerror or exc}") from exc
+        written = stage.targets
+    return written
+
+
+def compress(clip: Clip | KeyframedClip, method: str | None = None, **options: Any) -> tuple[KeyframedClip, CompressionStats]:
+    """Select key frames; see :func:`mocapcompress.compress.compress`.
+
+    A :class:`KeyframedClip` is first sampled to its dense timeline.
+    """
+    dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
+    return _compress.compress(dense, method, **options)
+
+
+def convert(
+    src: PathLike,
+    dst: PathLike,
+    *,
+    from_format: str | None = None,
+    to_format: str | None = None,
+    method: str | None = None,
+    read_options: dict[str, Any] | None = None,
+    write_options: dict[str, Any] | None = None,
+    **compress_options: Any,
+) -> CompressionStats | None:
+    """Read ``src``, compress it and write ``dst``.
+
+    A sparse input (a :class:`KeyframedClip`) keeps its own keys unless a
+    ``method`` (or budget option) is given.
+
+    Returns
+    -------
+    CompressionStats or None
+        The stats of the compression; None when a sparse input was passed through.
+    """
+    src, dst = Path(src), Path(dst)
+    if dst.exists() and src.exists() and os.path.samefile(src, dst):
+        raise MocapError(f"{dst}: refusing to write the output onto the input file")
+    clip = read(src, from_format, **(read_options or {}))
+    stats: CompressionStats | None = None
+    if isinstance(clip, KeyframedClip) and method is None and not compress_options:
+        kclip = clip
+    else:
+        kclip, stats = compress(clip, method, **compress_options)
+        kclip = _with_stats(kclip, stats, src)
+    write(dst, kclip, to_format, **(write_options or {}))
+    return stats
+
+
+def _with_stats(kclip: KeyframedClip, stats: CompressionStats, src: Path) -> KeyframedClip:
+    from dataclasses import replace
+
+    meta = {**kclip.metadata, "source": str(src.name), "compress:stats": stats.as_dict()}
+    return replace(kclip, metadata=meta)

@@ -1,0 +1,207 @@
+"""The command line: ``mocapcompress convert | info | formats | plugins``.
+
+Exit codes: 0 success, 1 a :class:`~mocapcompress.errors.MocapError` (one line
+on stderr), 2 a usage error. ``--traceback`` shows the stack of an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from . import __version__, api
+from .errors import MocapError
+from .metrics import CompressionStats
+from .model import Clip, KeyframedClip
+from .options import parse_option_pairs
+
+__all__ = ["main", "build_parser"]
+
+
+def _add_compression_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("compression")
+    g.add_argument("--method", help="compressor name (see 'formats'); default: the built-in default")
+    g.add_argument("--ratio", type=float, help="keep exactly max(2, round(R * frames)) keys")
+    g.add_argument("--tolerance", help="maximum world joint error: '1cm', '0.5%%' of body height, or scene units")
+    g.add_argument("--sigma", type=float, help="saliency scale in seconds")
+    g.add_argument("--min-gap", type=float, dest="min_gap", help="minimum seconds between keys")
+    g.add_argument("--compress-option", action="append", metavar="KEY=VALUE", default=[],
+                   help="any other compressor option (repeatable)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mocapcompress",
+        description="Convert motion capture between formats and compress it to its key frames.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--traceback", action="store_true", help="show the full stack on errors")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("convert", help="read, compress and write one file")
+    p.add_argument("input", type=Path)
+    p.add_argument("output", type=Path)
+    p.add_argument("--from", dest="from_format", metavar="NAME", help="reader name (default: by extension/content)")
+    p.add_argument("--to", dest="to_format", metavar="NAME", help="writer name (default: by extension)")
+    p.add_argument("--option", "-o", action="append", default=[], metavar="KEY=VALUE",
+                   help="writer option (repeatable), e.g. -o dense=true")
+    p.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="reader option (repeatable), e.g. --read-option lenient=true")
+    p.add_argument("--skeleton", type=Path, help="skeleton file for formats that keep it apart (ASF for AMC)")
+    p.add_argument("--fps", type=float, help="frame rate for formats that do not store one (AMC)")
+    _add_compression_arguments(p)
+    p.add_argument("--stats", action="store_true", help="print the compression stats on stderr")
+
+    p = sub.add_parser("info", help="describe a motion file")
+    p.add_argument("input", type=Path)
+    p.add_argument("--from", dest="from_format", metavar="NAME")
+    p.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--skeleton", type=Path)
+    p.add_argument("--fps", type=float)
+
+    p = sub.add_parser("formats", help="list readers, writers and compressors")
+    p.add_argument("--options", action="store_true", help="also list each one's options")
+
+    sub.add_parser("plugins", help="list loaded plugins, their versions and hooks")
+    return parser
+
+
+def _read_options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = parse_option_pairs(args.read_option)
+    if getattr(args, "skeleton", None) is not None:
+        opts["skeleton"] = str(args.skeleton)
+    if getattr(args, "fps", None) is not None:
+        opts["fps"] = args.fps
+    return opts
+
+
+def _compress_options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = parse_option_pairs(args.compress_option)
+    for key in ("ratio", "tolerance", "sigma", "min_gap"):
+        value = getattr(args, key)
+        if value is not None:
+            opts[key] = value
+    return opts
+
+
+def format_stats(stats: CompressionStats) -> str:
+    """The stats as an aligned two-column table."""
+    unit = stats.unit
+    def dist(x: float) -> str:
+        text = f"{x:.4g} units, {100 * x / stats.body_height:.3g}% of height"
+        return text + (f", {100 * x * unit:.3g} cm" if unit else "")
+    rows = [
+        ("method", stats.method),
+        ("keys", f"{stats.num_keys} of {stats.num_frames} frames ({stats.key_percent:.2f}%)"),
+        ("mean error", dist(stats.mean_error)),
+        ("rms error", dist(stats.rms_error)),
+        ("max error", dist(stats.max_error) + f" at frame {stats.worst_frame}, joint {stats.worst_joint}"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def _cmd_convert(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    stats = api.convert(
+        args.input,
+        args.output,
+        from_format=args.from_format,
+        to_format=args.to_format,
+        method=args.method,
+        read_options=_read_options(args),
+        write_options=parse_option_pairs(args.option),
+        **_compress_options(args),
+    )
+    if args.stats and stats is not None:
+        print(format_stats(stats), file=err)
+    return 0
+
+
+def _tree_lines(clip: Clip | KeyframedClip) -> list[str]:
+    sk = clip.skeleton
+    depth = sk.depths()
+    layouts = {k: v for k, v in clip.metadata.items() if k.endswith(":channels") and len(v) == sk.num_joints}
+    lines = []
+    for j, name in enumerate(sk.names):
+        label = "End Site" if sk.is_end[j] else name
+        note = ""
+        for layout in layouts.values():
+            if layout[j]:
+                note = "  [" + " ".join(layout[j]) + "]"
+        lines.append("  " * (depth[j] + 1) + label + note)
+    return lines
+
+
+def _cmd_info(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    clip = api.read(args.input, args.from_format, **_read_options(args))
+    sparse = isinstance(clip, KeyframedClip)
+    frames = clip.num_frames
+    duration = (frames - 1) / clip.fps
+    joints = int((~clip.skeleton.is_end).sum())
+    ends = clip.skeleton.num_joints - joints
+    print(f"file      {args.input}", file=out)
+    print(f"frames    {frames} at {clip.fps:.6g} fps ({duration:.3f} s)", file=out)
+    if sparse:
+        print(f"keys      {clip.num_keys} ({100 * clip.num_keys / frames:.2f}% of frames)", file=out)
+    print(f"joints    {joints} joints, {ends} end sites", file=out)
+    unit = clip.metadata.get("unit")
+    unit_note = clip.metadata.get("unit:source", "")
+    print(f"unit      {f'{unit:g} m per unit' if unit else 'unknown'}{f' ({unit_note})' if unit_note else ''}", file=out)
+    print("skeleton", file=out)
+    for line in _tree_lines(clip):
+        print(line, file=out)
+    return 0
+
+
+def _cmd_formats(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    from .registry import get_registry
+
+    reg = get_registry()
+    for title, table in (("readers", reg.readers), ("writers", reg.writers), ("compressors", reg.compressors)):
+        print(title, file=out)
+        for name, provided in table.items():
+            exts = " ".join(getattr(provided.item, "extensions", ()))
+            print(f"  {name:<16} {exts:<24} {provided.plugin:<28} {provided.item.description}".rstrip(), file=out)
+            if args.options:
+                for key, opt in provided.item.options.items():
+                    print(f"      {key}={opt.default!r} ({opt.type.__name__}): {opt.help}", file=out)
+    return 0
+
+
+def _cmd_plugins(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    from .plugins import plugin_failures, plugin_infos
+
+    for info in plugin_infos():
+        version = f"{info.distribution} {info.version}" if info.distribution else "(not installed)"
+        print(f"{info.name:<28} {version:<28} {', '.join(info.hooks)}", file=out)
+    for failure in plugin_failures():
+        print(f"{failure.name:<28} FAILED to load {failure.value}: {failure.error}", file=out)
+    return 0
+
+
+_COMMANDS = {"convert": _cmd_convert, "info": _cmd_info, "formats": _cmd_formats, "plugins": _cmd_plugins}
+
+
+def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: TextIO | None = None) -> int:
+    """Run the CLI; returns the exit code instead of exiting."""
+    out = out or sys.stdout
+    err = err or sys.stderr
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: 0 for --help/--version, 2 for usage errors
+        return int(exc.code or 0)
+    try:
+        return _COMMANDS[args.command](args, out, err)
+    except MocapError as exc:
+        if args.traceback:
+            traceback.print_exc(file=err)
+        print(f"mocapcompress: error: {exc}", file=err)
+        return 1
+    except KeyboardInterrupt:
+        print("mocapcompress: interrupted", file=err)
+        return 130

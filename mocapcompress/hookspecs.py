@@ -1,0 +1,134 @@
+"""The hooks a plugin implements, and the descriptors they return.
+
+A plugin is a module (or object) with functions marked ``@hookimpl``, named by
+the ``mocapcompress`` entry-point group of its distribution::
+
+    # pyproject.toml of a third-party plugin
+    [project.entry-points.mocapcompress]
+    mocapcompress-myformat = "mocapcompress_myformat"
+
+    # mocapcompress_myformat/__init__.py
+    from mocapcompress import Writer, hookimpl
+
+    @hookimpl
+    def mocap_writers():
+        return [Writer(name="myformat", extensions=(".my",), write=_write)]
+
+Every hook returns a list of descriptors; the host collects them from all
+plugins, checks for clashes and builds the format registry.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import pluggy
+
+if TYPE_CHECKING:
+    from .model import Clip, KeyframedClip
+
+__all__ = ["hookspec", "hookimpl", "Option", "Reader", "Writer", "Compressor", "PROJECT"]
+
+PROJECT = "mocapcompress"
+hookspec = pluggy.HookspecMarker(PROJECT)
+hookimpl = pluggy.HookimplMarker(PROJECT)
+
+PathLike = str | os.PathLike[str]
+
+
+@dataclass(frozen=True)
+class Option:
+    """A keyword option a reader, writer or compressor accepts.
+
+    Parameters
+    ----------
+    type : {bool, int, float, str}
+        Values given as text on the CLI (``--option key=value``) are converted
+        with this type; ``bool`` accepts true/false/yes/no/1/0.
+    default : Any
+        Value used when the option is not given.
+    help : str
+        One line for ``mocapcompress formats --options`` and the docs.
+    """
+
+    type: type
+    default: Any
+    help: str
+
+
+@dataclass(frozen=True)
+class Reader:
+    """A format a clip can be read from.
+
+    ``read(path, **options)`` returns a :class:`~mocapcompress.model.Clip` or a
+    :class:`~mocapcompress.model.KeyframedClip` (for formats that store keys)
+    and raises :class:`~mocapcompress.errors.FormatError` for bad input.
+    ``sniff(head)`` gets the first 4096 bytes and says whether they look like
+    this format; it must be cheap and never raise.
+    """
+
+    name: str
+    extensions: tuple[str, ...]
+    read: Callable[..., Clip | KeyframedClip]
+    sniff: Callable[[bytes], bool] | None = None
+    options: Mapping[str, Option] = field(default_factory=dict)
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Writer:
+    """A format a sparse clip can be written to.
+
+    ``write(path, kclip, *, stage, **options)`` writes the file ``path`` (and
+    any side files, such as a ``.bin`` buffer or a sidecar) from a
+    :class:`~mocapcompress.model.KeyframedClip`. It must not create files
+    itself: ``stage(final_path)`` returns a temporary path next to
+    ``final_path`` to write into, and the host moves every staged file into
+    place only once ``write`` has returned, or removes them all if it raised.
+    So a failed write never leaves a partial file, and an existing output is
+    only ever replaced by a complete one. Content that names a side file
+    (a glTF buffer URI) uses the final name.
+    """
+
+    name: str
+    extensions: tuple[str, ...]
+    write: Callable[..., None]
+    options: Mapping[str, Option] = field(default_factory=dict)
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Compressor:
+    """A key-frame selection method.
+
+    ``select(clip, **options)`` returns the method's own key frames, shape
+    (K,), sorted and including the first and last frame. ``rank(clip,
+    **options)``, when given, returns a priority per frame, shape (F,), higher
+    meaning more important; the host uses it for exact key budgets
+    (``ratio=``). Methods without ``rank`` get budgets by greedy error-driven
+    insertion.
+    """
+
+    name: str
+    select: Callable[..., Any]
+    rank: Callable[..., Any] | None = None
+    options: Mapping[str, Option] = field(default_factory=dict)
+    description: str = ""
+
+
+@hookspec
+def mocap_readers() -> list[Reader]:  # type: ignore[empty-body]
+    """Return the readers this plugin provides."""
+
+
+@hookspec
+def mocap_writers() -> list[Writer]:  # type: ignore[empty-body]
+    """Return the writers this plugin provides."""
+
+
+@hookspec
+def mocap_compressors() -> list[Compressor]:  # type: ignore[empty-body]
+    """Return the key-frame compressors this plugin provides."""

@@ -1,0 +1,311 @@
+"""The data model: :class:`Skeleton`, dense :class:`Clip`, sparse :class:`KeyframedClip`.
+
+Conventions (stated once, relied on everywhere):
+
+- Arrays are structure-of-arrays, float64, indexed ``[frame, joint, component]``.
+- Quaternions are scalar-last ``xyzw`` unit quaternions, continuous in time
+  (no sign flip between neighbouring frames). Writers convert to float32.
+- ``rotations`` and ``translations`` are *local*: joint ``j`` sits at
+  ``translations[f, j]`` in its parent's frame, rotated by ``rotations[f, j]``.
+  For a joint without position channels the translation is its rest offset.
+- Time is integer frame indices plus ``fps``; writers map to seconds or time codes.
+- Reconstruction between keys is slerp (shortest path) for rotations and lerp for
+  translations and scales: what glTF ``LINEAR`` and UsdSkel playback do.
+- Format details live in ``metadata`` under ``"<format>:<key>"`` keys; the core
+  never imports a format. ``metadata["unit"]`` is metres per scene unit, when known.
+
+All containers are frozen; their arrays are read-only views, so nothing
+downstream can mutate a clip it was handed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import rotations as rot
+
+__all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS"]
+
+INTERPOLATIONS = ("linear",)
+
+
+def _frozen(a: ArrayLike, dtype: Any, shape: tuple[int | None, ...], what: str) -> NDArray[Any]:
+    """Return a read-only array of ``dtype``, checking it against ``shape`` (None = any)."""
+    arr = np.asarray(a, dtype=dtype)
+    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise ValueError(f"{what} must have shape {want}, got {arr.shape}")
+    view = arr.view()
+    view.flags.writeable = False
+    return view
+
+
+@dataclass(frozen=True, eq=False)
+class Skeleton:
+    """A joint hierarchy in topological order.
+
+    Parameters
+    ----------
+    names : array_like of str, shape (J,)
+        Unique joint names.
+    parents : array_like of int, shape (J,)
+        Parent index per joint, ``-1`` for roots; ``parents[j] < j``.
+    offsets : array_like of float, shape (J, 3)
+        Rest translation of each joint in its parent's frame.
+    rest_rotations : array_like of float, shape (J, 4), optional
+        Rest (bind) local rotations, ``xyzw``; identity by default.
+    is_end : array_like of bool, shape (J,), optional
+        True for end sites (leaf markers with no channels of their own).
+    """
+
+    names: tuple[str, ...]
+    parents: NDArray[np.int64]
+    offsets: NDArray[np.float64]
+    rest_rotations: NDArray[np.float64] = None  # type: ignore[assignment]
+    is_end: NDArray[np.bool_] = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        names = tuple(str(n) for n in self.names)
+        J = len(names)
+        if J == 0:
+            raise ValueError("a skeleton needs at least one joint")
+        seen: dict[str, int] = {}
+        for i, n in enumerate(names):
+            if n in seen:
+                raise ValueError(f"joint name {n!r} is used twice (joints {seen[n]} and {i})")
+            seen[n] = i
+        parents = _frozen(self.parents, np.int64, (J,), "parents")
+        bad = np.nonzero(parents >= np.arange(J))[0]
+        if bad.size:
+            j = int(bad[0])
+            raise ValueError(f"parents[{j}] = {parents[j]} must be < {j} (topological order)")
+        if np.any(parents < -1):
+            raise ValueError("parents must be -1 (root) or a joint index")
+        rest = np.tile(rot.IDENTITY, (J, 1)) if self.rest_rotations is None else self.rest_rotations
+        is_end = np.zeros(J, bool) if self.is_end is None else self.is_end
+        object.__setattr__(self, "names", names)
+        object.__setattr__(self, "parents", parents)
+        object.__setattr__(self, "offsets", _frozen(self.offsets, np.float64, (J, 3), "offsets"))
+        object.__setattr__(self, "rest_rotations", _frozen(rest, np.float64, (J, 4), "rest_rotations"))
+        object.__setattr__(self, "is_end", _frozen(is_end, np.bool_, (J,), "is_end"))
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Index of the joint called ``name`` (KeyError naming the joints if absent)."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no joint {name!r}; joints are {', '.join(self.names)}") from None
+
+    def children(self, j: int) -> list[int]:
+        """Indices of the direct children of joint ``j``."""
+        return [int(c) for c in np.nonzero(self.parents == j)[0]]
+
+    def depths(self) -> NDArray[np.int64]:
+        """Depth of every joint, 0 for roots, shape (J,)."""
+        depth = np.zeros(self.num_joints, np.int64)
+        for j, p in enumerate(self.parents):
+            if p >= 0:
+                depth[j] = depth[p] + 1
+        return depth
+
+
+@dataclass(frozen=True, eq=False)
+class Clip:
+    """A dense, uniformly sampled animation of a skeleton.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    fps : float
+        Frames per second, finite and positive.
+    rotations : array_like, shape (F, J, 4)
+        Local unit quaternions, ``xyzw``; made continuous in time on construction.
+    translations : array_like, shape (F, J, 3)
+        Local translations.
+    scales : array_like, shape (F, J, 3), optional
+        Local scales; ``None`` means all ones.
+    metadata : dict
+        ``"<format>:<key>"`` entries, ``"unit"`` (metres per scene unit), ``"source"``.
+    """
+
+    skeleton: Skeleton
+    fps: float
+    rotations: NDArray[np.float64]
+    translations: NDArray[np.float64]
+    scales: NDArray[np.float64] | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        J = self.skeleton.num_joints
+        fps = float(self.fps)
+        if not np.isfinite(fps) or fps <= 0:
+            raise ValueError(f"fps must be finite and positive, got {self.fps}")
+        r = _frozen(self.rotations, np.float64, (None, J, 4), "rotations")
+        F = r.shape[0]
+        if F == 0:
+            raise ValueError("a clip needs at least one frame")
+        t = _frozen(self.translations, np.float64, (F, J, 3), "translations")
+        s = None if self.scales is None else _frozen(self.scales, np.float64, (F, J, 3), "scales")
+        for what, arr in (("rotations", r), ("translations", t), ("scales", s)):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                f, j = np.argwhere(~np.isfinite(arr))[0][:2]
+                raise ValueError(f"{what} has a non-finite value at frame {f}, joint {self.skeleton.names[j]!r}")
+        norms = np.linalg.norm(r, axis=-1)
+        if np.any(np.abs(norms - 1.0) > 1e-6):
+            f, j = np.argwhere(np.abs(norms - 1.0) > 1e-6)[0]
+            raise ValueError(
+                f"rotations[{f}, {j}] is not a unit quaternion (norm {norms[f, j]:.6g}); normalize it first"
+            )
+        dots = np.sum(r[1:] * r[:-1], axis=-1)
+        if np.any(dots < 0.0):
+            r = _frozen(rot.make_continuous(r, axis=0), np.float64, (F, J, 4), "rotations")
+        object.__setattr__(self, "fps", fps)
+        object.__setattr__(self, "rotations", r)
+        object.__setattr__(self, "translations", t)
+        object.__setattr__(self, "scales", s)
+        object.__setattr__(self, "metadata", dict(self.metadata))
+
+    @property
+    def num_frames(self) -> int:
+        return self.rotations.shape[0]
+
+    @property
+    def num_joints(self) -> int:
+        return self.skeleton.num_joints
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame."""
+        return (self.num_frames - 1) / self.fps
+
+    def with_metadata(self, **entries: Any) -> Clip:
+        """A copy with ``metadata`` updated by ``entries``."""
+        return replace(self, metadata={**self.metadata, **entries})
+
+    def keyframed(self, keys: ArrayLike, **metadata: Any) -> KeyframedClip:
+        """The sparse clip holding this clip's own poses at frame indices ``keys``."""
+        keys = np.asarray(keys, dtype=np.int64)
+        return KeyframedClip(
+            skeleton=self.skeleton,
+            fps=self.fps,
+            num_frames=self.num_frames,
+            keys=keys,
+            rotations=self.rotations[keys],
+            translations=self.translations[keys],
+            scales=None if self.scales is None else self.scales[keys],
+            metadata={**self.metadata, **metadata},
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class KeyframedClip:
+    """A sparse animation: poses at key frames, interpolated in between.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    fps : float
+        Frame rate of the original timeline.
+    num_frames : int
+        Length F of the original timeline.
+    keys : array_like of int, shape (K,)
+        Strictly increasing frame indices, ``keys[0] == 0`` and ``keys[-1] == F - 1``.
+    rotations : array_like, shape (K, J, 4)
+    translations : array_like, shape (K, J, 3)
+    scales : array_like, shape (K, J, 3), optional
+    interpolation : {"linear"}
+    metadata : dict
+    """
+
+    skeleton: Skeleton
+    fps: float
+    num_frames: int
+    keys: NDArray[np.int64]
+    rotations: NDArray[np.float64]
+    translations: NDArray[np.float64]
+    scales: NDArray[np.float64] | None = None
+    interpolation: str = "linear"
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        J = self.skeleton.num_joints
+        F = int(self.num_frames)
+        keys = _frozen(self.keys, np.int64, (None,), "keys")
+        K = keys.shape[0]
+        if F < 1:
+            raise ValueError(f"num_frames must be >= 1, got {self.num_frames}")
+        if K == 0 or keys[0] != 0 or keys[-1] != F - 1:
+            raise ValueError(f"keys must start at frame 0 and end at frame {F - 1}, got {keys[:1]}..{keys[-1:]}")
+        if np.any(np.diff(keys) <= 0):
+            i = int(np.nonzero(np.diff(keys) <= 0)[0][0])
+            raise ValueError(f"keys must be strictly increasing: keys[{i}]={keys[i]}, keys[{i + 1}]={keys[i + 1]}")
+        if self.interpolation not in INTERPOLATIONS:
+            raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
+        r = rot.make_continuous(_frozen(self.rotations, np.float64, (K, J, 4), "rotations"), axis=0)
+        object.__setattr__(self, "fps", float(self.fps))
+        object.__setattr__(self, "num_frames", F)
+        object.__setattr__(self, "keys", keys)
+        object.__setattr__(self, "rotations", _frozen(r, np.float64, (K, J, 4), "rotations"))
+        object.__setattr__(self, "translations", _frozen(self.translations, np.float64, (K, J, 3), "translations"))
+        if self.scales is not None:
+            object.__setattr__(self, "scales", _frozen(self.scales, np.float64, (K, J, 3), "scales"))
+        object.__setattr__(self, "metadata", dict(self.metadata))
+
+    @property
+    def num_keys(self) -> int:
+        return self.keys.shape[0]
+
+    @property
+    def num_joints(self) -> int:
+        return self.skeleton.num_joints
+
+    @property
+    def key_times(self) -> NDArray[np.float64]:
+        """Key times in seconds from the first frame, shape (K,)."""
+        return self.keys / self.fps
+
+    def sample(self, frames: ArrayLike | None = None) -> Clip:
+        """Reconstruct a dense clip at ``frames`` (all original frames by default).
+
+        Parameters
+        ----------
+        frames : array_like of float, shape (N,), optional
+            Frame positions on the original timeline, within ``[0, F - 1]``;
+            fractional positions are allowed.
+
+        Returns
+        -------
+        Clip
+            ``N`` frames at the original ``fps``.
+        """
+        f = np.arange(self.num_frames, dtype=np.float64) if frames is None else np.asarray(frames, np.float64)
+        if f.ndim != 1 or f.size == 0:
+            raise ValueError("frames must be a non-empty 1-D array")
+        if f.min() < 0 or f.max() > self.num_frames - 1:
+            raise ValueError(f"frames must lie within [0, {self.num_frames - 1}]")
+        if self.num_keys == 1:
+            i0 = np.zeros(f.size, np.int64)
+            i1, t = i0, np.zeros(f.size)
+        else:
+            # Segment i spans keys[i]..keys[i+1]; the last frame falls in the last segment.
+            i0 = np.clip(np.searchsorted(self.keys, f, side="right") - 1, 0, self.num_keys - 2)
+            i1 = i0 + 1
+            k0 = self.keys[i0]
+            t = (f - k0) / (self.keys[i1] - k0)
+        tj = t[:, None]
+        rotations = rot.slerp(self.rotations[i0], self.rotations[i1], tj)
+        translations = _lerp(self.translations[i0], self.translations[i1], tj)
+        scales = None if self.scales is None else _lerp(self.scales[i0], self.scales[i1], tj)
+        return Clip(self.skeleton, self.fps, rotations, translations, scales, dict(self.metadata))
+
+
+def _lerp(a: NDArray[np.float64], b: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    return a + (b - a) * t[..., None]

@@ -1,0 +1,41 @@
+"""Shared fixtures: the real-data folder and a clean plugin state per test."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mocapcompress import plugins
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXTURES = ROOT / "fixtures"
+SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if SHARED_DATA.is_dir():
+        return
+    skip = pytest.mark.skip(reason=f"real data folder {SHARED_DATA} is absent")
+    for item in items:
+        if "realdata" in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    """``../shared/data`` beside the checkout (read-only: write outputs to tmp_path)."""
+    return SHARED_DATA
+
+
+@pytest.fixture
+def fixtures_dir() -> Path:
+    return FIXTURES
+
+
+@pytest.fixture(autouse=True)
+def _fresh_plugins(monkeypatch: pytest.MonkeyPatch):
+    """Each test sees the plugins of its own environment (env vars, installed dists)."""
+    plugins.reset()
+    yield
+    plugins.reset()
