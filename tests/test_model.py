@@ -1,0 +1,94 @@
+"""The data model: validation messages, immutability, reconstruction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mocapcompress import rotations as rot
+from mocapcompress.model import Clip, KeyframedClip, Skeleton
+from mocapcompress.testing import make_clip, make_skeleton
+
+
+def test_skeleton_rejects_bad_topology() -> None:
+    with pytest.raises(ValueError, match=r"parents\[1\] = 2 must be < 1"):
+        Skeleton(["a", "b", "c"], [-1, 2, 0], np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="'a' is used twice"):
+        Skeleton(["a", "a"], [-1, 0], np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"offsets must have shape \(2, 3\), got \(3, 3\)"):
+        Skeleton(["a", "b"], [-1, 0], np.zeros((3, 3)))
+
+
+def test_clip_rejects_non_unit_and_non_finite_values() -> None:
+    sk = make_skeleton()
+    J = sk.num_joints
+    r = np.tile(rot.IDENTITY, (4, J, 1))
+    t = np.zeros((4, J, 3))
+    bad = r.copy()
+    bad[2, 1] *= 2
+    with pytest.raises(ValueError, match=r"rotations\[2, 1\] is not a unit quaternion"):
+        Clip(sk, 30, bad, t)
+    nan = t.copy()
+    nan[3, 2, 0] = np.nan
+    with pytest.raises(ValueError, match="translations has a non-finite value at frame 3"):
+        Clip(sk, 30, r, nan)
+    with pytest.raises(ValueError, match="fps must be finite and positive"):
+        Clip(sk, 0, r, t)
+
+
+def test_arrays_are_read_only_and_input_is_not_copied_into_mutation() -> None:
+    clip = make_clip(frames=5)
+    with pytest.raises(ValueError):
+        clip.rotations[0, 0, 0] = 1.0
+    with pytest.raises(ValueError):
+        clip.skeleton.offsets[0, 0] = 1.0
+
+
+def test_clip_makes_rotations_continuous() -> None:
+    clip = make_clip(frames=20)
+    r = np.array(clip.rotations)
+    r[5:] *= -1
+    fixed = Clip(clip.skeleton, clip.fps, r, clip.translations)
+    assert np.all(np.sum(fixed.rotations[1:] * fixed.rotations[:-1], axis=-1) >= 0)
+
+
+def test_keyframed_clip_validates_keys() -> None:
+    clip = make_clip(frames=10)
+    with pytest.raises(ValueError, match="keys must start at frame 0 and end at frame 9"):
+        clip.keyframed([0, 5])
+    with pytest.raises(ValueError, match="strictly increasing"):
+        clip.keyframed([0, 5, 5, 9])
+
+
+def test_sample_reproduces_keys_and_interpolates_between() -> None:
+    clip = make_clip(frames=31)
+    kclip = clip.keyframed([0, 10, 30])
+    dense = kclip.sample()
+    assert dense.num_frames == 31
+    for k in kclip.keys:
+        assert np.allclose(np.abs(np.sum(dense.rotations[k] * clip.rotations[k], axis=-1)), 1.0)
+        assert np.allclose(dense.translations[k], clip.translations[k])
+    # frame 4 lies 40% of the way from key 0 to key 10
+    expected_t = clip.translations[0] + 0.4 * (clip.translations[10] - clip.translations[0])
+    assert np.allclose(dense.translations[4], expected_t)
+    expected_r = rot.slerp(clip.rotations[0], clip.rotations[10], np.full(clip.num_joints, 0.4))
+    assert np.allclose(np.abs(np.sum(dense.rotations[4] * expected_r, axis=-1)), 1.0)
+
+
+def test_sample_at_fractional_frames_and_single_frame_clip() -> None:
+    clip = make_clip(frames=11)
+    kclip = clip.keyframed(np.arange(11))
+    mid = kclip.sample([2.5])
+    assert np.allclose(mid.translations[0], 0.5 * (clip.translations[2] + clip.translations[3]))
+    one = make_clip(frames=1).keyframed([0])
+    assert one.sample().num_frames == 1
+    with pytest.raises(ValueError, match="within"):
+        kclip.sample([11.5])
+
+
+def test_keyframed_clip_with_scales_lerps_them() -> None:
+    clip = make_clip(frames=3)
+    scales = np.ones((2, clip.num_joints, 3))
+    scales[1] *= 3.0
+    k = KeyframedClip(clip.skeleton, clip.fps, 3, [0, 2], clip.rotations[[0, 2]], clip.translations[[0, 2]], scales)
+    assert np.allclose(k.sample().scales[1], 2.0)

@@ -1,0 +1,150 @@
+"""The plugin host: entry-point discovery, isolation of broken plugins, clashes, blocking."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import mocapcompress as mc
+from mocapcompress import plugins
+from mocapcompress.cli import main
+from mocapcompress.errors import PluginError
+from mocapcompress.registry import get_registry
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_distribution(site: Path, dist: str, module: str, source: str, ep_name: str | None = None) -> None:
+    """Lay out an installed distribution (module + dist-info with an entry point) under ``site``."""
+    (site / f"{module}.py").write_text(textwrap.dedent(source))
+    info = site / f"{dist}-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text(f"[mocapcompress]\n{ep_name or dist} = {module}\n")
+
+
+WRITER_PLUGIN = """
+    from mocapcompress import Writer, hookimpl
+
+    def _write(path, kclip, *, stage):
+        stage(path).write_text(str(kclip.num_keys))
+
+    @hookimpl
+    def mocap_writers():
+        return [Writer(name="{name}", extensions=(".{ext}",), write=_write)]
+"""
+
+
+@pytest.fixture
+def site(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    d = tmp_path / "site"
+    d.mkdir()
+    monkeypatch.syspath_prepend(str(d))
+    return d
+
+
+def test_entry_point_plugin_is_loaded_and_writes(site: Path, tmp_path: Path) -> None:
+    make_distribution(site, "countwriter", "countwriter_mod", WRITER_PLUGIN.format(name="count", ext="count"))
+    reg = get_registry()
+    assert reg.writers["count"].plugin == "countwriter"
+    out = tmp_path / "x.count"
+    mc.write(out, _clip())
+    assert out.read_text() == "7"
+
+
+def _clip():
+    from mocapcompress.testing import make_clip
+
+    return make_clip(frames=7)
+
+
+def test_duplicate_format_names_name_both_plugins(site: Path) -> None:
+    make_distribution(site, "dupa", "dupa_mod", WRITER_PLUGIN.format(name="dup", ext="d1"))
+    make_distribution(site, "dupb", "dupb_mod", WRITER_PLUGIN.format(name="dup", ext="d2"))
+    with pytest.raises(PluginError) as info:
+        get_registry()
+    assert "'dup'" in str(info.value)
+    assert "'dupa'" in str(info.value) and "'dupb'" in str(info.value)
+
+
+def test_plugin_that_fails_to_import_is_reported_and_others_keep_working(site: Path) -> None:
+    make_distribution(site, "broken", "broken_mod", "raise RuntimeError('boom at import')\n")
+    make_distribution(site, "fine", "fine_mod", WRITER_PLUGIN.format(name="fine", ext="fine"))
+    failures = plugins.plugin_failures()
+    assert [(f.name, f.error) for f in failures] == [("broken", "RuntimeError: boom at import")]
+    reg = get_registry()
+    assert "fine" in reg.writers
+    assert "none" in reg.compressors  # the host's own compressors are unaffected
+
+
+def test_plugins_command_lists_failures(site: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    make_distribution(site, "broken", "broken_mod", "import no_such_module_xyz\n")
+    assert main(["plugins"]) == 0
+    out = capsys.readouterr().out
+    assert "broken" in out and "FAILED" in out and "no_such_module_xyz" in out
+    assert "mocapcompress.compress.builtin" in out
+
+
+def test_disable_env_blocks_plugin(site: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    make_distribution(site, "countwriter", "countwriter_mod", WRITER_PLUGIN.format(name="count", ext="count"))
+    monkeypatch.setenv(plugins.DISABLE_ENV, " other, countwriter ")
+    plugins.reset()
+    assert "count" not in get_registry().writers
+    assert "countwriter_mod" not in {name for name, _ in plugins.get_plugin_manager().list_name_plugin()}
+
+
+def test_disabling_one_duplicate_resolves_the_clash(site: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    make_distribution(site, "dupa", "dupa_mod", WRITER_PLUGIN.format(name="dup", ext="d1"))
+    make_distribution(site, "dupb", "dupb_mod", WRITER_PLUGIN.format(name="dup", ext="d2"))
+    monkeypatch.setenv(plugins.DISABLE_ENV, "dupa")
+    plugins.reset()
+    assert get_registry().writers["dup"].plugin == "dupb"
+
+
+def test_unknown_writer_option_is_an_error(site: Path, tmp_path: Path) -> None:
+    make_distribution(site, "countwriter", "countwriter_mod", WRITER_PLUGIN.format(name="count", ext="count"))
+    with pytest.raises(mc.OptionError, match="unknown option colour"):
+        mc.write(tmp_path / "x.count", _clip(), colour="red")
+    assert not (tmp_path / "x.count").exists()
+
+
+def test_example_plugin_installs_through_packaging(tmp_path: Path) -> None:
+    """Build and install examples/mocapcompress-jsonpose for real, then use it from a fresh process."""
+    target = tmp_path / "site"
+    example = ROOT / "examples" / "mocapcompress-jsonpose"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+         "--target", str(target), str(example)],
+        check=True,
+        cwd=tmp_path,
+    )
+    assert list(target.glob("mocapcompress_jsonpose-*.dist-info/entry_points.txt"))
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    formats = subprocess.run(
+        [sys.executable, "-m", "mocapcompress", "formats"], env=env, capture_output=True, text=True, check=True
+    ).stdout
+    assert "jsonpose" in formats and ".poses.json" in formats
+
+    script = textwrap.dedent(
+        f"""
+        import json, mocapcompress as mc
+        from mocapcompress.testing import make_clip
+        clip = make_clip(frames=12)
+        mc.write({str(tmp_path / 'a.poses.json')!r}, clip.keyframed([0, 5, 11]))
+        doc = json.load(open({str(tmp_path / 'a.poses.json')!r}))
+        print(doc["format"], [k["frame"] for k in doc["keys"]], len(doc["joints"]))
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["mocapcompress-jsonpose", "[0,", "5,", "11]", str(make_clip_joints())]
+
+
+def make_clip_joints() -> int:
+    from mocapcompress.testing import make_skeleton
+
+    return make_skeleton().num_joints
