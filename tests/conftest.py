@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -20,6 +21,16 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "realdata" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
+    """With MOCAPCOMPRESS_REQUIRE_NODE=1 (CI), a Node-based check may not skip."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.skipped and "node" in item.keywords and os.environ.get("MOCAPCOMPRESS_REQUIRE_NODE") == "1":
+        report.outcome = "failed"
+        report.longrepr = f"Node-based check skipped in CI, where it must run: {report.longrepr}"
 
 
 @pytest.fixture
