@@ -1,0 +1,93 @@
+"""glTF 2.0 (.glb/.gltf) writer and reader for mocapcompress (hook implementations only).
+
+The work is in :mod:`._write` (writer), :mod:`._read` (reader), :mod:`._mesh`
+(figure mesh), :mod:`._units` (metres per scene unit). pygltflib is imported
+only when a glTF file is actually written or read.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from mocapcompress import Option, Reader, Writer, hookimpl
+
+__all__ = ["mocap_writers", "mocap_readers", "encoded_size", "resolve_unit_scale"]
+
+WRITER_OPTIONS = {
+    "unit_scale": Option(float, None, "metres per scene unit; overrides metadata['unit'] and the height heuristic"),
+    "mesh": Option(bool, True, "include the skinned figure mesh (a bone shape per joint) so viewers show the motion"),
+    "embed": Option(bool, False, ".gltf only: embed the buffer as a base64 data URI instead of a side NAME.bin"),
+    "size_ratio": Option(
+        bool, True, "record in asset.extras the file size against the same clip with every frame a key"
+    ),
+}
+
+READER_OPTIONS = {
+    "skin": Option(str, "", "skin to read, by name or index (default: the first skin)"),
+    "animation": Option(str, "", "animation to read, by name or index (default: the first animation)"),
+    "fps": Option(float, 0.0, "sampling rate; 0 = the writer's recorded rate, else inferred from the key times"),
+    "sparse": Option(
+        bool, True, "return the keys themselves (a KeyframedClip) when every sampler is LINEAR on the frame grid"
+    ),
+}
+
+
+def _write(path: Any, kclip: Any, *, stage: Any, **options: Any) -> None:
+    from ._write import write
+
+    write(path, kclip, stage=stage, **options)
+
+
+def _read(path: Any, **options: Any) -> Any:
+    from ._read import read
+
+    return read(path, **options)
+
+
+def _sniff(head: bytes) -> bool:
+    if head[:4] == b"glTF":
+        return True
+    text = head.lstrip()[:4096]
+    return text.startswith(b"{") and b'"asset"' in text and b'"version"' in text
+
+
+def encoded_size(kclip: Any, suffix: str = ".glb", **options: Any) -> int:
+    """Bytes the glTF writer writes for ``kclip`` (main file plus side ``.bin``), without writing."""
+    from ._write import encode
+
+    main, side, _ = encode(kclip, suffix, **{"size_ratio": False, **options})
+    return len(main) + (len(side) if side is not None else 0)
+
+
+def resolve_unit_scale(kclip: Any, unit_scale: float | None = None) -> tuple[float, str]:
+    """Metres per scene unit the writer uses for ``kclip``, and how it was found (see :mod:`._units`)."""
+    from ._units import resolve_unit_scale as resolve
+
+    return resolve(kclip, unit_scale)
+
+
+@hookimpl
+def mocap_writers() -> list[Writer]:
+    return [
+        Writer(
+            name="gltf",
+            extensions=(".glb", ".gltf"),
+            write=_write,
+            options=WRITER_OPTIONS,
+            description="glTF 2.0 skinned figure with a sparse LINEAR animation (.glb, or .gltf with .bin)",
+        )
+    ]
+
+
+@hookimpl
+def mocap_readers() -> list[Reader]:
+    return [
+        Reader(
+            name="gltf",
+            extensions=(".glb", ".gltf"),
+            read=_read,
+            sniff=_sniff,
+            options=READER_OPTIONS,
+            description="glTF 2.0 skinned animation (LINEAR, STEP, CUBICSPLINE), sampled to a clip",
+        )
+    ]
