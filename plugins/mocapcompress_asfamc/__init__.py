@@ -1,0 +1,34 @@
+"""Acclaim ASF/AMC readers (the CMU motion capture database's native format)."""
+
+from __future__ import annotations
+
+from mocapcompress import Option, Reader, hookimpl
+
+from ._read import CMU_FPS, read_amc, read_asf, sniff_amc, sniff_asf
+
+_FPS = Option(float, CMU_FPS, "frames per second (AMC stores none; 120 is the CMU capture rate)")
+
+
+@hookimpl
+def mocap_readers() -> list[Reader]:
+    return [
+        Reader(
+            name="amc",
+            extensions=(".amc",),
+            read=read_amc,
+            sniff=sniff_amc,
+            options={
+                "skeleton": Option(str, "", "ASF skeleton file (default: SUBJECT.asf beside SUBJECT_TRIAL.amc)"),
+                "fps": _FPS,
+            },
+            description="Acclaim motion (AMC) with its ASF skeleton",
+        ),
+        Reader(
+            name="asf",
+            extensions=(".asf",),
+            read=read_asf,
+            sniff=sniff_asf,
+            options={"fps": _FPS},
+            description="Acclaim skeleton (ASF) alone, as a one-frame rest pose",
+        ),
+    ]

@@ -1,0 +1,120 @@
+"""The ``amc`` and ``asf`` readers: pairing, units and metadata around the parsers."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from mocapcompress.errors import FormatError
+from mocapcompress.model import Clip
+
+from ._amc import parse_amc
+from ._asf import Asf, parse_asf
+from ._convert import INCH, to_clip
+
+__all__ = ["read_amc", "read_asf", "find_skeleton", "sniff_amc", "sniff_asf", "CMU_FPS"]
+
+CMU_FPS = 120.0
+
+
+def find_skeleton(amc: Path, skeleton: str = "") -> Path:
+    """The ASF for ``amc``: ``skeleton`` if given, else ``SUBJECT.asf`` beside ``SUBJECT_TRIAL.amc``.
+
+    The subject is the file name up to the first underscore (CMU naming:
+    ``02_01.amc`` uses ``02.asf``). A relative ``skeleton`` is taken as given
+    (relative to the working directory), as the CLI passes it.
+    """
+    if skeleton:
+        path = Path(skeleton)
+        if not path.is_file():
+            raise FormatError(f"skeleton file {path} does not exist", amc)
+        return path
+    subject = amc.stem.split("_", 1)[0]
+    path = amc.with_name(subject + ".asf")
+    if not path.is_file():
+        # Case-insensitive file systems aside, accept SUBJECT.ASF too.
+        upper = amc.with_name(subject + ".ASF")
+        if upper.is_file():
+            return upper
+        raise FormatError(
+            f"no skeleton for this motion: {path.name} is not beside it; pass --skeleton FILE.asf", amc
+        )
+    return path
+
+
+def _metadata(asf: Asf, fps_given: bool) -> dict:
+    length = asf.length_unit
+    return {
+        # CMU ASF lengths are inches times the :units length multiplier (0.45).
+        "unit": INCH / length,
+        "unit:source": f"ASF length {length:g}: 1 unit = 1/{length:g} inch",
+        "asf:name": asf.name,
+        "asf:version": asf.version,
+        "asf:units": dict(asf.units),
+        "asf:documentation": asf.documentation,
+        "asf:skeleton": os.path.basename(asf.path),
+    }
+
+
+def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_FPS) -> Clip:
+    """Read an AMC motion with its ASF skeleton into a dense :class:`Clip`.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The ``.amc`` file.
+    skeleton : str, optional
+        The ``.asf`` file; by default ``SUBJECT.asf`` beside ``SUBJECT_TRIAL.amc``.
+    fps : float
+        Frames per second (AMC does not store one); 120, the CMU rate, by default.
+    """
+    path = Path(path)
+    if not (np.isfinite(fps) and fps > 0):
+        raise FormatError(f"fps must be a positive number, got {fps!r}", path)
+    asf = parse_asf(find_skeleton(path, skeleton))
+    channels = {"root": asf.root.order, **{name: b.dof for name, b in asf.bones.items()}}
+    amc = parse_amc(path, channels, skeleton=Path(asf.path).name)
+    degrees = asf.degrees if amc.degrees is None else amc.degrees
+    meta = _metadata(asf, True)
+    meta.update({
+        "source": path.name,
+        "amc:first_frame": int(amc.frame_numbers[0]),
+        "amc:fully_specified": amc.fully_specified,
+        "amc:angle": "deg" if degrees else "rad",
+    })
+    return to_clip(asf, amc.values, fps, degrees, meta)
+
+
+def read_asf(path: str | os.PathLike[str], fps: float = CMU_FPS) -> Clip:
+    """Read an ASF skeleton alone as a one-frame clip in its rest pose (for ``info``)."""
+    path = Path(path)
+    asf = parse_asf(path)
+    values = {"root": np.zeros((1, len(asf.root.order)))}
+    values.update({name: np.zeros((1, len(b.dof))) for name, b in asf.bones.items()})
+    meta = {**_metadata(asf, False), "source": path.name}
+    return to_clip(asf, values, fps, asf.degrees, meta)
+
+
+def _head_lines(head: bytes) -> list[str]:
+    text = head.decode("latin-1", errors="replace")
+    return [line.strip() for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+
+
+def sniff_amc(head: bytes) -> bool:
+    """True when the first non-comment line is an AMC header keyword."""
+    try:
+        lines = _head_lines(head)
+        return bool(lines) and lines[0].upper() in (":FULLY-SPECIFIED", ":DEGREES", ":RADIANS")
+    except Exception:  # sniff must never raise
+        return False
+
+
+def sniff_asf(head: bytes) -> bool:
+    """True when the head holds ASF section keywords (``:version``/``:units``/``:root``/``:bonedata``)."""
+    try:
+        keys = {line.split()[0].lower() for line in _head_lines(head) if line.startswith(":")}
+        return len(keys & {":version", ":name", ":units", ":root", ":bonedata"}) >= 2
+    except Exception:  # sniff must never raise
+        return False
