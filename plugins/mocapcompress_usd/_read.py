@@ -1,0 +1,272 @@
+"""UsdSkel reader: one Skeleton and its bound SkelAnimation, through UsdSkel's own queries.
+
+Joint transforms come from ``UsdSkel.Cache`` -> ``SkeletonQuery`` ->
+``AnimQuery`` so binding resolution (``skel:animationSource`` inherited down
+the SkelRoot, instancing) and joint-order mapping are UsdSkel's, not ours.
+Results are in *skeleton space*: the Skeleton prim's own transform and its
+ancestors' (an animated SkelRoot xform) are not baked into the joints.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mocapcompress import rotations as rot
+from mocapcompress.errors import FormatError, UnsupportedFeatureError
+from mocapcompress.model import Clip, KeyframedClip, Skeleton
+
+from ._common import SHEAR_TOLERANCE, matrices_to_trs, pxr_modules
+
+__all__ = ["read_usd", "find_skeletons"]
+
+# Time samples closer than this (in frames) to an integer frame count as on the grid.
+GRID_TOLERANCE = 1e-6
+
+
+def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | KeyframedClip:
+    """Read the animation of one Skeleton.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A ``.usda``, ``.usdc``, ``.usd`` or ``.usdz`` file.
+    skeleton : str
+        Prim path of the Skeleton to read; empty (default) reads the first
+        Skeleton, in stage traversal order, that has joints and a bound
+        SkelAnimation driving them.
+
+    Returns
+    -------
+    KeyframedClip or Clip
+        A KeyframedClip with a key at every joint-transform time sample when
+        the samples lie on the frame grid (``framesPerSecond``); otherwise a
+        dense Clip sampled through UsdSkel at ``framesPerSecond``.
+    """
+    px = pxr_modules()
+    stage = _open(px, path)
+    cache = px["UsdSkel"].Cache()
+    predicate = px["Usd"].TraverseInstanceProxies()
+    skels = find_skeletons(stage, cache, predicate)
+    if skeleton:
+        prim = stage.GetPrimAtPath(skeleton) if px["Sdf"].Path.IsValidPathString(skeleton) else None
+        if not prim or not prim.IsA(px["UsdSkel"].Skeleton):
+            known = ", ".join(str(s.GetPath()) for s in skels) or "none"
+            raise FormatError(f"skeleton={skeleton}: no Skeleton prim at that path (Skeletons: {known})", path)
+        skels = [px["UsdSkel"].Skeleton(prim)]
+    if not skels:
+        raise UnsupportedFeatureError("the stage has no Skeleton prim, so no joint animation to read", path)
+    problems = []
+    for skel in skels:
+        query = cache.GetSkelQuery(skel)
+        problem = _problem(px, skel, query)
+        if problem is None:
+            return _read_skeleton(px, stage, path, skel, query)
+        problems.append(problem)
+    if len(problems) == 1:
+        raise UnsupportedFeatureError(problems[0], path)
+    raise UnsupportedFeatureError("no Skeleton has joint animation to read: " + "; ".join(problems), path)
+
+
+def _open(px: dict[str, Any], path: str | os.PathLike[str]) -> Any:
+    try:
+        stage = px["Usd"].Stage.Open(os.fspath(path))
+    except px["Tf"].ErrorException as exc:
+        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else "unreadable"
+        raise FormatError(f"not a readable USD file: {first.strip()}", path) from None
+    if stage is None:
+        raise FormatError("not a readable USD file", path)
+    return stage
+
+
+def find_skeletons(stage: Any, cache: Any, predicate: Any) -> list[Any]:
+    """Populate ``cache`` from every SkelRoot; return every Skeleton in traversal order."""
+    from pxr import Usd, UsdSkel
+
+    skels = []
+    for prim in Usd.PrimRange(stage.GetPseudoRoot(), predicate):
+        if prim.IsA(UsdSkel.Root):
+            cache.Populate(UsdSkel.Root(prim), predicate)
+        if prim.IsA(UsdSkel.Skeleton):
+            skels.append(UsdSkel.Skeleton(prim))
+    return skels
+
+
+def _problem(px: dict[str, Any], skel: Any, query: Any) -> str | None:
+    """Why this Skeleton cannot be read (a sentence naming prim paths), or None."""
+    where = f"Skeleton <{skel.GetPath()}>"
+    if not query:
+        return f"{where} is invalid (UsdSkel could not build its joint topology)"
+    anim = query.GetAnimQuery()
+    shapes = list(anim.GetBlendShapeOrder()) if anim else []
+    anim_where = f"SkelAnimation <{anim.GetPrim().GetPath()}>" if anim else ""
+    only_shapes = f"; its {anim_where} animates blend shapes only ({', '.join(shapes)})" if shapes else ""
+    if len(query.GetJointOrder()) == 0:
+        return f"{where} has no joints{only_shapes}" if shapes else f"{where} has no joints"
+    if not anim:
+        return f"{where} has no SkelAnimation bound through skel:animationSource"
+    joints = set(query.GetJointOrder())
+    if not any(j in joints for j in anim.GetJointOrder()):
+        return f"{anim_where} drives none of the joints of {where}{only_shapes}"
+    sk_anim = px["UsdSkel"].Animation(anim.GetPrim())
+    missing = [n for n, a in (("translations", sk_anim.GetTranslationsAttr()), ("rotations", sk_anim.GetRotationsAttr()),
+                              ("scales", sk_anim.GetScalesAttr())) if not a.HasValue()]
+    if missing:
+        return f"{anim_where} has no {' or '.join(missing)}; UsdSkel needs all three to compute joint transforms"
+    return None
+
+
+def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str], skel: Any, query: Any) -> Clip | KeyframedClip:
+    Usd = px["Usd"]
+    anim = query.GetAnimQuery()
+    joint_paths = [str(j) for j in query.GetJointOrder()]
+    J = len(joint_paths)
+    parents = np.asarray(query.GetTopology().GetParentIndices(), np.int64)
+
+    fps = float(stage.GetFramesPerSecond())
+    tcps = float(stage.GetTimeCodesPerSecond())
+    samples = np.asarray(anim.GetJointTransformTimeSamples(), np.float64)
+    times, keys, dense = _timeline(samples, fps, tcps)
+
+    # Per-time-code pxr calls are unavoidable; everything after them is vectorised.
+    source = [j for j in (str(a) for a in anim.GetJointOrder())]
+    index = {p: i for i, p in enumerate(joint_paths)}
+    mapped = np.array([index.get(p, -1) for p in source])
+    keep = mapped >= 0
+    N = len(times)
+    t_anim = np.empty((N, len(source), 3))
+    r_anim = np.empty((N, len(source), 4))
+    s_anim = np.empty((N, len(source), 3))
+    for i, t in enumerate(times):
+        code = Usd.TimeCode.Default() if t is None else Usd.TimeCode(float(t))
+        tr, ro, sc = anim.ComputeJointLocalTransformComponents(code)
+        if not (len(tr) == len(ro) == len(sc) == len(source)):
+            raise FormatError(
+                f"SkelAnimation <{anim.GetPrim().GetPath()}> at time {code}: {len(tr)} translations, {len(ro)} rotations, "
+                f"{len(sc)} scales for {len(source)} joints",
+                path,
+            )
+        t_anim[i], r_anim[i], s_anim[i] = np.asarray(tr), np.asarray(ro), np.asarray(sc, np.float64)
+
+    rest_t, rest_r, rest_s = _rest_pose(px, path, skel, query, parents, t_anim, r_anim, s_anim, mapped)
+    translations = np.repeat(rest_t[None], N, axis=0)
+    rotations = np.repeat(rest_r[None], N, axis=0)
+    scales = np.repeat(rest_s[None], N, axis=0)
+    translations[:, mapped[keep]] = t_anim[:, keep]
+    rotations[:, mapped[keep]] = rot.normalize(r_anim[:, keep])  # authored quats need not be unit
+    scales[:, mapped[keep]] = s_anim[:, keep]
+    if np.all(np.abs(scales - 1.0) <= 1e-7):
+        scales = None
+
+    skeleton = Skeleton(
+        _joint_names(skel, joint_paths),
+        parents,
+        rest_t,
+        rest_r,
+        is_end=_end_flags(skel, joint_paths),
+    )
+    metadata = {
+        "unit": float(px["UsdGeom"].GetStageMetersPerUnit(stage)),
+        "source": Path(path).name,
+        "usd:upAxis": str(px["UsdGeom"].GetStageUpAxis(stage)),
+        "usd:metersPerUnitAuthored": bool(stage.HasAuthoredMetadata("metersPerUnit")),
+        "usd:skeleton": str(skel.GetPath()),
+        "usd:animation": str(anim.GetPrim().GetPath()),
+        "usd:joints": tuple(joint_paths),
+        "usd:timeCodesPerSecond": tcps,
+        "usd:framesPerSecond": fps,
+        "usd:startTimeCode": None if times[0] is None else float(times[0]),
+        "usd:resampled": dense,
+    }
+    if dense:
+        return Clip(skeleton, fps, rotations, translations, scales, metadata)
+    return KeyframedClip(skeleton, fps, int(keys[-1]) + 1, keys, rotations, translations, scales, metadata=metadata)
+
+
+def _timeline(samples: NDArray[np.float64], fps: float, tcps: float) -> tuple[list[float | None], NDArray[np.int64], bool]:
+    """Times to evaluate, key frame indices, and whether the result is a dense resampling.
+
+    Frame 0 is the first time sample; a time code ``t`` is frame
+    ``(t - t0) * fps / tcps``. Samples on that integer grid become keys;
+    otherwise the animation is sampled at every frame of the grid, the last
+    grid frame at or after the last sample (UsdSkel holds the last value).
+    """
+    if samples.size == 0:  # default values only: one pose
+        return [None], np.zeros(1, np.int64), False
+    step = tcps / fps
+    pos = (samples - samples[0]) / step
+    keys = np.rint(pos).astype(np.int64)
+    if np.all(np.abs(pos - keys) <= GRID_TOLERANCE) and np.all(np.diff(keys) > 0):
+        return list(samples), keys, False
+    frames = int(np.ceil(pos[-1] - GRID_TOLERANCE)) + 1
+    times = samples[0] + np.arange(frames) * step
+    return list(times), np.arange(frames), True
+
+
+def _rest_pose(
+    px: dict[str, Any],
+    path: str | os.PathLike[str],
+    skel: Any,
+    query: Any,
+    parents: NDArray[np.int64],
+    t_anim: NDArray[np.float64],
+    r_anim: NDArray[np.float64],
+    s_anim: NDArray[np.float64],
+    mapped: NDArray[np.int64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Local rest translation, rotation, scale per joint, shapes (J, 3), (J, 4), (J, 3).
+
+    From ``restTransforms`` when authored for every joint; else from
+    ``bindTransforms`` (local = bind * inverse(parent bind)); else the first
+    animated pose (identity for joints it does not drive).
+    """
+    J = len(parents)
+    rest = skel.GetRestTransformsAttr().Get()
+    bind = skel.GetBindTransformsAttr().Get()
+    if rest is not None and len(rest) == J:
+        local = np.asarray(query.ComputeJointLocalTransforms(px["Usd"].TimeCode.Default(), True), np.float64)
+    elif bind is not None and len(bind) == J:
+        world = np.asarray(bind, np.float64)
+        local = world.copy()
+        for j in range(J):
+            if parents[j] >= 0:
+                local[j] = world[j] @ np.linalg.inv(world[parents[j]])
+    else:
+        keep = mapped >= 0
+        t = np.zeros((J, 3))
+        r = np.tile(rot.IDENTITY, (J, 1))
+        s = np.ones((J, 3))
+        t[mapped[keep]], r[mapped[keep]], s[mapped[keep]] = t_anim[0, keep], rot.normalize(r_anim[0, keep]), s_anim[0, keep]
+        return t, r, s
+    t, r, s, shear = matrices_to_trs(local)
+    if shear > SHEAR_TOLERANCE:
+        raise UnsupportedFeatureError(
+            f"Skeleton <{skel.GetPath()}>: a rest transform has shear ({shear:.3g}); only translate/rotate/scale is supported",
+            path,
+        )
+    return t, r, s
+
+
+def _joint_names(skel: Any, joint_paths: list[str]) -> list[str]:
+    """``jointNames`` when authored and unique, else the last path element, else the full joint path."""
+    authored = skel.GetJointNamesAttr().Get()
+    if authored is not None and len(authored) == len(joint_paths) and len(set(authored)) == len(authored) and all(authored):
+        return [str(n) for n in authored]
+    leaves = [p.rsplit("/", 1)[-1] for p in joint_paths]
+    if len(set(leaves)) == len(leaves):
+        return leaves
+    counts: dict[str, int] = {}
+    for n in leaves:
+        counts[n] = counts.get(n, 0) + 1
+    return [leaf if counts[leaf] == 1 else p for leaf, p in zip(leaves, joint_paths)]
+
+
+def _end_flags(skel: Any, joint_paths: list[str]) -> NDArray[np.bool_]:
+    """End-site flags this project's writer keeps in the Skeleton's customData."""
+    data = skel.GetPrim().GetCustomDataByKey("mocapcompress:endSites")
+    ends = set(str(p) for p in data) if data else set()
+    return np.array([p in ends for p in joint_paths], bool)

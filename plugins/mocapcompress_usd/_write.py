@@ -1,0 +1,203 @@
+"""UsdSkel writer: SkelRoot, Skeleton, a sparse SkelAnimation and an optional figure mesh.
+
+Layout of the written stage (``NAME`` is the output file's stem made a valid
+identifier)::
+
+    /NAME                     SkelRoot (defaultPrim)
+    /NAME/Skeleton            Skeleton + SkelBindingAPI (skel:animationSource)
+    /NAME/Skeleton/Animation  SkelAnimation, time samples at the key frames only
+    /NAME/Figure              Mesh + SkelBindingAPI (mesh=true)
+
+Time code ``k`` is frame ``k``: ``timeCodesPerSecond = framesPerSecond = fps``
+and the range is ``0 .. num_frames - 1``, so UsdSkel's linear interpolation of
+the key samples (slerp for quatf, lerp otherwise) is
+:meth:`KeyframedClip.sample`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mocapcompress.errors import MocapError, OptionError
+from mocapcompress.model import KeyframedClip
+
+from ._common import pxr_modules, trs_to_matrices
+from ._mesh import figure_mesh
+
+__all__ = ["write_usd", "joint_paths", "DEFAULT_METERS_PER_UNIT"]
+
+# USD's own fallback for metersPerUnit (centimetres): writing it changes nothing for a reader.
+DEFAULT_METERS_PER_UNIT = 0.01
+
+
+def write_usd(
+    path: str | os.PathLike[str],
+    kclip: KeyframedClip,
+    *,
+    stage: Callable[[str | os.PathLike[str]], Path],
+    up_axis: str = "",
+    meters_per_unit: float = 0.0,
+    mesh: bool = True,
+) -> None:
+    """Write ``kclip`` as UsdSkel to ``stage(path)``; the suffix picks usda, usdc or usdz.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Final output path (``.usda``, ``.usdc``, ``.usd`` or ``.usdz``).
+    kclip : KeyframedClip
+    stage : callable
+        The host's staging function; the only place bytes are written.
+    up_axis : {"", "Y", "Z"}
+        Stage ``upAxis``; empty means the clip's ``usd:upAxis`` metadata, else Y.
+        Joint data is written unchanged: this declares the axis the data uses.
+    meters_per_unit : float
+        Stage ``metersPerUnit``; 0 means ``metadata["unit"]``, else 0.01.
+    mesh : bool
+        Add the skinned figure mesh (one bone per joint segment).
+    """
+    px = pxr_modules()
+    path = Path(path)
+    axis = (up_axis or str(kclip.metadata.get("usd:upAxis", "Y"))).upper()
+    if axis not in ("Y", "Z"):
+        raise OptionError(f"writer 'usd': option up_axis={up_axis!r} must be Y or Z")
+    mpu = float(meters_per_unit) or float(kclip.metadata.get("unit") or DEFAULT_METERS_PER_UNIT)
+    if not np.isfinite(mpu) or mpu <= 0:
+        raise OptionError(f"writer 'usd': option meters_per_unit={meters_per_unit!r} must be positive")
+    usd_stage = build_stage(px, kclip, path.stem, axis, mpu, mesh)
+    suffix = path.suffix.lower()
+    if suffix == ".usdz":
+        _write_usdz(px, usd_stage, path, stage)
+    else:
+        out = stage(path)
+        if not usd_stage.GetRootLayer().Export(str(out)):
+            raise MocapError(f"{path}: usd-core could not write the layer")
+
+
+def _write_usdz(px: dict[str, Any], usd_stage: Any, path: Path, stage: Callable[..., Path]) -> None:
+    """A usdz package: export a .usdc into a private temporary folder, then package it."""
+    out = stage(path)
+    with tempfile.TemporaryDirectory(prefix="mocapcompress-usdz-") as tmp:
+        inner = Path(tmp) / (_identifier(px, path.stem) + ".usdc")
+        if not usd_stage.GetRootLayer().Export(str(inner)):
+            raise MocapError(f"{path}: usd-core could not write the layer")
+        if not px["UsdUtils"].CreateNewUsdzPackage(px["Sdf"].AssetPath(str(inner)), str(out)):
+            raise MocapError(f"{path}: usd-core could not create the usdz package")
+
+
+def _identifier(px: dict[str, Any], text: str) -> str:
+    return px["Tf"].MakeValidIdentifier(text or "Clip")
+
+
+def joint_paths(px: dict[str, Any], names: tuple[str, ...], parents: NDArray[np.int64]) -> list[str]:
+    """UsdSkel joint paths (``Hips/Spine/Neck``) from names made valid identifiers, unique per joint."""
+    paths: list[str] = []
+    used: set[str] = set()
+    for j, (name, p) in enumerate(zip(names, parents)):
+        leaf = _identifier(px, name)
+        full = leaf if p < 0 else f"{paths[p]}/{leaf}"
+        if full in used:  # two names that became the same identifier
+            full = f"{full}_{j}"
+        used.add(full)
+        paths.append(full)
+    return paths
+
+
+def _rest_matrices(kclip: KeyframedClip) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Local rest (restTransforms) and skeleton-space rest (bindTransforms) matrices, (J, 4, 4) each."""
+    sk = kclip.skeleton
+    local = trs_to_matrices(sk.offsets, sk.rest_rotations)
+    world = local.copy()
+    for j, p in enumerate(sk.parents):
+        if p >= 0:
+            world[j] = local[j] @ world[p]  # row-vector: child first, then parent
+    return local, world
+
+
+def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: str, mpu: float, mesh: bool) -> Any:
+    """The complete stage, in memory."""
+    Usd, UsdGeom, UsdSkel, Vt = px["Usd"], px["UsdGeom"], px["UsdSkel"], px["Vt"]
+    sk = kclip.skeleton
+    st = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(st, UsdGeom.Tokens.y if up_axis == "Y" else UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(st, mpu)
+    st.SetTimeCodesPerSecond(kclip.fps)
+    st.SetFramesPerSecond(kclip.fps)
+    st.SetStartTimeCode(0)
+    st.SetEndTimeCode(kclip.num_frames - 1)
+    st.GetRootLayer().documentation = f"Written by mocapcompress: {kclip.num_keys} key frames of {kclip.num_frames}"
+
+    root = UsdSkel.Root.Define(st, "/" + _identifier(px, stem))
+    st.SetDefaultPrim(root.GetPrim())
+    skel = UsdSkel.Skeleton.Define(st, root.GetPath().AppendChild("Skeleton"))
+    anim = UsdSkel.Animation.Define(st, skel.GetPath().AppendChild("Animation"))
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+
+    paths = joint_paths(px, sk.names, sk.parents)
+    tokens = Vt.TokenArray(paths)
+    local_rest, world_rest = _rest_matrices(kclip)
+    skel.CreateJointsAttr(tokens)
+    skel.CreateJointNamesAttr(Vt.TokenArray(list(sk.names)))
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray.FromNumpy(local_rest))
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(world_rest))
+    if np.any(sk.is_end):
+        # End sites stay joints; this keeps the flag for a round trip through this project.
+        ends = [p for p, e in zip(paths, sk.is_end) if e]
+        skel.GetPrim().SetCustomDataByKey("mocapcompress:endSites", Vt.TokenArray(ends))
+
+    anim.CreateJointsAttr(tokens)
+    _author_samples(px, st, anim, kclip)
+    if mesh:
+        _add_figure(px, st, root, skel, world_rest[:, 3, :3], sk.parents)
+    return st
+
+
+def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip) -> None:
+    """Time samples at the key frames only, written at the Sdf level inside one change block."""
+    Sdf, Vt = px["Sdf"], px["Vt"]
+    t_attr = anim.CreateTranslationsAttr()
+    r_attr = anim.CreateRotationsAttr()
+    s_attr = anim.CreateScalesAttr()
+    translations = kclip.translations.astype(np.float32)
+    rotations = kclip.rotations.astype(np.float32)  # xyzw, GfQuatf's memory order
+    layer = st.GetRootLayer()
+    t_path, r_path, s_path = t_attr.GetPath(), r_attr.GetPath(), s_attr.GetPath()
+    if kclip.scales is None:
+        s_attr.Set(Vt.Vec3hArray.FromNumpy(np.ones((kclip.num_joints, 3), np.float16)))
+        scales = None
+    else:
+        scales = kclip.scales.astype(np.float16)  # the schema's half3; exact for scales like 1, 0.5, 2
+    with Sdf.ChangeBlock():
+        for i, k in enumerate(kclip.keys.tolist()):
+            layer.SetTimeSample(t_path, float(k), Vt.Vec3fArray.FromNumpy(translations[i]))
+            layer.SetTimeSample(r_path, float(k), Vt.QuatfArray.FromNumpy(rotations[i]))
+            if scales is not None:
+                layer.SetTimeSample(s_path, float(k), Vt.Vec3hArray.FromNumpy(scales[i]))
+
+
+def _add_figure(px: dict[str, Any], st: Any, root: Any, skel: Any, positions: NDArray[np.float64], parents: NDArray[np.int64]) -> None:
+    UsdGeom, UsdSkel, Vt, Gf = px["UsdGeom"], px["UsdSkel"], px["Vt"], px["Gf"]
+    built = figure_mesh(positions, parents)
+    if built is None:
+        return
+    points, tris, joints = built
+    mesh = UsdGeom.Mesh.Define(st, root.GetPath().AppendChild("Figure"))
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(tris), 3, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(tris.reshape(-1).astype(np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateDoubleSidedAttr(True)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
+    mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([Gf.Vec3f(0.7, 0.7, 0.75)]))
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(False, 1).Set(Vt.IntArray.FromNumpy(joints))
+    binding.CreateJointWeightsPrimvar(False, 1).Set(Vt.FloatArray.FromNumpy(np.ones(len(joints), np.float32)))
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
