@@ -1,4 +1,16 @@
-"""Error metrics of a sparse clip against the dense clip it came from."""
+"""Error metrics of a sparse clip against the dense clip it came from.
+
+The error of a compression is measured at every original frame, on every
+joint including end sites: the world-space distance between the joint's
+position in the original clip and in the reconstruction that playback shows
+(:meth:`~mocapcompress.model.KeyframedClip.sample`: slerp of local rotations,
+lerp of translations). Distances are reported in scene units, in centimetres
+when ``metadata["unit"]`` (metres per scene unit) is known, and in percent of
+body height (the largest extent of the first pose), so clips of different
+scale compare. The joint angle error is the angle of the local rotation that
+takes the original to the reconstruction, in degrees, over joints that rotate
+(end sites excluded).
+"""
 
 from __future__ import annotations
 
@@ -6,11 +18,13 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import kinematics
+from . import rotations as rot
 from .model import Clip, KeyframedClip
 
-__all__ = ["CompressionStats", "measure"]
+__all__ = ["CompressionStats", "ErrorReport", "measure", "joint_errors"]
 
 
 @dataclass(frozen=True)
@@ -18,7 +32,10 @@ class CompressionStats:
     """How much a compression kept and how far its reconstruction strays.
 
     Distances are world-space joint position errors at every original frame,
-    in scene units (``*_cm`` when the unit is known, ``*_pct`` of body height).
+    in scene units; ``*_cm`` are None when the unit is unknown; ``*_pct`` are
+    percent of ``body_height``. Angles are degrees. ``file_size_ratio``
+    (output bytes / input bytes) and ``seconds`` (time spent selecting keys)
+    are filled in by whoever knows them.
     """
 
     method: str
@@ -32,28 +49,102 @@ class CompressionStats:
     max_error: float
     worst_frame: int
     worst_joint: str
+    mean_error_cm: float | None = None
+    rms_error_cm: float | None = None
+    max_error_cm: float | None = None
+    mean_error_pct: float = 0.0
+    rms_error_pct: float = 0.0
+    max_error_pct: float = 0.0
+    mean_angle_error_deg: float = 0.0
+    max_angle_error_deg: float = 0.0
+    worst_angle_joint: str = ""
+    seconds: float | None = None
+    file_size_ratio: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-def measure(clip: Clip, kclip: KeyframedClip, method: str) -> CompressionStats:
-    """Compare ``kclip.sample()`` with ``clip`` at every original frame."""
-    truth = kinematics.world_positions(clip)
-    recon = kinematics.world_positions(kclip.sample())
-    err = np.linalg.norm(recon - truth, axis=-1)  # (F, J)
+def joint_errors(clip: Clip, recon: Clip, truth: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """World joint position distance per frame and joint, shape (F, J), scene units."""
+    truth = kinematics.world_positions(clip) if truth is None else truth
+    return np.linalg.norm(kinematics.world_positions(recon) - truth, axis=-1)
+
+
+@dataclass(frozen=True)
+class ErrorReport:
+    """Per-frame detail behind :class:`CompressionStats`.
+
+    Attributes
+    ----------
+    position : ndarray, shape (F, J)
+        World joint position error, scene units.
+    angle : ndarray, shape (F, J)
+        Local rotation error, degrees (0 for end sites).
+    """
+
+    position: NDArray[np.float64]
+    angle: NDArray[np.float64]
+
+
+def error_report(clip: Clip, kclip: KeyframedClip) -> ErrorReport:
+    """Position and angle errors of ``kclip`` against ``clip`` at every original frame."""
+    if kclip.num_frames != clip.num_frames:
+        raise ValueError(f"the sparse clip spans {kclip.num_frames} frames, the original {clip.num_frames}")
+    recon = kclip.sample()
+    position = joint_errors(clip, recon)
+    angle = np.degrees(rot.angle_between(clip.rotations, recon.rotations))
+    angle[:, clip.skeleton.is_end] = 0.0
+    return ErrorReport(position, angle)
+
+
+def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None = None) -> CompressionStats:
+    """Compare ``kclip.sample()`` with ``clip`` at every original frame.
+
+    Parameters
+    ----------
+    clip : Clip
+        The original.
+    kclip : KeyframedClip
+        Its sparse version, on the same timeline.
+    method : str
+        Name recorded in the stats.
+    seconds : float, optional
+        Time the key selection took.
+    """
+    report = error_report(clip, kclip)
+    err = report.position
     f, j = np.unravel_index(int(np.argmax(err)), err.shape)
     unit = clip.metadata.get("unit")
+    unit = None if unit is None else float(unit)
+    height = kinematics.body_height(clip)
+    mean, rms, mx = float(err.mean()), float(np.sqrt(np.mean(err**2))), float(err.max())
+    cm = (lambda x: 100.0 * x * unit) if unit else (lambda x: None)
+    pct = lambda x: 100.0 * x / height  # noqa: E731
+    rotating = ~clip.skeleton.is_end
+    angle = report.angle[:, rotating] if rotating.any() else np.zeros((clip.num_frames, 1))
+    names = [n for n, r in zip(clip.skeleton.names, rotating) if r] or [""]
+    aj = int(np.argmax(angle.max(axis=0)))
     return CompressionStats(
         method=method,
         num_frames=clip.num_frames,
         num_keys=kclip.num_keys,
         key_percent=100.0 * kclip.num_keys / clip.num_frames,
-        body_height=kinematics.body_height(clip, truth),
-        unit=None if unit is None else float(unit),
-        mean_error=float(err.mean()),
-        rms_error=float(np.sqrt(np.mean(err**2))),
-        max_error=float(err.max()),
+        body_height=height,
+        unit=unit,
+        mean_error=mean,
+        rms_error=rms,
+        max_error=mx,
         worst_frame=int(f),
         worst_joint=clip.skeleton.names[j],
+        mean_error_cm=cm(mean),
+        rms_error_cm=cm(rms),
+        max_error_cm=cm(mx),
+        mean_error_pct=pct(mean),
+        rms_error_pct=pct(rms),
+        max_error_pct=pct(mx),
+        mean_angle_error_deg=float(angle.mean()),
+        max_angle_error_deg=float(angle.max()),
+        worst_angle_joint=names[aj],
+        seconds=seconds,
     )

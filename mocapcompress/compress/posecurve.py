@@ -1,0 +1,64 @@
+"""The pose curve of the baselines: every joint's world position per frame.
+
+Lim & Thalmann (2001) and Togawa & Okuda (2005) treat a motion as one curve in
+a high-dimensional pose space and measure how far a frame lies from the chord
+between two kept frames. Here the pose space is world joint positions (end
+sites included), and the distance is the largest joint distance, the same
+norm as the project's error metric (:mod:`mocapcompress.metrics`), so only
+the interpolation differs: the chord is a straight line in world space, where
+playback slerps local rotations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import kinematics
+from ..model import Clip
+
+__all__ = ["pose_curve", "chord_error", "single_frame_errors"]
+
+
+def pose_curve(clip: Clip) -> NDArray[np.float64]:
+    """World joint positions, shape (F, J, 3)."""
+    return kinematics.world_positions(clip)
+
+
+def chord_error(P: NDArray[np.float64], a: int, b: int) -> tuple[float, int]:
+    """Largest distance of frames strictly between ``a`` and ``b`` from their chord.
+
+    Parameters
+    ----------
+    P : ndarray, shape (F, J, 3)
+    a, b : int
+        Kept frames, ``a < b``.
+
+    Returns
+    -------
+    error : float
+        Max over frames and joints of the distance to the lerp of ``P[a]``
+        and ``P[b]``; 0 when there is no frame in between.
+    frame : int
+        The frame where it happens (``a`` when there is none).
+    """
+    if b - a < 2:
+        return 0.0, a
+    t = (np.arange(1, b - a, dtype=np.float64) / (b - a))[:, None, None]
+    chord = P[a] + t * (P[b] - P[a])
+    d = np.sqrt(((P[a + 1 : b] - chord) ** 2).sum(axis=-1)).max(axis=1)
+    i = int(np.argmax(d))
+    return float(d[i]), a + 1 + i
+
+
+def single_frame_errors(P: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cost of dropping each interior frame alone (its distance from the neighbours' midpoint), shape (F,).
+
+    The ends get ``inf``: they are never dropped.
+    """
+    F = P.shape[0]
+    cost = np.full(F, np.inf)
+    if F > 2:
+        mid = 0.5 * (P[:-2] + P[2:])
+        cost[1:-1] = np.sqrt(((P[1:-1] - mid) ** 2).sum(axis=-1)).max(axis=1)
+    return cost

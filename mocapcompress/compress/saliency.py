@@ -1,0 +1,236 @@
+"""The seed method: key frames by curve saliency (Bulut & Capin, CASA 2007).
+
+Steps, as ``DESIGN.md`` section 5 reads the paper (``docs/algorithm.md``
+explains each choice):
+
+1. motion curves (:mod:`.curves`): Euler angles per joint in its own order,
+   unwrapped, plus the root translation; constant curves dropped;
+2. saliency per curve ``S = |G(x, s) - G(x, 2s)|`` with ``G`` a Gaussian
+   average centred on each frame, ``s = sigma * fps`` frames;
+3. candidates: frames where ``S`` is above that curve's mean saliency;
+4. each maximal run of consecutive candidates keeps one frame: a local
+   extremum of the curve inside the run (the most salient one if there are
+   several), else the run's most salient frame;
+5. the union over curves, plus the first and last frame;
+6. keys closer than ``min_gap``: the most important one (saliency relative to
+   its curve's mean) wins, greedily, most important first;
+7. key values are the original poses (the host does this).
+
+Everything is vectorised over all curves at once: two Gaussian filters, one
+pass of run detection on the flattened candidate mask, and a few rounds of
+windowed maxima for step 6.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+from ..model import Clip
+from .curves import DEFAULT_ORDER, motion_curves
+
+__all__ = ["SaliencyResult", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS"]
+
+# Calibrated on the CMU clips of ../shared/data/bvh (docs/algorithm.md, "Calibration").
+DEFAULTS = {"sigma": 0.05, "min_gap": 0.175, "root_translation": True, "euler_order": DEFAULT_ORDER,
+            "smooth_extrema": True}
+
+
+@dataclass(frozen=True)
+class SaliencyResult:
+    """What the method found, for :func:`saliency_keys` and :func:`saliency_rank`.
+
+    Attributes
+    ----------
+    keys : ndarray of int, shape (K,)
+        Final key frames, strictly increasing, first and last included.
+    candidates : ndarray of int, shape (N,)
+        One frame per run, over all curves (step 4), before the gap rule.
+    importance : ndarray of float, shape (F,)
+        Per frame, the largest ``S / mean(S)`` over the curves that nominated
+        it in step 4; 0 for frames no curve nominated.
+    """
+
+    keys: NDArray[np.int64]
+    candidates: NDArray[np.int64]
+    importance: NDArray[np.float64]
+
+
+def curve_saliency(values: NDArray[np.float64], sigma_frames: float) -> NDArray[np.float64]:
+    """``|G(x, s) - G(x, 2s)|`` for every curve at once.
+
+    Parameters
+    ----------
+    values : ndarray, shape (F, C)
+    sigma_frames : float
+        ``s`` in frames; ``mode="nearest"`` repeats the end values so a clip's
+        ends are not mistaken for motion.
+
+    Returns
+    -------
+    ndarray, shape (F, C)
+    """
+    g1 = gaussian_filter1d(values, sigma_frames, axis=0, mode="nearest")
+    g2 = gaussian_filter1d(values, 2.0 * sigma_frames, axis=0, mode="nearest")
+    return np.abs(g1 - g2)
+
+
+def _extrema(x: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Frames where each curve ``(F, C)`` has a local maximum or minimum (ends excluded)."""
+    d = np.diff(x, axis=0)
+    ext = np.zeros(x.shape, bool)
+    before, after = d[:-1], d[1:]
+    ext[1:-1] = ((before > 0) & (after <= 0)) | ((before < 0) & (after >= 0))
+    return ext
+
+
+def _run_representatives(
+    candidate: NDArray[np.bool_], score: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The best-scoring frame of every run of consecutive candidates, per curve.
+
+    Parameters
+    ----------
+    candidate : ndarray of bool, shape (F, C)
+    score : ndarray, shape (F, C)
+
+    Returns
+    -------
+    frames, curves : ndarray of int, shape (R,)
+        One entry per run; ties go to the run's earliest frame.
+    """
+    F, C = candidate.shape
+    # Curve-major with a False column after each curve, so no run crosses curves.
+    mask = np.zeros((C, F + 1), bool)
+    mask[:, :F] = candidate.T
+    flat = mask.ravel()
+    edges = np.diff(flat.astype(np.int8), prepend=np.int8(0))
+    starts = np.flatnonzero(edges == 1)
+    if starts.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    ends = np.flatnonzero(edges == -1)  # exclusive; always exists thanks to the padding
+    s = np.zeros((C, F + 1))
+    s[:, :F] = score.T
+    sflat = s.ravel()
+    inside = np.flatnonzero(flat)  # run members in order; runs are contiguous in it
+    lengths = ends - starts
+    run_of = np.repeat(np.arange(starts.size), lengths)
+    run_max = np.maximum.reduceat(sflat[inside], np.r_[0, np.cumsum(lengths)[:-1]])
+    hits = inside[sflat[inside] == run_max[run_of]]
+    hit_run = run_of[sflat[inside] == run_max[run_of]]
+    first = np.r_[True, hit_run[1:] != hit_run[:-1]]
+    best = hits[first]
+    return (best % (F + 1)).astype(np.int64), (best // (F + 1)).astype(np.int64)
+
+
+def _suppress_close(keys: NDArray[np.int64], priority: NDArray[np.float64], gap: int, F: int) -> NDArray[np.int64]:
+    """Greedy non-maximum suppression: keys within ``gap - 1`` frames of a more important kept key go.
+
+    Equivalent to visiting keys from most to least important and keeping a
+    key unless a kept one lies closer than ``gap`` frames, but done in rounds
+    of windowed maxima: a key that outranks every still-undecided key within
+    its window is kept, and the undecided keys in its window are dropped.
+    """
+    if gap <= 1 or keys.size <= 1:
+        return keys
+    # Unique ranks 1..K (stable: equal priority goes to the earlier frame).
+    order = np.lexsort((-keys, priority[keys]))
+    rank = np.zeros(F, np.float64)
+    rank[keys[order]] = np.arange(1, keys.size + 1)
+    size = 2 * gap - 1
+    undecided = np.zeros(F, bool)
+    undecided[keys] = True
+    kept = np.zeros(F, bool)
+    while undecided.any():
+        live = np.where(undecided, rank, 0.0)
+        win = maximum_filter1d(live, size=size, mode="constant", cval=0.0)
+        winners = undecided & (live == win)
+        kept |= winners
+        blocked = maximum_filter1d(winners.astype(np.uint8), size=size, mode="constant") > 0
+        undecided &= ~blocked
+    return np.flatnonzero(kept).astype(np.int64)
+
+
+def saliency_analysis(
+    clip: Clip,
+    sigma: float = DEFAULTS["sigma"],
+    min_gap: float = DEFAULTS["min_gap"],
+    root_translation: bool = DEFAULTS["root_translation"],
+    euler_order: str = DEFAULTS["euler_order"],
+    smooth_extrema: bool = DEFAULTS["smooth_extrema"],
+) -> SaliencyResult:
+    """Run steps 1-6 and return the keys with the per-frame importance.
+
+    Parameters
+    ----------
+    clip : Clip
+    sigma : float
+        Gaussian scale in seconds (``2 * sigma`` for the coarse average).
+    min_gap : float
+        Minimum seconds between keys; closer keys compete by importance.
+    root_translation : bool
+        Whether the root translation curves count.
+    euler_order : str
+        Euler order for joints without rotation channels in the source.
+    smooth_extrema : bool
+        Look for each run's extremum on the curve smoothed at ``sigma`` (True)
+        or on the raw curve, whose capture noise has an extremum almost
+        everywhere (False).
+    """
+    if not sigma > 0:
+        raise ValueError(f"sigma must be positive seconds, got {sigma}")
+    if min_gap < 0:
+        raise ValueError(f"min_gap must be >= 0 seconds, got {min_gap}")
+    F = clip.num_frames
+    ends = np.unique(np.array([0, F - 1], np.int64))
+    importance = np.zeros(F)
+    if F <= 2:
+        return SaliencyResult(ends, ends, importance)
+    curves = motion_curves(clip, euler_order, root_translation).values
+    if curves.shape[1] == 0:
+        return SaliencyResult(ends, ends, importance)
+    s = sigma * clip.fps
+    S = curve_saliency(curves, s)
+    mean = S.mean(axis=0)
+    # A curve with (numerically) zero saliency everywhere is a straight line: nothing stands out.
+    live = mean > 1e-12 * (1.0 + np.abs(curves).max(axis=0))
+    S, curves, mean = S[:, live], curves[:, live], mean[live]
+    if S.shape[1] == 0:
+        return SaliencyResult(ends, ends, importance)
+    rel = S / mean
+    candidate = rel > 1.0
+    shape = gaussian_filter1d(curves, s, axis=0, mode="nearest") if smooth_extrema else curves
+    ext = _extrema(shape)
+    # Extrema first, then saliency: rel/(1+rel) < 1 keeps the two tiers apart.
+    score = ext + rel / (1.0 + rel)
+    frames, cols = _run_representatives(candidate, score)
+    np.maximum.at(importance, frames, rel[frames, cols])
+    candidates = np.unique(np.r_[frames, ends])
+    priority = importance.copy()
+    priority[ends] = np.inf  # the ends are always kept
+    gap = int(round(min_gap * clip.fps))
+    keys = _suppress_close(candidates, priority, gap, F)
+    return SaliencyResult(keys, candidates, importance)
+
+
+def saliency_keys(clip: Clip, **options: object) -> NDArray[np.int64]:
+    """The saliency method's own key frames, shape (K,); see :func:`saliency_analysis`."""
+    return saliency_analysis(clip, **options).keys  # type: ignore[arg-type]
+
+
+def saliency_rank(clip: Clip, **options: object) -> NDArray[np.float64]:
+    """Priority per frame for exact budgets, shape (F,).
+
+    The method's own keys rank by importance (the ends first); every other
+    frame is ``-inf``, so a budget larger than the method's own key count is
+    filled by the host's error-driven insertion rather than by frames the gap
+    rule rejected next to existing keys.
+    """
+    res = saliency_analysis(clip, **options)  # type: ignore[arg-type]
+    rank = np.full(clip.num_frames, -np.inf)
+    rank[res.keys] = res.importance[res.keys]
+    rank[[0, clip.num_frames - 1]] = np.inf
+    return rank
