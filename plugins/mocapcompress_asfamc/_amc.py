@@ -92,7 +92,7 @@ def parse_amc(path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ..
                 if name not in seen:
                     raise FormatError(
                         f"frame {frame_numbers[-1]} has no line for bone {name!r} "
-                        f"(its dof {' '.join(channels[name])} needs {counts[name]} values)",
+                        f"(its dof {' '.join(channels[name])} needs {_values(counts[name])})",
                         path, frame_lines[-1],
                     )
 
@@ -130,7 +130,7 @@ def parse_amc(path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ..
             raise FormatError(f"bone {head!r} appears twice in frame {frame_numbers[-1]}", path, no)
         if len(parts) - 1 != n:
             dof = " ".join(channels[head]) or "none"
-            raise FormatError(f"bone {head!r} has {len(parts) - 1} values, its dof ({dof}) needs {n}", path, no)
+            raise FormatError(f"bone {head!r} has {_values(len(parts) - 1)}, its dof ({dof}) needs {n}", path, no)
         seen.add(head)
         if n:
             tokens[head].extend(parts[1:])
@@ -169,6 +169,10 @@ def _raise_bad_number(path: str, lines: list[str], name: str, tokens: list[str],
             what = "is not finite" if finite and _parses(text) else "is not a number"
             raise FormatError(f"bone {name!r}: value {text!r} {what}", path, no, col)
     raise AssertionError("unreachable: a value failed to convert but none is bad")  # pragma: no cover
+
+
+def _values(n: int) -> str:
+    return f"{n} value" if n == 1 else f"{n} values"
 
 
 def _parses(text: str) -> bool:

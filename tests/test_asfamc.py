@@ -1,0 +1,198 @@
+"""ASF/AMC reader on the project's own fixtures: parsing, conventions, pairing, errors."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mocapcompress as mc
+from mocapcompress import kinematics
+from mocapcompress.cli import main
+from mocapcompress.errors import FormatError, OptionError
+from mocapcompress.registry import get_registry
+
+S2 = np.sqrt(0.5)
+
+
+@pytest.fixture
+def acclaim(fixtures_dir: Path) -> Path:
+    return fixtures_dir / "acclaim_01.amc"
+
+
+def positions(clip: mc.Clip) -> dict[str, np.ndarray]:
+    p = kinematics.world_positions(clip)
+    return {name: p[:, j] for j, name in enumerate(clip.skeleton.names)}
+
+
+def test_registered_by_extension_and_content(acclaim: Path, fixtures_dir: Path) -> None:
+    reg = get_registry()
+    assert reg.reader_for(acclaim, None).item.name == "amc"
+    assert reg.reader_for(fixtures_dir / "acclaim.asf", None).item.name == "asf"
+    amc_reader = reg.readers["amc"].item
+    asf_reader = reg.readers["asf"].item
+    head_amc = acclaim.read_bytes()[:4096]
+    head_asf = (fixtures_dir / "acclaim.asf").read_bytes()[:4096]
+    assert amc_reader.sniff(head_amc) and not amc_reader.sniff(head_asf)
+    assert asf_reader.sniff(head_asf) and not asf_reader.sniff(head_amc)
+    assert not amc_reader.sniff(b"HIERARCHY\nROOT Hips\n") and not asf_reader.sniff(b"\xff\xfe\x00garbage")
+
+
+def test_skeleton_layout(acclaim: Path) -> None:
+    clip = mc.read(acclaim)
+    sk = clip.skeleton
+    # Depth-first hierarchy order; an end site at the tip of every leaf bone.
+    assert sk.names == ("root", "spine", "arm", "arm_end", "stub", "stub_end", "tail", "tail_end")
+    assert list(sk.parents) == [-1, 0, 1, 2, 1, 4, 0, 6]
+    assert list(sk.is_end) == [False, False, False, True, False, True, False, True]
+    # A joint sits at its parent bone's tip; the arm's direction (2 0 0) is normalised.
+    np.testing.assert_allclose(sk.offsets[sk.index("arm")], [0, 2, 0])
+    np.testing.assert_allclose(sk.offsets[sk.index("arm_end")], [3, 0, 0])
+    np.testing.assert_allclose(sk.offsets[sk.index("tail_end")], [0, -1.5, 0])
+    assert clip.num_frames == 3 and clip.fps == 120.0
+
+
+def test_metadata_channels_orders_units(acclaim: Path) -> None:
+    clip = mc.read(acclaim)
+    md = clip.metadata
+    assert md["asf:channels"] == (
+        ("TX", "TY", "TZ", "RZ", "RY", "RX"), ("rz", "rx", "ry"), ("rz",), (), (), (), ("l",), ()
+    )
+    # Fixed-axes root order RZ RY RX is intrinsic XYZ; the spine's rz rx ry is intrinsic YXZ.
+    assert md["euler_orders"] == ("XYZ", "YXZ", "ZYX", "ZYX", "ZYX", "ZYX", "ZYX", "ZYX")
+    assert md["unit"] == pytest.approx(0.0254)  # length 1.0: plain inches
+    assert md["asf:name"] == "fixture" and md["asf:version"] == "1.10"
+    assert md["asf:documentation"].startswith("Four bones exercising the syntax")
+    assert md["amc:angle"] == "rad" and md["amc:fully_specified"] is True
+
+
+def test_world_positions_match_hand_derivation(acclaim: Path) -> None:
+    """Frame values chosen so the Acclaim conventions give positions derived by hand.
+
+    Frame 2: root at (1, 2, 3) turned 90 deg about z; the spine's rx = 90 deg
+    acts about its local x, which the axis line (0 0 90) points along global
+    +y; the tail's length dof adds 0.5. Frame 3: root RZ = RX = 90 deg in the
+    order RZ RY RX (z first, about fixed axes) and the arm's rz = 45 deg.
+    """
+    p = positions(mc.read(acclaim))
+    expect = {
+        "root": [[0, 0, 0], [1, 2, 3], [0, 0, 0]],
+        "arm": [[0, 2, 0], [-1, 2, 3], [-2, 0, 0]],
+        "arm_end": [[3, 2, 0], [-1, 2, 0], [-2 - 3 * S2, 0, 3 * S2]],
+        "stub_end": [[0, 2, 1], [-1, 3, 3], [-2, -1, 0]],
+        "tail_end": [[0, -1.5, 0], [3, 2, 3], [1.5, 0, 0]],
+    }
+    for name, want in expect.items():
+        np.testing.assert_allclose(p[name], want, atol=1e-12, err_msg=name)
+
+
+def test_degrees_and_radians_agree(acclaim: Path, tmp_path: Path, fixtures_dir: Path) -> None:
+    text = acclaim.read_text()
+    deg = text.replace(":RADIANS", ":DEGREES")
+    deg = deg.replace("1.5707963267948966", "90").replace("0.7853981633974483", "45")
+    (tmp_path / "deg_01.amc").write_text(deg)
+    shutil.copy(fixtures_dir / "acclaim.asf", tmp_path / "deg.asf")
+    a, b = mc.read(acclaim), mc.read(tmp_path / "deg_01.amc")
+    np.testing.assert_allclose(kinematics.world_positions(a), kinematics.world_positions(b), atol=1e-12)
+    # Without a header the ASF angle unit (deg) applies.
+    (tmp_path / "deg_01.amc").write_text(deg.replace(":DEGREES\n", ""))
+    c = mc.read(tmp_path / "deg_01.amc")
+    assert c.metadata["amc:angle"] == "deg"
+    np.testing.assert_allclose(kinematics.world_positions(c), kinematics.world_positions(a), atol=1e-12)
+
+
+def test_crlf_and_lf_read_the_same(acclaim: Path, tmp_path: Path, fixtures_dir: Path) -> None:
+    assert b"\r\n" in acclaim.read_bytes()
+    (tmp_path / "lf_01.amc").write_bytes(acclaim.read_bytes().replace(b"\r\n", b"\n"))
+    (tmp_path / "lf.asf").write_bytes(fixtures_dir.joinpath("acclaim.asf").read_bytes().replace(b"\n", b"\r\n"))
+    a, b = mc.read(acclaim), mc.read(tmp_path / "lf_01.amc")
+    np.testing.assert_array_equal(a.rotations, b.rotations)
+    np.testing.assert_array_equal(a.translations, b.translations)
+
+
+def test_skeleton_and_fps_options(acclaim: Path, tmp_path: Path) -> None:
+    moved = tmp_path / "walk.amc"  # no subject prefix match beside it
+    shutil.copy(acclaim, moved)
+    with pytest.raises(FormatError) as exc:
+        mc.read(moved)
+    assert str(exc.value) == f"{moved}: no skeleton for this motion: walk.asf is not beside it; pass --skeleton FILE.asf"
+    clip = mc.read(moved, skeleton=str(acclaim.with_name("acclaim.asf")), fps="30")
+    assert clip.fps == 30.0 and clip.num_frames == 3
+    with pytest.raises(OptionError):
+        mc.read(acclaim, frame_rate=30)
+    with pytest.raises(FormatError, match="fps must be a positive number"):
+        mc.read(acclaim, fps=0.0)
+
+
+def test_asf_alone_is_a_rest_pose(fixtures_dir: Path) -> None:
+    clip = mc.read(fixtures_dir / "acclaim.asf")
+    assert clip.num_frames == 1
+    rest = positions(mc.read(fixtures_dir / "acclaim_01.amc"))
+    for name, p in positions(clip).items():
+        np.testing.assert_allclose(p[0], rest[name][0], atol=1e-12)  # frame 1 of the AMC is all zeros
+
+
+def test_cli_info_shows_channels_and_unit(acclaim: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", str(acclaim), "--fps", "60"]) == 0
+    out = capsys.readouterr().out
+    assert "frames    3 at 60 fps" in out
+    assert "unit      0.0254 m per unit (ASF length 1: 1 unit = 1/1 inch)" in out
+    assert "  root  [TX TY TZ RZ RY RX]\n    spine  [rz rx ry]\n      arm  [rz]\n        End Site\n" in out
+
+
+def test_a_bone_without_dof_may_be_omitted_but_not_given_values(acclaim: Path, tmp_path: Path, fixtures_dir: Path) -> None:
+    shutil.copy(fixtures_dir / "acclaim.asf", tmp_path / "x.asf")
+    bad = acclaim.read_text().replace("stub\n", "stub 0\n")
+    (tmp_path / "x_01.amc").write_text(bad)
+    with pytest.raises(FormatError) as exc:
+        mc.read(tmp_path / "x_01.amc")
+    assert str(exc.value) == f"{tmp_path / 'x_01.amc'}:13: bone 'stub' has 1 value, its dof (none) needs 0"
+
+
+BAD = {
+    "unknown_section.asf": "57: unknown section ':skin' (known: :version, :name, :units, :documentation, :root, :bonedata, :hierarchy)",
+    "undefined_bone.asf": "60: hierarchy names bone 'ghost', which :bonedata does not define",
+    "cyclic.asf": "62: cyclic hierarchy: bone 'arm' is its own ancestor",
+    "two_parents.asf": "61: bone 'stub' already has parent 'spine' (line 60)",
+    "bad_direction.asf": "44: bone 'stub' direction: 'O' is not a number",
+    "unclosed_bone.asf": "40: 'begin' inside the bone block opened at line 32 (missing 'end')",
+    "limits_count.asf": "26: bone 'spine' limits (one pair per dof) needs 6 numbers, got 4",
+    "bad_dof.asf": "38: bone 'arm': dof 'rw' is not one of rx ry rz tx ty tz l",
+    "wrong_count.amc": "13: bone 'arm' has 2 values, its dof (rz) needs 1",
+    "non_numeric.amc": "12:9: bone 'spine': value '1.57O7963267948966' is not a number",
+    "unknown_bone.amc": "14:1: bone 'elbow' is not in acclaim.asf",
+    "missing_bone.amc": "16: frame 3 has no line for bone 'tail' (its dof l needs 1 value)",
+    "frame_gap.amc": "16: frame 4 follows frame 2; frames must be consecutive",
+    "unknown_header.amc": "5: unknown header keyword ':SAMPLES-PER-SECOND' (known: :FULLY-SPECIFIED, :DEGREES, :RADIANS)",
+    "not_finite.amc": "15:6: bone 'tail': value 'inf' is not finite",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_bad_input_golden_messages(name: str, fixtures_dir: Path) -> None:
+    path = fixtures_dir / "bad" / name
+    opts = {"skeleton": str(fixtures_dir / "acclaim.asf")} if name.endswith(".amc") else {}
+    with pytest.raises(FormatError) as exc:
+        mc.read(path, **opts)
+    assert str(exc.value) == f"{path}:{BAD[name]}"
+    assert exc.value.path == str(path) and exc.value.line == int(BAD[name].split(":")[0])
+
+
+def test_every_bad_fixture_has_a_golden_message(fixtures_dir: Path) -> None:
+    on_disk = {p.name for p in (fixtures_dir / "bad").iterdir() if p.suffix in (".asf", ".amc")}
+    assert on_disk == set(BAD)
+
+
+def test_bad_skeleton_reported_when_reading_the_motion(fixtures_dir: Path) -> None:
+    bad = fixtures_dir / "bad" / "cyclic.asf"
+    with pytest.raises(FormatError) as exc:
+        mc.read(fixtures_dir / "acclaim_01.amc", skeleton=str(bad))
+    assert str(exc.value).startswith(f"{bad}:62: cyclic hierarchy")
+
+
+def test_cli_reports_a_bad_motion_in_one_line(fixtures_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = fixtures_dir / "bad" / "wrong_count.amc"
+    assert main(["info", str(path), "--skeleton", str(fixtures_dir / "acclaim.asf")]) == 1
+    assert capsys.readouterr().err == f"mocapcompress: error: {path}:{BAD['wrong_count.amc']}\n"
