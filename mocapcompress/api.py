@@ -135,5 +135,7 @@ def convert(
 def _with_stats(kclip: KeyframedClip, stats: CompressionStats, src: Path) -> KeyframedClip:
     from dataclasses import replace
 
-    meta = {**kclip.metadata, "source": str(src.name), "compress:stats": stats.as_dict()}
+    # Timings differ run to run; leaving them out keeps a conversion byte-for-byte reproducible.
+    embedded = {k: v for k, v in stats.as_dict().items() if k != "seconds"}
+    meta = {**kclip.metadata, "source": str(src.name), "compress:stats": embedded}
     return replace(kclip, metadata=meta)
