@@ -1,0 +1,196 @@
+"""Loading a glTF 2.0 asset: the GLB container or JSON text, its buffers, its accessors.
+
+Everything wrong with the file is a :class:`~mocapcompress.errors.FormatError`
+naming the file and, for JSON syntax errors, the line and column; for bad
+references it names the JSON pointer (``accessors[3]``).
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import struct
+from pathlib import Path
+from typing import Any
+from urllib.parse import unquote
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mocapcompress.errors import FormatError, MissingDependencyError, UnsupportedFeatureError
+
+__all__ = ["Asset", "load"]
+
+_GLB_MAGIC = b"glTF"
+_CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
+_DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+
+
+def _parse_json(text: bytes, path: Path, where: str) -> dict[str, Any]:
+    try:
+        doc = json.loads(text.decode("utf-8-sig"))
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{where} is not UTF-8 text (byte {exc.start})", path) from None
+    except json.JSONDecodeError as exc:
+        raise FormatError(f"{where}: invalid JSON: {exc.msg}", path, exc.lineno, exc.colno) from None
+    if not isinstance(doc, dict):
+        raise FormatError(f"{where}: the top level must be a JSON object", path)
+    return doc
+
+
+def _split_glb(raw: bytes, path: Path) -> tuple[dict[str, Any], bytes | None]:
+    if len(raw) < 20:
+        raise FormatError(f"GLB file truncated: {len(raw)} bytes, a header and a JSON chunk need at least 20", path)
+    _, version, length = struct.unpack_from("<4sII", raw, 0)
+    if version != 2:
+        raise UnsupportedFeatureError(f"GLB version {version}; only glTF 2.0 (GLB version 2) is read", path)
+    if length > len(raw):
+        raise FormatError(f"GLB file truncated: the header says {length} bytes, the file has {len(raw)}", path)
+    offset, doc, bin_chunk = 12, None, None
+    while offset + 8 <= length:
+        size, kind = struct.unpack_from("<II", raw, offset)
+        start, end = offset + 8, offset + 8 + size
+        if end > length:
+            raise FormatError(f"GLB chunk at byte {offset} runs past the end of the file ({end} > {length})", path)
+        if doc is None:
+            if kind != _CHUNK_JSON:
+                raise FormatError(f"GLB: the first chunk must be JSON, got type 0x{kind:08x}", path)
+            doc = _parse_json(raw[start:end], path, "GLB JSON chunk")
+        elif kind == _CHUNK_BIN and bin_chunk is None:
+            bin_chunk = raw[start:end]
+        offset = end + (-end % 4)
+    if doc is None:
+        raise FormatError("GLB file has no JSON chunk", path)
+    return doc, bin_chunk
+
+
+class Asset:
+    """A loaded glTF document: the typed ``gltf`` (pygltflib), its raw JSON ``doc``, resolved buffers."""
+
+    def __init__(self, path: Path, doc: dict[str, Any], gltf: Any, buffers: list[bytes]) -> None:
+        self.path = path
+        self.doc = doc
+        self.gltf = gltf
+        self.buffers = buffers
+
+    def error(self, message: str) -> FormatError:
+        return FormatError(message, self.path)
+
+    def accessor(self, index: int, what: str) -> NDArray[np.float64]:
+        """Accessor ``index`` as float64, shape (count, components); normalized integers mapped to [0, 1] / [-1, 1]."""
+        accs = self.gltf.accessors or []
+        if not isinstance(index, int) or not 0 <= index < len(accs):
+            raise self.error(f"{what} refers to accessor {index}, but there are {len(accs)}")
+        acc = accs[index]
+        where = f"accessors[{index}] ({what})"
+        if acc.componentType not in _DTYPES or acc.type not in _NCOMP:
+            raise self.error(f"{where}: unknown componentType {acc.componentType} or type {acc.type!r}")
+        dtype = np.dtype(_DTYPES[acc.componentType]).newbyteorder("<")
+        ncomp = _NCOMP[acc.type]
+        if acc.type.startswith("MAT") and dtype.itemsize < 4:
+            raise UnsupportedFeatureError(f"{where}: byte/short matrices (column padding) are not read", self.path)
+        count = int(acc.count or 0)
+        if acc.bufferView is None:
+            out = np.zeros((count, ncomp), dtype)
+        else:
+            out = self._view_elements(acc.bufferView, int(acc.byteOffset or 0), dtype, ncomp, count, where)
+        if acc.sparse is not None:
+            out = self._apply_sparse(acc.sparse, out, dtype, ncomp, where)
+        result = out.astype(np.float64)
+        if acc.normalized and dtype.kind in "iu":
+            info = np.iinfo(dtype)
+            result = np.maximum(result / info.max, -1.0)
+        return result
+
+    def _view_elements(self, view_index: int, offset: int, dtype: np.dtype, ncomp: int, count: int,
+                       where: str) -> NDArray[Any]:
+        views = self.gltf.bufferViews or []
+        if not 0 <= view_index < len(views):
+            raise self.error(f"{where} refers to bufferView {view_index}, but there are {len(views)}")
+        view = views[view_index]
+        if not 0 <= view.buffer < len(self.buffers):
+            raise self.error(f"bufferViews[{view_index}] refers to buffer {view.buffer}, but there are {len(self.buffers)}")
+        data = self.buffers[view.buffer]
+        v_off, v_len = int(view.byteOffset or 0), int(view.byteLength)
+        if v_off + v_len > len(data):
+            raise self.error(
+                f"bufferViews[{view_index}] spans bytes {v_off}..{v_off + v_len} of buffer {view.buffer}, "
+                f"which holds {len(data)} bytes"
+            )
+        elem = dtype.itemsize * ncomp
+        stride = int(view.byteStride or elem)
+        if count and offset + stride * (count - 1) + elem > v_len:
+            raise self.error(f"{where}: {count} elements from byte {offset} run past bufferViews[{view_index}] "
+                             f"({v_len} bytes)")
+        if count == 0:
+            return np.zeros((0, ncomp), dtype)
+        base = np.frombuffer(data, np.uint8, count=v_len, offset=v_off)
+        arr = np.lib.stride_tricks.as_strided(
+            base[offset:].view(np.uint8), shape=(count, elem), strides=(stride, 1), writeable=False
+        )
+        return np.ascontiguousarray(arr).view(dtype).reshape(count, ncomp)
+
+    def _apply_sparse(self, sparse: Any, out: NDArray[Any], dtype: np.dtype, ncomp: int, where: str) -> NDArray[Any]:
+        n = int(sparse.count)
+        itype = np.dtype(_DTYPES.get(sparse.indices.componentType, np.uint8)).newbyteorder("<")
+        idx = self._view_elements(sparse.indices.bufferView, int(sparse.indices.byteOffset or 0), itype, 1, n,
+                                  f"{where} sparse indices")[:, 0].astype(np.int64)
+        vals = self._view_elements(sparse.values.bufferView, int(sparse.values.byteOffset or 0), dtype, ncomp, n,
+                                   f"{where} sparse values")
+        if idx.size and (idx.min() < 0 or idx.max() >= len(out)):
+            raise self.error(f"{where}: sparse index {int(idx.max())} is out of range 0..{len(out) - 1}")
+        out = out.copy()
+        out[idx] = vals
+        return out
+
+
+def _resolve_buffers(doc: dict[str, Any], bin_chunk: bytes | None, path: Path) -> list[bytes]:
+    out: list[bytes] = []
+    for i, buf in enumerate(doc.get("buffers", [])):
+        uri = buf.get("uri")
+        if uri is None:
+            if i != 0 or bin_chunk is None:
+                raise FormatError(f"buffers[{i}] has no uri and there is no GLB binary chunk for it", path)
+            data = bin_chunk
+        elif uri.startswith("data:"):
+            head, sep, payload = uri.partition(",")
+            if not sep or not head.endswith(";base64"):
+                raise FormatError(f"buffers[{i}]: data URI is not base64 ('{head[:40]}')", path)
+            try:
+                data = base64.b64decode(payload, validate=True)
+            except (binascii.Error, ValueError) as exc:
+                raise FormatError(f"buffers[{i}]: broken base64 data URI ({exc})", path) from None
+        else:
+            side = path.parent / unquote(uri)
+            try:
+                data = side.read_bytes()
+            except OSError as exc:
+                raise FormatError(f"buffers[{i}]: cannot read '{uri}' ({exc.strerror or exc})", path) from None
+        need = int(buf.get("byteLength", 0))
+        if len(data) < need:
+            raise FormatError(f"buffers[{i}] is truncated: byteLength {need}, but {len(data)} bytes are there", path)
+        out.append(data)
+    return out
+
+
+def load(path: Path) -> Asset:
+    """Parse ``path`` (.glb or .gltf) into an :class:`Asset` with every buffer loaded."""
+    try:
+        import pygltflib
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise MissingDependencyError("pygltflib", "gltf", "glTF input") from None
+    raw = path.read_bytes()
+    if raw[:4] == _GLB_MAGIC:
+        doc, bin_chunk = _split_glb(raw, path)
+    else:
+        doc, bin_chunk = _parse_json(raw, path, "glTF JSON"), None
+    version = str(doc.get("asset", {}).get("version", ""))
+    if not version.startswith("2."):
+        raise UnsupportedFeatureError(f"asset.version is {version or 'missing'!r}; only glTF 2.0 is read", path)
+    try:
+        gltf = pygltflib.GLTF2.from_json(json.dumps(doc))
+    except Exception as exc:  # pygltflib's decoder raises assorted types on malformed objects
+        raise FormatError(f"malformed glTF document ({type(exc).__name__}: {exc})", path) from None
+    return Asset(path, doc, gltf, _resolve_buffers(doc, bin_chunk, path))
