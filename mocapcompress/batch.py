@@ -1,0 +1,349 @@
+"""Batch conversion of whole libraries: find the files, convert each, keep going, report.
+
+:func:`batch` plans one job per input file (output tree mirroring the input
+tree), runs the jobs in-process (``jobs=1``), on a local process pool
+(default) or on a Dask cluster, and returns one :class:`BatchResult` per
+file. A file that fails is recorded with a one-line reason and the batch goes
+on (unless ``fail_fast``).
+
+Nothing half-written survives: every output is staged and renamed by
+:func:`mocapcompress.api.write`, and a completion record
+(:class:`~mocapcompress.batch_plan.Manifest`) says which outputs a finished
+job produced, so ``resume`` never trusts a file merely because it exists.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Generator, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from . import api
+from .batch_plan import Job, Manifest, OutputLock, plan_jobs, settings_key, sweep_partials
+from .errors import MissingDependencyError, MocapError
+
+__all__ = ["BatchResult", "Job", "batch", "run_job"]
+
+PathLike = str | os.PathLike[str]
+#: Called after every finished job with (result, done, total).
+ProgressHook = Callable[["BatchResult", int, int], None]
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """What happened to one input file.
+
+    Attributes
+    ----------
+    src, dst : str
+        Absolute input and output paths.
+    status : {"ok", "failed", "skipped"}
+        ``skipped``: already done (``resume``) or not run after a failure
+        (``fail_fast``); ``error`` says which.
+    error : str or None
+        One line: the :class:`~mocapcompress.errors.MocapError` message, or
+        ``ExceptionType: message`` for anything unexpected.
+    frames, keys : int or None
+        Source frames and keys written (None when unknown, e.g. a sparse
+        input passed through unchanged).
+    mean_error, max_error : float or None
+        World joint position error, in ``error_unit``.
+    error_unit : {"cm", "units"} or None
+        ``cm`` when the source unit is known, else scene units.
+    seconds : float
+        Time spent on the job (0 for skipped files).
+    """
+
+    src: str
+    dst: str
+    status: str
+    error: str | None = None
+    frames: int | None = None
+    keys: int | None = None
+    mean_error: float | None = None
+    max_error: float | None = None
+    error_unit: str | None = None
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    first = text[0] if text else ""
+    return first if isinstance(exc, MocapError) else f"{type(exc).__name__}: {first}".rstrip(": ")
+
+
+def run_job(job: Job) -> BatchResult:
+    """Convert one file; never raises for a bad file (the result says what went wrong).
+
+    This is what runs on a pool process or a Dask worker: ``job`` holds only
+    paths and plain options, the result is a plain dataclass.
+    """
+    start = time.perf_counter()
+    try:
+        Path(job.dst).parent.mkdir(parents=True, exist_ok=True)
+        stats = api.convert(
+            job.src,
+            job.dst,
+            to_format=job.to,
+            method=job.method,
+            read_options=dict(job.read_options),
+            write_options=dict(job.write_options),
+            **dict(job.compress_options),
+        )
+    except Exception as exc:  # noqa: BLE001 - one bad file must not stop the batch
+        return BatchResult(job.src, job.dst, "failed", _one_line(exc), seconds=time.perf_counter() - start)
+    result = BatchResult(job.src, job.dst, "ok", seconds=time.perf_counter() - start)
+    if stats is None:
+        return result
+    scale, unit = (100.0 * stats.unit, "cm") if stats.unit else (1.0, "units")
+    return replace(
+        result,
+        frames=stats.num_frames,
+        keys=stats.num_keys,
+        mean_error=stats.mean_error * scale,
+        max_error=stats.max_error * scale,
+        error_unit=unit,
+    )
+
+
+# -- executors: each yields results as jobs finish and stops early on request ---------------------
+
+
+def _run_inline(jobs: Sequence[Job], on_start: Callable[[Job], None]) -> Iterable[BatchResult]:
+    for job in jobs:
+        on_start(job)
+        yield run_job(job)
+
+
+def _run_pool(jobs: Sequence[Job], workers: int) -> Iterable[BatchResult]:
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        pending = {pool.submit(run_job, job): job for job in jobs}
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    job = pending.pop(fut)
+                    try:
+                        yield fut.result()
+                    except BrokenProcessPool as exc:
+                        # A worker died (killed, out of memory, crashed in C code): the pool
+                        # is gone, so every job it still held is reported; --resume redoes them.
+                        yield BatchResult(job.src, job.dst, "failed", f"worker process died: {exc}")
+        finally:
+            for fut in pending:
+                fut.cancel()
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _require_distributed() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise MissingDependencyError("distributed", "dask", "batch conversion on Dask (--dask)") from None
+    return distributed
+
+
+def _dask_client(address: str, workers: int | None):
+    distributed = _require_distributed()
+    if address == "local":
+        import logging
+
+        cluster = distributed.LocalCluster(
+            n_workers=workers or 2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        return distributed.Client(cluster), cluster
+    try:
+        return distributed.Client(address, timeout="20s"), None
+    except OSError as exc:
+        raise MocapError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+
+
+def _run_dask(jobs: Sequence[Job], address: str, workers: int | None) -> Iterable[BatchResult]:
+    import distributed
+
+    client, cluster = _dask_client(address, workers)
+    try:
+        # pure=False: the same job twice (after a change on disk) must run again.
+        futures = client.map(run_job, list(jobs), pure=False)
+        by_key = {f.key: job for f, job in zip(futures, jobs)}
+        try:
+            for fut in distributed.as_completed(futures):
+                try:
+                    yield fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker fails its job only
+                    job = by_key[fut.key]
+                    yield BatchResult(job.src, job.dst, "failed", f"dask: {_one_line(exc)}")
+        finally:
+            client.cancel(futures)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# -- the public entry point ---------------------------------------------------------------------
+
+
+def batch(
+    sources: PathLike | Sequence[PathLike],
+    out: PathLike,
+    to: str,
+    *,
+    method: str | None = None,
+    jobs: int | None = None,
+    dask: str | None = None,
+    resume: bool = False,
+    fail_fast: bool = False,
+    report: PathLike | None = None,
+    write_options: dict[str, Any] | None = None,
+    read_options: dict[str, Any] | None = None,
+    progress: Any = None,
+    **compress_options: Any,
+) -> list[BatchResult]:
+    """Convert every motion file under ``sources`` into ``out``.
+
+    Parameters
+    ----------
+    sources : path or sequence of paths
+        Files, folders (searched recursively for the readers' extensions; ASF
+        skeletons and sidecars are not inputs) and globs (``lib/**/*.bvh``).
+        Each output keeps its path relative to its source root.
+    out : path
+        Output folder (created). Holds the completion record
+        ``.mocapcompress-batch.jsonl``.
+    to : str
+        Writer name (or one of its extensions, such as ``glb``); outputs get
+        the writer's first extension.
+    method, **compress_options
+        Passed to :func:`mocapcompress.api.convert` for every file.
+    jobs : int, optional
+        Worker processes (default ``os.cpu_count()``); 1 runs in this process.
+        With ``dask="local"`` the number of Dask workers (default 2).
+    dask : str, optional
+        ``"local"`` for a :class:`distributed.LocalCluster`, else a scheduler
+        address (``tcp://host:8786``). Workers must see the same paths.
+    resume : bool
+        Skip outputs that a previous batch completed (recorded in the
+        completion record, same settings, unchanged since) and that are newer
+        than their input.
+    fail_fast : bool
+        Stop at the first failure; jobs not run are ``skipped``.
+    report : path, optional
+        Write every result and the summary as JSON.
+    read_options : dict, optional
+        Reader options; each file's reader gets those it declares (an option
+        no reader declares is an error).
+    progress : object, optional
+        Something with ``start(total)``, ``started(job)``, ``finished(result,
+        done, total)`` and ``close(results)`` (see :mod:`mocapcompress.progress`),
+        or a plain callable ``(result, done, total)``. The library prints
+        nothing by itself.
+
+    Returns
+    -------
+    list of BatchResult
+        One per planned input, in input order.
+    """
+    if isinstance(sources, (str, os.PathLike)):
+        sources = [sources]
+    if dask:
+        _require_distributed()  # before touching anything
+    out = Path(out).absolute()
+    planned, early = plan_jobs(
+        sources, out, to,
+        method=method,
+        read_options=read_options or {},
+        write_options=write_options or {},
+        compress_options=compress_options,
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[tuple[str, str], BatchResult] = {(r.src, r.dst): r for r in early}
+    reporter = _Reporter(progress, len(planned) + len(early))
+    with OutputLock(out):
+        sweep_partials(out, [j.dst for j in planned])
+        manifest = Manifest(out)
+        key = settings_key(to, method, read_options, write_options, compress_options)
+        todo = []
+        for job in planned:
+            done = manifest.completed(job, key) if resume else None
+            if done is None:
+                todo.append(job)
+            else:
+                results[job.src, job.dst] = replace(
+                    BatchResult(**done), status="skipped", error="already done (resume)", seconds=0.0)
+        for r in list(results.values()):
+            reporter.finished(r)
+        runs = _execute(todo, jobs, dask, reporter.started)
+        try:
+            for r in runs:
+                results[r.src, r.dst] = r
+                if r.ok:
+                    manifest.record(r, key)
+                reporter.finished(r)
+                if fail_fast and r.status == "failed":
+                    break
+        finally:
+            runs.close()  # stops the pool or cluster now, not when garbage-collected
+            manifest.close()
+    for job in todo:
+        if (job.src, job.dst) not in results:
+            results[job.src, job.dst] = BatchResult(job.src, job.dst, "skipped", "not run (--fail-fast)")
+    final = [results[r.src, r.dst] for r in early] + [results[j.src, j.dst] for j in planned]
+    reporter.close(final)
+    if report is not None:
+        from .progress import write_report
+
+        write_report(report, final)
+    return final
+
+
+def _execute(
+    todo: Sequence[Job], jobs: int | None, dask: str | None, on_start: Callable[[Job], None]
+) -> Generator[BatchResult, None, None]:
+    if not todo:
+        return
+    if dask:
+        yield from _run_dask(todo, dask, jobs)
+        return
+    workers = min(jobs or os.cpu_count() or 1, len(todo))
+    yield from _run_inline(todo, on_start) if workers <= 1 else _run_pool(todo, workers)
+
+
+class _Reporter:
+    """Adapts the ``progress`` argument (object, callable or None)."""
+
+    def __init__(self, progress: Any, total: int) -> None:
+        self.progress, self.total, self.done = progress, total, 0
+        if hasattr(progress, "start"):
+            progress.start(total)
+
+    def started(self, job: Job) -> None:
+        if hasattr(self.progress, "started"):
+            self.progress.started(job)
+
+    def finished(self, result: BatchResult) -> None:
+        self.done += 1
+        if hasattr(self.progress, "finished"):
+            self.progress.finished(result, self.done, self.total)
+        elif callable(self.progress):
+            self.progress(result, self.done, self.total)
+
+    def close(self, results: list[BatchResult]) -> None:
+        if hasattr(self.progress, "close"):
+            self.progress.close(results)

@@ -1,0 +1,293 @@
+"""Planning a batch: which files are inputs, where their outputs go, which are already done.
+
+Inputs are the files a reader claims by extension; ASF files are skeletons
+(the AMC reader finds ``SUBJECT.asf`` beside ``SUBJECT_TRIAL.amc``), and
+``.keys.json`` sidecars belong to their sparse BVH, so neither is a job.
+Hidden files (``.name``) are never inputs: they are staging files, the
+completion record and the lock.
+
+The completion record ``OUT/.mocapcompress-batch.jsonl`` gets one JSON line
+per finished job, appended and fsynced after the output was renamed into
+place. A line cut short by a kill is ignored when read back. ``resume`` skips
+a job only when its line names the same input and settings, the output still
+has the size and modification time recorded then, the input is unchanged,
+and the output is not older than the input.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import os
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .errors import MocapError, OptionError, UnknownFormatError
+from .registry import get_registry
+
+if TYPE_CHECKING:
+    from .batch import BatchResult
+
+__all__ = ["Job", "plan_jobs", "settings_key", "Manifest", "OutputLock", "sweep_partials", "MANIFEST_NAME"]
+
+MANIFEST_NAME = ".mocapcompress-batch.jsonl"
+LOCK_NAME = ".mocapcompress-batch.lock"
+SKELETON_EXTENSIONS = (".asf",)
+SIDECAR_SUFFIXES = (".keys.json",)
+# OutputStage's temporary names: ".{stem}.{8 random chars}.part{suffix}".
+_PARTIAL = re.compile(r"^\..+\.[a-z0-9_]{8}\.part(\.[^.]+)?$")
+_MAGIC = re.compile(r"[*?\[]")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One conversion, as plain data that pickles to a pool process or a Dask worker."""
+
+    src: str
+    dst: str
+    to: str
+    method: str | None = None
+    read_options: Mapping[str, Any] = field(default_factory=dict)
+    write_options: Mapping[str, Any] = field(default_factory=dict)
+    compress_options: Mapping[str, Any] = field(default_factory=dict)
+
+
+def _match_extension(name: str, extensions: Sequence[str]) -> str | None:
+    """The longest of ``extensions`` that ``name`` ends with (case-insensitive)."""
+    lower = name.lower()
+    hits = [e for e in extensions if lower.endswith(e) and len(lower) > len(e)]
+    return max(hits, key=len) if hits else None
+
+
+def _is_input(path: Path, extensions: Sequence[str]) -> bool:
+    name = path.name.lower()
+    if name.startswith(".") or name.endswith(SIDECAR_SUFFIXES) or name.endswith(SKELETON_EXTENSIONS):
+        return False
+    return _match_extension(name, extensions) is not None
+
+
+def _walk(folder: Path, extensions: Sequence[str]) -> list[Path]:
+    found = []
+    for dirpath, dirnames, filenames in os.walk(folder):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+        found += [Path(dirpath, f) for f in sorted(filenames) if _is_input(Path(f), extensions)]
+    return found
+
+
+def _glob_root(pattern: str) -> Path:
+    parts = Path(pattern).parts
+    fixed = [p for p in parts[: next(i for i, p in enumerate(parts) if _MAGIC.search(p))]]
+    return Path(*fixed) if fixed else Path(".")
+
+
+def expand_sources(sources: Sequence[str | os.PathLike[str]], extensions: Sequence[str]) -> list[tuple[Path, Path]]:
+    """``(file, root)`` for every input: files as given, folders walked, globs expanded.
+
+    Raises
+    ------
+    MocapError
+        For a source that names nothing (a typo should not pass as an empty batch).
+    """
+    pairs: list[tuple[Path, Path]] = []
+    for source in sources:
+        text = os.fspath(source)
+        path = Path(text)
+        if path.is_file():
+            if not path.name.lower().endswith(SKELETON_EXTENSIONS):
+                pairs.append((path, path.parent))
+        elif path.is_dir():
+            pairs += [(f, path) for f in _walk(path, extensions)]
+        elif _MAGIC.search(text):
+            root = _glob_root(text)
+            matches = sorted(glob.glob(text, recursive=True))
+            if not matches:
+                raise MocapError(f"{text}: the pattern matches no file")
+            for m in map(Path, matches):
+                if m.is_dir():
+                    pairs += [(f, root) for f in _walk(m, extensions)]
+                elif _is_input(m, extensions):
+                    pairs.append((m, root))
+        else:
+            raise MocapError(f"{text}: no such file or folder")
+    return pairs
+
+
+def _writer(to: str) -> tuple[str, str]:
+    """(writer name, output extension) for a writer name or one of its extensions."""
+    reg = get_registry()
+    if to in reg.writers:
+        return to, reg.writers[to].item.extensions[0]
+    ext = "." + to.lstrip(".").lower()
+    for name, provided in reg.writers.items():
+        if ext in (e.lower() for e in provided.item.extensions):
+            return name, ext
+    raise UnknownFormatError(f"no writer named or with the extension {to!r} (writers: {', '.join(reg.writers) or 'none'})")
+
+
+def _split_read_options(path: Path, read_options: Mapping[str, Any]) -> dict[str, Any]:
+    """The read options this file's reader declares (batches may mix formats)."""
+    if not read_options:
+        return {}
+    declared = get_registry().reader_for(path).item.options
+    return {k: v for k, v in read_options.items() if k in declared}
+
+
+def plan_jobs(
+    sources: Sequence[str | os.PathLike[str]],
+    out: Path,
+    to: str,
+    *,
+    method: str | None,
+    read_options: Mapping[str, Any],
+    write_options: Mapping[str, Any],
+    compress_options: Mapping[str, Any],
+) -> tuple[list[Job], list[BatchResult]]:
+    """The jobs of a batch, and failures known before running (two inputs, one output).
+
+    Raises
+    ------
+    MocapError
+        For a source that names nothing, an unknown writer, a read option no
+        reader declares, or no input at all.
+    """
+    from .batch import BatchResult
+
+    reg = get_registry()
+    writer, out_ext = _writer(to)
+    extensions = sorted({e.lower() for p in reg.readers.values() for e in p.item.extensions})
+    known = {k for p in reg.readers.values() for k in p.item.options}
+    unknown = sorted(set(read_options) - known)
+    if unknown:
+        raise OptionError(f"unknown read option {', '.join(unknown)} (readers declare: {', '.join(sorted(known)) or 'none'})")
+    pairs = expand_sources(sources, extensions)
+    if not pairs:
+        raise MocapError(f"no input files in {', '.join(map(os.fspath, sources))} (extensions: {' '.join(extensions)})")
+    out_resolved = out.resolve()
+    jobs: list[Job] = []
+    early: list[BatchResult] = []
+    seen_src: set[Path] = set()
+    owner: dict[Path, str] = {}
+    for file, root in pairs:
+        real = file.resolve()
+        if real in seen_src or out_resolved in real.parents:
+            continue  # named twice, or an output of this very batch inside a source folder
+        seen_src.add(real)
+        rel = file.absolute().relative_to(root.absolute())
+        ext = _match_extension(rel.name, extensions) or rel.suffix
+        dst = out / rel.parent / (rel.name[: len(rel.name) - len(ext)] + out_ext)
+        src = str(file.absolute())
+        if dst in owner:
+            early.append(BatchResult(src, str(dst), "failed", f"output {dst} is also the output of {owner[dst]}"))
+            continue
+        owner[dst] = src
+        try:
+            ropts = _split_read_options(file, read_options)
+        except MocapError as exc:
+            early.append(BatchResult(src, str(dst), "failed", str(exc)))
+            continue
+        jobs.append(Job(src, str(dst), writer, method, ropts, dict(write_options), dict(compress_options)))
+    return jobs, early
+
+
+def settings_key(to: str, method: str | None, *option_sets: Mapping[str, Any] | None) -> str:
+    """A short hash of everything that shapes an output; a change means redo."""
+    doc = json.dumps([to, method, *[dict(o or {}) for o in option_sets]], sort_keys=True, default=str)
+    return hashlib.sha256(doc.encode()).hexdigest()[:16]
+
+
+class Manifest:
+    """The completion record of an output folder (see the module docstring)."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        self.path = out / MANIFEST_NAME
+        self.entries: dict[str, dict[str, Any]] = {}
+        if self.path.exists():
+            for line in self.path.read_text(encoding="utf-8", errors="replace").splitlines():
+                try:
+                    entry = json.loads(line)
+                    self.entries[entry["dst"]] = entry
+                except (ValueError, KeyError, TypeError):
+                    continue  # a line cut short by a kill
+            self._compact()
+        self._fh = open(self.path, "a", encoding="utf-8")
+
+    def _compact(self) -> None:
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text("".join(json.dumps(e) + "\n" for e in self.entries.values()), encoding="utf-8")
+        os.replace(tmp, self.path)
+
+    def _rel(self, dst: str) -> str:
+        return Path(dst).relative_to(self.out).as_posix()
+
+    def completed(self, job: Job, key: str) -> dict[str, Any] | None:
+        """The recorded result of ``job`` if its output is still the one recorded, else None."""
+        entry = self.entries.get(self._rel(job.dst))
+        if entry is None or entry.get("src") != job.src or entry.get("settings") != key:
+            return None
+        try:
+            s, d = os.stat(job.src), os.stat(job.dst)
+        except OSError:
+            return None
+        same = (d.st_mtime_ns, d.st_size, s.st_mtime_ns, s.st_size) == (
+            entry["dst_mtime_ns"], entry["dst_size"], entry["src_mtime_ns"], entry["src_size"])
+        return entry["result"] if same and d.st_mtime_ns >= s.st_mtime_ns else None
+
+    def record(self, result: BatchResult, key: str) -> None:
+        """Append the completed ``result``; durable before the next job is reported."""
+        s, d = os.stat(result.src), os.stat(result.dst)
+        entry = {
+            "dst": self._rel(result.dst), "src": result.src, "settings": key,
+            "src_mtime_ns": s.st_mtime_ns, "src_size": s.st_size,
+            "dst_mtime_ns": d.st_mtime_ns, "dst_size": d.st_size,
+            "result": result.as_dict(),
+        }
+        self.entries[entry["dst"]] = entry
+        self._fh.write(json.dumps(entry) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+class OutputLock:
+    """An exclusive lock on an output folder, so two batches never sweep each other's files."""
+
+    def __init__(self, out: Path) -> None:
+        self.path = out / LOCK_NAME
+        self._fh = None
+
+    def __enter__(self) -> OutputLock:
+        try:
+            import fcntl
+        except ImportError:  # Windows: no advisory locks; documented
+            return self
+        self._fh = open(self.path, "a")
+        try:
+            fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._fh.close()
+            raise MocapError(f"{self.path.parent}: another batch is writing into this folder") from None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._fh is not None:
+            self._fh.close()  # closing releases the lock
+
+
+def sweep_partials(out: Path, dsts: Sequence[str]) -> list[Path]:
+    """Delete staging files a killed run left beside the planned outputs; returns them."""
+    removed = []
+    for folder in sorted({Path(d).parent for d in dsts}):
+        if not folder.is_dir() or not (folder == out or out in folder.parents):
+            continue
+        for entry in os.scandir(folder):
+            if entry.is_file() and _PARTIAL.match(entry.name):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+    return removed

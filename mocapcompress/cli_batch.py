@@ -1,0 +1,126 @@
+"""The ``batch`` subcommand: convert whole folders, globs and file lists.
+
+``add_parser(subparsers)`` registers it on the main parser; ``run(args, out,
+err)`` executes it and returns the exit code (0: every file converted or
+already done, 1: something failed). A :class:`~mocapcompress.errors.MocapError`
+raised before any file is converted (no inputs, unknown writer, Dask missing)
+propagates to the caller, like every other subcommand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from .errors import MocapError
+from .options import parse_option_pairs
+
+__all__ = ["add_parser", "run", "main_batch"]
+
+_EPILOG = """\
+Outputs mirror each source's tree under --out. --resume skips files whose
+output a previous batch completed (see docs/batch.md). With --dask the
+workers open the input and output paths themselves: use paths every worker
+can read and write (a shared file system).
+"""
+
+
+def _jobs(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError("must be at least 1")
+    return value
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``batch`` on an ``argparse`` subparsers object and return its parser."""
+    p = subparsers.add_parser(
+        "batch", help="convert many files (folders, globs) in parallel",
+        description="Convert many motion files, in parallel, into a mirrored output tree.",
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("sources", nargs="+", metavar="SRC", help="files, folders (recursive) or quoted globs")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder (created)")
+    p.add_argument("--to", required=True, dest="to_format", metavar="FORMAT",
+                   help="writer name or extension (e.g. bvh, gltf, glb)")
+    p.add_argument("--option", "-o", action="append", default=[], metavar="KEY=VALUE",
+                   help="writer option (repeatable)")
+    p.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="reader option (repeatable); each reader gets the ones it declares")
+    g = p.add_argument_group("compression")
+    g.add_argument("--method", help="compressor name; default: the built-in default")
+    g.add_argument("--ratio", type=float, help="keep max(2, round(R * frames)) keys")
+    g.add_argument("--tolerance", help="maximum world joint error: '1cm', '0.5%%' of body height, or scene units")
+    g.add_argument("--sigma", type=float, help="saliency scale in seconds")
+    g.add_argument("--min-gap", type=float, dest="min_gap", help="minimum seconds between keys")
+    g.add_argument("--compress-option", action="append", metavar="KEY=VALUE", default=[],
+                   help="any other compressor option (repeatable)")
+    r = p.add_argument_group("execution")
+    r.add_argument("-j", "--jobs", type=_jobs, metavar="N",
+                   help="worker processes (default: number of cores; 1 = in this process)")
+    r.add_argument("--dask", metavar="ADDRESS|local",
+                   help="run on a Dask scheduler at ADDRESS, or on a new local cluster (-j workers, default 2)")
+    r.add_argument("--resume", action="store_true", help="skip outputs a previous batch completed")
+    r.add_argument("--fail-fast", action="store_true", help="stop at the first failure")
+    r.add_argument("--report", type=Path, metavar="FILE.json", help="write every result and the summary as JSON")
+    r.add_argument("--progress", choices=("auto", "bar", "log", "none"), default="auto",
+                   help="a bar on a terminal, log lines otherwise (default: auto)")
+    return p
+
+
+def _compress_options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = parse_option_pairs(args.compress_option)
+    for key in ("ratio", "tolerance", "sigma", "min_gap"):
+        value = getattr(args, key)
+        if value is not None:
+            opts[key] = value
+    return opts
+
+
+def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    """Run a parsed ``batch`` command; progress and the summary go to ``err``."""
+    from .batch import batch
+    from .progress import make_progress
+
+    results = batch(
+        args.sources,
+        args.out,
+        args.to_format,
+        method=args.method,
+        jobs=args.jobs,
+        dask=args.dask,
+        resume=args.resume,
+        fail_fast=args.fail_fast,
+        report=args.report,
+        write_options=parse_option_pairs(args.option),
+        read_options=parse_option_pairs(args.read_option),
+        progress=make_progress(err, args.progress),
+        **_compress_options(args),
+    )
+    return 1 if any(r.status == "failed" for r in results) else 0
+
+
+def main_batch(argv: Sequence[str] | None = None, out: TextIO | None = None, err: TextIO | None = None) -> int:
+    """``mocapcompress batch ...`` on its own (tests, ``python -m``): the exit code, never exits."""
+    out, err = out or sys.stdout, err or sys.stderr
+    parser = argparse.ArgumentParser(prog="mocapcompress")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    try:
+        args = parser.parse_args(["batch", *(argv if argv is not None else sys.argv[1:])])
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        return run(args, out, err)
+    except MocapError as exc:
+        print(f"mocapcompress: error: {exc}", file=err)
+        return 1
+    except KeyboardInterrupt:
+        print("mocapcompress: interrupted", file=err)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main_batch())
