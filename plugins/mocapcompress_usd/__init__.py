@@ -17,13 +17,13 @@ _EXTENSIONS = (".usda", ".usdc", ".usdz", ".usd")
 _WRITE_EXTENSIONS = (".usda", ".usdc", ".usdz")
 
 
-def _read(path: str | os.PathLike[str], **options: Any) -> Any:
+def _read_file(path: str | os.PathLike[str], **options: Any) -> Any:
     from ._read import read_usd
 
     return read_usd(path, **options)
 
 
-def _write(path: str | os.PathLike[str], kclip: Any, *, stage: Any, **options: Any) -> None:
+def _write_file(path: str | os.PathLike[str], kclip: Any, *, stage: Any, **options: Any) -> None:
     from ._write import write_usd
 
     write_usd(Path(path), kclip, stage=stage, **options)
@@ -46,7 +46,7 @@ def mocap_readers() -> list[Reader]:
         Reader(
             name="usd",
             extensions=_EXTENSIONS,
-            read=_read,
+            read=_read_file,
             sniff=_sniff,
             options={
                 "skeleton": Option(
@@ -64,7 +64,7 @@ def mocap_writers() -> list[Writer]:
         Writer(
             name="usd",
             extensions=_WRITE_EXTENSIONS,
-            write=_write,
+            write=_write_file,
             options={
                 "up_axis": Option(str, "", "stage upAxis, Y or Z (default: the clip's usd:upAxis, else Y)"),
                 "meters_per_unit": Option(float, 0.0, "stage metersPerUnit (default: the clip's unit, else 0.01)"),

@@ -10,6 +10,7 @@ ancestors' (an animated SkelRoot xform) are not baked into the joints.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -76,11 +77,22 @@ def _open(px: dict[str, Any], path: str | os.PathLike[str]) -> Any:
     try:
         stage = px["Usd"].Stage.Open(os.fspath(path))
     except px["Tf"].ErrorException as exc:
-        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else "unreadable"
-        raise FormatError(f"not a readable USD file: {first.strip()}", path) from None
+        raise _open_error(str(exc), path) from None
     if stage is None:
         raise FormatError("not a readable USD file", path)
     return stage
+
+
+def _open_error(text: str, path: str | os.PathLike[str]) -> FormatError:
+    """A FormatError from usd-core's error text, with the parser's line and column when it gives them."""
+    text = re.sub(r"pxrInternal_v\w+?__pxrReserved__::", "", text)
+    where = re.search(r":(\d+):(\d+): (.+)", text)
+    if where:
+        message = where.group(3).strip().rstrip("'").strip()
+        message = re.sub(r"\bSdf_\w+::", "", message)
+        return FormatError(f"not a readable USD file: {message}", path, int(where.group(1)), int(where.group(2)))
+    reason = re.findall(r": '([^\n]+)'", text)
+    return FormatError(f"not a readable USD file: {reason[-1] if reason else text.strip() or 'unknown error'}", path)
 
 
 def find_skeletons(stage: Any, cache: Any, predicate: Any) -> list[Any]:
