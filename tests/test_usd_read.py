@@ -13,7 +13,7 @@ import mocapcompress as mc
 from mocapcompress import kinematics
 from mocapcompress.errors import FormatError, UnsupportedFeatureError
 
-from _usd_helpers import usdskel_positions
+from mocapcompress_usd._check import usdskel_positions
 
 # Every file in ../shared/data/usd/ and what the reader does with it (and why).
 SHARED_OUTCOMES = {

@@ -1,4 +1,7 @@
-"""Test helpers for the USD plugin: UsdSkel's own joint positions and usd-core's validators."""
+"""Checks against usd-core itself: UsdSkel's own joint positions and all registered UsdValidation validators.
+
+Used by the tests and benchmarks as the reference; thin wrappers over pxr on purpose.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
+
+__all__ = ["usdskel_positions", "validation_errors"]
 
 
 def usdskel_positions(path: Path, skeleton: str, times: list[float | None]) -> NDArray[np.float64]:
