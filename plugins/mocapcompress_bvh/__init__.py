@@ -1,0 +1,47 @@
+"""BVH (Biovision Hierarchy) reader and writer, registered like any third-party plugin.
+
+Hook implementations only; the work is in ``_read.py``, ``_write.py`` and the modules they use.
+See ``docs/formats/bvh.md`` for conventions, options and the sparse-BVH sidecar.
+"""
+
+from __future__ import annotations
+
+from mocapcompress.hookspecs import Option, Reader, Writer, hookimpl
+
+from ._read import read_bvh, sniff
+from ._write import write_bvh
+
+__all__ = ["mocap_readers", "mocap_writers"]
+
+
+@hookimpl
+def mocap_readers() -> list[Reader]:
+    return [
+        Reader(
+            name="bvh",
+            extensions=(".bvh",),
+            read=read_bvh,
+            sniff=sniff,
+            options={
+                "lenient": Option(bool, False, "accept a 'Frames:' count that disagrees with the data (warns)"),
+                "keys": Option(str, "", "sidecar path (default: NAME.keys.json beside the file, if present)"),
+                "sparse": Option(bool, True, "use the sidecar to rebuild the sparse clip; false reads the poses as stored"),
+            },
+            description="Biovision Hierarchy; sparse with a NAME.keys.json sidecar",
+        )
+    ]
+
+
+@hookimpl
+def mocap_writers() -> list[Writer]:
+    return [
+        Writer(
+            name="bvh",
+            extensions=(".bvh",),
+            write=write_bvh,
+            options={
+                "dense": Option(bool, False, "write every source frame reconstructed from the keys, no sidecar"),
+            },
+            description="Biovision Hierarchy: key poses + NAME.keys.json sidecar, or dense=true",
+        )
+    ]

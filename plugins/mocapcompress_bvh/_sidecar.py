@@ -1,0 +1,189 @@
+"""The ``NAME.keys.json`` sidecar of a sparse BVH: where each stored pose sits on the source timeline.
+
+A sparse BVH holds only the key poses (``Frames: K``) and stays a valid BVH
+any tool can open. The sidecar (format described in ``docs/formats/bvh.md``)
+restores the original timing::
+
+    {
+      "format": "mocapcompress-bvh-keys",
+      "version": 1,
+      "bvh": "walk.bvh",
+      "source_frames": 343,
+      "fps": 120.0,
+      "frame_time": "0.008333",
+      "interpolation": "linear",
+      "method": "saliency",
+      "stats": {...},
+      "keys": [0, 12, 31, ..., 342]
+    }
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mocapcompress.errors import FormatError
+from mocapcompress.model import INTERPOLATIONS
+
+__all__ = ["FORMAT", "VERSION", "Sidecar", "sidecar_path", "dumps", "load"]
+
+FORMAT = "mocapcompress-bvh-keys"
+VERSION = 1
+
+
+def sidecar_path(bvh: str | os.PathLike[str]) -> Path:
+    """``walk.keys.json`` beside ``walk.bvh``."""
+    p = Path(bvh)
+    return p.with_name(p.stem + ".keys.json")
+
+
+@dataclass(frozen=True)
+class Sidecar:
+    """A validated sidecar: ``keys (K,)`` on a ``num_frames``-frame timeline at ``fps``."""
+
+    keys: NDArray[np.int64]
+    num_frames: int
+    fps: float
+    interpolation: str
+    method: str | None
+    stats: dict[str, Any] | None
+
+
+def dumps(
+    *,
+    bvh_name: str,
+    keys: NDArray[np.int64],
+    num_frames: int,
+    fps: float,
+    frame_time: str,
+    interpolation: str,
+    method: str | None,
+    stats: dict[str, Any] | None,
+) -> str:
+    """The sidecar text: fields one per line, the key list on one line at the end."""
+    head = {
+        "format": FORMAT,
+        "version": VERSION,
+        "bvh": bvh_name,
+        "source_frames": int(num_frames),
+        "fps": float(fps),
+        "frame_time": frame_time,
+        "interpolation": interpolation,
+        "method": method,
+        "stats": _jsonable(stats),
+    }
+    body = json.dumps(head, indent=2, allow_nan=False)
+    return body[:-2] + ',\n  "keys": ' + json.dumps([int(k) for k in keys]) + "\n}\n"
+
+
+def _jsonable(value: Any) -> Any:
+    """Stats as plain JSON: numpy scalars to Python, non-finite floats to None."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _line_of(text: str, key: str) -> int | None:
+    at = text.find(f'"{key}"')
+    return None if at < 0 else text.count("\n", 0, at) + 1
+
+
+def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
+    """Read and check the sidecar ``path`` against its BVH.
+
+    Parameters
+    ----------
+    path : Path
+    bvh_frames : int
+        K, the number of frames in the BVH (one per key).
+    frame_time : float
+        The BVH's Frame Time in seconds.
+
+    Raises
+    ------
+    FormatError
+        Naming the sidecar (and the line: of a JSON syntax error, or of the
+        offending field) when it is not valid JSON or disagrees with the BVH.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"sidecar is not UTF-8 text ({exc.reason})", path) from None
+    except OSError as exc:
+        raise FormatError(f"cannot read the sidecar: {exc.strerror or exc}", path) from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise FormatError(f"invalid JSON in the sidecar: {exc.msg}", path, exc.lineno, exc.colno) from None
+
+    def fail(message: str, key: str | None = None) -> FormatError:
+        return FormatError(message, path, None if key is None else _line_of(text, key))
+
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise fail(f"not a sparse-BVH sidecar (expected \"format\": \"{FORMAT}\")", "format")
+    version = doc.get("version")
+    if version != VERSION:
+        raise fail(f"unsupported sidecar version {version!r} (this reader knows version {VERSION})", "version")
+    F = doc.get("source_frames")
+    if not _is_int(F) or F < 1:
+        raise fail(f"\"source_frames\" must be a whole number >= 1, found {F!r}", "source_frames")
+    fps = doc.get("fps")
+    if not _is_number(fps) or not math.isfinite(fps) or fps <= 0:
+        raise fail(f"\"fps\" must be a positive number, found {fps!r}", "fps")
+    interpolation = doc.get("interpolation", "linear")
+    if interpolation not in INTERPOLATIONS:
+        raise fail(f"\"interpolation\" must be one of {', '.join(INTERPOLATIONS)}, found {interpolation!r}",
+                   "interpolation")
+    keys = doc.get("keys")
+    if not isinstance(keys, list) or not all(_is_int(k) for k in keys):
+        raise fail("\"keys\" must be a list of whole frame indices", "keys")
+    if len(keys) != bvh_frames:
+        raise fail(f"the sidecar lists {len(keys)} keys but the BVH holds {bvh_frames} frames "
+                   "(one frame per key)", "keys")
+    arr = np.array(keys, dtype=np.int64)
+    bad = np.nonzero(np.diff(arr) <= 0)[0]
+    if bad.size:
+        i = int(bad[0])
+        raise fail(f"keys are not strictly increasing: keys[{i}] = {keys[i]}, keys[{i + 1}] = {keys[i + 1]}", "keys")
+    out = np.nonzero((arr < 0) | (arr > F - 1))[0]
+    if out.size:
+        i = int(out[0])
+        raise fail(f"key frame index {keys[i]} (keys[{i}]) is outside the source frames 0..{F - 1}", "keys")
+    if arr[0] != 0 or arr[-1] != F - 1:
+        raise fail(f"keys must start at frame 0 and end at the last source frame {F - 1}, "
+                   f"found {keys[0]}..{keys[-1]}", "keys")
+    if abs(fps * frame_time - 1.0) > 1e-6:
+        raise fail(f"sidecar fps {fps:g} disagrees with the BVH Frame Time {frame_time:g} s "
+                   f"({1.0 / frame_time:.6g} fps)", "fps")
+    method = doc.get("method")
+    stats = doc.get("stats")
+    return Sidecar(
+        keys=arr,
+        num_frames=int(F),
+        fps=float(fps),
+        interpolation=str(interpolation),
+        method=method if isinstance(method, str) else None,
+        stats=stats if isinstance(stats, dict) else None,
+    )
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
