@@ -23,12 +23,13 @@ __all__ = ["simplify_keys", "simplify_positions"]
 
 
 def simplify_positions(
-    P: NDArray[np.float64], num_keys: int = 0, max_error: float = np.inf
+    P: NDArray[np.float64], num_keys: int = 0, max_error: float = 0.0
 ) -> NDArray[np.int64]:
     """Douglas-Peucker split of a pose curve ``(F, J, 3)``.
 
     Splits worst-first until ``num_keys`` keys exist (when > 0) or every
-    segment's chord error is at most ``max_error``.
+    segment's chord error is at most ``max_error`` (0: until the curve is
+    exact or the count is reached).
     """
     F = P.shape[0]
     if F <= 2:

@@ -1,6 +1,6 @@
 """Motion curves: the scalar time series the saliency method looks at.
 
-A clip becomes a matrix ``(F, C)`` of curves: the three Euler angles of every
+A clip becomes a matrix ``(C, F)`` of curves: the three Euler angles of every
 joint in the joint's own rotation order (unwrapped, so no curve jumps by 360
 degrees), plus the root translation. Constant curves carry no information and
 are dropped.
@@ -14,17 +14,16 @@ joint, e.g. ``("Xposition", "Yposition", "Zposition", "Zrotation",
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import rotations as rot
 from ..model import Clip
 
-__all__ = ["MotionCurves", "motion_curves", "joint_orders", "DEFAULT_ORDER"]
+__all__ = ["MotionCurves", "motion_curves", "curve_blocks", "euler_curves", "joint_orders", "DEFAULT_ORDER"]
 
 # BVH's most common layout (Zrotation Yrotation Xrotation, the CMU/MotionBuilder one).
 DEFAULT_ORDER = "ZYX"
@@ -36,12 +35,13 @@ _TRANSLATION_EPS = 1e-9  # relative to the curve's magnitude
 
 @dataclass(frozen=True)
 class MotionCurves:
-    """Curves of one clip, column by column.
+    """Curves of one clip (or of a block of its joints), one curve per row.
 
     Attributes
     ----------
-    values : ndarray, shape (F, C)
-        Degrees for angles, scene units for translations.
+    values : ndarray, shape (C, F)
+        Degrees for angles, scene units for translations. Rows are contiguous
+        in memory so filters along time run along memory.
     joints : ndarray of int, shape (C,)
         The joint each curve belongs to.
     labels : tuple of str, length C
@@ -54,7 +54,7 @@ class MotionCurves:
 
     @property
     def num_curves(self) -> int:
-        return self.values.shape[1]
+        return self.values.shape[0]
 
 
 def _channel_layout(metadata: Mapping[str, Any], num_joints: int) -> Sequence[Sequence[str]] | None:
@@ -101,16 +101,78 @@ def joint_orders(clip: Clip, default_order: str = DEFAULT_ORDER) -> list[str]:
     return orders
 
 
+def _wrap_free(angles: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Remove 2*pi jumps between neighbouring samples along the last axis (rows ``(..., F)``)."""
+    d = np.diff(angles, axis=-1)
+    turns = np.round(d / (2.0 * np.pi))
+    if not turns.any():
+        return angles
+    out = angles.copy()
+    out[..., 1:] -= 2.0 * np.pi * np.cumsum(turns, axis=-1)
+    return out
+
+
+def euler_curves(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
+    """Intrinsic Euler angles of quaternions, as unwrapped curves in degrees.
+
+    Parameters
+    ----------
+    q : ndarray, shape (F, n, 4)
+        ``xyzw`` quaternions of ``n`` joints.
+    order : str
+        Upper-case intrinsic Tait-Bryan order (``"ZYX"``: ``R = Rz(a) Ry(b) Rx(c)``),
+        the convention of :func:`mocapcompress.rotations.from_euler`.
+
+    Returns
+    -------
+    ndarray, shape (3 n, F)
+        Rows ``a, b, c`` of joint 0, then joint 1, ...; the middle angle lies
+        within +-90 degrees, the outer two are continuous in time.
+
+    Notes
+    -----
+    Closed form from the rotation matrix, on (n, F) rows so the work runs
+    along memory: for axes ``i, j, k`` with ``s = +1`` for a cyclic order,
+    ``b = asin(s R[i,k])``, ``a = atan2(-s R[j,k], R[k,k])``,
+    ``c = atan2(-s R[i,j], R[i,i])``. At gimbal lock (``|b| = 90``) only
+    ``a +- c`` is defined; the split there is arbitrary but exact.
+    """
+    i, j, k = ("XYZ".index(a) for a in order)
+    s = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
+    x, y, z, w = (np.ascontiguousarray(q[..., c].T) for c in range(4))  # (n, F) each
+
+    def m(r: int, c: int) -> NDArray[np.float64]:
+        # Entry (r, c) of the rotation matrix of a unit quaternion.
+        v = (x, y, z)
+        if r == c:
+            a, b = v[(r + 1) % 3], v[(r + 2) % 3]
+            return 1.0 - 2.0 * (a * a + b * b)
+        sign = 1.0 if (c - r) % 3 == 1 else -1.0
+        t = v[3 - r - c]
+        return 2.0 * (v[r] * v[c] - sign * t * w)
+
+    b = np.arcsin(np.clip(s * m(i, k), -1.0, 1.0))
+    a = np.arctan2(-s * m(j, k), m(k, k))
+    c = np.arctan2(-s * m(i, j), m(i, i))
+    angles = np.stack([a, b, c], axis=1).reshape(-1, q.shape[0])  # (3n, F)
+    return np.degrees(_wrap_free(angles))
+
+
 def _animated(values: NDArray[np.float64], eps: NDArray[np.float64] | float) -> NDArray[np.bool_]:
-    return np.ptp(values, axis=0) > eps
+    return np.ptp(values, axis=-1) > eps
 
 
-def motion_curves(
+def curve_blocks(
     clip: Clip,
     default_order: str = DEFAULT_ORDER,
     root_translation: bool = True,
-) -> MotionCurves:
-    """The non-constant motion curves of ``clip``.
+    block_values: int = 1 << 18,
+) -> Iterator[MotionCurves]:
+    """The non-constant motion curves of ``clip``, a few joints at a time.
+
+    Blocks hold about ``block_values`` numbers, so the temporaries of the
+    saliency filters stay in cache however long the clip is (the per-frame
+    cost stays flat from a thousand frames to a hundred thousand).
 
     Parameters
     ----------
@@ -119,43 +181,55 @@ def motion_curves(
         Euler order for joints whose source has no rotation channels.
     root_translation : bool
         Whether the root joints' translation curves count.
+    block_values : int
+        Target size of a block, in numbers.
 
-    Returns
-    -------
+    Yields
+    ------
     MotionCurves
-        ``values`` has shape (F, C); C can be 0 for a motionless clip.
+        Blocks with at least one curve.
     """
     sk = clip.skeleton
     F = clip.num_frames
     orders = joint_orders(clip, default_order)
-    animated_joints = np.nonzero(~sk.is_end)[0]
-    blocks: list[NDArray[np.float64]] = []
-    joints: list[NDArray[np.int64]] = []
-    labels: list[str] = []
-    # One scipy call per distinct order (a handful), not per joint.
-    for order in sorted({orders[j] for j in animated_joints}):
-        js = np.array([j for j in animated_joints if orders[j] == order], dtype=np.int64)
-        angles = rot.to_euler(clip.rotations[:, js], order, degrees=True, axis=0)  # (F, n, 3)
-        values = angles.reshape(F, -1)
-        keep = _animated(values, _ANGLE_EPS)
-        owner = np.repeat(js, 3)
-        names = [f"{sk.names[j]}.{a}rot" for j in js for a in order]
-        blocks.append(values[:, keep])
-        joints.append(owner[keep])
-        labels += [n for n, k in zip(names, keep) if k]
+    animated = np.nonzero(~sk.is_end)[0]
+    per_block = max(1, block_values // (3 * F))
+    for order in sorted({orders[j] for j in animated}):
+        js_all = np.array([j for j in animated if orders[j] == order], dtype=np.int64)
+        for lo in range(0, js_all.size, per_block):
+            js = js_all[lo : lo + per_block]
+            values = euler_curves(clip.rotations[:, js], order)
+            keep = _animated(values, _ANGLE_EPS)
+            if keep.any():
+                names = [f"{sk.names[j]}.{a}rot" for j in js for a in order]
+                yield MotionCurves(values[keep], np.repeat(js, 3)[keep], tuple(n for n, k in zip(names, keep) if k))
     if root_translation:
         roots = np.nonzero(sk.parents < 0)[0]
-        values = clip.translations[:, roots].reshape(F, -1)
-        scale = 1.0 + np.abs(values).max(axis=0) if F else 1.0
+        values = np.ascontiguousarray(clip.translations[:, roots].reshape(F, -1).T)
+        scale = 1.0 + np.abs(values).max(axis=-1)
         keep = _animated(values, _TRANSLATION_EPS * scale)
-        owner = np.repeat(roots, 3)
-        names = [f"{sk.names[j]}.{a}pos" for j in roots for a in "XYZ"]
-        blocks.append(values[:, keep])
-        joints.append(owner[keep])
-        labels += [n for n, k in zip(names, keep) if k]
-    if blocks:
-        values = np.concatenate(blocks, axis=1)
-        owners = np.concatenate(joints)
-    else:
-        values, owners = np.zeros((F, 0)), np.zeros(0, np.int64)
-    return MotionCurves(values=values, joints=owners, labels=tuple(labels))
+        if keep.any():
+            names = [f"{sk.names[j]}.{a}pos" for j in roots for a in "XYZ"]
+            yield MotionCurves(values[keep], np.repeat(roots, 3)[keep], tuple(n for n, k in zip(names, keep) if k))
+
+
+def motion_curves(
+    clip: Clip,
+    default_order: str = DEFAULT_ORDER,
+    root_translation: bool = True,
+) -> MotionCurves:
+    """All non-constant motion curves of ``clip`` in one block; see :func:`curve_blocks`.
+
+    Returns
+    -------
+    MotionCurves
+        ``values`` has shape (C, F); C can be 0 for a motionless clip.
+    """
+    blocks = list(curve_blocks(clip, default_order, root_translation, block_values=1 << 62))
+    if not blocks:
+        return MotionCurves(np.zeros((0, clip.num_frames)), np.zeros(0, np.int64), ())
+    return MotionCurves(
+        np.concatenate([b.values for b in blocks]),
+        np.concatenate([b.joints for b in blocks]),
+        tuple(n for b in blocks for n in b.labels),
+    )

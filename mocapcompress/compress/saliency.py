@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from ..model import Clip
-from .curves import DEFAULT_ORDER, motion_curves
+from .curves import DEFAULT_ORDER, curve_blocks
 
 __all__ = ["SaliencyResult", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS"]
 
@@ -59,31 +59,34 @@ class SaliencyResult:
     importance: NDArray[np.float64]
 
 
-def curve_saliency(values: NDArray[np.float64], sigma_frames: float) -> NDArray[np.float64]:
+def curve_saliency(values: NDArray[np.float64], sigma_frames: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``|G(x, s) - G(x, 2s)|`` for every curve at once.
 
     Parameters
     ----------
-    values : ndarray, shape (F, C)
+    values : ndarray, shape (C, F)
+        One curve per row (rows are contiguous, so the filters run along memory).
     sigma_frames : float
         ``s`` in frames; ``mode="nearest"`` repeats the end values so a clip's
         ends are not mistaken for motion.
 
     Returns
     -------
-    ndarray, shape (F, C)
+    saliency : ndarray, shape (C, F)
+    smooth : ndarray, shape (C, F)
+        ``G(x, s)``, reused to find the curve's extrema.
     """
-    g1 = gaussian_filter1d(values, sigma_frames, axis=0, mode="nearest")
-    g2 = gaussian_filter1d(values, 2.0 * sigma_frames, axis=0, mode="nearest")
-    return np.abs(g1 - g2)
+    g1 = gaussian_filter1d(values, sigma_frames, axis=-1, mode="nearest")
+    g2 = gaussian_filter1d(values, 2.0 * sigma_frames, axis=-1, mode="nearest")
+    return np.abs(g1 - g2), g1
 
 
 def _extrema(x: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Frames where each curve ``(F, C)`` has a local maximum or minimum (ends excluded)."""
-    d = np.diff(x, axis=0)
+    """Frames where each curve ``(C, F)`` has a local maximum or minimum (ends excluded)."""
+    d = np.diff(x, axis=-1)
     ext = np.zeros(x.shape, bool)
-    before, after = d[:-1], d[1:]
-    ext[1:-1] = ((before > 0) & (after <= 0)) | ((before < 0) & (after >= 0))
+    before, after = d[:, :-1], d[:, 1:]
+    ext[:, 1:-1] = ((before > 0) & (after <= 0)) | ((before < 0) & (after >= 0))
     return ext
 
 
@@ -94,18 +97,18 @@ def _run_representatives(
 
     Parameters
     ----------
-    candidate : ndarray of bool, shape (F, C)
-    score : ndarray, shape (F, C)
+    candidate : ndarray of bool, shape (C, F)
+    score : ndarray, shape (C, F)
 
     Returns
     -------
     frames, curves : ndarray of int, shape (R,)
         One entry per run; ties go to the run's earliest frame.
     """
-    F, C = candidate.shape
-    # Curve-major with a False column after each curve, so no run crosses curves.
+    C, F = candidate.shape
+    # A False column after each curve, so no run crosses curves.
     mask = np.zeros((C, F + 1), bool)
-    mask[:, :F] = candidate.T
+    mask[:, :F] = candidate
     flat = mask.ravel()
     edges = np.diff(flat.astype(np.int8), prepend=np.int8(0))
     starts = np.flatnonzero(edges == 1)
@@ -113,7 +116,7 @@ def _run_representatives(
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     ends = np.flatnonzero(edges == -1)  # exclusive; always exists thanks to the padding
     s = np.zeros((C, F + 1))
-    s[:, :F] = score.T
+    s[:, :F] = score
     sflat = s.ravel()
     inside = np.flatnonzero(flat)  # run members in order; runs are contiguous in it
     lengths = ends - starts
@@ -154,6 +157,26 @@ def _suppress_close(keys: NDArray[np.int64], priority: NDArray[np.float64], gap:
     return np.flatnonzero(kept).astype(np.int64)
 
 
+def _block_candidates(
+    curves: NDArray[np.float64], sigma_frames: float, smooth_extrema: bool
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Steps 2-4 on a block of curves ``(C, F)``: one frame per run, with its relative saliency."""
+    S, smooth = curve_saliency(curves, sigma_frames)
+    mean = S.mean(axis=1)
+    # A curve with (numerically) zero saliency everywhere is a straight line: nothing stands out.
+    live = mean > 1e-12 * (1.0 + np.abs(curves).max(axis=1))
+    if not live.all():
+        S, curves, smooth, mean = S[live], curves[live], smooth[live], mean[live]
+    if S.shape[0] == 0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    rel = S / mean[:, None]
+    ext = _extrema(smooth if smooth_extrema else curves)
+    # Extrema first, then saliency: rel/(1+rel) < 1 keeps the two tiers apart.
+    score = ext + rel / (1.0 + rel)
+    frames, cols = _run_representatives(rel > 1.0, score)
+    return frames, rel[cols, frames]
+
+
 def saliency_analysis(
     clip: Clip,
     sigma: float = DEFAULTS["sigma"],
@@ -189,26 +212,12 @@ def saliency_analysis(
     importance = np.zeros(F)
     if F <= 2:
         return SaliencyResult(ends, ends, importance)
-    curves = motion_curves(clip, euler_order, root_translation).values
-    if curves.shape[1] == 0:
-        return SaliencyResult(ends, ends, importance)
-    s = sigma * clip.fps
-    S = curve_saliency(curves, s)
-    mean = S.mean(axis=0)
-    # A curve with (numerically) zero saliency everywhere is a straight line: nothing stands out.
-    live = mean > 1e-12 * (1.0 + np.abs(curves).max(axis=0))
-    S, curves, mean = S[:, live], curves[:, live], mean[live]
-    if S.shape[1] == 0:
-        return SaliencyResult(ends, ends, importance)
-    rel = S / mean
-    candidate = rel > 1.0
-    shape = gaussian_filter1d(curves, s, axis=0, mode="nearest") if smooth_extrema else curves
-    ext = _extrema(shape)
-    # Extrema first, then saliency: rel/(1+rel) < 1 keeps the two tiers apart.
-    score = ext + rel / (1.0 + rel)
-    frames, cols = _run_representatives(candidate, score)
-    np.maximum.at(importance, frames, rel[frames, cols])
-    candidates = np.unique(np.r_[frames, ends])
+    found = [ends]
+    for block in curve_blocks(clip, euler_order, root_translation):
+        frames, strength = _block_candidates(block.values, sigma * clip.fps, smooth_extrema)
+        np.maximum.at(importance, frames, strength)
+        found.append(frames)
+    candidates = np.unique(np.concatenate(found))
     priority = importance.copy()
     priority[ends] = np.inf  # the ends are always kept
     gap = int(round(min_gap * clip.fps))
