@@ -32,13 +32,13 @@ READER_OPTIONS = {
 }
 
 
-def _write(path: Any, kclip: Any, *, stage: Any, **options: Any) -> None:
+def _write_file(path: Any, kclip: Any, *, stage: Any, **options: Any) -> None:
     from ._write import write
 
     write(path, kclip, stage=stage, **options)
 
 
-def _read(path: Any, **options: Any) -> Any:
+def _read_file(path: Any, **options: Any) -> Any:
     from ._read import read
 
     return read(path, **options)
@@ -72,7 +72,7 @@ def mocap_writers() -> list[Writer]:
         Writer(
             name="gltf",
             extensions=(".glb", ".gltf"),
-            write=_write,
+            write=_write_file,
             options=WRITER_OPTIONS,
             description="glTF 2.0 skinned figure with a sparse LINEAR animation (.glb, or .gltf with .bin)",
         )
@@ -85,7 +85,7 @@ def mocap_readers() -> list[Reader]:
         Reader(
             name="gltf",
             extensions=(".glb", ".gltf"),
-            read=_read,
+            read=_read_file,
             sniff=_sniff,
             options=READER_OPTIONS,
             description="glTF 2.0 skinned animation (LINEAR, STEP, CUBICSPLINE), sampled to a clip",

@@ -1,0 +1,269 @@
+"""The glTF reader: round trips, interpolation modes, root transforms, real sample files, bad input."""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocapcompress import api, kinematics
+from mocapcompress import rotations as rot
+from mocapcompress.errors import FormatError, UnsupportedFeatureError
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.testing import make_clip
+
+pytest.importorskip("pygltflib")
+
+from mocapcompress_gltf._read import infer_fps  # noqa: E402
+
+
+@pytest.fixture
+def kclip() -> KeyframedClip:
+    clip = make_clip(frames=60)
+    return clip.keyframed([0, 5, 13, 14, 30, 44, 59])
+
+
+def _metres(clip: Clip | KeyframedClip, scale: float) -> np.ndarray:
+    dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
+    return kinematics.world_positions(dense) * scale
+
+
+@pytest.mark.parametrize("name, options", [("a.glb", {}), ("a.gltf", {}), ("a.gltf", {"embed": True})])
+def test_round_trip_restores_keys_exactly(tmp_path: Path, kclip: KeyframedClip, name: str, options: dict) -> None:
+    out = tmp_path / name
+    api.write(out, kclip, **options)
+    back = api.read(out)
+    assert isinstance(back, KeyframedClip)
+    assert back.skeleton.names == kclip.skeleton.names
+    np.testing.assert_array_equal(back.skeleton.parents, kclip.skeleton.parents)
+    np.testing.assert_array_equal(back.skeleton.is_end, kclip.skeleton.is_end)
+    np.testing.assert_array_equal(back.keys, kclip.keys)
+    assert back.fps == kclip.fps and back.metadata["unit"] == 1.0
+    np.testing.assert_allclose(back.translations, kclip.translations * 0.01, atol=1e-6)
+    np.testing.assert_allclose(rot.angle_between(back.rotations, kclip.rotations), 0, atol=1e-6)
+    err = np.abs(_metres(back, 1.0) - _metres(kclip, 0.01)).max()
+    assert err < 1e-6 * kinematics.body_height(kclip.sample()) * 0.01 * 10
+
+
+def test_dense_and_fps_options(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "a.glb"
+    api.write(out, kclip)
+    dense = api.read(out, sparse=False)
+    assert isinstance(dense, Clip) and dense.num_frames == 60 and dense.fps == 30.0
+    np.testing.assert_allclose(_metres(dense, 1.0), _metres(kclip, 0.01), atol=1e-7)
+    half = api.read(out, sparse="false", fps="15")
+    assert half.fps == 15.0 and half.num_frames == 30
+    np.testing.assert_allclose(_metres(half, 1.0), _metres(kclip.sample(np.arange(0, 60, 2.0)), 0.01), atol=1e-7)
+
+
+def _edit(path: Path, change) -> Path:
+    """Rewrite a .gltf's JSON with ``change(doc)``."""
+    doc = json.loads(path.read_text())
+    change(doc)
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _interp_file(tmp_path: Path, interpolation: str) -> tuple[Path, np.ndarray]:
+    """Root translation keys x = t^3 at t = 0, 0.5, 1, 1.5 s (one channel), with the given interpolation."""
+    sk_clip = make_clip(frames=2, fps=4.0)
+    kc = sk_clip.keyframed([0, 1])
+    out = tmp_path / "i.gltf"
+    api.write(out, kc, embed=True, size_ratio=False)
+    t = np.array([0.0, 0.5, 1.0, 1.5], np.float32)
+    x = t.astype(np.float64) ** 3
+    vals = np.zeros((4, 3), np.float32)
+    vals[:, 0] = x
+    if interpolation == "CUBICSPLINE":
+        tang = np.zeros((4, 3), np.float32)
+        tang[:, 0] = 3 * t.astype(np.float64) ** 2
+        vals = np.stack([tang, vals, tang], axis=1).reshape(12, 3)
+
+    def change(doc: dict) -> None:
+        blob = base64.b64decode(doc["buffers"][0]["uri"].partition(",")[2])
+        extra = t.tobytes() + vals.astype(np.float32).tobytes()
+        off = len(blob)
+        blob += extra
+        doc["buffers"][0] = {"byteLength": len(blob),
+                             "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}
+        doc["bufferViews"].append({"buffer": 0, "byteOffset": off, "byteLength": len(extra)})
+        bv = len(doc["bufferViews"]) - 1
+        doc["accessors"].append({"bufferView": bv, "componentType": 5126, "count": 4, "type": "SCALAR",
+                                 "min": [0.0], "max": [1.5]})
+        doc["accessors"].append({"bufferView": bv, "byteOffset": 16, "componentType": 5126,
+                                 "count": len(vals), "type": "VEC3"})
+        n = len(doc["accessors"])
+        doc["animations"][0] = {"samplers": [{"input": n - 2, "output": n - 1, "interpolation": interpolation}],
+                                "channels": [{"sampler": 0, "target": {"node": 0, "path": "translation"}}]}
+        doc["asset"].pop("extras", None)
+
+    return _edit(out, change), x
+
+
+def test_step_interpolation(tmp_path: Path) -> None:
+    path, x = _interp_file(tmp_path, "STEP")
+    clip = api.read(path, fps=4)
+    assert isinstance(clip, Clip) and clip.num_frames == 7  # STEP is not sparse-exact: dense
+    expect = np.repeat(x, 2)[:7]  # frames at 0, .25, .5, ...: each key holds until the next
+    np.testing.assert_allclose(clip.translations[:, 0, 0], expect, atol=1e-6)
+
+
+def test_cubicspline_interpolation(tmp_path: Path) -> None:
+    path, _ = _interp_file(tmp_path, "CUBICSPLINE")
+    clip = api.read(path, fps=8)
+    t = np.arange(13) / 8.0
+    # Hermite segments with the exact derivative reproduce the cubic t^3 exactly.
+    np.testing.assert_allclose(clip.translations[:, 0, 0], t**3, atol=1e-5)
+
+
+def test_linear_fps_inferred_from_keys(tmp_path: Path) -> None:
+    path, x = _interp_file(tmp_path, "LINEAR")
+    clip = api.read(path)
+    assert isinstance(clip, KeyframedClip) and clip.fps == 24.0 and clip.num_frames == 37
+    np.testing.assert_array_equal(clip.keys, [0, 12, 24, 36])
+    np.testing.assert_allclose(clip.translations[:, 0, 0], x, atol=1e-6)
+
+
+def test_infer_fps() -> None:
+    assert infer_fps([np.array([0.0, 1.25])]) == 24.0
+    assert infer_fps([np.arange(5) / 30.0]) == 30.0
+    assert infer_fps([np.arange(0, 50, 7) / 120.0]) == 120.0
+    assert infer_fps([np.arange(900) / 120.005]) == pytest.approx(120.005)
+    assert infer_fps([np.array([0.0])]) == 30.0
+
+
+def test_ancestor_transforms_fold_into_the_root(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "p.gltf"
+    api.write(out, kclip, embed=True)
+    q = rot.from_euler([90.0, 0.0, 0.0], "XYZ")  # Z-up to Y-up style parent, plus an offset
+
+    def change(doc: dict) -> None:
+        doc["nodes"].append({"name": "Armature", "children": [0], "rotation": q.tolist(), "translation": [1, 2, 3]})
+        scene = doc["scenes"][0]["nodes"]
+        scene[scene.index(0)] = len(doc["nodes"]) - 1
+
+    _edit(out, change)
+    back = api.read(out)
+    assert back.skeleton.names == kclip.skeleton.names
+    world = _metres(kclip, 0.01)
+    expect = rot.rotate(q, world) + [1, 2, 3]
+    np.testing.assert_allclose(_metres(back, 1.0), expect, atol=1e-6)
+    assert isinstance(back, KeyframedClip)  # a static rigid parent keeps the keys exact
+
+
+@pytest.mark.realdata
+def test_reads_every_sample_file(shared_data: Path) -> None:
+    files = sorted((shared_data / "gltf").rglob("*.gl*"))
+    assert len(files) >= 4
+    for f in files:
+        clip = api.read(f)
+        dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
+        doc_skin = len(clip.skeleton.names)
+        assert doc_skin >= 2 and dense.num_frames >= 2, f
+        assert np.all(np.isfinite(kinematics.world_positions(dense))), f
+        # Moves: some joint's local rotation changes over the clip.
+        assert rot.angle_between(dense.rotations, dense.rotations[:1]).max() > 1e-2, f
+
+
+@pytest.mark.realdata
+def test_sample_file_holds_its_first_key_from_time_zero(shared_data: Path) -> None:
+    """RiggedSimple: keys start at 1/24 s; the clip starts at t = 0 holding the first key."""
+    clip = api.read(shared_data / "gltf" / "RiggedSimple_gltf" / "RiggedSimple.gltf", sparse=False)
+    assert clip.fps == 24.0 and clip.num_frames == 51  # keys at 1/24 .. 50/24 s on a 24 fps grid
+    # Frame 0 (t = 0) holds the first key (t = 1/24): equal poses.
+    np.testing.assert_allclose(clip.rotations[0], clip.rotations[1], atol=1e-7)
+
+
+# --- bad input --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def good_gltf(tmp_path: Path, kclip: KeyframedClip) -> Path:
+    out = tmp_path / "g.gltf"
+    api.write(out, kclip)
+    return out
+
+
+def test_no_skin(good_gltf: Path) -> None:
+    _edit(good_gltf, lambda d: (d.pop("skins"), d["nodes"][-1].pop("skin")))
+    with pytest.raises(UnsupportedFeatureError, match=r"g\.gltf: no skin"):
+        api.read(good_gltf)
+
+
+def test_no_animation(good_gltf: Path) -> None:
+    _edit(good_gltf, lambda d: d.pop("animations"))
+    with pytest.raises(UnsupportedFeatureError, match=r"g\.gltf: no animation"):
+        api.read(good_gltf)
+
+
+def test_matrix_animated_node(good_gltf: Path) -> None:
+    def change(doc: dict) -> None:
+        node = doc["nodes"][1]
+        for k in ("translation", "rotation", "scale"):
+            node.pop(k, None)
+        node["matrix"] = np.eye(4).ravel().tolist()
+
+    _edit(good_gltf, change)
+    with pytest.raises(FormatError, match=r"animates the rotation of nodes\[1\] \('b0_j0'\), which has a 'matrix'"):
+        api.read(good_gltf)
+
+
+def test_missing_and_truncated_buffer(good_gltf: Path) -> None:
+    side = good_gltf.with_suffix(".bin")
+    data = side.read_bytes()
+    side.write_bytes(data[:100])
+    with pytest.raises(FormatError, match=r"buffers\[0\] is truncated: byteLength \d+, but 100 bytes"):
+        api.read(good_gltf)
+    side.unlink()
+    with pytest.raises(FormatError, match=r"buffers\[0\]: cannot read 'g.bin'"):
+        api.read(good_gltf)
+
+
+def test_broken_data_uri(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "e.gltf"
+    api.write(out, kclip, embed=True)
+    _edit(out, lambda d: d["buffers"][0].update(uri=d["buffers"][0]["uri"][:-7] + "!!!"))
+    with pytest.raises(FormatError, match="broken base64"):
+        api.read(out)
+
+
+def test_accessor_past_its_buffer_view(good_gltf: Path) -> None:
+    _edit(good_gltf, lambda d: d["accessors"][-1].update(count=10_000))
+    with pytest.raises(FormatError, match=r"accessors\[\d+\] .*run past bufferViews"):
+        api.read(good_gltf)
+
+
+def test_truncated_glb(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "t.glb"
+    api.write(out, kclip)
+    raw = out.read_bytes()
+    out.write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(FormatError, match=r"t\.glb: GLB file truncated: the header says \d+ bytes"):
+        api.read(out)
+
+
+def test_invalid_json_names_line_and_column(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.gltf"
+    bad.write_text('{\n  "asset": {"version": "2.0"},\n  "nodes": [,]\n}\n')
+    with pytest.raises(FormatError, match=r"bad\.gltf:3:13: glTF JSON: invalid JSON"):
+        api.read(bad)
+
+
+def test_unsupported_version_and_interpolation(good_gltf: Path) -> None:
+    doc = json.loads(good_gltf.read_text())
+    _edit(good_gltf, lambda d: d["animations"][0]["samplers"][0].update(interpolation="BEZIER"))
+    with pytest.raises(UnsupportedFeatureError, match="interpolation 'BEZIER'"):
+        api.read(good_gltf)
+    doc["asset"]["version"] = "1.0"
+    good_gltf.write_text(json.dumps(doc))
+    with pytest.raises(UnsupportedFeatureError, match="only glTF 2.0"):
+        api.read(good_gltf)
+
+
+def test_unknown_skin_option(good_gltf: Path) -> None:
+    with pytest.raises(FormatError, match=r"no skin 'hero'; the file has 0:'skeleton'"):
+        api.read(good_gltf, skin="hero")
+    assert api.read(good_gltf, skin="skeleton").num_joints == api.read(good_gltf, skin="0").num_joints

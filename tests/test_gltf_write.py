@@ -1,0 +1,283 @@
+"""The glTF writer: document structure, channels, units, files, extras (synthetic clips)."""
+
+from __future__ import annotations
+
+import base64
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocapcompress import api, kinematics
+from mocapcompress import rotations as rot
+from mocapcompress.errors import MissingDependencyError, OptionError
+from mocapcompress.model import Clip, KeyframedClip, Skeleton
+from mocapcompress.testing import make_clip, make_skeleton
+
+pygltflib = pytest.importorskip("pygltflib")
+
+
+def _keys(clip: Clip, step: int = 7) -> KeyframedClip:
+    return clip.keyframed(sorted({*range(0, clip.num_frames, step), clip.num_frames - 1}))
+
+
+def _doc(path: Path) -> tuple[dict, bytes]:
+    """JSON document and binary buffer of a written .glb/.gltf (parsed here, independently of the reader)."""
+    raw = path.read_bytes()
+    if raw[:4] == b"glTF":
+        n = int.from_bytes(raw[12:16], "little")
+        doc = json.loads(raw[20 : 20 + n])
+        blob = raw[20 + n + 8 :]
+        return doc, blob
+    doc = json.loads(raw)
+    uri = doc["buffers"][0]["uri"]
+    if uri.startswith("data:"):
+        return doc, base64.b64decode(uri.partition(",")[2])
+    return doc, (path.parent / uri).read_bytes()
+
+
+def _acc(doc: dict, blob: bytes, i: int) -> np.ndarray:
+    a = doc["accessors"][i]
+    v = doc["bufferViews"][a["bufferView"]]
+    n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[a["type"]]
+    dt = {5126: "<f4", 5121: "u1", 5123: "<u2"}[a["componentType"]]
+    off = v.get("byteOffset", 0) + a.get("byteOffset", 0)
+    return np.frombuffer(blob, dt, count=a["count"] * n, offset=off).reshape(a["count"], n)
+
+
+@pytest.fixture
+def kclip() -> KeyframedClip:
+    return _keys(make_clip(frames=60))
+
+
+def test_nodes_skin_and_bind_pose(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "walk.glb"
+    api.write(out, kclip)
+    doc, blob = _doc(out)
+    sk = kclip.skeleton
+    J = sk.num_joints
+    assert [n["name"] for n in doc["nodes"][:J]] == list(sk.names)
+    skin = doc["skins"][0]
+    assert skin["joints"] == list(range(J))
+    for j in range(J):
+        assert sorted(doc["nodes"][j].get("children", [])) == sk.children(j)
+    # The mesh node sits at the scene root, untransformed (glTF ignores it for skinned meshes).
+    mesh_node = [i for i, n in enumerate(doc["nodes"]) if "mesh" in n]
+    assert len(mesh_node) == 1 and mesh_node[0] in doc["scenes"][0]["nodes"]
+    assert not {"translation", "rotation", "scale", "matrix"} & set(doc["nodes"][mesh_node[0]])
+    # Inverse bind matrices undo the rest pose (offsets, in metres: cm clip -> x 0.01).
+    ibm = _acc(doc, blob, skin["inverseBindMatrices"]).reshape(J, 4, 4).transpose(0, 2, 1)
+    rest = Clip(sk, 30, sk.rest_rotations[None], sk.offsets[None] * 0.01)
+    wr, wp = kinematics.world_transforms(rest)
+    world = np.zeros((J, 4, 4))
+    world[:, :3, :3] = rot.to_matrix(wr[0])
+    world[:, :3, 3] = wp[0]
+    world[:, 3, 3] = 1
+    np.testing.assert_allclose(ibm @ world, np.broadcast_to(np.eye(4), (J, 4, 4)), atol=1e-6)
+    # The mesh: every vertex on one joint with weight exactly 1.
+    prim = doc["meshes"][0]["primitives"][0]
+    w = _acc(doc, blob, prim["attributes"]["WEIGHTS_0"])
+    assert np.all(w[:, 0] == 255) and np.all(w[:, 1:] == 0)
+    pos = _acc(doc, blob, prim["attributes"]["POSITION"])
+    a = doc["accessors"][prim["attributes"]["POSITION"]]
+    assert a["min"] == pos.min(axis=0).tolist() and a["max"] == pos.max(axis=0).tolist()
+
+
+def test_one_shared_time_accessor_and_linear_channels(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "walk.glb"
+    api.write(out, kclip)
+    doc, blob = _doc(out)
+    (anim,) = doc["animations"]
+    inputs = {s["input"] for s in anim["samplers"]}
+    assert len(inputs) == 1
+    (t_index,) = inputs
+    times = _acc(doc, blob, t_index)[:, 0]
+    np.testing.assert_allclose(times, kclip.keys / kclip.fps, rtol=1e-7)
+    assert times[0] == 0 and np.all(np.diff(times) > 0)
+    acc = doc["accessors"][t_index]
+    assert acc["min"] == [float(times[0])] and acc["max"] == [float(times[-1])]
+    assert {s.get("interpolation", "LINEAR") for s in anim["samplers"]} == {"LINEAR"}
+    by_path: dict[str, list[int]] = {}
+    for ch in anim["channels"]:
+        by_path.setdefault(ch["target"]["path"], []).append(ch["target"]["node"])
+        q = _acc(doc, blob, anim["samplers"][ch["sampler"]]["output"])
+        if ch["target"]["path"] == "rotation":
+            np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1, atol=1e-6)
+            assert np.all(np.sum(q[1:] * q[:-1], axis=1) >= 0), "sign flip between keys"
+    sk = kclip.skeleton
+    # Every joint with motion is animated; end sites (constant) are not; only the root translates.
+    assert sorted(by_path["rotation"]) == [j for j in range(sk.num_joints) if not sk.is_end[j]]
+    assert by_path["translation"] == [0]
+    assert "scale" not in by_path
+
+
+def test_constant_channels_are_written_on_the_node(tmp_path: Path) -> None:
+    clip = make_clip(frames=40)
+    rotations = clip.rotations.copy()
+    fixed = rot.from_euler([20.0, -35.0, 10.0], "ZYX")
+    rotations[:, 2] = fixed  # a constant non-identity rotation on a joint with children
+    clip = Clip(clip.skeleton, clip.fps, rotations, clip.translations, metadata=clip.metadata)
+    kclip = _keys(clip, 9)
+    out = tmp_path / "c.gltf"
+    api.write(out, kclip)
+    doc, _ = _doc(out)
+    animated = {(c["target"]["node"], c["target"]["path"]) for c in doc["animations"][0]["channels"]}
+    assert (2, "rotation") not in animated
+    np.testing.assert_allclose(doc["nodes"][2]["rotation"], fixed * np.sign(fixed[3] * kclip.rotations[0, 2, 3]),
+                               atol=1e-7)
+    # Non-root translations are the constant offsets, on the nodes, in metres.
+    np.testing.assert_allclose(doc["nodes"][3]["translation"], clip.skeleton.offsets[3] * 0.01, rtol=1e-6)
+    assert (3, "translation") not in animated
+
+
+def test_scales_animated_where_they_change(tmp_path: Path) -> None:
+    clip = make_clip(frames=30)
+    scales = np.ones((30, clip.num_joints, 3))
+    scales[:, 1] = np.linspace(1.0, 1.5, 30)[:, None]
+    scales[:, 2] = [2.0, 1.0, 1.0]  # constant, not one: on the node
+    clip = Clip(clip.skeleton, clip.fps, clip.rotations, clip.translations, scales, clip.metadata)
+    out = tmp_path / "s.glb"
+    api.write(out, _keys(clip, 5))
+    doc, _ = _doc(out)
+    scaled = [c["target"]["node"] for c in doc["animations"][0]["channels"] if c["target"]["path"] == "scale"]
+    assert scaled == [1]
+    assert doc["nodes"][2]["scale"] == [2.0, 1.0, 1.0]
+    assert "scale" not in doc["nodes"][3]
+
+
+def test_units_metadata_option_and_heuristic(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "u.glb"
+    api.write(out, kclip)
+    doc, _ = _doc(out)
+    info = doc["asset"]["extras"]["mocapcompress:clip"]
+    assert info["metres_per_unit"] == 0.01 and info["unit_from"] == "metadata"
+    root_t = np.asarray(doc["nodes"][0]["translation"])
+    np.testing.assert_allclose(root_t, kclip.translations[0, 0] * 0.01, rtol=1e-6)
+
+    api.write(out, kclip, unit_scale="0.5")
+    doc, _ = _doc(out)
+    assert doc["asset"]["extras"]["mocapcompress:clip"]["unit_from"] == "option"
+    np.testing.assert_allclose(doc["nodes"][0]["translation"], kclip.translations[0, 0] * 0.5, rtol=1e-6)
+
+    # Unknown unit: a figure ~170 units tall is taken as centimetres.
+    big = make_skeleton()
+    sk = Skeleton(big.names, big.parents, big.offsets * 40.0, is_end=big.is_end)
+    c = make_clip(frames=10, skeleton=sk)
+    c = Clip(sk, c.fps, c.rotations, c.translations, metadata={})
+    height = kinematics.body_height(c)
+    assert 100 < height < 250
+    api.write(out, c.keyframed([0, 9]))
+    doc, _ = _doc(out)
+    info = doc["asset"]["extras"]["mocapcompress:clip"]
+    assert info["metres_per_unit"] == 0.01 and info["unit_from"].startswith("heuristic")
+
+    with pytest.raises(OptionError, match="unit_scale"):
+        api.write(out, kclip, unit_scale=-1.0)
+
+
+def test_gltf_with_side_bin_and_embedded(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "my walk.gltf"
+    written = api.write(out, kclip)
+    assert {p.name for p in written} == {"my walk.gltf", "my walk.bin"}
+    doc = json.loads(out.read_text())
+    assert doc["buffers"][0]["uri"] == "my%20walk.bin"
+    assert doc["buffers"][0]["byteLength"] == (tmp_path / "my walk.bin").stat().st_size
+    assert not list(tmp_path.glob(".*part*")), "staged temporaries left behind"
+
+    emb = tmp_path / "emb.gltf"
+    assert [p.name for p in api.write(emb, kclip, embed=True)] == ["emb.gltf"]
+    doc_e, blob_e = _doc(emb)
+    assert doc_e["buffers"][0]["uri"].startswith("data:application/octet-stream;base64,")
+    assert blob_e == (tmp_path / "my walk.bin").read_bytes()
+
+
+def test_glb_container_is_aligned(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "a.glb"
+    api.write(out, kclip)
+    raw = out.read_bytes()
+    assert raw[:4] == b"glTF" and int.from_bytes(raw[4:8], "little") == 2
+    assert int.from_bytes(raw[8:12], "little") == len(raw)
+    n = int.from_bytes(raw[12:16], "little")
+    assert raw[16:20] == b"JSON" and n % 4 == 0
+    assert raw[20 + n + 4 : 20 + n + 8] == b"BIN\0"
+    assert int.from_bytes(raw[20 + n : 20 + n + 4], "little") % 4 == 0
+
+
+def test_extras_carry_source_method_and_stats(tmp_path: Path) -> None:
+    clip = make_clip(frames=50).with_metadata(source="walk.bvh")
+    kclip, stats = api.compress(clip, "uniform") if _has("uniform") else (_keys(clip), None)
+    kclip = kclip.__class__(**{**kclip.__dict__, "metadata": {**kclip.metadata, "compress:stats": {"max_error": 0.5}}})
+    out = tmp_path / "x.glb"
+    api.write(out, kclip)
+    extras = _doc(out)[0]["asset"]["extras"]
+    assert extras["source"] == "walk.bvh"
+    assert extras["compress:stats"] == {"max_error": 0.5}
+    if stats is not None:
+        assert extras["compress:method"] == "uniform"
+    assert _doc(out)[0]["animations"][0]["name"] == "walk"
+
+
+def _has(method: str) -> bool:
+    from mocapcompress.registry import get_registry
+
+    try:
+        get_registry().compressor(method)
+    except Exception:
+        return False
+    return True
+
+
+def test_size_ratio_recorded(tmp_path: Path) -> None:
+    clip = make_clip(frames=240)
+    kclip = _keys(clip, 24)
+    out = tmp_path / "r.glb"
+    api.write(out, kclip)
+    size = _doc(out)[0]["asset"]["extras"]["mocapcompress:size"]
+    assert size["bytes"] == out.stat().st_size
+    dense = tmp_path / "dense.glb"
+    api.write(dense, kclip.sample().keyframed(np.arange(240)), size_ratio=False)
+    assert size["dense_bytes"] == dense.stat().st_size
+    assert size["ratio"] == pytest.approx(dense.stat().st_size / out.stat().st_size)
+    assert size["ratio"] > 3
+    from mocapcompress_gltf import encoded_size
+
+    assert encoded_size(kclip) < out.stat().st_size  # the record itself costs a few bytes
+
+
+def test_no_mesh_option(tmp_path: Path, kclip: KeyframedClip) -> None:
+    out = tmp_path / "n.glb"
+    api.write(out, kclip, mesh="false")
+    doc, _ = _doc(out)
+    assert "meshes" not in doc and len(doc["nodes"]) == kclip.num_joints
+
+
+def test_several_roots_get_a_common_parent(tmp_path: Path) -> None:
+    sk = Skeleton(["a", "b", "c"], [-1, -1, 1], [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    F = 5
+    rots = rot.from_euler(np.linspace(0, 40, F)[:, None, None] * np.ones((F, 3, 3)), "ZYX")
+    clip = Clip(sk, 10, rots, np.broadcast_to(sk.offsets, (F, 3, 3)), metadata={"unit": 1.0})
+    out = tmp_path / "m.glb"
+    api.write(out, clip.keyframed([0, 2, 4]))
+    doc, _ = _doc(out)
+    assert doc["nodes"][3] == {"name": "skeleton", "children": [0, 1]}
+    assert doc["skins"][0]["skeleton"] == 3
+
+
+def test_single_frame_clip(tmp_path: Path) -> None:
+    clip = make_clip(frames=1)
+    out = tmp_path / "one.glb"
+    api.write(out, clip)
+    doc, blob = _doc(out)
+    anim = doc["animations"][0]
+    assert len(anim["channels"]) >= 1
+    assert _acc(doc, blob, anim["samplers"][0]["input"]).tolist() == [[0.0]]
+
+
+def test_missing_pygltflib(tmp_path: Path, kclip: KeyframedClip, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "pygltflib", None)
+    out = tmp_path / "x.glb"
+    with pytest.raises(MissingDependencyError, match=r"pip install 'mocapcompress\[gltf\]'"):
+        api.write(out, kclip)
+    assert not out.exists()
