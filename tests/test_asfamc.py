@@ -196,3 +196,71 @@ def test_cli_reports_a_bad_motion_in_one_line(fixtures_dir: Path, capsys: pytest
     path = fixtures_dir / "bad" / "wrong_count.amc"
     assert main(["info", str(path), "--skeleton", str(fixtures_dir / "acclaim.asf")]) == 1
     assert capsys.readouterr().err == f"mocapcompress: error: {path}:{BAD['wrong_count.amc']}\n"
+
+
+def _pair(tmp_path: Path, bones: str, root: str, frame: str, units: str = "angle deg", header: str = ":DEGREES") -> mc.Clip:
+    """Read a one-bone-chain ASF/AMC pair written from the given pieces."""
+    (tmp_path / "t.asf").write_text(
+        f":version 1.10\n:name t\n:units\n  length 1.0\n  {units}\n:root\n{root}\n:bonedata\n{bones}\n"
+        ":hierarchy\n  begin\n    root b\n  end\n"
+    )
+    (tmp_path / "t_1.amc").write_text(f"{header}\n1\n{frame}\n")
+    return mc.read(tmp_path / "t_1.amc")
+
+
+ROOT = "  order TX TY TZ RX RY RZ\n  axis XYZ\n  position 0 0 0\n  orientation 0 0 0"
+
+
+def test_translation_dof_moves_the_bone_start_along_its_axes(tmp_path: Path) -> None:
+    bone = "  begin\n  name b\n  direction 1 0 0\n  length 1\n  axis 0 0 90 XYZ\n  dof tx\n  end"
+    p = positions(_pair(tmp_path, bone, ROOT, "root 0 0 0 0 0 0\nb 2"))
+    np.testing.assert_allclose(p["b"][0], [0, 2, 0], atol=1e-12)  # local x is global +y
+    np.testing.assert_allclose(p["b_end"][0], [1, 2, 0], atol=1e-12)
+
+
+def test_root_preset_position_and_orientation_offset_the_motion(tmp_path: Path) -> None:
+    root = "  order TX TY TZ RX RY RZ\n  axis XYZ\n  position 1 0 0\n  orientation 0 0 90"
+    bone = "  begin\n  name b\n  direction 1 0 0\n  length 1\n  axis 0 0 0 XYZ\n  end"
+    p = positions(_pair(tmp_path, bone, root, "root 1 0 0 0 0 0"))
+    np.testing.assert_allclose(p["root"][0], [2, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(p["b_end"][0], [2, 1, 0], atol=1e-12)
+
+
+def test_asf_angles_in_radians_amc_in_degrees(tmp_path: Path) -> None:
+    bone = "  begin\n  name b\n  direction 0 0 1\n  length 1\n  axis 0 0 1.5707963267948966 XYZ\n  dof rx\n  end"
+    clip = _pair(tmp_path, bone, ROOT, "root 0 0 0 0 0 0\nb 90", units="angle rad")
+    # rx = 90 deg about the bone's x axis, which the axis line turns onto global +y.
+    np.testing.assert_allclose(positions(clip)["b_end"][0], [1, 0, 0], atol=1e-12)
+    assert clip.metadata["amc:angle"] == "deg"
+
+
+def test_interleaved_root_order(tmp_path: Path) -> None:
+    root = "  order RZ TX RY TY RX TZ\n  axis XYZ\n  position 0 0 0\n  orientation 0 0 0"
+    bone = "  begin\n  name b\n  direction 0 1 0\n  length 1\n  axis 0 0 0 XYZ\n  end"
+    clip = _pair(tmp_path, bone, root, "root 90 1 0 2 90 3")
+    p = positions(clip)
+    np.testing.assert_allclose(p["root"][0], [1, 2, 3], atol=1e-12)
+    # RZ then RX about fixed axes: Rx(90) Rz(90) takes +y to -x.
+    np.testing.assert_allclose(p["b_end"][0] - p["root"][0], [-1, 0, 0], atol=1e-12)
+    assert clip.metadata["euler_orders"][0] == "XYZ"
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t: t.replace(":name t\n", ":name t\n:name u\n"), "3: section :name appears twice (first at line 2)"),
+        (lambda t: t.replace("    root b\n", "    root\n"), "18: bone 'b' (defined at line 12) is not attached to the hierarchy"),
+        (lambda t: t.replace("length 1\n", "length -1\n"), "15: bone 'b' has a negative length -1"),
+        (lambda t: t.replace("  length 1\n", "  length 1\n  colour red\n"), "16: unknown bone entry 'colour'"),
+        (lambda t: t.replace("angle deg", "angle grad"), "5: angle unit must be deg or rad, got 'grad'"),
+        (lambda t: "stray\n" + t, "1: expected a ':keyword' section, got 'stray'"),
+    ],
+)
+def test_more_asf_errors(edit, message: str, tmp_path: Path) -> None:
+    bone = "  begin\n  name b\n  direction 0 1 0\n  length 1\n  axis 0 0 0 XYZ\n  end"
+    _pair(tmp_path, bone, ROOT, "root 0 0 0 0 0 0")
+    asf = tmp_path / "t.asf"
+    asf.write_text(edit(asf.read_text()))
+    with pytest.raises(FormatError) as exc:
+        mc.read(asf)
+    assert str(exc.value) == f"{asf}:{message}"
