@@ -1,4 +1,4 @@
-"""The command line: ``mocapcompress convert | info | formats | plugins``.
+"""The command line: ``mocapcompress convert | info | bench | formats | plugins``.
 
 Exit codes: 0 success, 1 a :class:`~mocapcompress.errors.MocapError` (one line
 on stderr), 2 a usage error. ``--traceback`` shows the stack of an error.
@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from . import __version__, api
-from .errors import MocapError
+from .bench import DEFAULT_METHODS
+from .errors import MocapError, OptionError
 from .metrics import CompressionStats
 from .model import Clip, KeyframedClip
 from .options import parse_option_pairs
@@ -63,6 +64,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skeleton", type=Path)
     p.add_argument("--fps", type=float)
 
+    p = sub.add_parser("bench", help="compare compressors on clips at the same key budget")
+    p.add_argument("clips", nargs="+", type=Path, metavar="CLIP")
+    p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
+                   help="comma-separated compressors; without --ratio the first sets the budget "
+                        "(default: %(default)s)")
+    p.add_argument("--ratio", type=float, help="budget max(2, round(R * frames)) keys for every method")
+    p.add_argument("--unit", type=float, metavar="METRES",
+                   help="metres per scene unit for clips whose format does not say (enables the cm columns)")
+    p.add_argument("--from", dest="from_format", metavar="NAME")
+    p.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--json", action="store_true", help="print the rows and the summary as JSON")
+
     p = sub.add_parser("formats", help="list readers, writers and compressors")
     p.add_argument("--options", action="store_true", help="also list each one's options")
 
@@ -90,17 +103,23 @@ def _compress_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def format_stats(stats: CompressionStats) -> str:
     """The stats as an aligned two-column table."""
-    unit = stats.unit
-    def dist(x: float) -> str:
-        text = f"{x:.4g} units, {100 * x / stats.body_height:.3g}% of height"
-        return text + (f", {100 * x * unit:.3g} cm" if unit else "")
+    def dist(x: float, cm: float | None, pct: float) -> str:
+        text = f"{x:.4g} units, {pct:.3g}% of height"
+        return text + (f", {cm:.3g} cm" if cm is not None else "")
     rows = [
         ("method", stats.method),
         ("keys", f"{stats.num_keys} of {stats.num_frames} frames ({stats.key_percent:.2f}%)"),
-        ("mean error", dist(stats.mean_error)),
-        ("rms error", dist(stats.rms_error)),
-        ("max error", dist(stats.max_error) + f" at frame {stats.worst_frame}, joint {stats.worst_joint}"),
+        ("mean error", dist(stats.mean_error, stats.mean_error_cm, stats.mean_error_pct)),
+        ("rms error", dist(stats.rms_error, stats.rms_error_cm, stats.rms_error_pct)),
+        ("max error", dist(stats.max_error, stats.max_error_cm, stats.max_error_pct)
+         + f" at frame {stats.worst_frame}, joint {stats.worst_joint}"),
+        ("angle error", f"mean {stats.mean_angle_error_deg:.3g} deg, max {stats.max_angle_error_deg:.3g} deg"
+         + (f" (joint {stats.worst_angle_joint})" if stats.worst_angle_joint else "")),
     ]
+    if stats.seconds is not None:
+        rows.append(("time", f"{1000 * stats.seconds:.1f} ms"))
+    if stats.file_size_ratio is not None:
+        rows.append(("file size", f"{100 * stats.file_size_ratio:.1f}% of the input"))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
@@ -157,6 +176,32 @@ def _cmd_info(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    import json
+
+    from . import bench
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    if not methods:
+        raise OptionError("--methods needs at least one compressor name")
+    rows = bench.run_bench(args.clips, methods, ratio=args.ratio, unit=args.unit,
+                           from_format=args.from_format, read_options=parse_option_pairs(args.read_option))
+    summary = bench.summarize(rows)
+    if args.json:
+        json.dump({"rows": [r.as_dict() for r in rows], "summary": summary}, out, indent=2)
+        print(file=out)
+        return 0
+    print(bench.format_table(rows), file=out)
+    if len({r.clip for r in rows}) > 1:
+        print(file=out)
+        for s in summary:
+            cm = "" if s["mean_error_cm"] is None else f", {s['mean_error_cm']:.3f} / {s['max_error_cm']:.2f} cm"
+            print(f"{s['method']:<16} mean / max error {s['mean_error_pct']:.3f} / {s['max_error_pct']:.2f} % of height"
+                  f"{cm}; lowest mean on {s['best_mean']} of {s['clips']} clips, lowest max on {s['best_max']}",
+                  file=out)
+    return 0
+
+
 def _cmd_formats(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     from .registry import get_registry
 
@@ -183,7 +228,13 @@ def _cmd_plugins(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     return 0
 
 
-_COMMANDS = {"convert": _cmd_convert, "info": _cmd_info, "formats": _cmd_formats, "plugins": _cmd_plugins}
+_COMMANDS = {
+    "convert": _cmd_convert,
+    "info": _cmd_info,
+    "bench": _cmd_bench,
+    "formats": _cmd_formats,
+    "plugins": _cmd_plugins,
+}
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: TextIO | None = None) -> int:
