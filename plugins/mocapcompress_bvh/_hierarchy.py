@@ -222,6 +222,10 @@ class _Parser:
         for i in range(count):
             tok, toff = self.next(context)
             name = canonical_channel(tok.decode("latin-1"))
+            if name is None and tok not in _NAME_STOPS and tok.upper() != b"END":
+                raise self.src.error(
+                    f"unknown channel {show(tok)} {context} (channels are {', '.join(CHANNEL_NAMES)})", toff
+                )
             if name is None:
                 raise self.src.error(
                     f"CHANNELS {context} declares {count} channels but lists {i}: {show(tok)} is not a channel name", toff

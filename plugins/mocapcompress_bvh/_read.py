@@ -120,18 +120,24 @@ def rotation_order(channels: tuple[str, ...]) -> str:
 def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64]:
     """Quaternions ``(..., 4)`` from intrinsic Euler angles in degrees ``(..., 3)``.
 
-    ``R = R_order[0](a0) R_order[1](a1) R_order[2](a2)``, the same result as
-    :func:`mocapcompress.rotations.from_euler` (scipy), composed from three axis
-    quaternions: several times faster than scipy on long clips.
+    ``R = R_i(a) R_j(b) R_k(c)`` for ``order = ijk`` (three distinct axes): the
+    same rotation as :func:`mocapcompress.rotations.from_euler` (scipy), written
+    out as the product of the three axis quaternions, which is several times
+    faster than scipy on long clips.
     """
     half = np.radians(angles) * 0.5
     s, c = np.sin(half), np.cos(half)
-    q = None
-    for i, axis in enumerate(order):
-        qi = np.zeros(angles.shape[:-1] + (4,))
-        qi[..., "XYZ".index(axis)] = s[..., i]
-        qi[..., 3] = c[..., i]
-        q = qi if q is None else rot.multiply(q, qi)
+    sa, sb, sc = s[..., 0], s[..., 1], s[..., 2]
+    ca, cb, cc = c[..., 0], c[..., 1], c[..., 2]
+    i, j, k = ("XYZ".index(a) for a in order)
+    eps = 1.0 if (j - i) % 3 == 1 else -1.0  # e_i x e_j = eps * e_k
+    q = np.empty(angles.shape[:-1] + (4,))
+    sa_cb, ca_sb = sa * cb, ca * sb
+    ca_cb, sa_sb = ca * cb, sa * sb
+    q[..., i] = cc * sa_cb + eps * sc * ca_sb
+    q[..., j] = cc * ca_sb - eps * sc * sa_cb
+    q[..., k] = sc * ca_cb + eps * cc * sa_sb
+    q[..., 3] = cc * ca_cb - eps * sc * sa_sb
     return q
 
 
