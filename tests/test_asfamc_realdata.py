@@ -191,3 +191,28 @@ def test_01_01_converts_through_the_pipeline(suffix: str, shared_data: Path, tmp
     ib = [back_names.index(n) for n in common]
     err = np.linalg.norm(want[keys][:, ia] - got[keys][:, ib], axis=-1)
     assert err.max() < 1e-4, f"max {err.max():.3g} m"  # float32 in the files
+
+
+def test_content_sniffing_finds_the_readers(shared_data: Path, tmp_path: Path) -> None:
+    """Renamed files (no telling extension) resolve by content; the skeleton comes by option."""
+    src = shared_data / "asfamc"
+    motion = tmp_path / "take.txt"
+    motion.write_bytes((src / "02_01.amc").read_bytes())
+    skeleton = tmp_path / "skel.txt"
+    skeleton.write_bytes((src / "01_fairmotion_copy.asf").read_bytes())  # CRLF, extra comment
+    reg = get_registry()
+    assert reg.reader_for(motion, None).item.name == "amc"
+    assert reg.reader_for(skeleton, None).item.name == "asf"
+    clip = mc.read(motion, skeleton=str(src / "02.asf"))
+    assert clip.num_frames == 343
+
+
+def test_mispaired_skeleton_reads_on_other_bone_lengths(shared_data: Path) -> None:
+    """12.asf has subject 02's bone layout, so the mis-pairing is not a format error:
+    the motion reads, on subject 12's bone lengths (documented limitation)."""
+    amc = shared_data / "asfamc" / "02_01.amc"
+    right = mc.read(amc)
+    wrong = mc.read(amc, skeleton=str(shared_data / "asfamc" / "12.asf"))
+    assert right.skeleton.names == wrong.skeleton.names
+    np.testing.assert_allclose(right.rotations, wrong.rotations, atol=1e-6)  # same axes up to rounding
+    assert np.abs(right.skeleton.offsets - wrong.skeleton.offsets).max() > 0.1
