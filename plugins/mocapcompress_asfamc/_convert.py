@@ -20,6 +20,7 @@ bone plus one ``root``, and an end site at the tip of every leaf bone.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -82,11 +83,19 @@ def _complete(letters: str) -> str:
 
 def layout(asf: Asf) -> Layout:
     """Joints in depth-first hierarchy order with their offsets, channels and frames."""
-    names, parents, offsets, is_end, bones, channels, orders, axes = [], [], [], [], [], [], [], []
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[NDArray[np.float64]] = []
+    is_end: list[bool] = []
+    bones: list[str] = []
+    channels: list[tuple[str, ...]] = []
+    orders: list[str] = []
+    axes: list[NDArray[np.float64]] = []
     root = asf.root
     root_axis = _fixed_axes(root.axis, root.orientation, asf.degrees)
 
-    def add(name: str, bone: str, parent: int, offset, end: bool, ch: tuple[str, ...], order: str, axis) -> int:
+    def add(name: str, bone: str, parent: int, offset: NDArray[np.float64], end: bool,
+            ch: tuple[str, ...], order: str, axis: NDArray[np.float64]) -> int:
         names.append(name)
         parents.append(parent)
         offsets.append(offset)
@@ -122,7 +131,9 @@ def layout(asf: Asf) -> Layout:
     return Layout(skeleton, tuple(bones), tuple(channels), tuple(orders), np.array(axes))
 
 
-def to_clip(asf: Asf, values: dict[str, NDArray[np.float64]], fps: float, degrees: bool, metadata: dict) -> Clip:
+def to_clip(
+    asf: Asf, values: dict[str, NDArray[np.float64]], fps: float, degrees: bool, metadata: dict[str, Any]
+) -> Clip:
     """The dense clip of AMC ``values`` (per bone, (F, n) in dof order) on ``asf``.
 
     Parameters

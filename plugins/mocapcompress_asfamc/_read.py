@@ -44,7 +44,7 @@ def find_skeleton(amc: Path, skeleton: str = "") -> Path:
     return path
 
 
-def _metadata(asf: Asf, fps_given: bool) -> dict:
+def _metadata(asf: Asf) -> dict[str, object]:
     length = asf.length_unit
     return {
         # CMU ASF lengths are inches times the :units length multiplier (0.45).
@@ -77,7 +77,7 @@ def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_
     channels = {"root": asf.root.order, **{name: b.dof for name, b in asf.bones.items()}}
     amc = parse_amc(path, channels, skeleton=Path(asf.path).name)
     degrees = asf.degrees if amc.degrees is None else amc.degrees
-    meta = _metadata(asf, True)
+    meta = _metadata(asf)
     meta.update({
         "source": path.name,
         "amc:first_frame": int(amc.frame_numbers[0]),
@@ -93,7 +93,7 @@ def read_asf(path: str | os.PathLike[str], fps: float = CMU_FPS) -> Clip:
     asf = parse_asf(path)
     values = {"root": np.zeros((1, len(asf.root.order)))}
     values.update({name: np.zeros((1, len(b.dof))) for name, b in asf.bones.items()})
-    meta = {**_metadata(asf, False), "source": path.name}
+    meta = {**_metadata(asf), "source": path.name}
     return to_clip(asf, values, fps, asf.degrees, meta)
 
 
