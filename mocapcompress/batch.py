@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Generator, Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections import deque
+from collections.abc import Callable, Generator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -121,30 +122,57 @@ def run_job(job: Job) -> BatchResult:
 # -- executors: each yields results as jobs finish and stops early on request ---------------------
 
 
-def _run_inline(jobs: Sequence[Job], on_start: Callable[[Job], None]) -> Iterable[BatchResult]:
+def _run_inline(jobs: Sequence[Job], on_start: Callable[[Job], None]) -> Generator[BatchResult, None, None]:
     for job in jobs:
         on_start(job)
         yield run_job(job)
 
 
-def _run_pool(jobs: Sequence[Job], workers: int) -> Iterable[BatchResult]:
+def _pool_pass(queue: deque[Job], workers: int) -> Generator[BatchResult, None, list[Job]]:
+    """Run jobs from ``queue`` on a fresh pool until it is empty or the pool breaks.
+
+    At most ``2 * workers`` jobs are in flight, so a break (a worker killed,
+    out of memory, crashed in C code) leaves few suspects. Returns them.
+    """
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        pending = {pool.submit(run_job, job): job for job in jobs}
+        pending: dict[Future[BatchResult], Job] = {}
         try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    job = pending.pop(fut)
+            while queue or pending:
+                while queue and len(pending) < 2 * workers:
                     try:
-                        yield fut.result()
-                    except BrokenProcessPool as exc:
-                        # A worker died (killed, out of memory, crashed in C code): the pool
-                        # is gone, so every job it still held is reported; --resume redoes them.
-                        yield BatchResult(job.src, job.dst, "failed", f"worker process died: {exc}")
+                        pending[pool.submit(run_job, queue[0])] = queue[0]
+                    except BrokenProcessPool:
+                        if not pending:
+                            return []  # nothing in flight to blame: the caller starts a new pool
+                        break  # the in-flight jobs report the break below
+                    queue.popleft()
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                broken = False
+                for fut in done:
+                    try:
+                        result = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    pending.pop(fut)
+                    yield result
+                if broken:
+                    return list(pending.values())
         finally:
             for fut in pending:
                 fut.cancel()
             pool.shutdown(wait=True, cancel_futures=True)
+    return []
+
+
+def _run_pool(jobs: Sequence[Job], workers: int) -> Generator[BatchResult, None, None]:
+    queue = deque(jobs)
+    while queue:
+        suspects = yield from _pool_pass(queue, workers)
+        for job in suspects:
+            # Alone on a pool of one, a crash is pinned on the job that causes it.
+            if (yield from _pool_pass(deque([job]), 1)):
+                yield BatchResult(job.src, job.dst, "failed", "worker process died (killed, out of memory or crashed)")
 
 
 def _require_distributed() -> Any:
@@ -174,7 +202,7 @@ def _dask_client(address: str, workers: int | None):
         raise MocapError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
 
 
-def _run_dask(jobs: Sequence[Job], address: str, workers: int | None) -> Iterable[BatchResult]:
+def _run_dask(jobs: Sequence[Job], address: str, workers: int | None) -> Generator[BatchResult, None, None]:
     import distributed
 
     client, cluster = _dask_client(address, workers)

@@ -228,12 +228,16 @@ def test_fail_fast_stops_at_the_first_failure(fake: Path) -> None:
     assert _tree(fake / "out") == {}
 
 
-def test_a_worker_that_dies_fails_its_job_and_the_batch_ends(fake: Path) -> None:
-    _clip_file(fake / "lib" / "a.fake")
-    _clip_file(fake / "lib" / "crash.fake", frames=-1)
+def test_a_worker_that_dies_fails_only_the_job_that_killed_it(fake: Path) -> None:
+    for i in range(6):
+        _clip_file(fake / "lib" / f"a{i}.fake", seed=i)
+    _clip_file(fake / "lib" / "a2_crash.fake", frames=-1)  # sorted among the others: in flight with them
     results = batch(fake / "lib", fake / "out", "fout", jobs=2)
-    crash = next(r for r in results if Path(r.src).name == "crash.fake")
-    assert crash.status == "failed" and "worker process died" in crash.error
+    assert {Path(r.src).name: r.status for r in results} == {
+        **{f"a{i}.fake": "ok" for i in range(6)}, "a2_crash.fake": "failed"}
+    crash = next(r for r in results if r.status == "failed")
+    assert crash.error == "worker process died (killed, out of memory or crashed)"
+    assert len(_tree(fake / "out")) == 6
 
 
 def test_missing_dask_says_how_to_install_it(fake: Path, monkeypatch: pytest.MonkeyPatch) -> None:
