@@ -183,3 +183,25 @@ def test_rest_pose_from_bind_transforms_when_rest_is_missing(fixtures_dir: Path)
 def test_bad_files_give_specific_errors(fixtures_dir: Path, name: str, error: type, message: str) -> None:
     with pytest.raises(error, match=message):
         mc.read(fixtures_dir / "bad" / name)
+
+
+@pytest.mark.parametrize("ext", [".usda", ".usdc", ".usdz"])
+def test_usd_content_under_another_extension_is_sniffed_and_read(tmp_path: Path, fixtures_dir: Path, ext: str) -> None:
+    source = mc.read(fixtures_dir / "usd_timecodes_48.usda")
+    real = tmp_path / f"anim{ext}"
+    mc.write(real, source)
+    disguised = tmp_path / "anim.motion"
+    disguised.write_bytes(real.read_bytes())
+    clip = mc.read(disguised)
+    assert clip.metadata["source"] == "anim.motion"
+    np.testing.assert_array_equal(clip.keys, source.keys)
+    assert clip.skeleton.names == source.skeleton.names
+
+
+def test_sniffed_file_that_fails_names_the_given_path(tmp_path: Path) -> None:
+    bad = tmp_path / "broken.motion"
+    bad.write_text('#usda 1.0\ndef Skeleton "S"\n{\n    uniform token[] joints = ["a" "b"]\n}\n')
+    with pytest.raises(FormatError) as info:
+        mc.read(bad)
+    assert str(info.value).startswith(f"{bad}:4:")
+    assert "parse error" in str(info.value)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +26,8 @@ from mocapcompress.model import Clip, KeyframedClip, Skeleton
 from ._common import SHEAR_TOLERANCE, matrices_to_trs, pxr_modules
 
 __all__ = ["read_usd", "find_skeletons"]
+
+USD_SUFFIXES = (".usda", ".usdc", ".usdz", ".usd")
 
 # Time samples closer than this (in frames) to an integer frame count as on the grid.
 GRID_TOLERANCE = 1e-6
@@ -49,7 +53,22 @@ def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | Keyfram
         dense Clip sampled through UsdSkel at ``framesPerSecond``.
     """
     px = pxr_modules()
-    stage = _open(px, path)
+    if Path(path).suffix.lower() in USD_SUFFIXES:
+        return _read_stage(px, path, _open(px, path), skeleton)
+    # Found by content sniffing: usd-core picks the file format by extension, so read a copy named for it.
+    with open(path, "rb") as f:
+        head = f.read(8)
+    suffix = ".usdc" if head.startswith(b"PXR-USDC") else ".usdz" if head.startswith(b"PK") else ".usda"
+    with tempfile.TemporaryDirectory(prefix="mocapcompress-usd-") as tmp:
+        copy = Path(tmp) / (Path(path).stem + suffix)
+        shutil.copyfile(path, copy)
+        try:
+            return _read_stage(px, path, _open(px, copy), skeleton)
+        except FormatError as exc:  # name the file the user gave, not the copy
+            raise type(exc)(exc.message.replace(str(copy), str(path)), path, exc.line, exc.column) from None
+
+
+def _read_stage(px: dict[str, Any], path: str | os.PathLike[str], stage: Any, skeleton: str) -> Clip | KeyframedClip:
     cache = px["UsdSkel"].Cache()
     predicate = px["Usd"].TraverseInstanceProxies()
     skels = find_skeletons(stage, cache, predicate)

@@ -24,7 +24,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from mocapcompress.errors import MocapError, OptionError
+from mocapcompress.errors import MocapError, OptionError, UnsupportedFeatureError
 from mocapcompress.model import KeyframedClip
 
 from ._common import pxr_modules, trs_to_matrices
@@ -64,6 +64,10 @@ def write_usd(
     """
     px = pxr_modules()
     path = Path(path)
+    if kclip.interpolation != "linear":
+        raise UnsupportedFeatureError(
+            f"UsdSkel plays time samples back linearly; {kclip.interpolation!r} keys would not reproduce the clip", path
+        )
     axis = (up_axis or str(kclip.metadata.get("usd:upAxis", "Y"))).upper()
     if axis not in ("Y", "Z"):
         raise OptionError(f"writer 'usd': option up_axis={up_axis!r} must be Y or Z")
