@@ -1,0 +1,168 @@
+"""Real glTF clients on the writer's output: Khronos glTF-Validator and three.js, in Node (tests/js).
+
+These skip, saying why, where Node.js or ``tests/js/node_modules`` (``npm ci`` in
+tests/js) is missing; CI sets MOCAPCOMPRESS_REQUIRE_NODE=1 so they cannot skip there.
+Each check runs its files in one Node process.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocapcompress import api, kinematics
+from mocapcompress import rotations as rot
+from mocapcompress.model import Clip, KeyframedClip, Skeleton
+from mocapcompress.testing import make_clip
+
+pytestmark = pytest.mark.node
+pytest.importorskip("pygltflib")
+
+JS = Path(__file__).resolve().parent / "js"
+CMU = re.compile(r"^\d+_\d+")  # CMU trial names: 05_06.bvh, 02_01_daz.bvh, 16_01_30fps.bvh, ...
+
+
+@pytest.fixture(scope="module")
+def node() -> str:
+    exe = shutil.which("node")
+    if exe is None:
+        pytest.skip("Node.js is not installed: the glTF-Validator and three.js checks need `node` on PATH")
+    for pkg in ("gltf-validator", "three"):
+        if not (JS / "node_modules" / pkg).is_dir():
+            pytest.skip(f"tests/js/node_modules/{pkg} is missing: run `npm ci` in tests/js")
+    return exe
+
+
+def _validate(node: str, files: list[Path]) -> list[dict]:
+    run = subprocess.run([node, str(JS / "validate.mjs"), *map(str, files)], capture_output=True, text=True,
+                         timeout=900, check=False)
+    assert run.returncode == 0, run.stderr
+    return [json.loads(line) for line in run.stdout.splitlines()]
+
+
+def _three(node: str, tmp: Path, jobs: list[tuple[Path, np.ndarray]]) -> list[dict]:
+    spec = [{"file": str(f), "times": t.tolist(), "out": str(tmp / f"{f.stem}.three.json")} for f, t in jobs]
+    (tmp / "jobs.json").write_text(json.dumps(spec))
+    run = subprocess.run([node, str(JS / "three_sample.mjs"), str(tmp / "jobs.json")], capture_output=True,
+                         text=True, timeout=900, check=False)
+    assert run.returncode == 0, run.stderr
+    return [json.loads(Path(s["out"]).read_text()) for s in spec]
+
+
+def _clean(report: dict) -> None:
+    bad = [m for m in report["messages"] if m["severity"] <= 1]
+    assert report["errors"] == 0 and report["warnings"] == 0, f"{report['file']}: {bad[:5]}"
+
+
+def _assert_plays_like_sample(played: dict, kclip: KeyframedClip, scale: float, where: str) -> None:
+    ref = kclip.sample()
+    r = np.asarray(played["rotations"])
+    t = np.asarray(played["translations"])
+    assert r.shape == ref.rotations.shape, where
+    sign = np.where(np.sum(r * ref.rotations, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    dr = np.abs(r * sign - ref.rotations).max()
+    dt = np.abs(t - ref.translations * scale).max()
+    assert dr <= 1e-5 and dt <= 1e-5, f"{where}: three.js differs from sample() by {dr:.3g} (rot), {dt:.3g} m"
+
+
+def _synthetic() -> list[tuple[str, KeyframedClip]]:
+    """Edge cases: scales, several roots, one frame, no mesh is an option below."""
+    clip = make_clip(frames=90)
+    out = [("plain", clip.keyframed([0, 10, 11, 40, 89]))]
+    scales = np.ones((90, clip.num_joints, 3))
+    scales[:, 1] = np.linspace(1, 2, 90)[:, None]
+    scaled = Clip(clip.skeleton, clip.fps, clip.rotations, clip.translations, scales, clip.metadata)
+    out.append(("scaled", scaled.keyframed([0, 45, 89])))
+    sk = Skeleton(["a", "b", "c"], [-1, -1, 1], [[0, 0, 0], [0.5, 0, 0], [0, 0.5, 0]])
+    rots = rot.from_euler(np.linspace(0, 60, 5)[:, None, None] * np.ones((5, 3, 3)), "ZYX")
+    two_roots = Clip(sk, 10, rots, np.broadcast_to(sk.offsets, (5, 3, 3)), metadata={"unit": 1.0})
+    out.append(("two_roots", two_roots.keyframed([0, 2, 4])))
+    out.append(("one_frame", make_clip(frames=1).keyframed([0])))
+    return out
+
+
+def test_validator_on_synthetic_clips(node: str, tmp_path: Path) -> None:
+    files = []
+    for name, kclip in _synthetic():
+        for suffix, opts in ((".glb", {}), (".gltf", {}), ("_embed.gltf", {"embed": True}), ("_nomesh.glb", {"mesh": False})):
+            f = tmp_path / f"{name}{suffix}"
+            api.write(f, kclip, **opts)
+            files.append(f)
+    reports = _validate(node, files)
+    assert len(reports) == len(files)
+    for rep in reports:
+        _clean(rep)
+        # Without the mesh nothing references the skin (kept for the joint list): one UNUSED_OBJECT info.
+        expected = [("UNUSED_OBJECT", "/skins/0")] if "_nomesh" in rep["file"] else []
+        assert [(m["code"], m["pointer"]) for m in rep["messages"]] == expected, rep["file"]
+
+
+def test_three_plays_synthetic_clips(node: str, tmp_path: Path) -> None:
+    cases = [(n, k) for n, k in _synthetic() if n != "one_frame"]
+    jobs = []
+    for name, kclip in cases:
+        f = tmp_path / f"{name}.glb"
+        api.write(f, kclip)
+        jobs.append((f, np.arange(kclip.num_frames) / kclip.fps))
+    for (name, kclip), played in zip(cases, _three(node, tmp_path, jobs)):
+        scale = kclip.metadata["unit"]
+        _assert_plays_like_sample(played, kclip, scale, name)
+
+
+@pytest.fixture(scope="module")
+def cmu_outputs(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[Path, KeyframedClip, float]]:
+    """Every CMU clip in ../shared/data/bvh, compressed with the default method, written as .glb and .gltf."""
+    data = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"  # the shared_data fixture's folder
+    bvh = sorted(p for p in data.glob("*.bvh") if CMU.match(p.name))
+    assert bvh, f"no CMU clips in {data}"
+    tmp = tmp_path_factory.mktemp("cmu_gltf")
+    out = []
+    for src in bvh:
+        kclip, _ = api.compress(api.read(src))
+        kclip = kclip.__class__(**{**kclip.__dict__, "metadata": {**kclip.metadata, "source": src.name}})
+        glb, gltf = tmp / f"{src.stem}.glb", tmp / f"{src.stem}.gltf"
+        api.write(glb, kclip)
+        api.write(gltf, kclip)
+        from mocapcompress_gltf import resolve_unit_scale
+
+        out.append((glb, kclip, resolve_unit_scale(kclip)[0]))
+    return out
+
+
+@pytest.mark.realdata
+def test_validator_on_every_cmu_clip(node: str, cmu_outputs: list) -> None:
+    files = [p for glb, _, _ in cmu_outputs for p in (glb, glb.with_suffix(".gltf"))]
+    reports = _validate(node, files)
+    assert [r["file"] for r in reports] == [str(f) for f in files]
+    for rep in reports:
+        _clean(rep)
+    assert sum(r["infos"] for r in reports) == 0, [r["messages"] for r in reports if r["infos"]][:2]
+
+
+@pytest.mark.realdata
+def test_three_plays_every_cmu_clip_like_sample(node: str, cmu_outputs: list, tmp_path: Path) -> None:
+    jobs = [(glb, np.arange(k.num_frames) / k.fps) for glb, k, _ in cmu_outputs]
+    for (glb, kclip, scale), played in zip(cmu_outputs, _three(node, tmp_path, jobs)):
+        assert played["names"] == list(kclip.skeleton.names), glb.name
+        _assert_plays_like_sample(played, kclip, scale, glb.name)
+
+
+@pytest.mark.realdata
+def test_reader_agrees_with_three_on_sample_files(node: str, shared_data: Path, tmp_path: Path) -> None:
+    """Third-party files: the reader's world joint positions equal three.js playback at the same times."""
+    files = [shared_data / "gltf" / n for n in ("RiggedFigure.glb", "RiggedSimple.glb", "SimpleSkin.gltf")]
+    clips = [api.read(f, sparse=False) for f in files]
+    played = _three(node, tmp_path, [(f, np.arange(c.num_frames) / c.fps) for f, c in zip(files, clips)])
+    for f, clip, p in zip(files, clips, played):
+        # The reader orders joints parents-first; map three's skin order onto it by node name.
+        where = {(n or f"node{j}"): i for i, (n, j) in enumerate(zip(p["names"], p["joints"]))}
+        order = [where[n] for n in clip.skeleton.names]
+        ours = kinematics.world_positions(clip)
+        theirs = np.asarray(p["world"])[:, order]
+        np.testing.assert_allclose(ours, theirs, atol=1e-5, err_msg=f.name)

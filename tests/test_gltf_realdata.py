@@ -1,0 +1,76 @@
+"""Acceptance on real BVH files: BVH -> compress -> glTF -> read back, and the file-size gain."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocapcompress import api, kinematics
+from mocapcompress.model import KeyframedClip
+
+pytestmark = pytest.mark.realdata
+pygltflib = pytest.importorskip("pygltflib")
+
+from mocapcompress_gltf import resolve_unit_scale  # noqa: E402
+from mocapcompress_gltf._write import summary  # noqa: E402
+
+
+# The default compressor fails on this 3-frame file (a compression-stage issue, not glTF's).
+_COMPRESSOR_BUG = {"pybvh_full_precision_frame_time.bvh"}
+
+
+def _bvh_files() -> list:
+    folder = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"
+    names = sorted(p.name for p in folder.glob("*.bvh")) or ["absent"]
+    xfail = pytest.mark.xfail(reason="saliency rejects its own keys on a 3-frame clip", strict=False)
+    return [pytest.param(n, marks=xfail) if n in _COMPRESSOR_BUG else n for n in names]
+
+
+@pytest.mark.parametrize("name", _bvh_files())
+def test_bvh_to_gltf_reads_back_the_compressed_reconstruction(shared_data: Path, tmp_path: Path, name: str) -> None:
+    kclip, _ = api.compress(api.read(shared_data / "bvh" / name))
+    out = tmp_path / (Path(name).stem + ".glb")
+    api.write(out, kclip)
+    back = api.read(out)
+    assert isinstance(back, KeyframedClip)
+    np.testing.assert_array_equal(back.keys, kclip.keys)
+    assert back.skeleton.names == kclip.skeleton.names
+    scale, _ = resolve_unit_scale(kclip)
+    truth = kinematics.world_positions(kclip.sample()) * scale
+    got = kinematics.world_positions(back.sample())
+    height = kinematics.body_height(kclip.sample()) * scale
+    err = np.linalg.norm(got - truth, axis=-1).max()
+    assert err <= 1e-4 * height, f"{name}: {err:.3g} m, {err / height:.3g} of body height"
+
+
+def test_convert_05_06_is_ten_times_smaller_than_every_frame(shared_data: Path, tmp_path: Path) -> None:
+    src = shared_data / "bvh" / "05_06.bvh"
+    sparse, dense = tmp_path / "05_06.glb", tmp_path / "05_06_none.glb"
+    api.convert(src, sparse)
+    api.convert(src, dense, method="none")
+    ratio = dense.stat().st_size / sparse.stat().st_size
+    assert ratio >= 10, f"only {ratio:.2f}x smaller"
+    extras = summary(sparse)
+    size = extras["mocapcompress:size"]
+    assert size["bytes"] == sparse.stat().st_size
+    # The writer's own estimate (the reconstruction with every frame a key) is the real dense file's size
+    # within the bytes of the differing extras.
+    assert abs(size["dense_bytes"] - dense.stat().st_size) < 200
+    assert size["ratio"] == pytest.approx(ratio, rel=1e-3)
+    assert extras["source"] == "05_06.bvh" and extras["compress:method"] == "saliency"
+    assert extras["compress:stats"]["num_keys"] == json.loads(json.dumps(extras))["mocapcompress:clip"]["keys"]
+
+
+def test_unknown_unit_is_recorded(shared_data: Path, tmp_path: Path) -> None:
+    clip = api.read(shared_data / "bvh" / "05_06.bvh")
+    kclip = api.to_keyframed(replace(clip, metadata={k: v for k, v in clip.metadata.items() if k != "unit"}))
+    out = tmp_path / "u.glb"
+    api.write(out, kclip.sample().keyframed([0, kclip.num_frames - 1]))
+    info = summary(out)["mocapcompress:clip"]
+    assert info["unit_from"].startswith("heuristic")
+    height_m = kinematics.body_height(clip) * info["metres_per_unit"]
+    assert 1.0 <= height_m <= 2.5
