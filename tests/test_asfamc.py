@@ -264,3 +264,81 @@ def test_more_asf_errors(edit, message: str, tmp_path: Path) -> None:
     with pytest.raises(FormatError) as exc:
         mc.read(asf)
     assert str(exc.value) == f"{asf}:{message}"
+
+
+def _basic(axis: str, deg: float) -> np.ndarray:
+    """Column-vector rotation matrix about one coordinate axis."""
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    i = "xyz".index(axis.lower())
+    m = np.eye(3)
+    a, b = (i + 1) % 3, (i + 2) % 3  # cyclic, so the y rotation gets its sign right
+    m[a, a], m[a, b], m[b, a], m[b, b] = c, -s, s, c
+    return m
+
+
+def _fixed_axes(letters: str, angles) -> np.ndarray:
+    """Apply the letters' rotations one after another about fixed axes (first letter first)."""
+    m = np.eye(3)
+    for letter, angle in zip(letters, angles):
+        m = _basic(letter, angle) @ m
+    return m
+
+
+def _nums(a) -> str:
+    return " ".join(repr(float(x)) for x in a)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_any_axis_and_dof_order_follows_c_m_cinv(seed: int, tmp_path: Path) -> None:
+    """Two-bone chains with random axis orders, dof orders and values, against matrix FK."""
+    rng = np.random.default_rng(seed)
+    orders = ["".join(rng.permutation(list("XYZ"))) for _ in range(3)]
+    dofs = [[f"r{a}" for a in rng.permutation(list("xyz"))[: rng.integers(1, 4)]] for _ in range(2)]
+    axes = rng.uniform(-90, 90, size=(2, 3))
+    dirs = rng.normal(size=(2, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    lengths = rng.uniform(0.5, 2.0, size=2)
+    root_order = ["TX", "TY", "TZ"] + [f"R{a}" for a in orders[2]]
+    bones = ""
+    for k, name in enumerate(("a", "b")):
+        bones += (
+            f"  begin\n    name {name}\n    direction {_nums(dirs[k])}\n    length {float(lengths[k])!r}\n"
+            f"    axis {_nums(axes[k])} {orders[k]}\n    dof {' '.join(dofs[k])}\n  end\n"
+        )
+    (tmp_path / "r.asf").write_text(
+        f":version 1.10\n:name r\n:root\n  order {' '.join(root_order)}\n  axis XYZ\n  position 0 0 0\n"
+        f"  orientation 0 0 0\n:bonedata\n{bones}:hierarchy\n  begin\n    root a\n    a b\n  end\n"
+    )
+    root_vals = rng.uniform(-180, 180, size=6)
+    vals = [rng.uniform(-180, 180, size=len(d)) for d in dofs]
+    (tmp_path / "r_1.amc").write_text(
+        ":FULLY-SPECIFIED\n:DEGREES\n1\n"
+        f"root {_nums(root_vals)}\n"
+        f"a {_nums(vals[0])}\nb {_nums(vals[1])}\n"
+    )
+    p = positions(mc.read(tmp_path / "r_1.amc"))
+    # Independent FK with matrices: world_b = world_parent @ C M C^T.
+    world = _fixed_axes(orders[2], root_vals[3:])
+    start = root_vals[:3]
+    for k, name in enumerate(("a", "b")):
+        c = _fixed_axes(orders[k], axes[k])
+        m = _fixed_axes("".join(d[1] for d in dofs[k]), vals[k])
+        world = world @ c @ m @ c.T
+        np.testing.assert_allclose(p[name][0], start, atol=1e-9, err_msg=name)
+        start = start + world @ (lengths[k] * dirs[k])
+    np.testing.assert_allclose(p["b_end"][0], start, atol=1e-9)
+
+
+def test_cli_converts_a_motion_to_bvh(acclaim: Path, tmp_path: Path) -> None:
+    out = tmp_path / "walk.bvh"
+    assert main(["convert", str(acclaim), str(out), "--fps", "30", "--method", "none"]) == 0
+    back = mc.read(out)
+    back = back.sample() if isinstance(back, mc.KeyframedClip) else back
+    assert back.fps == pytest.approx(30.0) and back.num_frames == 3
+    src = mc.read(acclaim, fps=30)
+    want = positions(src)
+    got = positions(back)
+    for name in src.skeleton.names:
+        if name in got:
+            np.testing.assert_allclose(got[name], want[name], atol=1e-4, err_msg=name)
+    assert set(src.skeleton.names) - set(got) <= {n for n, e in zip(src.skeleton.names, src.skeleton.is_end) if e}
