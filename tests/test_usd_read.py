@@ -177,6 +177,16 @@ def test_rest_pose_from_bind_transforms_when_rest_is_missing(fixtures_dir: Path)
         ("usd_anim_without_scales.usda", UnsupportedFeatureError, r"SkelAnimation </Root/Skel/Anim> has no scales"),
         ("usd_no_animation.usda", UnsupportedFeatureError, r"Skeleton </Root/Skel> has no SkelAnimation bound"),
         ("usd_no_skeleton.usda", UnsupportedFeatureError, r"the stage has no Skeleton prim"),
+        (
+            "usd_blend_shapes_only.usda",
+            UnsupportedFeatureError,
+            r"Skeleton </Face/Skel> has no joints; its SkelAnimation </Face/Skel/Anim> animates blend shapes only \(smile, blink\)",
+        ),
+        (
+            "usd_anim_of_other_joints.usda",
+            UnsupportedFeatureError,
+            r"SkelAnimation </Root/Skel/Anim> drives none of the joints of Skeleton </Root/Skel>",
+        ),
         ("usd_syntax_error.usda", FormatError, r"usd_syntax_error.usda:7:42: not a readable USD file: parse error"),
     ],
 )
