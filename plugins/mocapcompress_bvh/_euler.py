@@ -112,7 +112,7 @@ def _hold_through_lock(
         rows = np.nonzero(lock[:, n])[0]
         c = third[rows]
         # q = R0(a) R1(b) R2(c)  =>  q R2(c)^-1 = R0(a) R1(b): solve a, b with the third angle zero.
-        r2 = Rotation.from_euler(order[2], c)
+        r2 = Rotation.from_euler(order[2], c[:, None])
         rest = _as_euler((Rotation.from_quat(q[rows, n]) * r2.inv()).as_quat(), order)
         out[rows, n, 0] = rest[:, 0]
         out[rows, n, 1] = rest[:, 1]

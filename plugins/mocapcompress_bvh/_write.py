@@ -214,7 +214,7 @@ def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Call
             k, j = np.unravel_index(int(np.argmax(dev.max(axis=-1))), dev.shape[:2])
             raise UnsupportedFeatureError(
                 f"BVH has no scale channels: joint {kclip.skeleton.names[j]!r} has scale "
-                f"{tuple(np.round(kclip.scales[k, j], 6))} at key frame {kclip.keys[k]}", path)
+                f"({', '.join(f'{v:g}' for v in kclip.scales[k, j])}) at key frame {kclip.keys[k]}", path)
     every = kclip.num_keys == kclip.num_frames
     sparse = not every and not dense
     if every or sparse:
