@@ -215,3 +215,13 @@ def test_sniffed_file_that_fails_names_the_given_path(tmp_path: Path) -> None:
         mc.read(bad)
     assert str(info.value).startswith(f"{bad}:4:")
     assert "parse error" in str(info.value)
+
+
+def test_skeletons_inside_instances_are_read_through_instance_proxies(fixtures_dir: Path) -> None:
+    path = fixtures_dir / "usd_instanced.usda"
+    first = mc.read(path)
+    assert first.metadata["usd:skeleton"] == "/Crowd/A/Skel"  # the class prim itself is not traversed
+    second = mc.read(path, skeleton="/Crowd/B/Skel")
+    assert second.metadata["usd:skeleton"] == "/Crowd/B/Skel"
+    assert second.keys.tolist() == [0, 4]
+    _assert_matches_usdskel(path, second, extra_frames=np.array([1.5, 2.5]))
