@@ -235,10 +235,14 @@ def read(path: str | Path, *, skin: str = "", animation: str = "", fps: float = 
     t_end = max(float(ch[0][-1]) for node in chans.values() for ch in node.values())
     last = t_end * rate
     F = (int(round(last)) if abs(last - round(last)) <= _GRID_TOL else int(math.floor(last))) + 1
-    times = np.arange(F) / rate
+    # Sparse-exact files are evaluated at their keys only; others at every frame.
+    keys = _grid_keys(asset, chans, local_chain, rate, F) if sparse else None
+    frames = np.arange(F) if keys is None else keys
+    times = frames / rate
 
     J = len(joints)
-    rotations, translations, scales = np.empty((F, J, 4)), np.empty((F, J, 3)), np.empty((F, J, 3))
+    N = frames.size
+    rotations, translations, scales = np.empty((N, J, 4)), np.empty((N, J, 3)), np.empty((N, J, 3))
     rest_r, rest_t = np.empty((J, 4)), np.empty((J, 3))
     cache: dict[tuple[int, bool], tuple[Any, ...]] = {}
     for j, chain in enumerate(local_chain):
@@ -274,9 +278,10 @@ def read(path: str | Path, *, skin: str = "", animation: str = "", fps: float = 
     if isinstance(extras, dict) and extras:
         metadata["gltf:asset_extras"] = extras
     scale_out = None if np.all(np.abs(scales - 1.0) <= _SCALE_TOL) else scales
-    clip = Clip(skeleton, rate, rot.make_continuous(rotations, axis=0), translations, scale_out, metadata)
-    keys = _grid_keys(asset, chans, local_chain, rate, F) if sparse else None
-    return clip if keys is None else clip.keyframed(keys)
+    rotations = rot.make_continuous(rotations, axis=0)
+    if keys is None:
+        return Clip(skeleton, rate, rotations, translations, scale_out, metadata)
+    return KeyframedClip(skeleton, rate, F, keys, rotations, translations, scale_out, metadata=metadata)
 
 
 def _grid_keys(asset: Asset, chans: dict[int, dict[str, Channel]], local_chain: list[list[int]], rate: float,

@@ -29,7 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import kinematics
-from mocapcompress.errors import MissingDependencyError
+from mocapcompress import rotations as rot
+from mocapcompress.errors import MissingDependencyError, UnsupportedFeatureError
 from mocapcompress.model import Clip, KeyframedClip
 
 from ._mesh import figure_mesh
@@ -68,6 +69,11 @@ def _jsonable(value: Any) -> Any:
     return str(value)
 
 
+def _short(values: NDArray[np.float32]) -> list[float]:
+    """float32 values as the shortest decimals that read back as the same float32 (smaller JSON)."""
+    return [float(np.format_float_positional(v, unique=True, trim="-")) for v in values]
+
+
 class _Blob:
     """The binary buffer, built view by view with 4-byte alignment (glTF accessor alignment)."""
 
@@ -86,8 +92,11 @@ class _Blob:
         return len(self.gltf.bufferViews) - 1
 
     def accessor(self, view: int, offset: int, ctype: int, count: int, kind: str, **extra: Any) -> int:
+        # None leaves a default out of the JSON (pygltflib drops None): byteOffset 0, normalized false.
+        extra.setdefault("normalized", None)
         self.gltf.accessors.append(
-            self.lib.Accessor(bufferView=view, byteOffset=offset, componentType=ctype, count=count, type=kind, **extra)
+            self.lib.Accessor(bufferView=view, byteOffset=offset or None, componentType=ctype, count=count, type=kind,
+                              **extra)
         )
         return len(self.gltf.accessors) - 1
 
@@ -99,8 +108,6 @@ def _rest_world(kclip: KeyframedClip, scale: float) -> tuple[NDArray[np.float64]
     """Bind-pose world rotation matrices (J, 3, 3) and positions (J, 3) in metres."""
     sk = kclip.skeleton
     rest = Clip(sk, kclip.fps, sk.rest_rotations[None], sk.offsets[None] * scale)
-    from mocapcompress import rotations as rot
-
     world_rot, world_pos = kinematics.world_transforms(rest)
     return rot.to_matrix(world_rot[0]), world_pos[0]
 
@@ -193,6 +200,8 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     info : dict
         ``metres_per_unit``, ``unit_from`` and the channel counts.
     """
+    if kclip.interpolation != "linear":
+        raise UnsupportedFeatureError(f"the glTF writer writes LINEAR keys; got {kclip.interpolation!r} interpolation")
     lib = _pygltflib()
     sk = kclip.skeleton
     J = sk.num_joints
@@ -207,14 +216,14 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
 
     roots = [int(j) for j in np.nonzero(sk.parents < 0)[0]]
     for j in range(J):
-        node = lib.Node(
-            name=sk.names[j],
-            children=sk.children(j) or [],
-            rotation=[float(x) for x in rq32[0, j]],
-            translation=[float(x) for x in tr32[0, j]],
-        )
+        node = lib.Node(name=sk.names[j], children=sk.children(j) or [])
+        # Defaults (zero translation, identity rotation, unit scale) are left out of the JSON.
+        if np.any(tr32[0, j] != 0):
+            node.translation = _short(tr32[0, j])
+        if np.any(rq32[0, j] != np.float32(rot.IDENTITY)):
+            node.rotation = _short(rq32[0, j])
         if sc32 is not None and np.any(sc32[0, j] != 1.0):
-            node.scale = [float(x) for x in sc32[0, j]]
+            node.scale = _short(sc32[0, j])
         gltf.nodes.append(node)
     scene_nodes = roots
     if len(roots) > 1:
