@@ -164,7 +164,7 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
     times, keys, dense = _timeline(samples, fps, tcps)
 
     # Per-time-code pxr calls are unavoidable; everything after them is vectorised.
-    source = [j for j in (str(a) for a in anim.GetJointOrder())]
+    source = [str(a) for a in anim.GetJointOrder()]
     index = {p: i for i, p in enumerate(joint_paths)}
     mapped = np.array([index.get(p, -1) for p in source])
     keep = mapped >= 0
