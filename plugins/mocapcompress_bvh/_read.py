@@ -93,6 +93,8 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
         meta["compress:method"] = sc.method
     if sc.stats is not None:
         meta["compress:stats"] = sc.stats
+    if sc.params is not None:
+        meta["compress:params"] = sc.params
     return KeyframedClip(
         skeleton=clip.skeleton,
         fps=sc.fps,

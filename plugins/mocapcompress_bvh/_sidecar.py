@@ -13,6 +13,7 @@ restores the original timing::
       "frame_time": "0.008333",
       "interpolation": "linear",
       "method": "saliency",
+      "params": {"sigma": 0.05, ...},
       "stats": {...},
       "keys": [0, 12, 31, ..., 342]
     }
@@ -55,6 +56,7 @@ class Sidecar:
     interpolation: str
     method: str | None
     stats: dict[str, Any] | None
+    params: dict[str, Any] | None = None
 
 
 def dumps(
@@ -67,6 +69,7 @@ def dumps(
     interpolation: str,
     method: str | None,
     stats: dict[str, Any] | None,
+    params: dict[str, Any] | None = None,
 ) -> str:
     """The sidecar text: fields one per line, the key list on one line at the end."""
     head = {
@@ -78,6 +81,7 @@ def dumps(
         "frame_time": frame_time,
         "interpolation": interpolation,
         "method": method,
+        "params": _jsonable(params),
         "stats": _jsonable(stats),
     }
     body = json.dumps(head, indent=2, allow_nan=False)
@@ -171,6 +175,7 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
                    f"({1.0 / frame_time:.6g} fps)", "fps")
     method = doc.get("method")
     stats = doc.get("stats")
+    params = doc.get("params")
     return Sidecar(
         keys=arr,
         num_frames=int(F),
@@ -178,6 +183,7 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
         interpolation=str(interpolation),
         method=method if isinstance(method, str) else None,
         stats=stats if isinstance(stats, dict) else None,
+        params=params if isinstance(params, dict) else None,
     )
 
 

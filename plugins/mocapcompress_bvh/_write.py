@@ -227,11 +227,13 @@ def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Call
     if sparse:
         stats = kclip.metadata.get("compress:stats")
         method = kclip.metadata.get("compress:method") or (stats or {}).get("method")
+        params = kclip.metadata.get("compress:params")
         stage(side).write_text(_sidecar.dumps(
             bvh_name=path.name, keys=kclip.keys, num_frames=kclip.num_frames, fps=kclip.fps,
             frame_time=_frame_time(kclip), interpolation=kclip.interpolation,
             method=method if isinstance(method, str) else None,
             stats=stats if isinstance(stats, dict) else None,
+            params=params if isinstance(params, dict) else None,
         ), encoding="utf-8", newline="\n")
     elif side.exists():
         warnings.warn(f"{side} exists beside the dense BVH {path.name} and will be read with it; remove it",
