@@ -31,17 +31,10 @@ USD_READABLE = [
     "openusd_usdview_arm.usda",
 ]
 
-_BVH_GIMBAL_BUG = pytest.mark.xfail(
-    raises=ValueError,
-    strict=False,
-    reason="BVH writer bug (plugins/mocapcompress_bvh/_euler.py _hold_through_lock): "
-    "Rotation.from_euler(order[2], c) needs c[:, None] for one axis; these clips hit gimbal lock",
-)
 # USD -> BVH outcome per readable shared file (BVH has no scale channels).
 USD_TO_BVH = {
     "openusd_imagingGL_skeleton.usda": (UnsupportedFeatureError, "BVH has no scale channels"),
 }
-MARKS = {"openusd_bakeSkinning_dqs.usda": [_BVH_GIMBAL_BUG], "openusd_bakeSkinning_lbs.usda": [_BVH_GIMBAL_BUG]}
 
 
 def _sparse(clip: mc.Clip, every: int = 25) -> mc.KeyframedClip:
@@ -114,7 +107,7 @@ def test_usd_to_usd_keeps_names_keys_and_motion(shared_data: Path, tmp_path: Pat
 
 
 @pytest.mark.realdata
-@pytest.mark.parametrize("name", [pytest.param(n, marks=MARKS.get(n, [])) for n in USD_READABLE])
+@pytest.mark.parametrize("name", USD_READABLE)
 def test_usd_to_bvh_to_usd_keeps_joint_names_and_motion(shared_data: Path, tmp_path: Path, name: str) -> None:
     clip = mc.read(shared_data / "usd" / name)
     bvh = tmp_path / "via.bvh"
