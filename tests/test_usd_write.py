@@ -279,3 +279,13 @@ except mocapcompress.MissingDependencyError as e:
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "USD input/output needs the 'usd-core' package: pip install 'mocapcompress[usd]'"
+
+
+@pytest.mark.parametrize("ext", EXTS)
+def test_rewriting_a_path_reads_the_new_content(tmp_path: Path, ext: str) -> None:
+    # usd-core caches layers by path; a replaced file must not be served from a stale layer.
+    path = tmp_path / f"again{ext}"
+    mc.write(path, make_clip(frames=30).keyframed([0, 10, 29]))
+    assert mc.read(path).num_frames == 30
+    mc.write(path, make_clip(frames=50, seed=4).keyframed([0, 20, 49]))
+    assert mc.read(path).keys.tolist() == [0, 20, 49]
