@@ -130,7 +130,7 @@ def test_killed_batch_resumes_to_the_same_outputs(shared_data: Path, tmp_path: P
     while _recorded(out) < 2 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
     proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc.communicate()
     assert proc.returncode == -signal.SIGKILL
     done = _recorded(out)
     assert 2 <= done < len(files), f"not killed mid-way ({done} of {len(files)} done)"
@@ -149,19 +149,38 @@ def test_killed_batch_resumes_to_the_same_outputs(shared_data: Path, tmp_path: P
 def test_dask_local_and_process_pool_match_in_process(shared_data: Path, tmp_path: Path) -> None:
     lib = tmp_path / "lib"
     _real_library(shared_data, lib)
-    runs = {
-        "j1": batch(lib, tmp_path / "j1", "bvh", jobs=1),
-        "j2": batch(lib, tmp_path / "j2", "bvh", jobs=2),
-        "dask": batch(lib, tmp_path / "dask", "bvh", jobs=2, dask="local"),
-    }
-    for name, results in runs.items():
-        assert [r.status for r in results] == ["ok"] * len(SMALL), name
+    import json
+
+    runs = {}
+    for name, extra in (("j1", ["-j", "1"]), ("j2", ["-j", "2"]), ("dask", ["--dask", "local"])):
+        report = tmp_path / f"{name}.json"
+        args = [str(lib), "--out", str(tmp_path / name), "--to", "bvh", "--report", str(report), *extra]
+        assert main_batch(args, io.StringIO(), io.StringIO()) == 0, name
+        runs[name] = json.loads(report.read_text())["results"]
+        assert [r["status"] for r in runs[name]] == ["ok"] * len(SMALL), name
     reference = _tree(tmp_path / "j1")
     assert len(reference) == 2 * len(SMALL)
     assert _tree(tmp_path / "j2") == reference
     assert _tree(tmp_path / "dask") == reference
-    key = [(r.src, r.keys, r.max_error) for r in runs["j1"]]
-    assert [(r.src, r.keys, r.max_error) for r in runs["dask"]] == key
+    stats = [(Path(r["src"]).name, r["frames"], r["keys"], r["max_error"]) for r in runs["j1"]]
+    assert [(Path(r["src"]).name, r["frames"], r["keys"], r["max_error"]) for r in runs["dask"]] == stats
+
+
+def test_dask_scheduler_address(shared_data: Path, tmp_path: Path) -> None:
+    import logging
+
+    import distributed  # the test extra installs it
+    lib = tmp_path / "lib"
+    _real_library(shared_data, lib)
+    reference = batch(lib, tmp_path / "j1", "bvh", jobs=1)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+        results = batch(lib, tmp_path / "remote", "bvh", dask=cluster.scheduler_address)
+        assert [r.keys for r in results] == [r.keys for r in reference]
+        # The batch closes its own client only: the cluster keeps serving.
+        with distributed.Client(cluster) as client:
+            assert client.submit(sum, [1, 2]).result() == 3
+    assert _tree(tmp_path / "remote") == _tree(tmp_path / "j1")
 
 
 def test_dask_local_reports_bad_files_too(shared_data: Path, tmp_path: Path) -> None:
