@@ -9,14 +9,16 @@ keeps with its own stopping rule (the seed method's choice when it is first).
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
-from .compress import compress
+from .compress import select
 from .compress.budget import budget_count
+from .metrics import measure
 from .model import Clip, KeyframedClip
 
 __all__ = ["BenchRow", "DEFAULT_METHODS", "bench_clip", "run_bench", "format_table", "summarize"]
@@ -45,7 +47,7 @@ class BenchRow:
     max_angle_error_deg: float
     worst_frame: int
     worst_joint: str
-    seconds: float
+    seconds: float  # key selection only, not the measuring
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -81,7 +83,11 @@ def bench_clip(
     budget = None if ratio is None else budget_count(ratio, dense.num_frames)
     rows = []
     for method in methods:
-        _, stats = compress(dense, method) if budget is None else compress(dense, method, num_keys=budget)
+        start = time.perf_counter()
+        keys, used, params = select(dense, method) if budget is None else select(dense, method, num_keys=budget)
+        seconds = time.perf_counter() - start
+        kclip = dense.keyframed(keys, **{"compress:method": used, "compress:params": params})
+        stats = measure(dense, kclip, method=used)
         if budget is None:
             budget = stats.num_keys
         rows.append(
@@ -103,7 +109,7 @@ def bench_clip(
                 max_angle_error_deg=stats.max_angle_error_deg,
                 worst_frame=stats.worst_frame,
                 worst_joint=stats.worst_joint,
-                seconds=stats.seconds or 0.0,
+                seconds=seconds,
             )
         )
     return rows

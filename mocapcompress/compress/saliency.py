@@ -129,24 +129,30 @@ def _run_representatives(
     return (best % (F + 1)).astype(np.int64), (best // (F + 1)).astype(np.int64)
 
 
-def _suppress_close(keys: NDArray[np.int64], priority: NDArray[np.float64], gap: int, F: int) -> NDArray[np.int64]:
+def _suppress_close(
+    keys: NDArray[np.int64], priority: NDArray[np.float64], gap: int, F: int, fixed: NDArray[np.int64] | None = None
+) -> NDArray[np.int64]:
     """Greedy non-maximum suppression: keys within ``gap - 1`` frames of a more important kept key go.
 
     Equivalent to visiting keys from most to least important and keeping a
     key unless a kept one lies closer than ``gap`` frames, but done in rounds
     of windowed maxima: a key that outranks every still-undecided key within
     its window is kept, and the undecided keys in its window are dropped.
+    ``fixed`` keys (the clip's ends) are kept whatever their neighbours.
     """
+    fixed = np.zeros(0, np.int64) if fixed is None else np.asarray(fixed, np.int64)
     if gap <= 1 or keys.size <= 1:
-        return keys
+        return np.union1d(keys, fixed)
+    size = 2 * gap - 1
+    kept = np.zeros(F, bool)
+    kept[fixed] = True
+    undecided = np.zeros(F, bool)
+    undecided[keys] = True
+    undecided &= ~(maximum_filter1d(kept.astype(np.uint8), size=size, mode="constant") > 0)
     # Unique ranks 1..K (stable: equal priority goes to the earlier frame).
     order = np.lexsort((-keys, priority[keys]))
     rank = np.zeros(F, np.float64)
     rank[keys[order]] = np.arange(1, keys.size + 1)
-    size = 2 * gap - 1
-    undecided = np.zeros(F, bool)
-    undecided[keys] = True
-    kept = np.zeros(F, bool)
     while undecided.any():
         live = np.where(undecided, rank, 0.0)
         win = maximum_filter1d(live, size=size, mode="constant", cval=0.0)
@@ -218,10 +224,8 @@ def saliency_analysis(
         np.maximum.at(importance, frames, strength)
         found.append(frames)
     candidates = np.unique(np.concatenate(found))
-    priority = importance.copy()
-    priority[ends] = np.inf  # the ends are always kept
     gap = int(round(min_gap * clip.fps))
-    keys = _suppress_close(candidates, priority, gap, F)
+    keys = _suppress_close(candidates, importance, gap, F, fixed=ends)
     return SaliencyResult(keys, candidates, importance)
 
 

@@ -1,0 +1,159 @@
+"""The host's budget and error modes, and the baselines' own rules."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import mocapcompress as mc
+from mocapcompress import kinematics
+from mocapcompress.compress.budget import budget_count, fill_to_count, parse_tolerance, refine_to_tolerance
+from mocapcompress.compress.curve_simplify import simplify_positions
+from mocapcompress.compress.decimate import decimate_positions
+from mocapcompress.compress.posecurve import chord_error
+from mocapcompress.compress.uniform import evenly_spaced
+from mocapcompress.metrics import error_report
+from mocapcompress.testing import make_clip
+
+
+@pytest.mark.parametrize(("ratio", "frames", "want"), [(0.04, 1000, 40), (0.001, 100, 2), (1.0, 7, 7), (0.5, 3, 2)])
+def test_budget_count(ratio, frames, want):
+    assert budget_count(ratio, frames) == want
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, 1.5])
+def test_ratio_out_of_range_is_an_option_error(bad):
+    with pytest.raises(mc.OptionError, match="ratio"):
+        mc.compress(make_clip(frames=20), ratio=bad)
+
+
+def test_ratio_and_tolerance_together_is_an_error():
+    with pytest.raises(mc.OptionError, match="only one"):
+        mc.compress(make_clip(frames=20), ratio=0.5, tolerance="1cm")
+
+
+def test_parse_tolerance_units():
+    clip = make_clip(frames=10)  # unit 0.01 m: scene units are cm
+    height = kinematics.body_height(clip)
+    assert parse_tolerance("1cm", clip) == pytest.approx(1.0)
+    assert parse_tolerance("5mm", clip) == pytest.approx(0.5)
+    assert parse_tolerance("0.02 m", clip) == pytest.approx(2.0)
+    assert parse_tolerance("0.5%", clip) == pytest.approx(0.005 * height)
+    assert parse_tolerance("3", clip) == 3.0
+    assert parse_tolerance(0.25, clip) == 0.25
+    unknown = clip.with_metadata(unit=None)
+    with pytest.raises(mc.OptionError, match="unit is unknown"):
+        parse_tolerance("1cm", unknown)
+    with pytest.raises(mc.OptionError, match="must look like"):
+        parse_tolerance("one cm", clip)
+
+
+def test_tolerance_in_cm_against_the_metric():
+    clip = make_clip(frames=240, fps=60, seed=4)
+    for tol in (0.5, 2.0, 8.0):
+        kclip, stats = mc.compress(clip, tolerance=f"{tol}cm")
+        assert stats.max_error_cm <= tol * (1 + 1e-9)
+    # Tighter bounds need more keys.
+    counts = [mc.compress(clip, tolerance=f"{t}cm")[1].num_keys for t in (8.0, 2.0, 0.5)]
+    assert counts == sorted(counts) and counts[0] < counts[-1]
+
+
+def test_refine_matches_one_at_a_time_greedy():
+    clip = make_clip(frames=90, fps=30, seed=7)
+    truth = kinematics.world_positions(clip)
+    tol = 0.8
+    got = refine_to_tolerance(clip, np.array([0, 89]), tol, truth)
+    keys = [0, 89]
+    while True:  # brute force: the worst frame of the whole clip, one at a time
+        kc = clip.keyframed(sorted(keys))
+        err = error_report(clip, kc).position.max(axis=1)
+        if err.max() <= tol:
+            break
+        keys.append(int(np.argmax(err)))
+    assert got.tolist() == sorted(keys)
+
+
+def test_fill_to_count_is_nested_and_lowers_the_error():
+    clip = make_clip(frames=200, fps=60, seed=2)
+    start = np.array([0, 199])
+    errs, previous = [], set()
+    for n in (2, 5, 20, 60):
+        keys = fill_to_count(clip, start, n)
+        assert keys.size == n and keys[0] == 0 and keys[-1] == 199
+        assert previous <= set(keys.tolist())  # a bigger budget only adds keys
+        previous = set(keys.tolist())
+        errs.append(error_report(clip, clip.keyframed(keys)).position.max())
+    # An inserted key can raise the error a little elsewhere, but the trend is down.
+    assert errs[-1] < 0.2 * errs[0]
+
+
+def test_evenly_spaced():
+    assert evenly_spaced(11, 3).tolist() == [0, 5, 10]
+    assert evenly_spaced(5, 5).tolist() == [0, 1, 2, 3, 4]
+    for F, n in itertools.product([2, 7, 100, 101], [2, 3, 7, 50]):
+        k = evenly_spaced(F, n)
+        assert k.size == min(n, F) and k[0] == 0 and k[-1] == F - 1 and np.all(np.diff(k) > 0)
+
+
+def test_uniform_interval_in_seconds():
+    clip = make_clip(frames=121, fps=120)
+    kclip, _ = mc.compress(clip, "uniform", interval=0.25)
+    assert kclip.keys.tolist() == [0, 30, 60, 90, 120]
+
+
+def test_curve_simplify_matches_recursive_douglas_peucker():
+    P = kinematics.world_positions(make_clip(frames=150, fps=30, seed=9))
+    eps = 0.5
+
+    def recurse(a, b, out):
+        e, m = chord_error(P, a, b)
+        if e > eps:
+            recurse(a, m, out)
+            out.append(m)
+            recurse(m, b, out)
+
+    keys = [0]
+    recurse(0, 149, keys)
+    keys.append(149)
+    assert simplify_positions(P, max_error=eps).tolist() == keys
+
+
+def test_decimate_matches_brute_force_greedy_removal():
+    P = kinematics.world_positions(make_clip(frames=60, fps=30, seed=11))
+    target = 8
+    keys = list(range(60))
+    while len(keys) > target:
+        costs = [chord_error(P, keys[i - 1], keys[i + 1])[0] for i in range(1, len(keys) - 1)]
+        del keys[1 + int(np.argmin(costs))]
+    assert decimate_positions(P, num_keys=target).tolist() == keys
+
+
+def test_decimate_error_rule_stops_at_epsilon():
+    clip = make_clip(frames=120, fps=30, seed=12)
+    P = kinematics.world_positions(clip)
+    height = kinematics.body_height(clip)
+    keys = mc.compress(clip, "decimate", epsilon=1.0)[0].keys
+    worst = max(chord_error(P, a, b)[0] for a, b in zip(keys[:-1], keys[1:]))
+    assert worst <= 0.01 * height
+
+
+def test_methods_without_num_keys_are_trimmed_or_filled():
+    clip = make_clip(frames=100, fps=30)
+    assert mc.compress(clip, "none", ratio=0.1)[0].num_keys == 10  # trimmed by decimation
+    assert mc.compress(clip, "saliency", ratio=0.9)[0].num_keys == 90  # topped up by error-driven insertion
+
+
+def test_saliency_ratio_below_its_own_count_keeps_the_most_important():
+    clip = make_clip(frames=600, fps=120, seed=5)
+    own = mc.compress(clip)[0].keys
+    fewer = mc.compress(clip, num_keys=own.size - 3)[0].keys
+    assert set(fewer.tolist()) < set(own.tolist())
+
+
+def test_compress_params_are_recorded():
+    clip = make_clip(frames=100, fps=30)
+    kclip, _ = mc.compress(clip, "decimate", tolerance="1%")
+    assert kclip.metadata["compress:method"] == "decimate"
+    assert kclip.metadata["compress:params"] == {"epsilon": 1.0, "num_keys": 0, "tolerance": "1%"}
