@@ -154,6 +154,24 @@ def test_three_plays_every_cmu_clip_like_sample(node: str, cmu_outputs: list, tm
 
 
 @pytest.mark.realdata
+def test_validator_on_clips_from_other_sources(node: str, shared_data: Path, tmp_path: Path) -> None:
+    """Re-written Khronos samples (metres, unnamed joints) and BVH quirks: colons in names, 6-channel joints,
+    no End Site, one frame, a 2-frame fixture."""
+    sources = [shared_data / "gltf" / n for n in ("RiggedFigure.glb", "RiggedSimple.glb", "SimpleSkin.gltf")]
+    sources += [shared_data / "bvh" / n for n in ("20tab_test_freebvh.bvh", "blender_export_cmu_01-01_v01.bvh",
+                                                  "fairmotion_sinusoidal.bvh", "dme_rest_1frame.bvh",
+                                                  "bvh_anim_test_simple.bvh", "brekel_kinect_body1.bvh")]
+    files = []
+    for src in sources:
+        f = tmp_path / f"{src.stem}.glb"
+        api.write(f, api.read(src))
+        files.append(f)
+    for rep in _validate(node, files):
+        _clean(rep)
+        assert rep["infos"] == 0, rep["messages"]
+
+
+@pytest.mark.realdata
 def test_reader_agrees_with_three_on_sample_files(node: str, shared_data: Path, tmp_path: Path) -> None:
     """Third-party files: the reader's world joint positions equal three.js playback at the same times."""
     files = [shared_data / "gltf" / n for n in ("RiggedFigure.glb", "RiggedSimple.glb", "SimpleSkin.gltf")]

@@ -263,6 +263,13 @@ def test_unsupported_version_and_interpolation(good_gltf: Path) -> None:
         api.read(good_gltf)
 
 
+def test_compressed_buffer_views_are_refused(good_gltf: Path) -> None:
+    _edit(good_gltf, lambda d: d.update(extensionsUsed=["EXT_meshopt_compression"],
+                                        extensionsRequired=["EXT_meshopt_compression"]))
+    with pytest.raises(UnsupportedFeatureError, match="required extension EXT_meshopt_compression"):
+        api.read(good_gltf)
+
+
 def test_unknown_skin_option(good_gltf: Path) -> None:
     with pytest.raises(FormatError, match=r"no skin 'hero'; the file has 0:'skeleton'"):
         api.read(good_gltf, skin="hero")

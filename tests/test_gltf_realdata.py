@@ -19,15 +19,9 @@ from mocapcompress_gltf import resolve_unit_scale  # noqa: E402
 from mocapcompress_gltf._write import summary  # noqa: E402
 
 
-# The default compressor fails on this 3-frame file (a compression-stage issue, not glTF's).
-_COMPRESSOR_BUG = {"pybvh_full_precision_frame_time.bvh"}
-
-
-def _bvh_files() -> list:
+def _bvh_files() -> list[str]:
     folder = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"
-    names = sorted(p.name for p in folder.glob("*.bvh")) or ["absent"]
-    xfail = pytest.mark.xfail(reason="saliency rejects its own keys on a 3-frame clip", strict=False)
-    return [pytest.param(n, marks=xfail) if n in _COMPRESSOR_BUG else n for n in names]
+    return sorted(p.name for p in folder.glob("*.bvh")) or ["absent"]
 
 
 @pytest.mark.parametrize("name", _bvh_files())

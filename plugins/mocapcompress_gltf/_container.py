@@ -25,6 +25,7 @@ __all__ = ["Asset", "load"]
 _GLB_MAGIC = b"glTF"
 _CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
 _DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_BUFFER_EXTENSIONS = {"EXT_meshopt_compression", "KHR_meshopt_compression"}
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
@@ -189,6 +190,11 @@ def load(path: Path) -> Asset:
     version = str(doc.get("asset", {}).get("version", ""))
     if not version.startswith("2."):
         raise UnsupportedFeatureError(f"asset.version is {version or 'missing'!r}; only glTF 2.0 is read", path)
+    # Extensions that change how buffer views are stored would make every accessor read garbage.
+    packed = sorted(set(doc.get("extensionsRequired", [])) & _BUFFER_EXTENSIONS)
+    if packed:
+        raise UnsupportedFeatureError(f"required extension {', '.join(packed)} (compressed buffer views) is not read",
+                                      path)
     try:
         gltf = pygltflib.GLTF2.from_json(json.dumps(doc))
     except Exception as exc:  # pygltflib's decoder raises assorted types on malformed objects
