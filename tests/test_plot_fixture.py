@@ -1,6 +1,6 @@
 """The bundled walk that the pictures in docs/plots.md are drawn from, and its generator.
 
-``fixtures/plot_walk.bvh`` is a synthetic humanoid (16 joints, 5 end sites,
+``fixtures/plot_walk.bvh`` is a synthetic humanoid (15 joints, 5 end sites,
 centimetres, Y up) walking along +Z for 3 s at 60 fps, with two events a
 steady gait does not have: a head turn around 0.8 s and a right-arm wave
 around 2.1 s. It is written by the project's own BVH writer; regenerate it
@@ -36,18 +36,18 @@ _BONES = [
     ("Head_end", "Head", (0.0, 16.0, 0.0)),
     ("LeftArm", "Chest", (18.0, 17.0, 0.0)),
     ("LeftForeArm", "LeftArm", (0.0, -28.0, 0.0)),
-    ("LeftHand_end", "LeftForeArm", (0.0, -26.0, 0.0)),
+    ("LeftForeArm_end", "LeftForeArm", (0.0, -26.0, 0.0)),
     ("RightArm", "Chest", (-18.0, 17.0, 0.0)),
     ("RightForeArm", "RightArm", (0.0, -28.0, 0.0)),
-    ("RightHand_end", "RightForeArm", (0.0, -26.0, 0.0)),
+    ("RightForeArm_end", "RightForeArm", (0.0, -26.0, 0.0)),
     ("LeftUpLeg", "Hips", (9.0, -5.0, 0.0)),
     ("LeftLeg", "LeftUpLeg", (0.0, -42.0, 0.0)),
     ("LeftFoot", "LeftLeg", (0.0, -42.0, 0.0)),
-    ("LeftToe_end", "LeftFoot", (0.0, -6.0, 14.0)),
+    ("LeftFoot_end", "LeftFoot", (0.0, -6.0, 14.0)),
     ("RightUpLeg", "Hips", (-9.0, -5.0, 0.0)),
     ("RightLeg", "RightUpLeg", (0.0, -42.0, 0.0)),
     ("RightFoot", "RightLeg", (0.0, -42.0, 0.0)),
-    ("RightToe_end", "RightFoot", (0.0, -6.0, 14.0)),
+    ("RightFoot_end", "RightFoot", (0.0, -6.0, 14.0)),
 ]
 
 

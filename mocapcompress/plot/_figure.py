@@ -64,10 +64,13 @@ def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
     """
     fmt = output_format(path)
     path = Path(path)
-    # No date in SVG/PDF metadata, so the same command writes the same file.
+    # No date in SVG/PDF metadata, so the same command writes the same bytes.
     metadata = {"Date": None} if fmt in ("svg", "pdf") else None
+    import matplotlib
+
     try:
-        with OutputStage() as stage:
+        # A fixed salt makes the SVG element ids repeatable too (restored on exit).
+        with matplotlib.rc_context({"svg.hashsalt": "mocapcompress"}), OutputStage() as stage:
             fig.savefig(stage(path), format=fmt, dpi=fig.dpi, metadata=metadata)
     except OSError as exc:
         raise MocapError(f"{path}: {exc.strerror or exc}") from exc

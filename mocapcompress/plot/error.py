@@ -41,15 +41,21 @@ def draw_error(ax: Any, data: ErrorData, title: str | None = None) -> None:
         y = 1.0 - 0.035 * (i + 1)
         ax.plot(m.keys, np.full(m.keys.size, y), "|", color=colour, ms=7, mew=1.2,
                 transform=ax.get_xaxis_transform(), clip_on=False)
+    from matplotlib.ticker import MaxNLocator
+
     top = max(float(m.max_error.max()) for m in data.methods)
-    ax.set_ylim(0, (top if top > 0 else 1.0) * (1.12 + 0.05 * n))
+    # Rounding noise of a lossless result (1e-14) is no scale for an axis.
+    ax.set_ylim(0, (top if top > 1e-9 else 1.0) * (1.12 + 0.05 * n))
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlim(0, data.num_frames - 1)
     ax.set_xlabel("frame")
     ax.set_ylabel(f"max world joint error ({unit})")
     sec = ax.secondary_xaxis("top", functions=(lambda f: f / data.fps, lambda s: s * data.fps))
     sec.set_xlabel("time (s)")
     ax.grid(True, lw=0.4, alpha=0.5)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=min(n, 2), fontsize="small", frameon=False)
+    fig = ax.get_figure(root=True)
+    cols = 2 if fig.get_figwidth() * fig.dpi >= 900 else 1  # two columns of labels need the room
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=min(n, cols), fontsize="small", frameon=False)
     ax.set_title(title or f"reconstruction error at {data.num_keys} keys "
                  f"({100 * data.num_keys / data.num_frames:.1f}% of {data.num_frames} frames)", fontsize="medium")
 

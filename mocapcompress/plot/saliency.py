@@ -59,6 +59,9 @@ def draw_saliency(fig: Any, data: SaliencyData, title: str | None = None) -> tup
     ax_sal.plot(data.picks, data.saliency[data.picks], "o", mfc="none", mec=_PICK, ms=5)
     ax_sal.fill_between([], [], color=_RUN, alpha=0.45, label=f"candidate clusters ({len(data.runs)})")
     ax_sal.set_ylabel(f"saliency ({unit})")
+    from matplotlib.ticker import MaxNLocator
+
+    ax_sal.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax_sal.set_xlabel("frame")
     ax_sal.set_xlim(-0.5, frames[-1] + 0.5)
     ax_sal.set_ylim(bottom=0)
