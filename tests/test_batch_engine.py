@@ -26,6 +26,7 @@ from mocapcompress.progress import LogProgress, TerminalProgress, format_summary
 PLUGIN_SOURCE = '''
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -35,7 +36,7 @@ from mocapcompress.testing import make_clip
 
 def _read(path, *, seed_offset=0):
     try:
-        doc = json.loads(open(path, encoding="utf-8").read())
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
         frames = int(doc["frames"])
     except (ValueError, KeyError, TypeError):
         raise FormatError("not a fake clip", path, 1, 1) from None
