@@ -119,28 +119,46 @@ def rotation_order(channels: tuple[str, ...]) -> str:
     return axes + "".join(a for a in "XYZ" if a not in axes)
 
 
+#: Frames per block in the Euler -> quaternion pass: temporaries stay in cache.
+BLOCK = 512
+
+
 def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64]:
     """Quaternions ``(..., 4)`` from intrinsic Euler angles in degrees ``(..., 3)``.
 
     ``R = R_i(a) R_j(b) R_k(c)`` for ``order = ijk`` (three distinct axes): the
     same rotation as :func:`mocapcompress.rotations.from_euler` (scipy), written
-    out as the product of the three axis quaternions, which is several times
-    faster than scipy on long clips.
+    out as the product of the three axis quaternions. The half-angle sines and
+    cosines come from one ``tan`` of the quarter angle (``s = 2t / (1 + t^2)``,
+    ``c = (1 - t^2) / (1 + t^2)``, exact to rounding for angles within +-180
+    degrees): numpy's float64 ``tan`` is vectorised, ``sin`` and ``cos`` are not,
+    and this is the hot loop of reading a long file.
     """
-    half = np.radians(angles) * 0.5
-    s, c = np.sin(half), np.cos(half)
-    sa, sb, sc = s[..., 0], s[..., 1], s[..., 2]
-    ca, cb, cc = c[..., 0], c[..., 1], c[..., 2]
-    i, j, k = ("XYZ".index(a) for a in order)
-    eps = 1.0 if (j - i) % 3 == 1 else -1.0  # e_i x e_j = eps * e_k
-    q = np.empty(angles.shape[:-1] + (4,))
-    sa_cb, ca_sb = sa * cb, ca * sb
-    ca_cb, sa_sb = ca * cb, sa * sb
-    q[..., i] = cc * sa_cb + eps * sc * ca_sb
-    q[..., j] = cc * ca_sb - eps * sc * sa_cb
-    q[..., k] = sc * ca_cb + eps * cc * sa_sb
-    q[..., 3] = cc * ca_cb - eps * sc * sa_sb
-    return q
+    a = np.moveaxis(angles, -1, 0)
+    if a.size and np.abs(a).max() > 180.0:
+        # Whole turns only negate the axis quaternion: the same rotation.
+        a = a - 360.0 * np.rint(a * (1.0 / 360.0))
+    t = np.tan(a * (np.pi / 720.0))
+    t2 = t * t
+    inv = 1.0 / (1.0 + t2)
+    s = 2.0 * t * inv
+    c = (1.0 - t2) * inv
+    sa, sb, sc = s
+    ca, cb, cc = c
+    i, j, k = ("XYZ".index(x) for x in order)
+    # e_i x e_j = eps * e_k; eps = -1 for the "odd" orders flips the cross terms.
+    esc, ecc = (sc, cc) if (j - i) % 3 == 1 else (-sc, -cc)
+    sa_cb, ca_sb, ca_cb, sa_sb = sa * cb, ca * sb, ca * cb, sa * sb
+    q = np.empty((4,) + a.shape[1:])
+    np.multiply(cc, sa_cb, out=q[i])
+    q[i] += esc * ca_sb
+    np.multiply(cc, ca_sb, out=q[j])
+    q[j] -= esc * sa_cb
+    np.multiply(sc, ca_cb, out=q[k])
+    q[k] += ecc * sa_sb
+    np.multiply(cc, ca_cb, out=q[3])
+    q[3] -= esc * sa_sb
+    return np.moveaxis(q, 0, -1)
 
 
 def _build_clip(h: Hierarchy, values: NDArray[np.float64], fps: float, frame_time: str) -> Clip:
@@ -171,7 +189,8 @@ def _build_clip(h: Hierarchy, values: NDArray[np.float64], fps: float, frame_tim
     for order, members in groups.items():
         joints = [j for j, _ in members]
         cols = np.array([c for _, c in members])  # (n, 3)
-        rotations[:, joints] = euler_to_quat(values[:, cols], order)
+        for b in range(0, F, BLOCK):  # blocks of frames, each vectorised over frames and joints
+            rotations[b : b + BLOCK, joints] = euler_to_quat(values[b : b + BLOCK, cols], order)
     metadata = {
         "bvh:channels": tuple(h.channels),
         "bvh:orders": tuple(orders),

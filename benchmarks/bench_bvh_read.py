@@ -1,0 +1,85 @@
+"""BVH read speed against bare ``numpy.loadtxt`` on the same motion block, in the same run.
+
+    python benchmarks/bench_bvh_read.py [REPEATS]
+
+Files: a generated 10,000-frame, 31-joint BVH (96 channels, like the CMU
+conversions) and every CMU file in ``../shared/data/bvh/`` (by the MANIFEST's
+licence column). For each: best-of-REPEATS wall time of ``mocapcompress.read``
+end to end (file read, hierarchy, motion block, Euler -> quaternions, ``Clip``
+validation) and of ``np.loadtxt(path, skiprows=header_lines)`` on the same
+file. Prints a Markdown table; the target is ``read / loadtxt <= 1.5``.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mocapcompress import api
+from mocapcompress.testing import make_clip, make_skeleton
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data"
+
+
+def best(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def header_lines(path: Path) -> int:
+    with open(path, "rb") as fh:
+        for i, line in enumerate(fh, 1):
+            if line.lstrip().lower().startswith(b"frame time"):
+                return i
+    raise ValueError(f"{path}: no Frame Time line")
+
+
+def cmu_files() -> list[Path]:
+    if not (SHARED / "MANIFEST.tsv").is_file():
+        return []
+    with open(SHARED / "MANIFEST.tsv", newline="") as fh:
+        rows = [r for r in csv.reader(fh, delimiter="\t") if r and r[0].startswith("bvh/")]
+    return sorted(SHARED / r[0] for r in rows if "CMU Graphics Lab" in r[-1])
+
+
+def generated(folder: Path) -> Path:
+    sk = make_skeleton(chain=6, branches=5)  # 31 joints with channels + 5 end sites
+    clip = make_clip(frames=10_000, fps=120.0, skeleton=sk)
+    path = folder / "generated_10000x31.bvh"
+    api.write(path, clip)
+    return path
+
+
+def main(repeats: int = 5) -> None:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        files = [generated(Path(tmp))] + cmu_files()
+        for path in files:
+            skip = header_lines(path)
+            api.read(path)  # warm caches and imports
+            t_read = best(lambda: api.read(path), repeats)
+            t_loadtxt = best(lambda: np.loadtxt(path, skiprows=skip, comments=None), repeats)
+            clip = api.read(path)
+            rows.append((path.name, clip.num_frames, path.stat().st_size / 2**20, t_read, t_loadtxt))
+    print(f"best of {repeats}; Python {sys.version.split()[0]}, NumPy {np.__version__}\n")
+    print("| file | frames | MiB | read ms | loadtxt ms | read / loadtxt |")
+    print("|------|-------:|----:|--------:|-----------:|---------------:|")
+    for name, frames, mib, t_read, t_lt in rows:
+        print(f"| {name} | {frames} | {mib:.2f} | {1e3 * t_read:.1f} | {1e3 * t_lt:.1f} | {t_read / t_lt:.2f} |")
+    ratios = np.array([r[3] / r[4] for r in rows])
+    print(f"\nratio: median {np.median(ratios):.2f}, max {ratios.max():.2f}, "
+          f"total {sum(r[3] for r in rows) / sum(r[4] for r in rows):.2f}")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 5)
