@@ -198,8 +198,8 @@ def _dask_client(address: str, workers: int | None):
         return distributed.Client(cluster), cluster
     try:
         return distributed.Client(address, timeout="20s"), None
-    except OSError as exc:
-        raise MocapError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+    except (OSError, ValueError) as exc:  # refused, timed out, or not an address
+        raise MocapError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from exc
 
 
 def _run_dask(jobs: Sequence[Job], address: str, workers: int | None) -> Generator[BatchResult, None, None]:

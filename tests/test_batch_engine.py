@@ -443,3 +443,9 @@ def test_cli_passes_every_option_through(fake: Path) -> None:
     doc = json.loads((fake / "out" / "x.fout").read_text())
     assert doc["note"] == "cli" and len(doc["keys"]) == 6
     assert json.loads((fake / "r.json").read_text())["results"][0]["keys"] == 6
+
+
+def test_unreachable_dask_scheduler_is_one_error(fake: Path) -> None:
+    _clip_file(fake / "lib" / "x.fake")
+    with pytest.raises(MocapError, match="cannot reach the Dask scheduler at 'not-an-address::::'"):
+        batch(fake / "lib", fake / "out", "fout", dask="not-an-address::::")
