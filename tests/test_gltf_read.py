@@ -263,6 +263,26 @@ def test_unsupported_version_and_interpolation(good_gltf: Path) -> None:
         api.read(good_gltf)
 
 
+def test_bad_node_values(good_gltf: Path) -> None:
+    _edit(good_gltf, lambda d: d["nodes"][8].update(rotation=[0, 0, 0, 0]))
+    with pytest.raises(FormatError, match=r"g\.gltf: node 'b1_end': .*rotation non-zero"):
+        api.read(good_gltf)
+
+
+def test_non_finite_key_values(good_gltf: Path) -> None:
+    side = good_gltf.with_suffix(".bin")
+    doc = json.loads(good_gltf.read_text())
+    anim = doc["animations"][0]
+    out = doc["accessors"][anim["samplers"][-1]["output"]]
+    offset = doc["bufferViews"][out["bufferView"]].get("byteOffset", 0) + out.get("byteOffset", 0)
+    data = bytearray(side.read_bytes())
+    data[offset : offset + 4] = np.float32(np.nan).tobytes()
+    side.write_bytes(bytes(data))
+    message = r"g\.gltf: animations\[0\]\.channels\[\d+\]: translation output has a non-finite value at element 0"
+    with pytest.raises(FormatError, match=message):
+        api.read(good_gltf)
+
+
 def test_compressed_buffer_views_are_refused(good_gltf: Path) -> None:
     _edit(good_gltf, lambda d: d.update(extensionsUsed=["EXT_meshopt_compression"],
                                         extensionsRequired=["EXT_meshopt_compression"]))

@@ -281,3 +281,26 @@ def test_missing_pygltflib(tmp_path: Path, kclip: KeyframedClip, monkeypatch: py
     with pytest.raises(MissingDependencyError, match=r"pip install 'mocapcompress\[gltf\]'"):
         api.write(out, kclip)
     assert not out.exists()
+
+
+def test_non_finite_values_are_refused(tmp_path: Path, kclip: KeyframedClip) -> None:
+    from mocapcompress.errors import MocapError
+
+    t = kclip.translations.copy()
+    t[3, 0, 1] = np.inf
+    bad = KeyframedClip(kclip.skeleton, kclip.fps, kclip.num_frames, kclip.keys, kclip.rotations, t)
+    out = tmp_path / "x.glb"
+    with pytest.raises(MocapError, match="translations has a non-finite value at key 3, joint 'root'"):
+        api.write(out, bad)
+    assert not out.exists()
+
+
+def test_cubic_interpolation_is_refused(tmp_path: Path, kclip: KeyframedClip, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mocapcompress import model
+    from mocapcompress.errors import UnsupportedFeatureError
+
+    monkeypatch.setattr(model, "INTERPOLATIONS", ("linear", "cubic"))
+    cubic = KeyframedClip(kclip.skeleton, kclip.fps, kclip.num_frames, kclip.keys, kclip.rotations,
+                          kclip.translations, interpolation="cubic")
+    with pytest.raises(UnsupportedFeatureError, match="writes LINEAR keys; got 'cubic'"):
+        api.write(tmp_path / "c.glb", cubic)

@@ -66,12 +66,12 @@ def _parents(asset: Asset) -> list[int]:
     return parent
 
 
-def _chain_to_root(node: int, parent: list[int]) -> list[int]:
+def _chain_to_root(node: int, parent: list[int], asset: Asset) -> list[int]:
     chain = [node]
     while parent[chain[-1]] >= 0:
         chain.append(parent[chain[-1]])
         if len(chain) > len(parent):
-            raise FormatError("the node hierarchy has a cycle")
+            raise asset.error(f"the node hierarchy has a cycle through node {node}")
     return chain[::-1]
 
 
@@ -104,6 +104,9 @@ def _channels(asset: Asset, anim_index: int) -> dict[int, dict[str, Channel]]:
         want = inputs.size * (3 if interp == "CUBICSPLINE" else 1)
         if outputs.shape != (want, _PATHS[path]):
             raise asset.error(f"{where}: {path} output has shape {outputs.shape}, expected ({want}, {_PATHS[path]})")
+        if not np.all(np.isfinite(outputs)):
+            k = int(np.argwhere(~np.isfinite(outputs))[0][0])
+            raise asset.error(f"{where}: {path} output has a non-finite value at element {k}")
         out.setdefault(node, {})[path] = (inputs, outputs, interp)
     if not out:
         raise UnsupportedFeatureError(f"animations[{anim_index}] animates no node translation, rotation or scale",
@@ -117,9 +120,13 @@ def _static_trs(node: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], ND
         t, r, s = _decompose(m[None])
         return t[0], r[0], s[0]
     t = np.asarray(node.translation if node.translation is not None else [0.0, 0.0, 0.0], np.float64)
-    r = rot.normalize(node.rotation if node.rotation is not None else rot.IDENTITY)
+    r = np.asarray(node.rotation if node.rotation is not None else rot.IDENTITY, np.float64)
     s = np.asarray(node.scale if node.scale is not None else [1.0, 1.0, 1.0], np.float64)
-    return t, r, s
+    if t.shape != (3,) or r.shape != (4,) or s.shape != (3,) or not np.linalg.norm(r) > 0 or not (
+        np.all(np.isfinite(t)) and np.all(np.isfinite(r)) and np.all(np.isfinite(s))
+    ):
+        raise FormatError(f"node {node.name!r}: translation/rotation/scale must be 3/4/3 finite numbers, rotation non-zero")
+    return t, rot.normalize(r), s
 
 
 def _node_trs(asset: Asset, n: int, chans: dict[int, dict[str, Channel]], times: NDArray[np.float64]
@@ -205,6 +212,17 @@ def read(path: str | Path, *, skin: str = "", animation: str = "", fps: float = 
          sparse: bool = True) -> Clip | KeyframedClip:
     """Read one skinned animation; see the module docstring and ``docs/formats/gltf.md``."""
     path = Path(path)
+    try:
+        return _read(path, skin, animation, fps, sparse)
+    except FormatError as exc:
+        if exc.path is None:
+            raise FormatError(exc.message, path) from None
+        raise
+    except ValueError as exc:  # the model's own checks: non-finite or non-unit values that got through
+        raise FormatError(f"the animation does not make a valid clip: {exc}", path) from None
+
+
+def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool) -> Clip | KeyframedClip:
     asset = load(path)
     g = asset.gltf
     skin_i = _pick(g.skins, skin, "skin", asset)
@@ -216,7 +234,7 @@ def read(path: str | Path, *, skin: str = "", animation: str = "", fps: float = 
     if any(not isinstance(n, int) or not 0 <= n < len(nodes) for n in skin_joints):
         raise asset.error(f"skins[{skin_i}].joints refers to a node that does not exist ({len(nodes)} nodes)")
     parent = _parents(asset)
-    chains = {n: _chain_to_root(n, parent) for n in skin_joints}
+    chains = {n: _chain_to_root(n, parent, asset) for n in skin_joints}
     joints = _topological(list(dict.fromkeys(skin_joints)), chains)
     jset = set(joints)
     chans = _channels(asset, anim_i)

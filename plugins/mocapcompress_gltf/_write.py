@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress import rotations as rot
-from mocapcompress.errors import MissingDependencyError, UnsupportedFeatureError
+from mocapcompress.errors import MissingDependencyError, MocapError, UnsupportedFeatureError
 from mocapcompress.model import Clip, KeyframedClip
 
 from ._mesh import figure_mesh
@@ -187,6 +187,14 @@ def _extras(kclip: KeyframedClip, scale: float, how: str, fmt_extra: dict[str, A
     return _jsonable(out)
 
 
+def _check_finite(kclip: KeyframedClip) -> None:
+    for what, arr in (("rotations", kclip.rotations), ("translations", kclip.translations), ("scales", kclip.scales)):
+        if arr is not None and not np.all(np.isfinite(arr)):
+            k, j = np.argwhere(~np.isfinite(arr))[0][:2]
+            name = kclip.skeleton.names[j]
+            raise MocapError(f"cannot write glTF: {what} has a non-finite value at key {k}, joint {name!r}")
+
+
 def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool = True,
           extra: dict[str, Any] | None = None) -> tuple[Any, bytes, dict[str, Any]]:
     """The glTF document and its binary buffer for ``kclip``.
@@ -205,6 +213,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     lib = _pygltflib()
     sk = kclip.skeleton
     J = sk.num_joints
+    _check_finite(kclip)
     scale, how = resolve_unit_scale(kclip, unit_scale)
     gltf = lib.GLTF2(asset=lib.Asset(version="2.0", generator=GENERATOR))
     blob = _Blob(gltf, lib)
@@ -303,6 +312,7 @@ def encode(kclip: KeyframedClip, suffix: str = ".glb", *, unit_scale: float | No
     info : dict
         See :func:`build`; with ``bytes``, ``dense_bytes`` and ``size_ratio`` when measured.
     """
+    _check_finite(kclip)
     opts = dict(unit_scale=unit_scale, mesh=mesh)
     extra: dict[str, Any] = {}
     if size_ratio:
