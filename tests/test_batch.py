@@ -7,7 +7,6 @@ read-only and never copied into the project).
 from __future__ import annotations
 
 import io
-import os
 import shutil
 import signal
 import subprocess
