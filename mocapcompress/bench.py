@@ -18,6 +18,7 @@ import numpy as np
 
 from .compress import select
 from .compress.budget import budget_count
+from .errors import OptionError
 from .metrics import measure
 from .model import Clip, KeyframedClip
 
@@ -59,6 +60,7 @@ def bench_clip(
     methods: Sequence[str] = DEFAULT_METHODS,
     ratio: float | None = None,
     unit: float | None = None,
+    skip: int = 0,
 ) -> list[BenchRow]:
     """Run ``methods`` on one clip at one key budget.
 
@@ -74,12 +76,19 @@ def bench_clip(
         Budget ``max(2, round(ratio * frames))`` for every method.
     unit : float, optional
         Metres per scene unit, for clips whose source does not say (for cm columns).
+    skip : int
+        Leave out the first ``skip`` frames (a T-pose lead-in, say).
     """
     if not methods:
-        raise ValueError("bench needs at least one method")
+        raise OptionError("bench needs at least one method")
     dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
     if unit is not None:
         dense = dense.with_metadata(unit=float(unit))
+    if skip:
+        if not 0 <= skip < dense.num_frames:
+            raise OptionError(f"{name}: cannot skip {skip} of its {dense.num_frames} frames")
+        dense = Clip(dense.skeleton, dense.fps, dense.rotations[skip:], dense.translations[skip:],
+                     None if dense.scales is None else dense.scales[skip:], dense.metadata)
     budget = None if ratio is None else budget_count(ratio, dense.num_frames)
     rows = []
     for method in methods:
@@ -122,6 +131,7 @@ def run_bench(
     unit: float | None = None,
     from_format: str | None = None,
     read_options: dict[str, Any] | None = None,
+    skip: int = 0,
 ) -> list[BenchRow]:
     """:func:`bench_clip` on every file of ``paths``, read with :func:`mocapcompress.api.read`."""
     from . import api
@@ -129,7 +139,7 @@ def run_bench(
     rows: list[BenchRow] = []
     for path in paths:
         clip = api.read(path, from_format, **(read_options or {}))
-        rows += bench_clip(clip, os.path.basename(os.fspath(path)), methods, ratio, unit)
+        rows += bench_clip(clip, os.path.basename(os.fspath(path)), methods, ratio, unit, skip)
     return rows
 
 

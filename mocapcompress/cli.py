@@ -74,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="metres per scene unit for clips whose format does not say (enables the cm columns)")
     p.add_argument("--from", dest="from_format", metavar="NAME")
     p.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--skip", type=int, default=0, metavar="N",
+                   help="leave out each clip's first N frames (a T-pose lead-in, say)")
     p.add_argument("--json", action="store_true", help="print the rows and the summary as JSON")
 
     p = sub.add_parser("formats", help="list readers, writers and compressors")
@@ -185,7 +187,8 @@ def _cmd_bench(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     if not methods:
         raise OptionError("--methods needs at least one compressor name")
     rows = bench.run_bench(args.clips, methods, ratio=args.ratio, unit=args.unit,
-                           from_format=args.from_format, read_options=parse_option_pairs(args.read_option))
+                           from_format=args.from_format, read_options=parse_option_pairs(args.read_option),
+                           skip=args.skip)
     summary = bench.summarize(rows)
     if args.json:
         json.dump({"rows": [r.as_dict() for r in rows], "summary": summary}, out, indent=2)

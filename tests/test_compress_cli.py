@@ -71,3 +71,10 @@ def test_bench_ratio_and_methods_table(two_clips, capsys):
 def test_bench_unknown_method_is_an_error(two_clips, capsys):
     assert main(["bench", str(two_clips[0]), "--methods", "saliency,nope"]) == 1
     assert "no compressor named 'nope'" in capsys.readouterr().err
+
+
+def test_bench_skip_drops_the_lead_in(two_clips, capsys):
+    assert main(["bench", str(two_clips[0]), "--methods", "uniform", "--skip", "40", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["rows"][0]["frames"] == 200
+    assert main(["bench", str(two_clips[0]), "--skip", "240"]) == 1
+    assert "cannot skip 240" in capsys.readouterr().err

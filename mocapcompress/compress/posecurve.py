@@ -44,11 +44,12 @@ def chord_error(P: NDArray[np.float64], a: int, b: int) -> tuple[float, int]:
     """
     if b - a < 2:
         return 0.0, a
-    t = (np.arange(1, b - a, dtype=np.float64) / (b - a))[:, None, None]
-    chord = P[a] + t * (P[b] - P[a])
-    d = np.sqrt(((P[a + 1 : b] - chord) ** 2).sum(axis=-1)).max(axis=1)
-    i = int(np.argmax(d))
-    return float(d[i]), a + 1 + i
+    # Few numpy calls on purpose: the baselines call this once per heap step.
+    t = np.arange(1.0, b - a)[:, None, None] * (1.0 / (b - a))
+    r = P[a + 1 : b] - P[a] - t * (P[b] - P[a])
+    d2 = np.einsum("fjc,fjc->fj", r, r).max(axis=1)
+    i = int(np.argmax(d2))
+    return float(np.sqrt(d2[i])), a + 1 + i
 
 
 def single_frame_errors(P: NDArray[np.float64]) -> NDArray[np.float64]:
