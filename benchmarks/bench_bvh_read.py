@@ -60,6 +60,23 @@ def generated(folder: Path) -> Path:
     return path
 
 
+def stages(path: Path, repeats: int) -> dict[str, float]:
+    """Best time of each reader stage (internal functions of the BVH plugin)."""
+    from mocapcompress_bvh import _hierarchy, _motion, _read
+
+    data = path.read_bytes()
+    src = _hierarchy.Source(str(path), data)
+    end = _read._MOTION.search(data).end()
+    h = _hierarchy.parse_hierarchy(src, end)
+    labels = [""] * h.num_channels
+    motion = _motion.parse_motion(src, end, h.num_channels, labels)
+    return {
+        "hierarchy": best(lambda: _hierarchy.parse_hierarchy(src, end), repeats),
+        "motion block": best(lambda: _motion.parse_motion(src, end, h.num_channels, labels), repeats),
+        "quaternions + Clip": best(lambda: _read._build_clip(h, motion.values, 120.0, "x"), repeats),
+    }
+
+
 def main(repeats: int = 5) -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -71,11 +88,14 @@ def main(repeats: int = 5) -> None:
             t_loadtxt = best(lambda: np.loadtxt(path, skiprows=skip, comments=None), repeats)
             clip = api.read(path)
             rows.append((path.name, clip.num_frames, path.stat().st_size / 2**20, t_read, t_loadtxt))
+            if path.name.startswith("generated"):
+                split = stages(path, repeats)
     print(f"best of {repeats}; Python {sys.version.split()[0]}, NumPy {np.__version__}\n")
     print("| file | frames | MiB | read ms | loadtxt ms | read / loadtxt |")
     print("|------|-------:|----:|--------:|-----------:|---------------:|")
     for name, frames, mib, t_read, t_lt in rows:
         print(f"| {name} | {frames} | {mib:.2f} | {1e3 * t_read:.1f} | {1e3 * t_lt:.1f} | {t_read / t_lt:.2f} |")
+    print("\nstages of the generated file: " + ", ".join(f"{k} {1e3 * v:.1f} ms" for k, v in split.items()))
     ratios = np.array([r[3] / r[4] for r in rows])
     print(f"\nratio: median {np.median(ratios):.2f}, max {ratios.max():.2f}, "
           f"total {sum(r[3] for r in rows) / sum(r[4] for r in rows):.2f}")
