@@ -128,7 +128,9 @@ def _run_inline(jobs: Sequence[Job], on_start: Callable[[Job], None]) -> Generat
         yield run_job(job)
 
 
-def _pool_pass(queue: deque[Job], workers: int) -> Generator[BatchResult, None, list[Job]]:
+def _pool_pass(
+    queue: deque[Job], workers: int, on_start: Callable[[Job], None]
+) -> Generator[BatchResult, None, list[Job]]:
     """Run jobs from ``queue`` on a fresh pool until it is empty or the pool breaks.
 
     At most ``2 * workers`` jobs are in flight, so a break (a worker killed,
@@ -141,6 +143,7 @@ def _pool_pass(queue: deque[Job], workers: int) -> Generator[BatchResult, None, 
                 while queue and len(pending) < 2 * workers:
                     try:
                         pending[pool.submit(run_job, queue[0])] = queue[0]
+                        on_start(queue[0])  # submitted: running or next in line
                     except BrokenProcessPool:
                         if not pending:
                             return []  # nothing in flight to blame: the caller starts a new pool
@@ -165,13 +168,15 @@ def _pool_pass(queue: deque[Job], workers: int) -> Generator[BatchResult, None, 
     return []
 
 
-def _run_pool(jobs: Sequence[Job], workers: int) -> Generator[BatchResult, None, None]:
+def _run_pool(
+    jobs: Sequence[Job], workers: int, on_start: Callable[[Job], None]
+) -> Generator[BatchResult, None, None]:
     queue = deque(jobs)
     while queue:
-        suspects = yield from _pool_pass(queue, workers)
+        suspects = yield from _pool_pass(queue, workers, on_start)
         for job in suspects:
             # Alone on a pool of one, a crash is pinned on the job that causes it.
-            if (yield from _pool_pass(deque([job]), 1)):
+            if (yield from _pool_pass(deque([job]), 1, on_start)):
                 yield BatchResult(job.src, job.dst, "failed", "worker process died (killed, out of memory or crashed)")
 
 
@@ -350,7 +355,7 @@ def _execute(
         yield from _run_dask(todo, dask, jobs)
         return
     workers = min(jobs or os.cpu_count() or 1, len(todo))
-    yield from _run_inline(todo, on_start) if workers <= 1 else _run_pool(todo, workers)
+    yield from _run_inline(todo, on_start) if workers <= 1 else _run_pool(todo, workers, on_start)
 
 
 class _Reporter:

@@ -1,8 +1,8 @@
 """Showing a batch: a progress bar on a terminal, plain log lines otherwise, a summary at the end.
 
 Both reporters implement the protocol :func:`mocapcompress.batch.batch`
-calls: ``start(total)``, ``started(job)`` (in-process runs only, where the
-current file is known before it finishes), ``finished(result, done, total)``
+calls: ``start(total)``, ``started(job)`` (when a job starts in-process or
+is handed to a pool process; Dask runs do not report starts), ``finished(result, done, total)``
 and ``close(results)``.
 """
 
@@ -65,16 +65,18 @@ class TerminalProgress(_Base):
         self.min_interval = min_interval
         self._last_draw = 0.0
         self._done = 0
-        self._failures: list[str] = []
+        self._started = False
 
     def started(self, job: Job) -> None:
         super().started(job)
+        self._started = True
         self._draw(force=True)
 
     def finished(self, result: BatchResult, done: int, total: int) -> None:
         self._done, self.total = done, total
         self.ran += result.status != "skipped"
-        self.current = Path(result.src).name
+        if not self._started:  # Dask: no start events, show the latest file instead
+            self.current = Path(result.src).name
         if result.status == "failed":
             # Failures scroll above the bar, so none is lost when the bar is redrawn.
             self._clear()

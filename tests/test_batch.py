@@ -7,6 +7,7 @@ read-only and never copied into the project).
 from __future__ import annotations
 
 import io
+import json
 import shutil
 import signal
 import subprocess
@@ -73,8 +74,6 @@ def test_real_and_broken_files(shared_data: Path, tmp_path: Path) -> None:
     code = main_batch([str(lib), "--out", str(out), "--to", "bvh", "-j", "2",
                        "--report", str(tmp_path / "report.json")], io.StringIO(), err)
     assert code == 1
-
-    import json
 
     results = {Path(r["src"]).relative_to(lib).as_posix(): r for r in json.loads((tmp_path / "report.json").read_text())["results"]}
     assert set(results) == {p.relative_to(lib).as_posix() for p in good} | set(broken)
@@ -148,8 +147,6 @@ def test_killed_batch_resumes_to_the_same_outputs(shared_data: Path, tmp_path: P
 def test_dask_local_and_process_pool_match_in_process(shared_data: Path, tmp_path: Path) -> None:
     lib = tmp_path / "lib"
     _real_library(shared_data, lib)
-    import json
-
     runs = {}
     for name, extra in (("j1", ["-j", "1"]), ("j2", ["-j", "2"]), ("dask", ["--dask", "local"])):
         report = tmp_path / f"{name}.json"
