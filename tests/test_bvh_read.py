@@ -173,3 +173,13 @@ def test_every_shared_file_reads_as_the_manifest_says(path: Path, shared_data: P
     non_root_six = sum(1 for j in range(1, sk.num_joints) if len(layout[j]) == 6)
     assert non_root_six == (int(six.group(1)) if six else 0)
     assert np.isfinite(clip.rotations).all() and np.isfinite(clip.translations).all()
+
+
+def test_old_mac_line_endings(fixtures_dir: Path, tmp_path: Path) -> None:
+    data = (fixtures_dir / "bvh_mixed_orders.bvh").read_bytes().replace(b"\n", b"\r")
+    path = tmp_path / "cr.bvh"
+    path.write_bytes(data)
+    clip = api.read(path)
+    ref = api.read(fixtures_dir / "bvh_mixed_orders.bvh")
+    np.testing.assert_array_equal(clip.rotations, ref.rotations)
+    np.testing.assert_array_equal(clip.translations, ref.translations)

@@ -170,3 +170,16 @@ def test_sparse_bvh_without_its_sidecar_is_a_valid_k_frame_bvh(path: Path, tmp_p
     # The root's first three channels are its position in these files: the key poses' root positions.
     assert clip.metadata["bvh:channels"][0][:3] == ("Xposition", "Yposition", "Zposition")
     np.testing.assert_allclose(values[:, :3], kclip.translations[:, 0], atol=1e-6)
+
+
+@pytest.mark.parametrize("ext, module", [(".glb", "pygltflib"), (".usda", "pxr")])
+def test_sparse_bvh_to_other_formats_keeps_the_original_timing(ext: str, module: str, tmp_path: Path) -> None:
+    pytest.importorskip(module)
+    clip = make_clip(frames=61, fps=30.0)
+    src = tmp_path / "sparse.bvh"
+    api.write(src, clip.keyframed([0, 10, 33, 60]))
+    dst = tmp_path / f"out{ext}"
+    assert api.convert(src, dst) is None  # a sparse input passes through with its own keys
+    back = api.read(dst)
+    assert isinstance(back, KeyframedClip)
+    assert back.keys.tolist() == [0, 10, 33, 60] and back.num_frames == 61 and back.fps == pytest.approx(30.0)
