@@ -130,14 +130,15 @@ def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64
     same rotation as :func:`mocapcompress.rotations.from_euler` (scipy), written
     out as the product of the three axis quaternions. The half-angle sines and
     cosines come from one ``tan`` of the quarter angle (``s = 2t / (1 + t^2)``,
-    ``c = (1 - t^2) / (1 + t^2)``, exact to rounding for angles within +-180
-    degrees): numpy's float64 ``tan`` is vectorised, ``sin`` and ``cos`` are not,
+    ``c = (1 - t^2) / (1 + t^2)``, exact to rounding for angles within +-360
+    degrees, the range they are reduced to): numpy's float64 ``tan`` is vectorised, ``sin`` and ``cos`` are not,
     and this is the hot loop of reading a long file.
     """
     a = np.moveaxis(angles, -1, 0)
-    if a.size and np.abs(a).max() > 180.0:
-        # Whole turns only negate the axis quaternion: the same rotation.
-        a = a - 360.0 * np.rint(a * (1.0 / 360.0))
+    if a.size and np.abs(a).max() > 360.0:
+        # Two whole turns leave an axis quaternion unchanged (one turn would negate it), so
+        # the result stays a continuous function of the angles: no sign flips to repair later.
+        a = a - 720.0 * np.rint(a * (1.0 / 720.0))
     t = np.tan(a * (np.pi / 720.0))
     t2 = t * t
     inv = 1.0 / (1.0 + t2)
