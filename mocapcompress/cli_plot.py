@@ -36,6 +36,21 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _frame_range(text: str) -> tuple[int, int]:
+    start, sep, end = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(start), int(end)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} must look like START:END (frame numbers)") from None
+
+
+def _window_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--frames", type=_frame_range, metavar="START:END",
+                   help="show only frames START..END (inclusive); the computation still uses the whole clip")
+
+
 def _common(p: argparse.ArgumentParser, kind: str) -> None:
     w, h = _SIZES[kind]
     p.add_argument("input", type=Path, metavar="FILE", help="motion file (any format a reader handles)")
@@ -78,6 +93,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         "(default: the joint's most salient curve)")
     p.add_argument("--ratio", type=float, help="show the keys of an exact budget, max(2, round(R * frames)) "
                    "(default: the method's own keys)")
+    _window_argument(p)
     _saliency_arguments(p)
 
     p = sub.add_parser("error", help="world joint error over time per method, at one key budget",
@@ -91,6 +107,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     budget.add_argument("--num-keys", type=_positive_int, dest="num_keys", help="key budget as a count")
     p.add_argument("--unit", choices=("cm", "%", "units"),
                    help="error unit (default: cm when the file's unit is known, else %% of body height)")
+    _window_argument(p)
 
     p = sub.add_parser("poses", help="contact sheet of the key poses as stick figures (front and side)",
                        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -151,7 +168,7 @@ def _cmd_saliency(args: argparse.Namespace, out: TextIO) -> int:
     if args.ratio is not None:
         keys = compress(clip, "saliency", ratio=args.ratio, **opts)[0].keys
     joint = args.joint or most_informative_joint(clip, keys, **opts)
-    path, data = plot_saliency(clip, _output(args), joint, args.channel, keys=keys,
+    path, data = plot_saliency(clip, _output(args), joint, args.channel, keys=keys, window=args.frames,
                                width=args.width, height=args.height, dpi=args.dpi, **opts)
     print(f"wrote {path}: {data.label}, {len(data.runs)} candidate clusters, "
           f"{data.kept_picks.size} of {data.keys.size} keys nominated by this curve", file=out)
@@ -165,7 +182,7 @@ def _cmd_error(args: argparse.Namespace, out: TextIO) -> int:
     if not methods:
         raise OptionError("--methods needs at least one compressor name")
     path, data = plot_error(_read(args), _output(args), methods, ratio=args.ratio, num_keys=args.num_keys,
-                            unit=args.unit, width=args.width, height=args.height, dpi=args.dpi)
+                            unit=args.unit, window=args.frames, width=args.width, height=args.height, dpi=args.dpi)
     suffix = "%" if data.unit == "%" else f" {data.unit}"
     summary = ", ".join(f"{m.method} max {m.max_error.max():.3g}{suffix}" for m in data.methods)
     print(f"wrote {path}: {data.num_keys} keys each; {summary}", file=out)

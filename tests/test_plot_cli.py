@@ -19,7 +19,8 @@ from mocapcompress.plot.data import saliency_data
 from mocapcompress.testing import make_clip
 from test_plot_images import assert_png, assert_svg
 
-WALK = Path(__file__).resolve().parents[1] / "fixtures" / "plot_walk.bvh"
+ROOT = Path(__file__).resolve().parents[1]
+WALK = ROOT / "fixtures" / "plot_walk.bvh"
 
 
 def run(*argv: str) -> tuple[int, str, str]:
@@ -64,6 +65,14 @@ def test_saliency_default_output_and_joint(tmp_path: Path, bvh: Path, monkeypatc
     assert_png(tmp_path / "synthetic_saliency.png", 1200, 700)
 
 
+def test_frames_window(tmp_path: Path, bvh: Path) -> None:
+    for kind in ("saliency", "error"):
+        target = tmp_path / f"{kind}.png"
+        code, out, err = run(kind, str(bvh), "--frames", "20:80", "-o", str(target), "--width", "500", "--height", "300")
+        assert code == 0, err
+        assert_png(target, 500, 300)
+
+
 def test_error_command(tmp_path: Path, bvh: Path) -> None:
     code, out, err = run("error", str(bvh), "--methods", "saliency,uniform", "--ratio", "0.1",
                          "-o", str(tmp_path / "e.png"), "--width", "640", "--height", "360")
@@ -102,6 +111,7 @@ def test_poses_command_dense_and_sparse(tmp_path: Path, bvh: Path) -> None:
     (["error", "{bvh}", "--methods", "saliency,nope"], "nope"),
     (["error", "{bvh}", "--unit", "cm"], "unit is unknown"),
     (["poses", "{tmp}/missing.bvh"], "no such file"),
+    (["error", "{bvh}", "--frames", "50:10"], "frame range 50:10"),
 ])
 def test_errors_are_one_line_and_exit_1(tmp_path: Path, bvh: Path, argv: list[str], message: str) -> None:
     code, out, err = run(*[a.format(bvh=bvh, tmp=tmp_path) for a in argv])
@@ -114,6 +124,7 @@ def test_usage_errors_exit_2(bvh: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert run("sideways", str(bvh))[0] == 2
     assert run("poses", str(bvh), "--max-poses", "0")[0] == 2
     assert run("error", str(bvh), "--ratio", "0.1", "--num-keys", "5")[0] == 2
+    assert run("saliency", str(bvh), "--frames", "10-20")[0] == 2
 
 
 def test_missing_matplotlib_exit_1(tmp_path: Path, bvh: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -125,17 +136,30 @@ def test_missing_matplotlib_exit_1(tmp_path: Path, bvh: Path, monkeypatch: pytes
     assert "Plotting needs the 'matplotlib' package: pip install 'mocapcompress[plot]'" in err
 
 
-def test_bundled_walk_all_three(tmp_path: Path) -> None:
-    """The commands docs/plots.md gives for the README pictures."""
-    for argv, size in (
-        (["saliency", str(WALK), "--joint", "RightArm", "--channel", "Zrotation"], (1200, 700)),
-        (["error", str(WALK)], (1200, 600)),
-        (["poses", str(WALK), "--max-poses", "8", "--width", "1200", "--height", "600"], (1200, 600)),
-    ):
-        target = tmp_path / f"{argv[0]}.png"
-        code, out, err = run(*argv, "-o", str(target))
+def _documented_commands() -> list[list[str]]:
+    """The ``mocapcompress plot`` commands docs/plots.md gives for the README pictures."""
+    import shlex
+
+    text = (ROOT / "docs" / "plots.md").read_text(encoding="utf-8")
+    return [shlex.split(line)[2:] for line in text.splitlines()
+            if line.startswith("mocapcompress plot ") and "docs/images/" in line]
+
+
+def test_readme_pictures_come_from_the_documented_commands(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each documented command runs and redraws the committed picture (else: regenerate them)."""
+    import matplotlib.image as mpimg
+
+    commands = _documented_commands()
+    assert {c[0] for c in commands} == {"saliency", "error", "poses"}
+    monkeypatch.chdir(ROOT)  # the commands use paths relative to the repository root
+    for argv in commands:
+        committed = ROOT / argv[argv.index("-o") + 1]
+        argv[argv.index("-o") + 1] = str(tmp_path / committed.name)
+        code, out, err = run(*argv)
         assert code == 0, err
-        assert_png(target, *size, min_ink=0.005)
+        fresh = assert_png(tmp_path / committed.name, *mpimg.imread(committed).shape[1::-1], min_ink=0.005)
+        diff = np.abs(fresh - mpimg.imread(committed)).mean()
+        assert diff < 0.01, f"{committed} is stale (mean pixel difference {diff:.3f}): rerun docs/plots.md's commands"
     # The wave (frames ~100-150) is where the right arm's saliency clusters are.
     d = saliency_data(api.read(WALK), "RightArm", "Zrotation")
     assert d.runs.size and np.any((d.picks > 100) & (d.picks < 150))

@@ -96,6 +96,19 @@ def test_drawn_curves_change_the_picture(tmp_path: Path, clip) -> None:
     assert np.abs(ia - ib).mean() > 0.005
 
 
+def test_frame_window_zooms_the_picture(tmp_path: Path, clip) -> None:
+    full, _ = plot_saliency(clip, tmp_path / "full.png", "b0_j1", width=500, height=300)
+    part, data = plot_saliency(clip, tmp_path / "part.png", "b0_j1", window=(20, 60), width=500, height=300)
+    assert data.curve.size == clip.num_frames  # the data stays the whole clip's
+    assert np.abs(assert_png(full, 500, 300) - assert_png(part, 500, 300)).mean() > 0.005
+    path, _ = plot_error(clip, tmp_path / "e.png", ["uniform"], num_keys=8, window=(0, 30), width=500, height=300)
+    assert_png(path, 500, 300)
+    for bad in ((60, 20), (-1, 10), (0, clip.num_frames)):
+        with pytest.raises(OptionError, match="frame range"):
+            plot_saliency(clip, tmp_path / "bad.png", "b0_j1", window=bad)
+    assert not (tmp_path / "bad.png").exists()
+
+
 def test_bad_extension_and_size(tmp_path: Path, clip) -> None:
     with pytest.raises(OptionError, match="pictures are written as .png, .svg, .pdf"):
         plot_saliency(clip, tmp_path / "s.jpg", "root")
@@ -152,6 +165,14 @@ def test_report_html_embeds_both_pictures(tmp_path: Path, clip) -> None:
     # The conversion's own sigma is the one the saliency picture used.
     sal, _ = report_data(clip, kclip, stats)
     assert sal.sigma_frames == pytest.approx(0.08 * clip.fps)
+
+
+def test_report_of_a_sparse_source(tmp_path: Path, clip) -> None:
+    source, _ = compress(clip, "none")  # every frame a key, as a sparse file reads back
+    kclip, stats = compress(clip, ratio=0.1)
+    sal, err = report_data(source, kclip, stats)
+    assert err.methods[0].max_error.max() == pytest.approx(stats.max_error_cm)
+    assert_png(write_report(tmp_path / "r.png", source, kclip, stats, width=600, height=600), 600, 600)
 
 
 def test_report_rejects_unknown_extension_without_writing(tmp_path: Path, clip) -> None:

@@ -14,7 +14,7 @@ from typing import Any
 from ..atomic import OutputStage
 from ..errors import MissingDependencyError, MocapError, OptionError
 
-__all__ = ["require_matplotlib", "new_figure", "save_figure", "check_size", "FORMATS"]
+__all__ = ["require_matplotlib", "new_figure", "save_figure", "check_size", "frame_window", "FORMATS"]
 
 #: Extensions the plots write, and what they are.
 FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
@@ -84,3 +84,13 @@ def to_bytes(fig: Any, fmt: str = "png") -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=fig.dpi)
     return buf.getvalue()
+
+
+def frame_window(window: tuple[int, int] | None, num_frames: int) -> tuple[int, int]:
+    """The inclusive frame range to show, checked against the clip."""
+    if window is None:
+        return 0, num_frames - 1
+    a, b = int(window[0]), int(window[1])
+    if not 0 <= a < b <= num_frames - 1:
+        raise OptionError(f"frame range {a}:{b} must satisfy 0 <= start < end <= {num_frames - 1}")
+    return a, b

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..model import Clip, KeyframedClip
-from ._figure import new_figure, save_figure
+from ._figure import frame_window, new_figure, save_figure
 from .data import ErrorData, error_data
 
 __all__ = ["draw_error", "plot_error", "UNIT_LABELS"]
@@ -25,8 +25,11 @@ UNIT_LABELS = {"cm": "cm", "%": "% of body height", "units": "scene units"}
 _COLOURS = ("#1f4e79", "#b5531c", "#2d7d2d", "#7b3f99", "#8c6d1f", "#3b8b8b")
 
 
-def draw_error(ax: Any, data: ErrorData, title: str | None = None) -> None:
-    """Draw ``data`` on one axes."""
+def draw_error(ax: Any, data: ErrorData, title: str | None = None, window: tuple[int, int] | None = None) -> None:
+    """Draw ``data`` on one axes; ``window`` (first, last frame) zooms the time axis."""
+    from matplotlib.ticker import MaxNLocator
+
+    a, b = frame_window(window, data.num_frames)
     unit = UNIT_LABELS[data.unit]
     suffix = "%" if data.unit == "%" else f" {data.unit}"
     frames = np.arange(data.num_frames)
@@ -39,15 +42,14 @@ def draw_error(ax: Any, data: ErrorData, title: str | None = None) -> None:
         ax.plot(m.keys, m.max_error[m.keys], "o", color=colour, ms=3.5)
         # Rug of keys, one row per method, in axes coordinates along the top.
         y = 1.0 - 0.035 * (i + 1)
-        ax.plot(m.keys, np.full(m.keys.size, y), "|", color=colour, ms=7, mew=1.2,
+        rug = m.keys[(m.keys >= a) & (m.keys <= b)]  # unclipped, so only the visible ones
+        ax.plot(rug, np.full(rug.size, y), "|", color=colour, ms=7, mew=1.2,
                 transform=ax.get_xaxis_transform(), clip_on=False)
-    from matplotlib.ticker import MaxNLocator
-
-    top = max(float(m.max_error.max()) for m in data.methods)
+    top = max(float(m.max_error[a : b + 1].max()) for m in data.methods)
     # Rounding noise of a lossless result (1e-14) is no scale for an axis.
     ax.set_ylim(0, (top if top > 1e-9 else 1.0) * (1.12 + 0.05 * n))
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlim(0, data.num_frames - 1)
+    ax.set_xlim(a - 0.5, b + 0.5)
     ax.set_xlabel("frame")
     ax.set_ylabel(f"max world joint error ({unit})")
     sec = ax.secondary_xaxis("top", functions=(lambda f: f / data.fps, lambda s: s * data.fps))
@@ -69,6 +71,7 @@ def plot_error(
     num_keys: int | None = None,
     unit: str | None = None,
     options: dict[str, dict[str, Any]] | None = None,
+    window: tuple[int, int] | None = None,
     width: int = 1200,
     height: int = 600,
     dpi: float = 100,
@@ -76,5 +79,5 @@ def plot_error(
     """Compress ``clip`` with each method at one budget and write the error picture to ``path``."""
     data = error_data(clip, methods, ratio=ratio, num_keys=num_keys, unit=unit, options=options)
     fig = new_figure(width, height, dpi)
-    draw_error(fig.subplots(), data)
+    draw_error(fig.subplots(), data, window=window)
     return save_figure(fig, path), data

@@ -29,7 +29,7 @@ __all__ = ["write_report", "report_data"]
 
 
 def report_data(
-    clip: Clip, kclip: KeyframedClip, stats: CompressionStats, joint: str | None = None, unit: str | None = None
+    clip: Clip | KeyframedClip, kclip: KeyframedClip, stats: CompressionStats, joint: str | None = None, unit: str | None = None
 ) -> tuple[SaliencyData, ErrorData]:
     """What the report draws: the saliency of ``joint`` with ``kclip``'s keys, and ``kclip``'s error.
 
@@ -37,6 +37,7 @@ def report_data(
     was ``saliency`` (from ``metadata["compress:params"]``), else the defaults;
     ``joint`` defaults to :func:`~mocapcompress.plot.data.most_informative_joint`.
     """
+    clip = clip.sample() if isinstance(clip, KeyframedClip) else clip
     params = kclip.metadata.get("compress:params") or {}
     opts = {k: params[k] for k in DEFAULTS if k in params} if stats.method == "saliency" else {}
     joint = joint or most_informative_joint(clip, kclip.keys, **opts)
@@ -96,7 +97,7 @@ figcaption {{ color: #555; font-size: 0.9em; }}
 
 def write_report(
     path: str | os.PathLike[str],
-    clip: Clip,
+    clip: Clip | KeyframedClip,
     kclip: KeyframedClip,
     stats: CompressionStats,
     *,
@@ -113,8 +114,8 @@ def write_report(
     path : path
         The extension picks the form: an image with both plots stacked, or an
         HTML page with each plot embedded.
-    clip : Clip
-        The dense source.
+    clip : Clip or KeyframedClip
+        The source (a sparse source is sampled on its timeline).
     kclip : KeyframedClip
         What the conversion wrote (on the source's timeline).
     stats : CompressionStats
