@@ -19,6 +19,8 @@ from ..model import Clip
 
 __all__ = ["pose_curve", "chord_error", "single_frame_errors"]
 
+_CHUNK = 4096  # frames per block when scanning a long segment
+
 
 def pose_curve(clip: Clip) -> NDArray[np.float64]:
     """World joint positions, shape (F, J, 3)."""
@@ -44,12 +46,19 @@ def chord_error(P: NDArray[np.float64], a: int, b: int) -> tuple[float, int]:
     """
     if b - a < 2:
         return 0.0, a
-    # Few numpy calls on purpose: the baselines call this once per heap step.
-    t = np.arange(1.0, b - a)[:, None, None] * (1.0 / (b - a))
-    r = P[a + 1 : b] - P[a] - t * (P[b] - P[a])
-    d2 = np.einsum("fjc,fjc->fj", r, r).max(axis=1)
-    i = int(np.argmax(d2))
-    return float(np.sqrt(d2[i])), a + 1 + i
+    best, at = -1.0, a
+    span = P[b] - P[a]
+    # Long segments in cache-sized chunks (the first splits of a long clip);
+    # short ones in one go with few numpy calls (the heap steps).
+    for lo in range(a + 1, b, _CHUNK):
+        hi = min(b, lo + _CHUNK)
+        t = np.arange(lo - a, hi - a, dtype=np.float64)[:, None, None] * (1.0 / (b - a))
+        r = P[lo:hi] - P[a] - t * span
+        d2 = np.einsum("fjc,fjc->fj", r, r).max(axis=1)
+        i = int(np.argmax(d2))
+        if d2[i] > best:
+            best, at = float(d2[i]), lo + i
+    return float(np.sqrt(best)), at
 
 
 def single_frame_errors(P: NDArray[np.float64]) -> NDArray[np.float64]:
