@@ -94,6 +94,9 @@ def test_validator_on_synthetic_clips(node: str, tmp_path: Path) -> None:
             f = tmp_path / f"{name}{suffix}"
             api.write(f, kclip, **opts)
             files.append(f)
+    spaced = tmp_path / "a walk (1).gltf"  # the buffer URI is percent-encoded
+    api.write(spaced, _synthetic()[0][1])
+    files.append(spaced)
     reports = _validate(node, files)
     assert len(reports) == len(files)
     for rep in reports:
