@@ -6,8 +6,8 @@ Usage::
 
 Converts every CMU BVH clip listed in ../shared/data/MANIFEST.tsv (read in
 place; outputs go to a temporary folder) with the default compression method,
-in one run per configuration, repeated REPEATS times (default 3; the median is
-reported). Dask is measured twice: end to end (``dask="local"``: cluster
+in one run per configuration, repeated REPEATS times (default 3; the best and
+the median are reported, with the load average: the machine may be shared). Dask is measured twice: end to end (``dask="local"``: cluster
 start, conversion, shutdown), and on an already running cluster whose
 workers have imported mocapcompress and loaded its plugins, with the cluster
 start, the worker warm-up and the shutdown timed on their own; the
@@ -72,6 +72,7 @@ def main() -> None:
     frames = 0
     for clip in clips:
         frames += mocapcompress.read(clip).num_frames
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"{len(clips)} CMU clips, {frames} frames, -> {args.to}, method {DEFAULT_METHOD!r}, "
           f"{os.cpu_count()} cores, Python {platform.python_version()}, distributed {distributed.__version__}")
 
@@ -94,25 +95,30 @@ def main() -> None:
             times["dask_stop"].append(_timed(lambda: (client.close(), cluster.close()))[0])
             reference = _tree(outs["j1"])
             for name, out in outs.items():
-                assert _tree(out) == reference, f"{name} differs from -j 1"
+                tree = _tree(out)
+                differ = sorted(k for k in reference.keys() | tree.keys() if reference.get(k) != tree.get(k))
+                assert not differ, f"{name} differs from -j 1 in {differ}"
     finally:
         shutil.rmtree(work)
 
     med = {k: statistics.median(v) for k, v in times.items()}
-    print(f"\nmedian of {args.repeats} runs (all outputs byte-identical to -j 1)\n")
-    print("| configuration | wall s | speed-up vs -j 1 | files/s |")
-    print("|---|--:|--:|--:|")
+    best = {k: min(v) for k, v in times.items()}
+    print(f"\n{args.repeats} runs (all outputs byte-identical to -j 1); load average after: "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
+    print("| configuration | best s | median s | speed-up vs -j 1 (best) | files/s (best) |")
+    print("|---|--:|--:|--:|--:|")
     rows = [
-        ("-j 1 (in-process)", med["j1"]),
-        ("-j 2 (process pool)", med["j2"]),
-        ("--dask local, 2 workers, end to end", med["dask_e2e"]),
-        ("Dask, 2 workers, cluster running and warm", med["dask_run"]),
+        ("-j 1 (in-process)", "j1"),
+        ("-j 2 (process pool)", "j2"),
+        ("--dask local, 2 workers, end to end", "dask_e2e"),
+        ("Dask, 2 workers, cluster running and warm", "dask_run"),
     ]
-    for label, t in rows:
-        print(f"| {label} | {t:.2f} | {med['j1'] / t:.2f}x | {len(clips) / t:.1f} |")
-    print(f"\nDask LocalCluster + Client start: {med['dask_start']:.2f} s; worker warm-up (import, plugins): "
-          f"{med['dask_warm']:.2f} s; shutdown: {med['dask_stop']:.2f} s; "
-          f"end to end minus warm run: {med['dask_e2e'] - med['dask_run']:.2f} s")
+    for label, k in rows:
+        print(f"| {label} | {best[k]:.2f} | {med[k]:.2f} | {best['j1'] / best[k]:.2f}x | {len(clips) / best[k]:.1f} |")
+    print(f"\nbest (median): LocalCluster + Client start {best['dask_start']:.2f} ({med['dask_start']:.2f}) s; "
+          f"worker warm-up (import, plugins) {best['dask_warm']:.2f} ({med['dask_warm']:.2f}) s; "
+          f"shutdown {best['dask_stop']:.2f} ({med['dask_stop']:.2f}) s; "
+          f"end to end minus warm run {best['dask_e2e'] - best['dask_run']:.2f} ({med['dask_e2e'] - med['dask_run']:.2f}) s")
     print("raw:", {k: [round(x, 3) for x in v] for k, v in times.items()})
 
 
