@@ -66,7 +66,7 @@ def stages(path: Path, repeats: int) -> dict[str, float]:
 
     data = path.read_bytes()
     src = _hierarchy.Source(str(path), data)
-    end = _read._MOTION.search(data).end()
+    end = _read.motion_offset(data)
     h = _hierarchy.parse_hierarchy(src, end)
     labels = [""] * h.num_channels
     motion = _motion.parse_motion(src, end, h.num_channels, labels)

@@ -20,7 +20,6 @@ __all__ = ["Hierarchy", "Source", "parse_hierarchy", "CHANNEL_NAMES", "canonical
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CANONICAL = {n.lower(): n for n in CHANNEL_NAMES}
 _TOKEN = re.compile(rb"\S+")
-_KEYWORDS = {b"OFFSET", b"CHANNELS", b"JOINT", b"END", b"}", b"{", b"ROOT", b"MOTION"}
 # Words that cannot start a joint name (case-sensitive: a joint may well be called "root").
 _NAME_STOPS = {b"OFFSET", b"CHANNELS", b"JOINT", b"}", b"{", b"ROOT", b"MOTION"}
 

@@ -31,8 +31,11 @@ from ._motion import parse_motion
 __all__ = ["read_bvh", "sniff"]
 
 _BOM = b"\xef\xbb\xbf"
+# MOTION opens a line (a joint may be called "Motion"); the loose form is the fallback.
+_MOTION_LINE = re.compile(rb"^[ \t]*MOTION(?!\S)", re.MULTILINE)
 _MOTION = re.compile(rb"(?<!\S)MOTION(?!\S)", re.IGNORECASE)
-_TEXT_CONTROLS = set(b"\t\n\r\f\v")
+# Control bytes never found in text (tab, LF, VT, FF and CR are fine).
+_BINARY = re.compile(rb"[\x00-\x08\x0e-\x1f\x7f]")
 
 
 def sniff(head: bytes) -> bool:
@@ -43,11 +46,16 @@ def sniff(head: bytes) -> bool:
     return h[:9].upper() == b"HIERARCHY"
 
 
+def motion_offset(data: bytes) -> int:
+    """Byte offset just past the MOTION keyword (the end of the data when there is none)."""
+    m = _MOTION_LINE.search(data) or _MOTION.search(data)
+    return m.end() if m else len(data)
+
+
 def _check_text(src: Source) -> None:
-    head = src.data[:4096]
-    for i, b in enumerate(head):
-        if b < 32 and b not in _TEXT_CONTROLS or b == 127:
-            raise src.error(f"binary data (byte 0x{b:02x}), not a BVH text file", i)
+    m = _BINARY.search(src.data, 0, 4096)
+    if m is not None:
+        raise src.error(f"binary data (byte 0x{m.group()[0]:02x}), not a BVH text file", m.start())
 
 
 def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = True) -> Clip | KeyframedClip:
@@ -73,8 +81,7 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
         data = b"   " + data[3:]
     src = Source(str(path), data)
     _check_text(src)
-    m = _MOTION.search(data)
-    end = m.end() if m else len(data)
+    end = motion_offset(data)
     h = parse_hierarchy(src, end)
     labels = [f"{h.names[j]} {c}" for j in range(len(h.names)) for c in h.channels[j]]
     motion = parse_motion(src, end, h.num_channels, labels, lenient=lenient)
