@@ -13,7 +13,6 @@ import base64
 import html
 import os
 from pathlib import Path
-from typing import Any
 
 from ..atomic import OutputStage
 from ..errors import MocapError
