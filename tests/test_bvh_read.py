@@ -183,3 +183,14 @@ def test_old_mac_line_endings(fixtures_dir: Path, tmp_path: Path) -> None:
     ref = api.read(fixtures_dir / "bvh_mixed_orders.bvh")
     np.testing.assert_array_equal(clip.rotations, ref.rotations)
     np.testing.assert_array_equal(clip.translations, ref.translations)
+
+
+def test_a_joint_called_motion(tmp_path: Path) -> None:
+    text = (
+        "HIERARCHY\nROOT Motion\n{\n\tOFFSET 0 0 0\n\tCHANNELS 3 Xposition Yposition Zposition\n"
+        "\tJOINT MOTION\n\t{\n\t\tOFFSET 0 1 0\n\t\tCHANNELS 1 Xrotation\n\t}\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.1\n1 2 3 45\n"
+    )
+    clip = api.read(_write(tmp_path, text))
+    assert clip.skeleton.names == ("Motion", "MOTION")
+    _same_rotation(clip.rotations[0, 1], "XYZ", [45, 0, 0])
