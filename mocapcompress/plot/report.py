@@ -15,11 +15,11 @@ import os
 from pathlib import Path
 
 from ..atomic import OutputStage
+from ..compress.saliency import DEFAULTS
 from ..errors import MocapError
 from ..metrics import CompressionStats
 from ..model import Clip, KeyframedClip
 from ._figure import new_figure, output_format, save_figure, to_bytes
-from ..compress.saliency import DEFAULTS
 from .data import ErrorData, SaliencyData, error_unit, method_error, most_informative_joint, saliency_data
 from .error import draw_error
 from .saliency import draw_saliency
