@@ -305,7 +305,10 @@ def batch(
         write_options=write_options or {},
         compress_options=compress_options,
     )
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MocapError(f"{out}: cannot create the output folder: {exc.strerror or exc}") from exc
     results: dict[tuple[str, str], BatchResult] = {(r.src, r.dst): r for r in early}
     reporter = _Reporter(progress, len(planned) + len(early))
     with OutputLock(out):

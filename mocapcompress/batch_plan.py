@@ -199,6 +199,9 @@ def settings_key(to: str, method: str | None, *option_sets: Mapping[str, Any] | 
     return hashlib.sha256(doc.encode()).hexdigest()[:16]
 
 
+_ENTRY_KEYS = {"dst", "src", "settings", "src_mtime_ns", "src_size", "dst_mtime_ns", "dst_size", "result"}
+
+
 class Manifest:
     """The completion record of an output folder (see the module docstring)."""
 
@@ -210,8 +213,9 @@ class Manifest:
             for line in self.path.read_text(encoding="utf-8", errors="replace").splitlines():
                 try:
                     entry = json.loads(line)
-                    self.entries[entry["dst"]] = entry
-                except (ValueError, KeyError, TypeError):
+                    if _ENTRY_KEYS <= entry.keys():
+                        self.entries[entry["dst"]] = entry
+                except (ValueError, AttributeError, TypeError):
                     continue  # a line cut short by a kill
             self._compact()
         self._fh = open(self.path, "a", encoding="utf-8")

@@ -449,3 +449,19 @@ def test_unreachable_dask_scheduler_is_one_error(fake: Path) -> None:
     _clip_file(fake / "lib" / "x.fake")
     with pytest.raises(MocapError, match="cannot reach the Dask scheduler at 'not-an-address::::'"):
         batch(fake / "lib", fake / "out", "fout", dask="not-an-address::::")
+
+
+def test_output_folder_that_is_a_file_is_one_error(fake: Path) -> None:
+    _clip_file(fake / "lib" / "x.fake")
+    (fake / "out").write_text("a file")
+    with pytest.raises(MocapError, match="cannot create the output folder"):
+        batch(fake / "lib", fake / "out", "fout", jobs=1)
+
+
+def test_record_lines_that_are_not_entries_are_ignored(fake: Path) -> None:
+    _clip_file(fake / "lib" / "a.fake")
+    batch(fake / "lib", fake / "out", "fout", jobs=1)
+    record = fake / "out" / MANIFEST_NAME
+    record.write_text('[1, 2]\n{"dst": "a.fout"}\n"text"\n' + record.read_text())
+    (r,) = batch(fake / "lib", fake / "out", "fout", jobs=1, resume=True)
+    assert r.status == "skipped"
