@@ -156,7 +156,7 @@ class _Parser:
             if words and tok in _NAME_STOPS:
                 raise self.src.error(f"expected '{{' after {keyword} {decode_name(b' '.join(words))}, found {show(tok)}", off)
             if not words:
-                if tok in _NAME_STOPS:
+                if tok in _NAME_STOPS and tok != b"MOTION":
                     raise self.src.error(f"expected a joint name after {keyword}, found {show(tok)}", off)
                 first = off
             words.append(tok)
