@@ -304,3 +304,14 @@ def test_cubic_interpolation_is_refused(tmp_path: Path, kclip: KeyframedClip, mo
                           kclip.translations, interpolation="cubic")
     with pytest.raises(UnsupportedFeatureError, match="writes LINEAR keys; got 'cubic'"):
         api.write(tmp_path / "c.glb", cubic)
+
+
+@pytest.mark.parametrize("height, unit, name", [(26.0, 0.0254 / 0.45, "CMU"), (66.0, 0.0254, "in"),
+                                                 (1.8, 1.0, "m"), (5.0, 1.7 / 5.0, "scaled to 1.7 m")])
+def test_unit_heuristic_candidates(height: float, unit: float, name: str) -> None:
+    from mocapcompress_gltf import resolve_unit_scale
+
+    sk = Skeleton(["a", "b"], [-1, 0], [[0, 0, 0], [0, height, 0]])
+    clip = Clip(sk, 30, np.tile(rot.IDENTITY, (2, 2, 1)), np.broadcast_to(sk.offsets, (2, 2, 3)))
+    scale, how = resolve_unit_scale(clip.keyframed([0, 1]))
+    assert scale == pytest.approx(unit) and name in how

@@ -15,7 +15,8 @@ __all__ = ["HUMAN_HEIGHT_M", "resolve_unit_scale"]
 HUMAN_HEIGHT_M = 1.7
 
 # Units a capture file is commonly in, metres per unit, tried before an exact fit.
-_COMMON_UNITS = {"m": 1.0, "cm": 0.01, "in": 0.0254, "mm": 0.001}
+# "CMU" is the CMU mocap database's unit (ASF ``length 0.45``: 1/0.45 inch), which its BVH conversions keep.
+_COMMON_UNITS = {"m": 1.0, "cm": 0.01, "in": 0.0254, "mm": 0.001, "CMU units (1/0.45 in)": 0.0254 / 0.45}
 # A candidate unit is accepted when it makes the figure this tall (metres).
 _PLAUSIBLE = (1.0, 2.5)
 
@@ -37,8 +38,9 @@ def resolve_unit_scale(kclip: KeyframedClip, unit_scale: float | None = None) ->
     """Metres per scene unit for ``kclip``, and how it was found.
 
     Order: the ``unit_scale`` option; ``metadata["unit"]``; else a heuristic on
-    the first pose's extent ``h``: the common unit (m, cm, in, mm) that makes the
-    figure between 1 and 2.5 m tall, closest to 1.7 m (log scale); if none does,
+    the first pose's extent ``h``: the common unit (m, cm, in, mm, or the CMU
+    database's 1/0.45 in) that makes the figure between 1 and 2.5 m tall,
+    closest to 1.7 m (log scale); if none does,
     ``1.7 / h`` (the figure is made 1.7 m tall); a degenerate pose keeps 1.
 
     Returns
