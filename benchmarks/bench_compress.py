@@ -9,7 +9,8 @@ Targets (issue 3): saliency under 10 ms on 800 frames x 31 joints; its
 per-frame cost flat (within 1.3x) from 1k to 100k frames; ``decimate`` and
 the ``tolerance`` mode O(F log F) in practice, i.e. per-frame cost growing
 no faster than log F. Times are the best of a few runs of key selection only
-(``mocapcompress.compress.select``), not the error measurement.
+(``mocapcompress.compress.select``), not the error measurement, in CPU time
+of this process (``time.process_time``).
 """
 
 from __future__ import annotations
@@ -34,17 +35,18 @@ CASES = [
 
 
 def clip_of(frames: int):
-    """A 31-joint clip (root + 5 chains of 5 joints and an end site) at 120 fps, with capture-like jitter."""
-    clip = make_clip(frames=frames, fps=120.0, seed=1, skeleton=make_skeleton(chain=5, branches=5))
-    return clip
+    """A 31-joint clip (root + 5 chains of 5 joints and an end site) at 120 fps."""
+    return make_clip(frames=frames, fps=120.0, seed=1, skeleton=make_skeleton(chain=5, branches=5))
 
 
 def best_time(fn, repeat: int) -> float:
+    # CPU time of this process: the machine is shared, and wall time then
+    # mostly measures the other processes.
     times = []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = time.process_time()
         fn()
-        times.append(time.perf_counter() - start)
+        times.append(time.process_time() - start)
     return min(times)
 
 

@@ -28,11 +28,13 @@ from ..errors import OptionError
 from ..hookspecs import Compressor
 from ..model import Clip
 from .decimate import decimate_positions
+from .posecurve import world_positions_chunked
 
 __all__ = ["budget_count", "parse_tolerance", "select_keys", "refine_to_tolerance", "fill_to_count"]
 
 _TOL = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(mm|cm|m|%|units?)?\s*$")
 _METRES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+_CHUNK = 4096  # frames per interpolation + forward-kinematics block
 
 
 def budget_count(ratio: float, num_frames: int) -> int:
@@ -99,13 +101,19 @@ class _Segments:
         lo, hi = a1[seg], b1[seg]
         t = (frames - lo) / (hi - lo)
         c = self.clip
-        rots = rot.slerp(c.rotations[lo], c.rotations[hi], t[:, None])
-        tr = c.translations[lo] + (c.translations[hi] - c.translations[lo]) * t[:, None, None]
-        sc = None
-        if c.scales is not None:
-            sc = c.scales[lo] + (c.scales[hi] - c.scales[lo]) * t[:, None, None]
-        recon = Clip(c.skeleton, c.fps, rots, tr, sc)
-        e = np.linalg.norm(kinematics.world_positions(recon) - self.truth[frames], axis=-1).max(axis=1)
+        e = np.empty(frames.size)
+        # Interpolate and run forward kinematics a few thousand frames at a time (cache-sized).
+        for s0 in range(0, frames.size, _CHUNK):
+            s1 = min(frames.size, s0 + _CHUNK)
+            l, h, tt = lo[s0:s1], hi[s0:s1], t[s0:s1]
+            rots = rot.slerp(c.rotations[l], c.rotations[h], tt[:, None])
+            tr = c.translations[l] + (c.translations[h] - c.translations[l]) * tt[:, None, None]
+            sc = None
+            if c.scales is not None:
+                sc = c.scales[l] + (c.scales[h] - c.scales[l]) * tt[:, None, None]
+            recon = Clip(c.skeleton, c.fps, rots, tr, sc)
+            diff = kinematics.world_positions(recon) - self.truth[frames[s0:s1]]
+            e[s0:s1] = np.sqrt(np.einsum("fjc,fjc->fj", diff, diff).max(axis=1))
         seg_max = np.maximum.reduceat(e, offsets)
         hit = e == seg_max[seg]
         first = np.flatnonzero(hit)
@@ -130,7 +138,7 @@ def refine_to_tolerance(
     insertion, with one vectorised evaluation per round of only the new
     segments.
     """
-    truth = kinematics.world_positions(clip) if truth is None else truth
+    truth = world_positions_chunked(clip) if truth is None else truth
     segs = _Segments(clip, truth)
     keys = np.asarray(keys, np.int64)
     done: list[NDArray[np.int64]] = [keys]
@@ -157,7 +165,7 @@ def fill_to_count(
     segments are always split first. Segment errors are cached; only the two
     halves of a split are re-evaluated.
     """
-    truth = kinematics.world_positions(clip) if truth is None else truth
+    truth = world_positions_chunked(clip) if truth is None else truth
     segs = _Segments(clip, truth)
     keys = np.unique(np.asarray(keys, np.int64))
     count = min(count, clip.num_frames)
@@ -218,7 +226,7 @@ def select_keys(
     if num_keys is None and tolerance is None:
         return _own_keys(clip, comp, opts)
     if tolerance is not None:
-        truth = kinematics.world_positions(clip)
+        truth = world_positions_chunked(clip)
         bound = parse_tolerance(tolerance, clip, truth)
         base = _own_keys(clip, comp, opts)
         return refine_to_tolerance(clip, base, bound, truth)
@@ -240,7 +248,7 @@ def select_keys(
     else:
         keys = _own_keys(clip, comp, opts)
     if keys.size > count:
-        keys = decimate_positions(kinematics.world_positions(clip), start=keys, num_keys=count)
+        keys = decimate_positions(world_positions_chunked(clip), start=keys, num_keys=count)
     if keys.size < count:
         keys = fill_to_count(clip, keys, count)
     return keys

@@ -17,14 +17,42 @@ from numpy.typing import NDArray
 from .. import kinematics
 from ..model import Clip
 
-__all__ = ["pose_curve", "chord_error", "single_frame_errors"]
+__all__ = ["pose_curve", "world_positions_chunked", "chord_error", "single_frame_errors"]
 
 _CHUNK = 4096  # frames per block when scanning a long segment
+_FK_CHUNK = 4096  # frames per forward-kinematics block
+
+
+def world_positions_chunked(
+    clip: Clip,
+    rotations: NDArray[np.float64] | None = None,
+    translations: NDArray[np.float64] | None = None,
+    scales: NDArray[np.float64] | None = None,
+    chunk: int = _FK_CHUNK,
+) -> NDArray[np.float64]:
+    """World joint positions ``(N, J, 3)`` of poses on ``clip``'s skeleton, a few thousand frames at a time.
+
+    Forward kinematics makes a handful of temporaries per joint; in chunks
+    they stay in cache, so the cost per frame does not grow with the clip.
+    ``rotations``/``translations``/``scales`` (N, J, *) default to the clip's own.
+    """
+    r = clip.rotations if rotations is None else rotations
+    t = clip.translations if translations is None else translations
+    s = (clip.scales if rotations is None else scales)
+    N = r.shape[0]
+    if N <= chunk and rotations is None:
+        return kinematics.world_positions(clip)
+    out = np.empty((N, clip.num_joints, 3))
+    for lo in range(0, N, chunk):
+        hi = min(N, lo + chunk)
+        part = Clip(clip.skeleton, clip.fps, r[lo:hi], t[lo:hi], None if s is None else s[lo:hi])
+        out[lo:hi] = kinematics.world_positions(part)
+    return out
 
 
 def pose_curve(clip: Clip) -> NDArray[np.float64]:
     """World joint positions, shape (F, J, 3)."""
-    return kinematics.world_positions(clip)
+    return world_positions_chunked(clip)
 
 
 def chord_error(P: NDArray[np.float64], a: int, b: int) -> tuple[float, int]:
