@@ -11,7 +11,7 @@ from typing import Any
 
 from mocapcompress import Option, Reader, Writer, hookimpl
 
-__all__ = ["mocap_writers", "mocap_readers", "encoded_size", "resolve_unit_scale"]
+__all__ = ["mocap_writers", "mocap_readers", "encoded_size", "resolve_unit_scale", "asset_extras"]
 
 WRITER_OPTIONS = {
     "unit_scale": Option(float, None, "metres per scene unit; overrides metadata['unit'] and the height heuristic"),
@@ -57,6 +57,13 @@ def encoded_size(kclip: Any, suffix: str = ".glb", **options: Any) -> int:
 
     main, side, _ = encode(kclip, suffix, **{"size_ratio": False, **options})
     return len(main) + (len(side) if side is not None else 0)
+
+
+def asset_extras(path: Any) -> dict[str, Any]:
+    """``asset.extras`` of a .glb/.gltf (this writer's ``mocapcompress:size`` record among them), without pygltflib."""
+    from ._write import summary
+
+    return summary(path)
 
 
 def resolve_unit_scale(kclip: Any, unit_scale: float | None = None) -> tuple[float, str]:
