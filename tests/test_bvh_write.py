@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from mocapcompress import api, kinematics
 from mocapcompress import rotations as rot
@@ -189,3 +192,25 @@ def test_write_through_the_cli_options(fixtures_dir: Path, tmp_path: Path) -> No
                  "--option", "dense=true"], out=io.StringIO(), err=err)
     assert code == 0, err.getvalue()
     assert_poses_close(api.read(out), api.read(fixtures_dir / "bvh_mixed_orders.bvh"), rel=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    order=st.sampled_from(["ZYX", "XYZ", "ZXY", "YZX", "YXZ", "XZY"]),
+    angles=hnp.arrays(np.float64, (5, 3), elements=st.floats(-720, 720, allow_nan=False)),
+    lock=st.booleans(),
+)
+def test_any_angles_round_trip_through_the_euler_writer(order: str, angles: np.ndarray, lock: bool) -> None:
+    import tempfile
+
+    if lock:
+        angles[:, 1] = 90.0
+    sk = Skeleton(["a", "a_end"], np.array([-1, 0]), np.array([[0, 0, 0], [0, 1, 0.0]]),
+                  is_end=np.array([False, True]))
+    q = np.concatenate([rot.from_euler(angles[:, None], order), np.tile(rot.IDENTITY, (5, 1, 1))], axis=1)
+    channels = (tuple(f"{a}rotation" for a in order), ())
+    clip = Clip(sk, 10.0, q, np.broadcast_to(sk.offsets, (5, 2, 3)), metadata={"bvh:channels": channels})
+    with tempfile.TemporaryDirectory() as tmp:
+        back = round_trip(clip, Path(tmp))
+    # 6 decimals of a degree is 1e-8 rad; angle_between itself resolves ~5e-8 near zero.
+    assert rot.angle_between(back.rotations, clip.rotations).max() < 5e-7
