@@ -294,3 +294,47 @@ def test_unknown_skin_option(good_gltf: Path) -> None:
     with pytest.raises(FormatError, match=r"no skin 'hero'; the file has 0:'skeleton'"):
         api.read(good_gltf, skin="hero")
     assert api.read(good_gltf, skin="skeleton").num_joints == api.read(good_gltf, skin="0").num_joints
+
+
+# --- property: any skeleton and key set survives the round trip -------------------------------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@st.composite
+def _sparse_clips(draw) -> KeyframedClip:
+    from mocapcompress.model import Skeleton
+
+    J = draw(st.integers(1, 7))
+    parents = [-1] + [draw(st.integers(-1 if j > 1 else 0, j - 1)) for j in range(1, J)]
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    sk = Skeleton([f"j{j} :x" for j in range(J)], parents, rng.normal(size=(J, 3)),
+                  rest_rotations=rot.normalize(rng.normal(size=(J, 4))))
+    F = draw(st.integers(1, 40))
+    inner = draw(st.sets(st.integers(1, max(F - 2, 1)), max_size=8)) if F > 2 else set()
+    keys = sorted({0, F - 1, *inner})
+    K = len(keys)
+    q = rot.make_continuous(rot.normalize(rng.normal(size=(K, J, 4))), axis=0)
+    t = rng.normal(size=(K, J, 3)) * 10
+    scales = rng.uniform(0.5, 2.0, size=(K, J, 3)) if draw(st.booleans()) else None
+    unit = draw(st.sampled_from([0.01, 1.0, 0.0254]))
+    fps = draw(st.sampled_from([24.0, 30.0, 120.0, 23.976]))
+    return KeyframedClip(sk, fps, F, keys, q, t, scales, metadata={"unit": unit})
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(kclip=_sparse_clips(), suffix=st.sampled_from([".glb", ".gltf"]))
+def test_round_trip_property(tmp_path: Path, kclip: KeyframedClip, suffix: str) -> None:
+    out = tmp_path / f"p{suffix}"
+    api.write(out, kclip, size_ratio=False)
+    back = api.read(out)
+    assert isinstance(back, KeyframedClip)
+    assert back.skeleton.names == kclip.skeleton.names and back.num_frames == kclip.num_frames
+    np.testing.assert_array_equal(back.keys, kclip.keys)
+    unit = kclip.metadata["unit"]
+    np.testing.assert_allclose(back.translations, kclip.translations * unit, atol=1e-5 * max(1.0, 10 * unit))
+    sign = np.where(np.sum(back.rotations * kclip.rotations, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    np.testing.assert_allclose(back.rotations * sign, kclip.rotations, atol=1e-6)
+    if kclip.scales is not None:
+        np.testing.assert_allclose(back.scales, kclip.scales, atol=1e-6)
