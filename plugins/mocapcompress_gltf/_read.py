@@ -257,6 +257,11 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool) -> Cl
     keys = _grid_keys(asset, chans, local_chain, rate, F) if sparse else None
     frames = np.arange(F) if keys is None else keys
     times = frames / rate
+    if keys is not None:
+        # On the grid, interpolate in frame units: float32 key times would otherwise put a key a few
+        # 1e-7 s off its frame, and the key values themselves would come back slightly interpolated.
+        chans = {n: {p: (np.round(c[0] * rate), c[1], c[2]) for p, c in by.items()} for n, by in chans.items()}
+        times = frames.astype(np.float64)
 
     J = len(joints)
     N = frames.size
@@ -317,7 +322,8 @@ def _grid_keys(asset: Asset, chans: dict[int, dict[str, Channel]], local_chain: 
                 return None
         for inputs, _, interp in chans.get(chain[-1], {}).values():
             frames = inputs * rate
-            if interp != "LINEAR" or np.any(np.abs(frames - np.round(frames)) > _GRID_TOL):
+            snapped = np.round(frames)
+            if interp != "LINEAR" or np.any(np.abs(frames - snapped) > _GRID_TOL) or np.any(np.diff(snapped) < 1):
                 return None
             keys.update(int(k) for k in np.round(frames) if 0 <= k < F)
     return np.array(sorted(keys), np.int64)
