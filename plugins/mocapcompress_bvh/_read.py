@@ -176,10 +176,12 @@ def _build_clip(h: Hierarchy, values: NDArray[np.float64], fps: float, frame_tim
     offsets = h.offsets_array()
     skeleton = Skeleton(h.names, np.array(h.parents), offsets, is_end=np.array(h.is_end))
     rotations = np.empty((F, J, 4))
-    rotations[:] = rot.IDENTITY
     translations = np.empty((F, J, 3))
     translations[:] = offsets
     orders = [rotation_order(ch) for ch in h.channels]
+    # Only joints without rotation channels need the identity: the others are all written below.
+    still = [j for j, o in enumerate(orders) if not o]
+    rotations[:, still] = rot.IDENTITY
     # Joints sharing an order (and three rotation channels) go through scipy in one call.
     groups: dict[str, list[tuple[int, list[int]]]] = defaultdict(list)
     for j, channels in enumerate(h.channels):
