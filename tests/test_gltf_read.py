@@ -338,3 +338,33 @@ def test_round_trip_property(tmp_path: Path, kclip: KeyframedClip, suffix: str) 
     np.testing.assert_allclose(back.rotations * sign, kclip.rotations, atol=1e-6)
     if kclip.scales is not None:
         np.testing.assert_allclose(back.scales, kclip.scales, atol=1e-6)
+
+
+def test_long_clip_keys_stay_on_the_grid(tmp_path: Path) -> None:
+    """100,000 frames at 120 fps: float32 key times drift ~1e-2 frame from the grid; the keys still come back."""
+    clip = make_clip(frames=20, fps=120.0)
+    F = 100_000
+    keys = np.array([0, 7, 50_001, 99_998, F - 1])
+    kc = KeyframedClip(clip.skeleton, 120.0, F, keys, clip.rotations[:5], clip.translations[:5],
+                       metadata={"unit": 0.01})
+    out = tmp_path / "long.glb"
+    api.write(out, kc, size_ratio=False)
+    _edit_glb_drop_extras(out)
+    back = api.read(out)  # fps inferred: 120 from the 1-frame gap... and the grid holds every key
+    assert isinstance(back, KeyframedClip) and back.fps == 120.0 and back.num_frames == F
+    np.testing.assert_array_equal(back.keys, keys)
+
+
+def _edit_glb_drop_extras(path: Path) -> None:
+    """Remove asset.extras from a .glb so the reader has to infer fps and length from the key times."""
+    import struct
+
+    raw = path.read_bytes()
+    n = int.from_bytes(raw[12:16], "little")
+    doc = json.loads(raw[20 : 20 + n])
+    doc["asset"].pop("extras")
+    j = json.dumps(doc).encode()
+    j += b" " * (-len(j) % 4)
+    rest = raw[20 + n :]
+    path.write_bytes(b"glTF" + struct.pack("<II", 2, 20 + len(j) + len(rest)) + struct.pack("<I", len(j)) + b"JSON"
+                     + j + rest)

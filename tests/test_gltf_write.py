@@ -315,3 +315,13 @@ def test_unit_heuristic_candidates(height: float, unit: float, name: str) -> Non
     clip = Clip(sk, 30, np.tile(rot.IDENTITY, (2, 2, 1)), np.broadcast_to(sk.offsets, (2, 2, 3)))
     scale, how = resolve_unit_scale(clip.keyframed([0, 1]))
     assert scale == pytest.approx(unit) and name in how
+
+
+def test_keys_float32_cannot_separate_are_refused(tmp_path: Path, kclip: KeyframedClip) -> None:
+    from mocapcompress.errors import UnsupportedFeatureError
+
+    F = 10_000_001  # at 120 fps, float32 seconds near 83,000 s are 1/128 s apart: neighbouring frames collide
+    keys = [0, F - 2, F - 1]
+    long = KeyframedClip(kclip.skeleton, 120.0, F, keys, kclip.rotations[:3], kclip.translations[:3])
+    with pytest.raises(UnsupportedFeatureError, match="too long for float32 key times at 120 fps"):
+        api.write(tmp_path / "l.glb", long, size_ratio=False)

@@ -32,6 +32,13 @@ _PATHS = {"translation": 3, "rotation": 4, "scale": 3}
 _COMMON_FPS = (24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 72.0, 90.0, 100.0, 120.0, 240.0)
 _MIN_FPS, _FALLBACK_FPS, _GRID_TOL = 24.0, 30.0, 1e-3
 _SCALE_TOL = 1e-5
+_F32_STEP = 2.0**-22  # twice float32's relative spacing: how far a stored key time may sit from its frame
+
+
+def _off_grid(frames: NDArray[np.float64] | float) -> NDArray[np.bool_]:
+    """Key positions (in frames) farther from a whole frame than float32 times and 1e-3 frame allow."""
+    f = np.asarray(frames, np.float64)
+    return np.abs(f - np.round(f)) > _GRID_TOL + _F32_STEP * np.abs(f)
 
 Channel = tuple[NDArray[np.float64], NDArray[np.float64], str]  # inputs (K,), outputs, interpolation
 
@@ -175,7 +182,7 @@ def infer_fps(inputs: list[NDArray[np.float64]]) -> float:
     natural = 1.0 / float(gaps.min())
     candidates = sorted({*_COMMON_FPS, round(natural, 6)})
     for rate in candidates:
-        if rate >= _MIN_FPS and np.all(np.abs(t * rate - np.round(t * rate)) <= _GRID_TOL):
+        if rate >= _MIN_FPS and not np.any(_off_grid(t * rate)):
             return float(rate)
     return float(min(max(natural, _MIN_FPS), 240.0))
 
@@ -252,7 +259,7 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool) -> Cl
     rate = _clip_fps(asset, chans, fps)
     t_end = max(float(ch[0][-1]) for node in chans.values() for ch in node.values())
     last = t_end * rate
-    F = (int(round(last)) if abs(last - round(last)) <= _GRID_TOL else int(math.floor(last))) + 1
+    F = (int(math.floor(last)) if _off_grid(last) else int(round(last))) + 1
     # Sparse-exact files are evaluated at their keys only; others at every frame.
     keys = _grid_keys(asset, chans, local_chain, rate, F) if sparse else None
     frames = np.arange(F) if keys is None else keys
@@ -323,7 +330,7 @@ def _grid_keys(asset: Asset, chans: dict[int, dict[str, Channel]], local_chain: 
         for inputs, _, interp in chans.get(chain[-1], {}).values():
             frames = inputs * rate
             snapped = np.round(frames)
-            if interp != "LINEAR" or np.any(np.abs(frames - snapped) > _GRID_TOL) or np.any(np.diff(snapped) < 1):
+            if interp != "LINEAR" or np.any(_off_grid(frames)) or np.any(np.diff(snapped) < 1):
                 return None
             keys.update(int(k) for k in np.round(frames) if 0 <= k < F)
     return np.array(sorted(keys), np.int64)

@@ -252,6 +252,10 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     gltf.scene = 0
 
     times = (kclip.keys / kclip.fps).astype(np.float32)
+    if np.any(np.diff(times) <= 0):
+        raise UnsupportedFeatureError(
+            f"the clip is too long for float32 key times at {kclip.fps:g} fps: two keys get the same time"
+        )
     t_view = blob.view(times)
     t_acc = blob.accessor(t_view, 0, _FLOAT, len(times), "SCALAR", min=[float(times[0])], max=[float(times[-1])])
     name = Path(str(kclip.metadata.get("source", "clip"))).stem or "clip"
