@@ -320,7 +320,7 @@ def test_unit_heuristic_candidates(height: float, unit: float, name: str) -> Non
 def test_keys_float32_cannot_separate_are_refused(tmp_path: Path, kclip: KeyframedClip) -> None:
     from mocapcompress.errors import UnsupportedFeatureError
 
-    F = 10_000_001  # at 120 fps, float32 seconds near 83,000 s are 1/128 s apart: neighbouring frames collide
+    F = 20_000_001  # at 120 fps, float32 seconds near 166,000 s are 1/64 s apart: neighbouring frames collide
     keys = [0, F - 2, F - 1]
     long = KeyframedClip(kclip.skeleton, 120.0, F, keys, kclip.rotations[:3], kclip.translations[:3])
     with pytest.raises(UnsupportedFeatureError, match="too long for float32 key times at 120 fps"):
