@@ -320,8 +320,9 @@ def test_unit_heuristic_candidates(height: float, unit: float, name: str) -> Non
 def test_keys_float32_cannot_separate_are_refused(tmp_path: Path, kclip: KeyframedClip) -> None:
     from mocapcompress.errors import UnsupportedFeatureError
 
-    F = 20_000_001  # at 120 fps, float32 seconds near 166,000 s are 1/64 s apart: neighbouring frames collide
-    keys = [0, F - 2, F - 1]
-    long = KeyframedClip(kclip.skeleton, 120.0, F, keys, kclip.rotations[:3], kclip.translations[:3])
+    # At 120 fps, float32 seconds near 500,000 s are 1/32 s apart: of 3 neighbouring frames, 2 share a time.
+    F = 60_000_001
+    keys = [0, F - 3, F - 2, F - 1]
+    long = KeyframedClip(kclip.skeleton, 120.0, F, keys, kclip.rotations[:4], kclip.translations[:4])
     with pytest.raises(UnsupportedFeatureError, match="too long for float32 key times at 120 fps"):
         api.write(tmp_path / "l.glb", long, size_ratio=False)
