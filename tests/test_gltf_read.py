@@ -368,3 +368,21 @@ def _edit_glb_drop_extras(path: Path) -> None:
     rest = raw[20 + n :]
     path.write_bytes(b"glTF" + struct.pack("<II", 2, 20 + len(j) + len(rest)) + struct.pack("<I", len(j)) + b"JSON"
                      + j + rest)
+
+
+def test_content_sniffing(tmp_path: Path, kclip: KeyframedClip) -> None:
+    from mocapcompress_gltf import _sniff
+
+    glb, gltf = tmp_path / "a.glb", tmp_path / "b.gltf"
+    api.write(glb, kclip)
+    api.write(gltf, kclip, embed=True)
+    assert _sniff(glb.read_bytes()[:4096]) and _sniff(gltf.read_bytes()[:4096])
+    assert not _sniff(b"HIERARCHY\nROOT Hips\n") and not _sniff(b'{"joints": [], "fps": 30}')
+    long = tmp_path / "long.gltf"  # "asset" comes after kilobytes of accessors
+    from mocapcompress.testing import make_skeleton
+
+    api.write(long, make_clip(frames=30, skeleton=make_skeleton(chain=6, branches=6)).keyframed([0, 9, 29]))
+    assert b'"asset"' not in long.read_bytes()[:4096] and _sniff(long.read_bytes()[:4096])
+    renamed = tmp_path / "clip.data"
+    renamed.write_bytes(glb.read_bytes())
+    assert api.read(renamed).num_keys == kclip.num_keys  # no extension match: found by content

@@ -47,8 +47,12 @@ def _read_file(path: Any, **options: Any) -> Any:
 def _sniff(head: bytes) -> bool:
     if head[:4] == b"glTF":
         return True
-    text = head.lstrip()[:4096]
-    return text.startswith(b"{") and b'"asset"' in text and b'"version"' in text
+    text = head.lstrip()
+    if not text.startswith(b"{"):
+        return False
+    # pygltflib (like other writers) may put "asset" after kilobytes of accessors: any two glTF-only keys do.
+    keys = (b'"asset"', b'"accessors"', b'"bufferViews"', b'"componentType"', b'"scenes"', b'"skins"')
+    return sum(k in text for k in keys) >= 2
 
 
 def encoded_size(kclip: Any, suffix: str = ".glb", **options: Any) -> int:
