@@ -7,6 +7,7 @@ on stderr), 2 a usage error. ``--traceback`` shows the stack of an error.
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import sys
 import traceback
 from collections.abc import Sequence
@@ -121,7 +122,7 @@ def format_stats(stats: CompressionStats) -> str:
     if stats.seconds is not None:
         rows.append(("time", f"{1000 * stats.seconds:.1f} ms"))
     if stats.file_size_ratio is not None:
-        rows.append(("file size", f"{100 * stats.file_size_ratio:.1f}% of the input"))
+        rows.append(("file size", f"{100 * stats.file_size_ratio:.1f}% of the input (main output file)"))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
@@ -138,7 +139,11 @@ def _cmd_convert(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         **_compress_options(args),
     )
     if args.stats and stats is not None:
-        print(format_stats(stats), file=err)
+        try:
+            ratio = args.output.stat().st_size / args.input.stat().st_size
+        except (OSError, ZeroDivisionError):
+            ratio = None
+        print(format_stats(replace(stats, file_size_ratio=ratio)), file=err)
     return 0
 
 

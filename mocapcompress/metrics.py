@@ -81,10 +81,13 @@ class ErrorReport:
         World joint position error, scene units.
     angle : ndarray, shape (F, J)
         Local rotation error, degrees (0 for end sites).
+    body_height : float
+        Largest extent of the first original pose, scene units.
     """
 
     position: NDArray[np.float64]
     angle: NDArray[np.float64]
+    body_height: float
 
 
 def error_report(clip: Clip, kclip: KeyframedClip) -> ErrorReport:
@@ -92,10 +95,11 @@ def error_report(clip: Clip, kclip: KeyframedClip) -> ErrorReport:
     if kclip.num_frames != clip.num_frames:
         raise ValueError(f"the sparse clip spans {kclip.num_frames} frames, the original {clip.num_frames}")
     recon = kclip.sample()
-    position = joint_errors(clip, recon)
+    truth = kinematics.world_positions(clip)
+    position = joint_errors(clip, recon, truth)
     angle = np.degrees(rot.angle_between(clip.rotations, recon.rotations))
     angle[:, clip.skeleton.is_end] = 0.0
-    return ErrorReport(position, angle)
+    return ErrorReport(position, angle, kinematics.body_height(clip, truth))
 
 
 def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None = None) -> CompressionStats:
@@ -117,7 +121,7 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
     f, j = np.unravel_index(int(np.argmax(err)), err.shape)
     unit = clip.metadata.get("unit")
     unit = None if unit is None else float(unit)
-    height = kinematics.body_height(clip)
+    height = report.body_height
     mean, rms, mx = float(err.mean()), float(np.sqrt(np.mean(err**2))), float(err.max())
     cm = (lambda x: 100.0 * x * unit) if unit else (lambda x: None)
     pct = lambda x: 100.0 * x / height  # noqa: E731
