@@ -20,7 +20,7 @@ from mocapcompress.testing import make_clip
 from test_plot_images import assert_png, assert_svg
 
 ROOT = Path(__file__).resolve().parents[1]
-WALK = ROOT / "fixtures" / "plot_walk.bvh"
+WALK = ROOT / "fixtures" / "walk.bvh"
 
 
 def run(*argv: str) -> tuple[int, str, str]:

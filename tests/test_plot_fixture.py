@@ -1,6 +1,6 @@
 """The bundled walk that the pictures in docs/plots.md are drawn from, and its generator.
 
-``fixtures/plot_walk.bvh`` is a synthetic humanoid (15 joints, 5 end sites,
+``fixtures/walk.bvh`` is a synthetic humanoid (15 joints, 5 end sites,
 centimetres, Y up) walking along +Z for 3 s at 60 fps, with two events a
 steady gait does not have: a head turn around 0.8 s and a right-arm wave
 around 2.1 s. It is written by the project's own BVH writer; regenerate it
@@ -24,7 +24,7 @@ from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, Skeleton
 
 ROOT = Path(__file__).resolve().parents[1]
-WALK = ROOT / "fixtures" / "plot_walk.bvh"
+WALK = ROOT / "fixtures" / "walk.bvh"
 
 # name, parent, offset (cm)
 _BONES = [
@@ -109,8 +109,8 @@ def write_walk(path: Path = WALK) -> Path:
 
 
 def test_bundled_walk_is_what_the_generator_writes(tmp_path: Path) -> None:
-    fresh = write_walk(tmp_path / "plot_walk.bvh")
-    assert WALK.read_bytes() == fresh.read_bytes(), "fixtures/plot_walk.bvh is stale: run tests/test_plot_fixture.py"
+    fresh = write_walk(tmp_path / "walk.bvh")
+    assert WALK.read_bytes() == fresh.read_bytes(), "fixtures/walk.bvh is stale: run tests/test_plot_fixture.py"
 
 
 def test_bundled_walk_reads_as_the_generated_clip() -> None:
