@@ -157,3 +157,16 @@ def test_compress_params_are_recorded():
     kclip, _ = mc.compress(clip, "decimate", tolerance="1%")
     assert kclip.metadata["compress:method"] == "decimate"
     assert kclip.metadata["compress:params"] == {"epsilon": 1.0, "num_keys": 0, "tolerance": "1%"}
+
+
+def test_modes_with_animated_scales():
+    base = make_clip(frames=120, fps=30, seed=3)
+    F, J = base.num_frames, base.num_joints
+    scales = np.ones((F, J, 3))
+    scales[:, 1] = 1.0 + 0.3 * np.sin(np.linspace(0, 6, F))[:, None]  # a breathing joint
+    clip = mc.Clip(base.skeleton, base.fps, base.rotations, base.translations, scales, base.metadata)
+    for method in ("saliency", "decimate", "curve-simplify"):
+        kclip, stats = mc.compress(clip, method, tolerance="0.5%")
+        assert stats.max_error_pct <= 0.5 * (1 + 1e-9)
+        assert kclip.scales is not None
+        assert mc.compress(clip, method, ratio=0.1)[0].num_keys == 12

@@ -150,7 +150,10 @@ def test_joint_orders_come_from_channels_with_a_default_otherwise():
     tagged = clip.with_metadata(**{"bvh:channels": tuple(layout)})
     orders = joint_orders(tagged, default_order="XYZ")
     assert orders[:4] == ["ZXY", "YXZ", "XZY", "XYZ"]
-    assert joint_orders(clip, default_order="yxz") == ["YXZ"] * J
+    assert joint_orders(clip, default_order="YXZ") == ["YXZ"] * J
+    assert joint_orders(clip, default_order="yxz") == ["ZXY"] * J  # extrinsic, as in rotations.py
+    with pytest.raises(ValueError, match="permutation"):
+        joint_orders(clip, default_order="XyZ")
 
 
 def test_euler_curves_invert_from_euler_in_every_order():

@@ -82,13 +82,19 @@ def _axis_of(channel: str, kind: str) -> str | None:
 def joint_orders(clip: Clip, default_order: str = DEFAULT_ORDER) -> list[str]:
     """Intrinsic Euler order of every joint, as upper-case letters (``"ZYX"``).
 
+    ``default_order`` follows :mod:`mocapcompress.rotations`: upper case is
+    intrinsic, lower case extrinsic (``"xyz"`` is read as ``"ZYX"``).
+
     A joint with fewer than three rotation channels gets its channel axes first,
     then the missing axes in x, y, z order; a joint with no known layout gets
     ``default_order``.
     """
-    default_order = default_order.upper()
+    given = default_order
+    # Lower case is extrinsic (scipy's convention, as in rotations.py): the same
+    # three angles as the intrinsic order read backwards.
+    default_order = given[::-1].upper() if given.islower() else given
     if sorted(default_order) != ["X", "Y", "Z"]:
-        raise ValueError(f"euler order must be a permutation of XYZ, got {default_order!r}")
+        raise ValueError(f"euler order must be a permutation of XYZ (upper case: intrinsic), got {given!r}")
     layout = _channel_layout(clip.metadata, clip.num_joints)
     orders = []
     for j in range(clip.num_joints):
