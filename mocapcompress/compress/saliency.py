@@ -16,9 +16,10 @@ explains each choice):
    its curve's mean) wins, greedily, most important first;
 7. key values are the original poses (the host does this).
 
-Everything is vectorised over all curves at once: two Gaussian filters, one
-pass of run detection on the flattened candidate mask, and a few rounds of
-windowed maxima for step 6.
+Everything is vectorised over frames and curves: the curves come in blocks
+of a few joints sized to stay in cache; per block, two Gaussian filters and
+one pass of run detection on the flattened candidate mask; then a few
+rounds of windowed maxima for step 6. No Python loop runs over frames.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 from ..model import Clip
 from .curves import DEFAULT_ORDER, curve_blocks
 
-__all__ = ["SaliencyResult", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS"]
+__all__ = ["SaliencyResult", "saliency_analysis", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS"]
 
 # Calibrated on the CMU clips of ../shared/data/bvh (docs/algorithm.md, "Calibration").
 DEFAULTS = {"sigma": 0.05, "min_gap": 0.175, "root_translation": True, "euler_order": DEFAULT_ORDER,
@@ -121,11 +122,11 @@ def _run_representatives(
     inside = np.flatnonzero(flat)  # run members in order; runs are contiguous in it
     lengths = ends - starts
     run_of = np.repeat(np.arange(starts.size), lengths)
-    run_max = np.maximum.reduceat(sflat[inside], np.r_[0, np.cumsum(lengths)[:-1]])
-    hits = inside[sflat[inside] == run_max[run_of]]
-    hit_run = run_of[sflat[inside] == run_max[run_of]]
-    first = np.r_[True, hit_run[1:] != hit_run[:-1]]
-    best = hits[first]
+    member_score = sflat[inside]
+    run_max = np.maximum.reduceat(member_score, np.r_[0, np.cumsum(lengths)[:-1]])
+    at_max = member_score == run_max[run_of]
+    hits, hit_run = inside[at_max], run_of[at_max]
+    best = hits[np.r_[True, hit_run[1:] != hit_run[:-1]]]  # the first maximum of each run
     return (best % (F + 1)).astype(np.int64), (best // (F + 1)).astype(np.int64)
 
 
