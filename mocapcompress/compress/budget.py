@@ -115,14 +115,13 @@ class _Segments:
             diff = kinematics.world_positions(recon) - self.truth[frames[s0:s1]]
             e[s0:s1] = np.sqrt(np.einsum("fjc,fjc->fj", diff, diff).max(axis=1))
         seg_max = np.maximum.reduceat(e, offsets)
-        hit = e == seg_max[seg]
-        first = np.flatnonzero(hit)
-        # first hit per segment: hits are in frame order, segments contiguous
-        hs = seg[first]
-        keep = np.r_[True, hs[1:] != hs[:-1]]
+        hits = np.flatnonzero(e == seg_max[seg])
+        # Segments are contiguous and in frame order: the first hit of each is its earliest worst frame.
+        hit_seg = seg[hits]
+        first = np.r_[True, hit_seg[1:] != hit_seg[:-1]]
         err[has] = seg_max
         at_has = np.empty(a1.size, np.int64)
-        at_has[hs[keep]] = frames[first[keep]]
+        at_has[hit_seg[first]] = frames[hits[first]]
         at[has] = at_has
         return err, at
 
@@ -143,9 +142,12 @@ def refine_to_tolerance(
     keys = np.asarray(keys, np.int64)
     done: list[NDArray[np.int64]] = [keys]
     a, b = keys[:-1], keys[1:]
+    # A hair under the bound, so float noise between this evaluation and
+    # KeyframedClip.sample() can never leave a frame just above it.
+    limit = tolerance * (1.0 - 1e-9)
     while a.size:
         err, at = segs.evaluate(a, b)
-        bad = err > tolerance
+        bad = err > limit
         if not bad.any():
             break
         new = at[bad]

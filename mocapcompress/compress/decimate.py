@@ -45,6 +45,8 @@ def decimate_positions(
     ndarray of int, shape (K,)
     """
     F = P.shape[0]
+    if start is not None and len(start) == F:
+        start = None  # every frame: the vectorised first costs apply
     keys = np.arange(F) if start is None else np.asarray(start, np.int64)
     target = max(min(2, F), int(num_keys))
     if keys.size <= target or F <= 2:
