@@ -12,7 +12,9 @@ Conventions (stated once, relied on everywhere):
 - Reconstruction between keys is slerp (shortest path) for rotations and lerp for
   translations and scales: what glTF ``LINEAR`` and UsdSkel playback do.
 - Format details live in ``metadata`` under ``"<format>:<key>"`` keys; the core
-  never imports a format. ``metadata["unit"]`` is metres per scene unit, when known.
+  never imports a format. ``metadata["unit"]`` is metres per scene unit, when known;
+  ``metadata["euler_orders"]`` (one intrinsic order such as ``"ZYX"`` per joint), when a
+  reader knows the order its source animated each joint in.
 
 All containers are frozen; their arrays are read-only views, so nothing
 downstream can mutate a clip it was handed.

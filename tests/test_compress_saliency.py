@@ -181,3 +181,15 @@ def test_analysis_reports_candidates_and_importance():
     assert set(res.keys.tolist()) <= set(res.candidates.tolist())
     inner = res.candidates[1:-1]
     assert np.all(res.importance[inner] > 1.0)  # nominated frames are above their curve's mean
+
+
+def test_explicit_euler_orders_win_over_channel_names() -> None:
+    from mocapcompress.compress.curves import joint_orders
+    from mocapcompress.testing import make_clip
+
+    clip = make_clip(frames=5)
+    J = clip.num_joints
+    layout = tuple(("rx", "ry", "rz") for _ in range(J))
+    assert joint_orders(clip.with_metadata(**{"asf:channels": layout})) == ["XYZ"] * J
+    both = clip.with_metadata(**{"asf:channels": layout, "euler_orders": ("ZYX",) * J})
+    assert joint_orders(both) == ["ZYX"] * J

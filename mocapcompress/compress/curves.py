@@ -79,12 +79,20 @@ def _axis_of(channel: str, kind: str) -> str | None:
     return None
 
 
+def _checked_order(order: str) -> str:
+    if sorted(order) != ["X", "Y", "Z"]:
+        raise ValueError(f"metadata['euler_orders'] entries must be intrinsic orders like 'ZYX', got {order!r}")
+    return order
+
+
 def joint_orders(clip: Clip, default_order: str = DEFAULT_ORDER) -> list[str]:
     """Intrinsic Euler order of every joint, as upper-case letters (``"ZYX"``).
 
     ``default_order`` follows :mod:`mocapcompress.rotations`: upper case is
     intrinsic, lower case extrinsic (``"xyz"`` is read as ``"ZYX"``).
 
+    ``metadata["euler_orders"]`` (one intrinsic order per joint), when a
+    reader sets it, wins over channel names.
     A joint with fewer than three rotation channels gets its channel axes first,
     then the missing axes in x, y, z order; a joint with no known layout gets
     ``default_order``.
@@ -95,6 +103,11 @@ def joint_orders(clip: Clip, default_order: str = DEFAULT_ORDER) -> list[str]:
     default_order = given[::-1].upper() if given.islower() else given
     if sorted(default_order) != ["X", "Y", "Z"]:
         raise ValueError(f"euler order must be a permutation of XYZ (upper case: intrinsic), got {given!r}")
+    explicit = clip.metadata.get("euler_orders")
+    if isinstance(explicit, (list, tuple)) and len(explicit) == clip.num_joints:
+        # A reader that knows each joint's own order says so directly (ASF/AMC:
+        # fixed-axis "rx ry rz" is intrinsic ZYX, which channel names alone would misread).
+        return [_checked_order(str(o)) for o in explicit]
     layout = _channel_layout(clip.metadata, clip.num_joints)
     orders = []
     for j in range(clip.num_joints):
