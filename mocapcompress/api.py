@@ -9,7 +9,7 @@ from typing import Any
 from . import compress as _compress
 from .atomic import OutputStage
 from .errors import MocapError
-from .metrics import CompressionStats
+from .metrics import CompressionStats, measure
 from .model import Clip, KeyframedClip
 from .options import resolve_options
 from .registry import get_registry
@@ -106,12 +106,20 @@ def convert(
     method: str | None = None,
     read_options: dict[str, Any] | None = None,
     write_options: dict[str, Any] | None = None,
+    report: PathLike | None = None,
     **compress_options: Any,
 ) -> CompressionStats | None:
     """Read ``src``, compress it and write ``dst``.
 
     A sparse input (a :class:`KeyframedClip`) keeps its own keys unless a
     ``method`` (or budget option) is given.
+
+    Parameters
+    ----------
+    report : str or PathLike, optional
+        Also write the saliency and error plots of this conversion there
+        (``.png``, ``.svg``, ``.pdf``, or ``.html`` with the images embedded;
+        needs the ``plot`` extra). Checked before any work is done.
 
     Returns
     -------
@@ -121,6 +129,10 @@ def convert(
     src, dst = Path(src), Path(dst)
     if dst.exists() and src.exists() and os.path.samefile(src, dst):
         raise MocapError(f"{dst}: refusing to write the output onto the input file")
+    if report is not None:
+        from .plot.report import check_report_path
+
+        check_report_path(report)
     clip = read(src, from_format, **(read_options or {}))
     stats: CompressionStats | None = None
     if isinstance(clip, KeyframedClip) and method is None and not compress_options:
@@ -129,6 +141,12 @@ def convert(
         kclip, stats = compress(clip, method, **compress_options)
         kclip = _with_stats(kclip, stats, src)
     write(dst, kclip, to_format, **(write_options or {}))
+    if report is not None:
+        from .plot.report import write_report
+
+        if stats is None:  # a sparse input passed through: measure it against its own reconstruction
+            stats = measure(kclip.sample(), kclip, method=str(kclip.metadata.get("compress:method", "input keys")))
+        write_report(report, clip, kclip, stats)
     return stats
 
 

@@ -1,4 +1,4 @@
-"""The command line: ``mocapcompress convert | info | bench | formats | plugins``.
+"""The command line: ``mocapcompress convert | info | bench | batch | plot | formats | plugins``.
 
 Exit codes: 0 success, 1 a :class:`~mocapcompress.errors.MocapError` (one line
 on stderr), 2 a usage error. ``--traceback`` shows the stack of an error.
@@ -14,12 +14,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from . import __version__, api
+from . import __version__, api, cli_batch, cli_plot
 from .bench import DEFAULT_METHODS
 from .errors import MocapError, OptionError
 from .metrics import CompressionStats
 from .model import Clip, KeyframedClip
 from .options import parse_option_pairs
+from .units import guess_unit, known_unit
 
 __all__ = ["main", "build_parser"]
 
@@ -50,13 +51,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from", dest="from_format", metavar="NAME", help="reader name (default: by extension/content)")
     p.add_argument("--to", dest="to_format", metavar="NAME", help="writer name (default: by extension)")
     p.add_argument("--option", "-o", action="append", default=[], metavar="KEY=VALUE",
-                   help="writer option (repeatable), e.g. -o dense=true")
+                   help="reader or writer option (repeatable), e.g. -o dense=true; it goes to whichever "
+                        "of the two declares it ('formats --options' lists them)")
     p.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="reader option (repeatable), e.g. --read-option lenient=true")
+                   help="reader option only (repeatable), e.g. --read-option lenient=true")
     p.add_argument("--skeleton", type=Path, help="skeleton file for formats that keep it apart (ASF for AMC)")
     p.add_argument("--fps", type=float, help="frame rate for formats that do not store one (AMC)")
     _add_compression_arguments(p)
     p.add_argument("--stats", action="store_true", help="print the compression stats on stderr")
+    p.add_argument("--report", type=Path, metavar="FILE",
+                   help="also write saliency and error plots of this conversion (.png, .svg, .pdf or .html)")
 
     p = sub.add_parser("info", help="describe a motion file")
     p.add_argument("input", type=Path)
@@ -83,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--options", action="store_true", help="also list each one's options")
 
     sub.add_parser("plugins", help="list loaded plugins, their versions and hooks")
+    cli_batch.add_parser(sub)
+    cli_plot.add_parser(sub)
     return parser
 
 
@@ -127,15 +133,44 @@ def format_stats(stats: CompressionStats) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
+def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split ``-o key=value`` pairs between the reader and the writer by the options each declares.
+
+    A key both declare goes to both; a key neither declares is an error naming
+    what each accepts, so a typo never passes silently.
+    """
+    from .registry import get_registry
+
+    reg = get_registry()
+    reader = reg.reader_for(args.input, args.from_format).item
+    writer = reg.writer_for(args.output, args.to_format).item
+    read_opts = _read_options(args)
+    write_opts: dict[str, Any] = {}
+    for key, value in parse_option_pairs(args.option).items():
+        if key not in reader.options and key not in writer.options:
+            raise OptionError(
+                f"unknown option {key} (reader {reader.name!r} takes: {', '.join(reader.options) or 'none'}; "
+                f"writer {writer.name!r} takes: {', '.join(writer.options) or 'none'})"
+            )
+        if key in reader.options:
+            read_opts[key] = value
+        if key in writer.options:
+            write_opts[key] = value
+    return read_opts, write_opts
+
+
 def _cmd_convert(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    options = parse_option_pairs(args.option)  # malformed pairs fail before any file is opened
+    read_opts, write_opts = _route_options(args) if options else (_read_options(args), {})
     stats = api.convert(
         args.input,
         args.output,
         from_format=args.from_format,
         to_format=args.to_format,
         method=args.method,
-        read_options=_read_options(args),
-        write_options=parse_option_pairs(args.option),
+        read_options=read_opts,
+        write_options=write_opts,
+        report=args.report,
         **_compress_options(args),
     )
     if args.stats and stats is not None:
@@ -174,9 +209,12 @@ def _cmd_info(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     if sparse:
         print(f"keys      {clip.num_keys} ({100 * clip.num_keys / frames:.2f}% of frames)", file=out)
     print(f"joints    {joints} joints, {ends} end sites", file=out)
-    unit = clip.metadata.get("unit")
-    unit_note = clip.metadata.get("unit:source", "")
-    print(f"unit      {f'{unit:g} m per unit' if unit else 'unknown'}{f' ({unit_note})' if unit_note else ''}", file=out)
+    unit = known_unit(clip)
+    if unit is not None:
+        print(f"unit      {unit:g} m per unit (from the file)", file=out)
+    else:
+        guess, how = guess_unit(clip)
+        print(f"unit      not stored; writers that need metres assume {guess:g} m per unit ({how})", file=out)
     print("skeleton", file=out)
     for line in _tree_lines(clip):
         print(line, file=out)
@@ -242,6 +280,8 @@ _COMMANDS = {
     "bench": _cmd_bench,
     "formats": _cmd_formats,
     "plugins": _cmd_plugins,
+    "batch": cli_batch.run,
+    "plot": cli_plot.run,
 }
 
 

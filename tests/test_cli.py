@@ -54,3 +54,49 @@ def test_bad_option_pair_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixtu
 def test_python_dash_m_runs_the_cli() -> None:
     done = subprocess.run([sys.executable, "-m", "mocapcompress", "--version"], capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout.startswith("mocapcompress ")
+
+
+ROOT = Path(__file__).resolve().parents[1]
+WALK = ROOT / "fixtures" / "walk.bvh"
+
+
+def test_option_goes_to_the_reader_or_writer_that_declares_it(tmp_path: Path) -> None:
+    import mocapcompress as mc
+
+    out = tmp_path / "dense.bvh"
+    # 'dense' is a writer option, 'lenient' a reader option: both through -o
+    assert main(["convert", str(WALK), str(out), "-o", "dense=true", "-o", "lenient=true"]) == 0
+    back = mc.read(out)
+    assert isinstance(back, mc.Clip) and back.num_frames == 180
+    assert not (tmp_path / "dense.keys.json").exists()
+
+
+def test_option_declared_by_neither_names_both(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "x.bvh"
+    assert main(["convert", str(WALK), str(out), "-o", "colour=red"]) == 1
+    err = capsys.readouterr().err
+    assert "unknown option colour" in err and "reader 'bvh' takes: " in err and "writer 'bvh' takes: dense" in err
+    assert not out.exists()
+
+
+def test_convert_report_writes_html_with_embedded_images(tmp_path: Path) -> None:
+    report = tmp_path / "report.html"
+    assert main(["convert", str(WALK), str(tmp_path / "w.bvh"), "--report", str(report)]) == 0
+    page = report.read_text()
+    assert page.count("data:image/png;base64,") == 2
+    assert "saliency" in page
+
+
+def test_convert_report_with_bad_extension_fails_before_any_output(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "w.bvh"
+    assert main(["convert", str(WALK), str(out), "--report", str(tmp_path / "r.docx")]) == 1
+    assert "r.docx" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_info_says_when_the_unit_is_a_guess(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", str(WALK)]) == 0
+    out = capsys.readouterr().out
+    assert "frames    180 at 60 fps (2.983 s)" in out
+    assert "not stored" in out and "heuristic" in out and "taken as cm" in out
+    assert "Hips  [Xposition Yposition Zposition Zrotation Xrotation Yrotation]" in out

@@ -94,6 +94,13 @@ figcaption {{ color: #555; font-size: 0.9em; }}
 """
 
 
+def check_report_path(path: str | os.PathLike[str]) -> None:
+    """Raise before any work if ``path`` has an extension the report cannot be written as."""
+    path = Path(path)
+    if path.suffix.lower() not in (".html", ".htm"):
+        output_format(path)
+
+
 def write_report(
     path: str | os.PathLike[str],
     clip: Clip | KeyframedClip,
@@ -133,9 +140,8 @@ def write_report(
         Written atomically: a failure leaves nothing behind.
     """
     path = Path(path)
+    check_report_path(path)  # reject other extensions before any work
     is_html = path.suffix.lower() in (".html", ".htm")
-    if not is_html:
-        output_format(path)  # reject other extensions before any work
     sal, err = report_data(clip, kclip, stats, joint)
     title = title or (f"{stats.method}: {stats.num_keys} keys of {stats.num_frames} frames "
                       f"({stats.key_percent:.1f}%)")
