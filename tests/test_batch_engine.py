@@ -465,3 +465,15 @@ def test_record_lines_that_are_not_entries_are_ignored(fake: Path) -> None:
     record.write_text('[1, 2]\n{"dst": "a.fout"}\n"text"\n' + record.read_text())
     (r,) = batch(fake / "lib", fake / "out", "fout", jobs=1, resume=True)
     assert r.status == "skipped"
+
+
+def test_cli_without_dask_names_the_extra(fake: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    _clip_file(fake / "lib" / "x.fake")
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    err = io.StringIO()
+    code = main_batch([str(fake / "lib"), "--out", str(fake / "out"), "--to", "fout", "--dask", "local"],
+                      io.StringIO(), err)
+    assert code == 1
+    assert err.getvalue() == (
+        "mocapcompress: error: batch conversion on Dask (--dask) needs the 'distributed' package: "
+        "pip install 'mocapcompress[dask]'\n")
