@@ -31,8 +31,6 @@ from .errors import MissingDependencyError, MocapError
 __all__ = ["BatchResult", "Job", "batch", "run_job"]
 
 PathLike = str | os.PathLike[str]
-#: Called after every finished job with (result, done, total).
-ProgressHook = Callable[["BatchResult", int, int], None]
 
 
 @dataclass(frozen=True)
@@ -317,12 +315,11 @@ def batch(
         key = settings_key(to, method, read_options, write_options, compress_options)
         todo = []
         for job in planned:
-            done = manifest.completed(job, key) if resume else None
+            done = _recorded_result(manifest.completed(job, key)) if resume else None
             if done is None:
                 todo.append(job)
             else:
-                results[job.src, job.dst] = replace(
-                    BatchResult(**done), status="skipped", error="already done (resume)", seconds=0.0)
+                results[job.src, job.dst] = replace(done, status="skipped", error="already done (resume)", seconds=0.0)
         for r in list(results.values()):
             reporter.finished(r)
         runs = _execute(todo, jobs, dask, reporter.started)
@@ -347,6 +344,16 @@ def batch(
 
         write_report(report, final)
     return final
+
+
+def _recorded_result(fields: dict[str, Any] | None) -> BatchResult | None:
+    """The result a record line kept, or None when there is none or it does not fit."""
+    if not isinstance(fields, dict):
+        return None
+    try:
+        return BatchResult(**{k: v for k, v in fields.items() if k in BatchResult.__dataclass_fields__})
+    except TypeError:  # written by another version, missing fields
+        return None
 
 
 def _execute(
