@@ -32,7 +32,7 @@ from .registry import get_registry
 if TYPE_CHECKING:
     from .batch import BatchResult
 
-__all__ = ["Job", "plan_jobs", "settings_key", "Manifest", "OutputLock", "sweep_partials", "MANIFEST_NAME"]
+__all__ = ["Job", "plan_jobs", "writer_for_batch", "settings_key", "Manifest", "OutputLock", "sweep_partials", "MANIFEST_NAME"]
 
 MANIFEST_NAME = ".mocapcompress-batch.jsonl"
 LOCK_NAME = ".mocapcompress-batch.lock"
@@ -116,7 +116,7 @@ def expand_sources(sources: Sequence[str | os.PathLike[str]], extensions: Sequen
     return pairs
 
 
-def _writer(to: str) -> tuple[str, str]:
+def writer_for_batch(to: str) -> tuple[str, str]:
     """(writer name, output extension) for a writer name or one of its extensions."""
     reg = get_registry()
     if to in reg.writers:
@@ -157,7 +157,7 @@ def plan_jobs(
     from .batch import BatchResult
 
     reg = get_registry()
-    writer, out_ext = _writer(to)
+    writer, out_ext = writer_for_batch(to)
     extensions = sorted({e.lower() for p in reg.readers.values() for e in p.item.extensions})
     known = {k for p in reg.readers.values() for k in p.item.options}
     unknown = sorted(set(read_options) - known)

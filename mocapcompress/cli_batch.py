@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from .errors import MocapError
+from .errors import MocapError, OptionError
 from .options import parse_option_pairs
 
 __all__ = ["add_parser", "run", "main_batch"]
@@ -47,9 +47,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--to", required=True, dest="to_format", metavar="FORMAT",
                    help="writer name or extension (e.g. bvh, gltf, glb)")
     p.add_argument("--option", "-o", action="append", default=[], metavar="KEY=VALUE",
-                   help="writer option (repeatable)")
+                   help="writer or reader option (repeatable): it goes to the writer if the writer declares it, "
+                        "and to every reader that declares it")
     p.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="reader option (repeatable); each reader gets the ones it declares")
+                   help="reader option only (repeatable); each reader gets the ones it declares")
+    p.add_argument("--skeleton", type=Path, help="one skeleton for every AMC file (default: SUBJECT.asf beside it)")
+    p.add_argument("--fps", type=float, help="frame rate for formats that do not store one (AMC)")
     g = p.add_argument_group("compression")
     g.add_argument("--method", help="compressor name; default: the built-in default")
     g.add_argument("--ratio", type=float, help="keep max(2, round(R * frames)) keys")
@@ -80,11 +83,41 @@ def _compress_options(args: argparse.Namespace) -> dict[str, Any]:
     return opts
 
 
+def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(read options, write options): ``-o`` pairs go to whichever declares them, as for ``convert``."""
+    from .batch_plan import writer_for_batch
+    from .registry import get_registry
+
+    read_opts: dict[str, Any] = parse_option_pairs(args.read_option)
+    if args.skeleton is not None:
+        read_opts["skeleton"] = str(args.skeleton.absolute())
+    if args.fps is not None:
+        read_opts["fps"] = args.fps
+    pairs = parse_option_pairs(args.option)
+    if not pairs:
+        return read_opts, {}
+    writer = get_registry().writers[writer_for_batch(args.to_format)[0]].item
+    reader_keys = {k for p in get_registry().readers.values() for k in p.item.options}
+    write_opts: dict[str, Any] = {}
+    for key, value in pairs.items():
+        if key not in writer.options and key not in reader_keys:
+            raise OptionError(
+                f"unknown option {key} (writer {writer.name!r} takes: {', '.join(writer.options) or 'none'}; "
+                f"readers take: {', '.join(sorted(reader_keys)) or 'none'})"
+            )
+        if key in writer.options:
+            write_opts[key] = value
+        if key in reader_keys:
+            read_opts[key] = value
+    return read_opts, write_opts
+
+
 def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Run a parsed ``batch`` command; progress and the summary go to ``err``."""
     from .batch import batch
     from .progress import make_progress
 
+    read_opts, write_opts = _route_options(args)
     results = batch(
         args.sources,
         args.out,
@@ -95,8 +128,8 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         resume=args.resume,
         fail_fast=args.fail_fast,
         report=args.report,
-        write_options=parse_option_pairs(args.option),
-        read_options=parse_option_pairs(args.read_option),
+        write_options=write_opts,
+        read_options=read_opts,
         progress=make_progress(err, args.progress),
         **_compress_options(args),
     )

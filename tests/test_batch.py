@@ -220,3 +220,7 @@ def test_amc_reader_options_pass_through(shared_data: Path, tmp_path: Path) -> N
     results = batch(lib, tmp_path / "b", "bvh", jobs=1, read_options={"skeleton": skeleton, "fps": "60"})
     assert [r.status for r in results] == ["ok", "ok"], [r.error for r in results]
     assert mc.read(tmp_path / "b" / "walk.bvh").fps == 60
+    # The same through the CLI shortcuts.
+    args = [str(lib), "--out", str(tmp_path / "c"), "--to", "bvh", "-j", "1", "--skeleton", skeleton, "--fps", "60"]
+    assert main_batch(args, io.StringIO(), io.StringIO()) == 0
+    assert _tree(tmp_path / "c") == _tree(tmp_path / "b")

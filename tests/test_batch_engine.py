@@ -477,3 +477,17 @@ def test_cli_without_dask_names_the_extra(fake: Path, monkeypatch: pytest.Monkey
     assert err.getvalue() == (
         "mocapcompress: error: batch conversion on Dask (--dask) needs the 'distributed' package: "
         "pip install 'mocapcompress[dask]'\n")
+
+
+def test_cli_option_goes_to_whichever_declares_it(fake: Path) -> None:
+    _clip_file(fake / "lib" / "x.fake", frames=40)
+    base = [str(fake / "lib"), "--to", "fout", "-j", "1"]
+    assert main_batch([*base, "--out", str(fake / "a"), "--read-option", "seed_offset=3"], io.StringIO(), io.StringIO()) == 0
+    assert main_batch([*base, "--out", str(fake / "b"), "-o", "seed_offset=3", "-o", "note=n"],
+                      io.StringIO(), io.StringIO()) == 0
+    a, b = (json.loads((fake / d / "x.fout").read_text()) for d in "ab")
+    assert a["rotations"] == b["rotations"] and (a["note"], b["note"]) == ("", "n")
+    err = io.StringIO()
+    assert main_batch([*base, "--out", str(fake / "c"), "-o", "colour=red"], io.StringIO(), err) == 1
+    assert "unknown option colour (writer 'fout' takes: note; readers take:" in err.getvalue()
+    assert not (fake / "c").exists()
