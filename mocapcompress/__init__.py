@@ -11,6 +11,7 @@ Quick use::
 from __future__ import annotations
 
 from .api import compress, convert, read, to_keyframed, write
+from .batch import batch
 from .errors import (
     FormatError,
     MissingDependencyError,
@@ -40,6 +41,7 @@ __all__ = [
     "UnknownFormatError",
     "UnsupportedFeatureError",
     "Writer",
+    "batch",
     "compress",
     "convert",
     "hookimpl",

@@ -211,7 +211,8 @@ def _cmd_info(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     print(f"joints    {joints} joints, {ends} end sites", file=out)
     unit = known_unit(clip)
     if unit is not None:
-        print(f"unit      {unit:g} m per unit (from the file)", file=out)
+        source = clip.metadata.get("unit:source", "from the file")
+        print(f"unit      {unit:g} m per unit ({source})", file=out)
     else:
         guess, how = guess_unit(clip)
         print(f"unit      not stored; writers that need metres assume {guess:g} m per unit ({how})", file=out)
