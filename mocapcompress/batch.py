@@ -334,6 +334,9 @@ def batch(
         finally:
             runs.close()  # stops the pool or cluster now, not when garbage-collected
             manifest.close()
+            # A worker killed mid-write (a broken pool takes every worker down) leaves its
+            # staging file; the jobs were retried, so the leftovers are garbage now.
+            sweep_partials(out, [j.dst for j in todo])
     for job in todo:
         if (job.src, job.dst) not in results:
             results[job.src, job.dst] = BatchResult(job.src, job.dst, "skipped", "not run (--fail-fast)")

@@ -19,21 +19,11 @@ from .bench import DEFAULT_METHODS
 from .errors import MocapError, OptionError
 from .metrics import CompressionStats
 from .model import Clip, KeyframedClip
+from .cli_common import add_compression_arguments, compress_options, reader_shortcuts
 from .options import parse_option_pairs
 from .units import guess_unit, known_unit
 
 __all__ = ["main", "build_parser"]
-
-
-def _add_compression_arguments(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("compression")
-    g.add_argument("--method", help="compressor name (see 'formats'); default: the built-in default")
-    g.add_argument("--ratio", type=float, help="keep exactly max(2, round(R * frames)) keys")
-    g.add_argument("--tolerance", help="maximum world joint error: '1cm', '0.5%%' of body height, or scene units")
-    g.add_argument("--sigma", type=float, help="saliency scale in seconds")
-    g.add_argument("--min-gap", type=float, dest="min_gap", help="minimum seconds between keys")
-    g.add_argument("--compress-option", action="append", metavar="KEY=VALUE", default=[],
-                   help="any other compressor option (repeatable)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="reader option only (repeatable), e.g. --read-option lenient=true")
     p.add_argument("--skeleton", type=Path, help="skeleton file for formats that keep it apart (ASF for AMC)")
     p.add_argument("--fps", type=float, help="frame rate for formats that do not store one (AMC)")
-    _add_compression_arguments(p)
+    add_compression_arguments(p)
     p.add_argument("--stats", action="store_true", help="print the compression stats on stderr")
     p.add_argument("--report", type=Path, metavar="FILE",
                    help="also write saliency and error plots of this conversion (.png, .svg, .pdf or .html)")
@@ -90,24 +80,6 @@ def build_parser() -> argparse.ArgumentParser:
     cli_batch.add_parser(sub)
     cli_plot.add_parser(sub)
     return parser
-
-
-def _read_options(args: argparse.Namespace) -> dict[str, Any]:
-    opts: dict[str, Any] = parse_option_pairs(args.read_option)
-    if getattr(args, "skeleton", None) is not None:
-        opts["skeleton"] = str(args.skeleton)
-    if getattr(args, "fps", None) is not None:
-        opts["fps"] = args.fps
-    return opts
-
-
-def _compress_options(args: argparse.Namespace) -> dict[str, Any]:
-    opts: dict[str, Any] = parse_option_pairs(args.compress_option)
-    for key in ("ratio", "tolerance", "sigma", "min_gap"):
-        value = getattr(args, key)
-        if value is not None:
-            opts[key] = value
-    return opts
 
 
 def format_stats(stats: CompressionStats) -> str:
@@ -144,7 +116,7 @@ def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, 
     reg = get_registry()
     reader = reg.reader_for(args.input, args.from_format).item
     writer = reg.writer_for(args.output, args.to_format).item
-    read_opts = _read_options(args)
+    read_opts = reader_shortcuts(args)
     write_opts: dict[str, Any] = {}
     for key, value in parse_option_pairs(args.option).items():
         if key not in reader.options and key not in writer.options:
@@ -161,7 +133,7 @@ def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, 
 
 def _cmd_convert(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     options = parse_option_pairs(args.option)  # malformed pairs fail before any file is opened
-    read_opts, write_opts = _route_options(args) if options else (_read_options(args), {})
+    read_opts, write_opts = _route_options(args) if options else (reader_shortcuts(args), {})
     stats = api.convert(
         args.input,
         args.output,
@@ -171,7 +143,7 @@ def _cmd_convert(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         read_options=read_opts,
         write_options=write_opts,
         report=args.report,
-        **_compress_options(args),
+        **compress_options(args),
     )
     if args.stats and stats is not None:
         try:
@@ -198,7 +170,7 @@ def _tree_lines(clip: Clip | KeyframedClip) -> list[str]:
 
 
 def _cmd_info(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
-    clip = api.read(args.input, args.from_format, **_read_options(args))
+    clip = api.read(args.input, args.from_format, **reader_shortcuts(args))
     sparse = isinstance(clip, KeyframedClip)
     frames = clip.num_frames
     duration = (frames - 1) / clip.fps

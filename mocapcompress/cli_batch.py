@@ -10,15 +10,14 @@ propagates to the caller, like every other subcommand.
 from __future__ import annotations
 
 import argparse
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from .errors import MocapError, OptionError
+from .cli_common import add_compression_arguments, compress_options, reader_shortcuts
+from .errors import OptionError
 from .options import parse_option_pairs
 
-__all__ = ["add_parser", "run", "main_batch"]
+__all__ = ["add_parser", "run"]
 
 _EPILOG = """\
 Outputs mirror each source's tree under --out. --resume skips files whose
@@ -53,14 +52,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="reader option only (repeatable); each reader gets the ones it declares")
     p.add_argument("--skeleton", type=Path, help="one skeleton for every AMC file (default: SUBJECT.asf beside it)")
     p.add_argument("--fps", type=float, help="frame rate for formats that do not store one (AMC)")
-    g = p.add_argument_group("compression")
-    g.add_argument("--method", help="compressor name; default: the built-in default")
-    g.add_argument("--ratio", type=float, help="keep max(2, round(R * frames)) keys")
-    g.add_argument("--tolerance", help="maximum world joint error: '1cm', '0.5%%' of body height, or scene units")
-    g.add_argument("--sigma", type=float, help="saliency scale in seconds")
-    g.add_argument("--min-gap", type=float, dest="min_gap", help="minimum seconds between keys")
-    g.add_argument("--compress-option", action="append", metavar="KEY=VALUE", default=[],
-                   help="any other compressor option (repeatable)")
+    add_compression_arguments(p)
     r = p.add_argument_group("execution")
     r.add_argument("-j", "--jobs", type=_jobs, metavar="N",
                    help="worker processes (default: number of cores; 1 = in this process)")
@@ -74,25 +66,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _compress_options(args: argparse.Namespace) -> dict[str, Any]:
-    opts: dict[str, Any] = parse_option_pairs(args.compress_option)
-    for key in ("ratio", "tolerance", "sigma", "min_gap"):
-        value = getattr(args, key)
-        if value is not None:
-            opts[key] = value
-    return opts
-
-
 def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
     """(read options, write options): ``-o`` pairs go to whichever declares them, as for ``convert``."""
     from .batch_plan import writer_for_batch
     from .registry import get_registry
 
-    read_opts: dict[str, Any] = parse_option_pairs(args.read_option)
-    if args.skeleton is not None:
-        read_opts["skeleton"] = str(args.skeleton.absolute())
-    if args.fps is not None:
-        read_opts["fps"] = args.fps
+    read_opts = reader_shortcuts(args)
     pairs = parse_option_pairs(args.option)
     if not pairs:
         return read_opts, {}
@@ -131,29 +110,6 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         write_options=write_opts,
         read_options=read_opts,
         progress=make_progress(err, args.progress),
-        **_compress_options(args),
+        **compress_options(args),
     )
     return 1 if any(r.status == "failed" for r in results) else 0
-
-
-def main_batch(argv: Sequence[str] | None = None, out: TextIO | None = None, err: TextIO | None = None) -> int:
-    """``mocapcompress batch ...`` on its own (tests, ``python -m``): the exit code, never exits."""
-    out, err = out or sys.stdout, err or sys.stderr
-    parser = argparse.ArgumentParser(prog="mocapcompress")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    try:
-        args = parser.parse_args(["batch", *(argv if argv is not None else sys.argv[1:])])
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        return run(args, out, err)
-    except MocapError as exc:
-        print(f"mocapcompress: error: {exc}", file=err)
-        return 1
-    except KeyboardInterrupt:
-        print("mocapcompress: interrupted", file=err)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main_batch())

@@ -10,16 +10,14 @@ bad size) propagates to the caller, like every other subcommand.
 from __future__ import annotations
 
 import argparse
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from .errors import MocapError, OptionError
+from .errors import OptionError
 from .model import Clip, KeyframedClip
 from .options import parse_option_pairs, resolve_options
 
-__all__ = ["add_parser", "run", "main_plot"]
+__all__ = ["add_parser", "run"]
 
 _EPILOG = """\
 The picture format follows the extension of -o: .png (default), .svg or .pdf.
@@ -214,26 +212,3 @@ _KINDS = {"saliency": _cmd_saliency, "error": _cmd_error, "poses": _cmd_poses}
 def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Run a parsed ``plot`` command; the written path and a one-line summary go to ``out``."""
     return _KINDS[args.plot_command](args, out)
-
-
-def main_plot(argv: Sequence[str] | None = None, out: TextIO | None = None, err: TextIO | None = None) -> int:
-    """``mocapcompress plot ...`` on its own (tests, ``python -m``): the exit code, never exits."""
-    out, err = out or sys.stdout, err or sys.stderr
-    parser = argparse.ArgumentParser(prog="mocapcompress")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    try:
-        args = parser.parse_args(["plot", *(argv if argv is not None else sys.argv[1:])])
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        return run(args, out, err)
-    except MocapError as exc:
-        print(f"mocapcompress: error: {exc}", file=err)
-        return 1
-    except KeyboardInterrupt:
-        print("mocapcompress: interrupted", file=err)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main_plot())

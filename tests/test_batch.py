@@ -21,9 +21,20 @@ import pytest
 import mocapcompress as mc
 from mocapcompress.batch import batch
 from mocapcompress.batch_plan import MANIFEST_NAME
-from mocapcompress.cli_batch import main_batch
+from mocapcompress.cli import main
 from mocapcompress.kinematics import world_positions
 from mocapcompress.model import KeyframedClip
+
+
+
+def main_batch(argv, out=None, err=None) -> int:
+    """``mocapcompress batch ARGV...`` through the real CLI entry point."""
+    return main(["batch", *argv], out, err)
+
+
+def main_batch(argv, out=None, err=None) -> int:
+    """``mocapcompress batch ARGV...`` through the real CLI entry point."""
+    return main(["batch", *argv], out, err)
 
 pytestmark = pytest.mark.realdata
 
@@ -103,7 +114,7 @@ def test_real_and_broken_files(shared_data: Path, tmp_path: Path) -> None:
 
 
 def _run_cli(args: list[str]) -> subprocess.Popen:
-    code = "import sys; from mocapcompress.cli_batch import main_batch; sys.exit(main_batch(sys.argv[1:]))"
+    code = "import sys; from mocapcompress.cli import main; sys.exit(main(['batch', *sys.argv[1:]]))"
     return subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, cwd=ROOT)
 

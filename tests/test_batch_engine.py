@@ -19,9 +19,15 @@ import pytest
 
 from mocapcompress.batch import BatchResult, batch
 from mocapcompress.batch_plan import LOCK_NAME, MANIFEST_NAME, OutputLock
-from mocapcompress.cli_batch import main_batch
+from mocapcompress.cli import main
 from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
 from mocapcompress.progress import LogProgress, TerminalProgress, format_summary, make_progress, summarize
+
+
+def main_batch(argv, out=None, err=None) -> int:
+    """``mocapcompress batch ARGV...`` through the real CLI entry point."""
+    return main(["batch", *argv], out, err)
+
 
 PLUGIN_SOURCE = '''
 import json
@@ -62,7 +68,6 @@ def mocap_writers():
     return [Writer(name="fout", extensions=(".fout", ".fout2"), write=_write,
                    options={"note": Option(str, "", "copied into the file")})]
 '''
-
 
 
 def _install(site: Path) -> None:

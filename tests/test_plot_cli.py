@@ -12,12 +12,23 @@ import pytest
 pytest.importorskip("matplotlib", reason="the 'plot' extra is part of the test environment")
 
 from mocapcompress import api
-from mocapcompress.cli_plot import main_plot
+from mocapcompress.cli import main
 from mocapcompress.compress import compress
 from mocapcompress.compress.saliency import saliency_analysis
 from mocapcompress.plot.data import saliency_data
 from mocapcompress.testing import make_clip
 from test_plot_images import assert_png, assert_svg
+
+
+
+def main_plot(argv, out=None, err=None) -> int:
+    """``mocapcompress plot ARGV...`` through the real CLI entry point."""
+    return main(["plot", *argv], out, err)
+
+
+def main_plot(argv, out=None, err=None) -> int:
+    """``mocapcompress plot ARGV...`` through the real CLI entry point."""
+    return main(["plot", *argv], out, err)
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "fixtures" / "walk.bvh"

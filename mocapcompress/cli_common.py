@@ -1,0 +1,44 @@
+"""Arguments several commands share: compression settings and reader shortcuts."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from .options import parse_option_pairs
+
+__all__ = ["add_compression_arguments", "compress_options", "reader_shortcuts"]
+
+_COMPRESSION_FLAGS = ("ratio", "tolerance", "sigma", "min_gap")
+
+
+def add_compression_arguments(p: argparse.ArgumentParser) -> None:
+    """``--method --ratio --tolerance --sigma --min-gap --compress-option`` on ``p``."""
+    g = p.add_argument_group("compression")
+    g.add_argument("--method", help="compressor name (see 'formats'); default: the built-in default")
+    g.add_argument("--ratio", type=float, help="keep exactly max(2, round(R * frames)) keys")
+    g.add_argument("--tolerance", help="maximum world joint error: '1cm', '0.5%%' of body height, or scene units")
+    g.add_argument("--sigma", type=float, help="saliency scale in seconds")
+    g.add_argument("--min-gap", type=float, dest="min_gap", help="minimum seconds between keys")
+    g.add_argument("--compress-option", action="append", metavar="KEY=VALUE", default=[],
+                   help="any other compressor option (repeatable), e.g. fit=true")
+
+
+def compress_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The compressor options the parsed arguments ask for (only those given)."""
+    opts: dict[str, Any] = parse_option_pairs(args.compress_option)
+    for key in _COMPRESSION_FLAGS:
+        value = getattr(args, key)
+        if value is not None:
+            opts[key] = value
+    return opts
+
+
+def reader_shortcuts(args: argparse.Namespace) -> dict[str, Any]:
+    """``--read-option`` pairs plus ``--skeleton`` and ``--fps`` as reader options."""
+    opts: dict[str, Any] = parse_option_pairs(getattr(args, "read_option", None))
+    if getattr(args, "skeleton", None) is not None:
+        opts["skeleton"] = str(args.skeleton.absolute())
+    if getattr(args, "fps", None) is not None:
+        opts["fps"] = args.fps
+    return opts
