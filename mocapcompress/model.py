@@ -10,7 +10,9 @@ Conventions (stated once, relied on everywhere):
   For a joint without position channels the translation is its rest offset.
 - Time is integer frame indices plus ``fps``; writers map to seconds or time codes.
 - Reconstruction between keys is slerp (shortest path) for rotations and lerp for
-  translations and scales: what glTF ``LINEAR`` and UsdSkel playback do.
+  translations and scales: what glTF ``LINEAR`` and UsdSkel playback do. A
+  ``"cubic"`` :class:`KeyframedClip` carries in/out tangents and plays back
+  as glTF ``CUBICSPLINE`` does: Hermite on components, then normalisation.
 - Format details live in ``metadata`` under ``"<format>:<key>"`` keys; the core
   never imports a format. ``metadata["unit"]`` is metres per scene unit, when known;
   ``metadata["euler_orders"]`` (one intrinsic order such as ``"ZYX"`` per joint), when a
@@ -30,9 +32,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import rotations as rot
 
-__all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS"]
+__all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS", "hermite_basis"]
 
-INTERPOLATIONS = ("linear",)
+INTERPOLATIONS = ("linear", "cubic")
 
 
 def _frozen(a: ArrayLike, dtype: Any, shape: tuple[int | None, ...], what: str) -> NDArray[Any]:
@@ -223,8 +225,17 @@ class KeyframedClip:
     rotations : array_like, shape (K, J, 4)
     translations : array_like, shape (K, J, 3)
     scales : array_like, shape (K, J, 3), optional
-    interpolation : {"linear"}
+    interpolation : {"linear", "cubic"}
+        ``"cubic"``: cubic Hermite between keys, exactly as glTF ``CUBICSPLINE``
+        (components, tangents times the key interval in seconds, then
+        quaternions normalised).
     metadata : dict
+    rotation_tangents : array_like, shape (2, K, J, 4), optional
+        Cubic only: ``[in, out]`` tangents per key, units per **second** (glTF's
+        convention). Zero when omitted. The in-tangent of the first key and
+        the out-tangent of the last are never used.
+    translation_tangents, scale_tangents : array_like, shape (2, K, J, 3), optional
+        Likewise for translations and scales.
     """
 
     skeleton: Skeleton
@@ -236,6 +247,9 @@ class KeyframedClip:
     scales: NDArray[np.float64] | None = None
     interpolation: str = "linear"
     metadata: dict[str, Any] = field(default_factory=dict)
+    rotation_tangents: NDArray[np.float64] | None = None
+    translation_tangents: NDArray[np.float64] | None = None
+    scale_tangents: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         J = self.skeleton.num_joints
@@ -251,7 +265,29 @@ class KeyframedClip:
             raise ValueError(f"keys must be strictly increasing: keys[{i}]={keys[i]}, keys[{i + 1}]={keys[i + 1]}")
         if self.interpolation not in INTERPOLATIONS:
             raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
-        r = rot.make_continuous(_frozen(self.rotations, np.float64, (K, J, 4), "rotations"), axis=0)
+        given = _frozen(self.rotations, np.float64, (K, J, 4), "rotations")
+        r = rot.make_continuous(given, axis=0)
+        cubic = self.interpolation == "cubic"
+        if not cubic and any(x is not None for x in (self.rotation_tangents, self.translation_tangents,
+                                                     self.scale_tangents)):
+            raise ValueError("tangents are only meaningful with interpolation='cubic'")
+        if cubic:
+            # A key whose sign make_continuous flipped carries its tangents along.
+            flip = np.sign(np.sum(r * given, axis=-1, keepdims=True))
+            tangents = {
+                "rotation_tangents": (self.rotation_tangents, 4, flip),
+                "translation_tangents": (self.translation_tangents, 3, 1.0),
+                "scale_tangents": (self.scale_tangents, 3, 1.0),
+            }
+            for name, (tan, C, sign) in tangents.items():
+                if name == "scale_tangents" and self.scales is None:
+                    if tan is not None:
+                        raise ValueError("scale_tangents given without scales")
+                    continue
+                arr = np.zeros((2, K, J, C)) if tan is None else _frozen(tan, np.float64, (2, K, J, C), name) * sign
+                if not np.all(np.isfinite(arr)):
+                    raise ValueError(f"{name} has a non-finite value")
+                object.__setattr__(self, name, _frozen(arr, np.float64, (2, K, J, C), name))
         object.__setattr__(self, "fps", float(self.fps))
         object.__setattr__(self, "num_frames", F)
         object.__setattr__(self, "keys", keys)
@@ -302,11 +338,39 @@ class KeyframedClip:
             i1 = i0 + 1
             k0 = self.keys[i0]
             t = (f - k0) / (self.keys[i1] - k0)
+        if self.interpolation == "cubic":
+            return self._sample_cubic(i0, i1, t)
         tj = t[:, None]
         rotations = rot.slerp(self.rotations[i0], self.rotations[i1], tj)
         translations = _lerp(self.translations[i0], self.translations[i1], tj)
         scales = None if self.scales is None else _lerp(self.scales[i0], self.scales[i1], tj)
         return Clip(self.skeleton, self.fps, rotations, translations, scales, dict(self.metadata))
+
+    def _sample_cubic(self, i0: NDArray[np.int64], i1: NDArray[np.int64], t: NDArray[np.float64]) -> Clip:
+        """glTF ``CUBICSPLINE``: ``p = h00 v0 + h10 d b0 + h01 v1 + h11 d a1``, ``d`` the interval in seconds."""
+        d = (self.keys[i1] - self.keys[i0]) / self.fps
+        basis = hermite_basis(t)  # (4, N)
+        w = basis[:, :, None, None]
+        dw = d[:, None, None]
+
+        def curve(v: NDArray[np.float64], tan: NDArray[np.float64]) -> NDArray[np.float64]:
+            # tan[1] is the out-tangent of the segment's first key, tan[0] the in-tangent of its last.
+            return w[0] * v[i0] + w[1] * dw * tan[1][i0] + w[2] * v[i1] + w[3] * dw * tan[0][i1]
+
+        q = curve(self.rotations, self.rotation_tangents)
+        norm = np.linalg.norm(q, axis=-1, keepdims=True)
+        # A spline through zero has no direction: fall back to the segment's first key there.
+        q = np.where(norm > 1e-12, q / np.where(norm > 1e-12, norm, 1.0), self.rotations[i0])
+        translations = curve(self.translations, self.translation_tangents)
+        scales = None if self.scales is None else curve(self.scales, self.scale_tangents)
+        return Clip(self.skeleton, self.fps, q, translations, scales, dict(self.metadata))
+
+
+def hermite_basis(t: ArrayLike) -> NDArray[np.float64]:
+    """Cubic Hermite basis ``h00, h10, h01, h11`` at ``t`` in [0, 1], shape (4, N)."""
+    t = np.asarray(t, np.float64)
+    t2, t3 = t * t, t * t * t
+    return np.stack([2 * t3 - 3 * t2 + 1, t3 - 2 * t2 + t, -2 * t3 + 3 * t2, t3 - t2])
 
 
 def _lerp(a: NDArray[np.float64], b: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
