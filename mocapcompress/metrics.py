@@ -14,7 +14,7 @@ takes the original to the reconstruction, in degrees, over joints that rotate
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -35,7 +35,10 @@ class CompressionStats:
     in scene units; ``*_cm`` are None when the unit is unknown; ``*_pct`` are
     percent of ``body_height``. Angles are degrees. ``file_size_ratio``
     (output bytes / input bytes) and ``seconds`` (time spent selecting keys)
-    are filled in by whoever knows them.
+    are filled in by whoever knows them. ``foot_contacts`` counts the foot
+    contact intervals detected on the original; ``*_foot_slide`` is the extra
+    horizontal slide of a planted foot in the reconstruction (scene units,
+    :mod:`mocapcompress.compress.contacts`).
     """
 
     method: str
@@ -60,6 +63,10 @@ class CompressionStats:
     worst_angle_joint: str = ""
     seconds: float | None = None
     file_size_ratio: float | None = None
+    foot_contacts: int = 0
+    max_foot_slide: float = 0.0
+    mean_foot_slide: float = 0.0
+    max_foot_slide_cm: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -83,23 +90,31 @@ class ErrorReport:
         Local rotation error, degrees (0 for end sites).
     body_height : float
         Largest extent of the first original pose, scene units.
+    foot_slide : ndarray, shape (N,)
+        Extra horizontal slide of each detected foot contact in the
+        reconstruction, scene units (:mod:`mocapcompress.compress.contacts`).
     """
 
     position: NDArray[np.float64]
     angle: NDArray[np.float64]
     body_height: float
+    foot_slide: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
 def error_report(clip: Clip, kclip: KeyframedClip) -> ErrorReport:
     """Position and angle errors of ``kclip`` against ``clip`` at every original frame."""
     if kclip.num_frames != clip.num_frames:
         raise ValueError(f"the sparse clip spans {kclip.num_frames} frames, the original {clip.num_frames}")
+    from .compress.contacts import foot_slide
+
     recon = kclip.sample()
     truth = kinematics.world_positions(clip)
-    position = joint_errors(clip, recon, truth)
+    recon_pos = kinematics.world_positions(recon)
+    position = np.linalg.norm(recon_pos - truth, axis=-1)
     angle = np.degrees(rot.angle_between(clip.rotations, recon.rotations))
     angle[:, clip.skeleton.is_end] = 0.0
-    return ErrorReport(position, angle, kinematics.body_height(clip, truth))
+    slide = foot_slide(clip, kclip, truth=truth, recon=recon_pos)
+    return ErrorReport(position, angle, kinematics.body_height(clip, truth), slide)
 
 
 def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None = None) -> CompressionStats:
@@ -151,4 +166,8 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
         max_angle_error_deg=float(angle.max()),
         worst_angle_joint=names[aj],
         seconds=seconds,
+        foot_contacts=int(report.foot_slide.size),
+        max_foot_slide=float(report.foot_slide.max(initial=0.0)),
+        mean_foot_slide=float(report.foot_slide.mean()) if report.foot_slide.size else 0.0,
+        max_foot_slide_cm=cm(float(report.foot_slide.max(initial=0.0))),
     )

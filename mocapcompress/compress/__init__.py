@@ -7,10 +7,16 @@ are plugins (``mocap_compressors``); the built-in ones live in
 :mod:`mocapcompress.compress.builtin`. The budget and error modes (``ratio``,
 ``num_keys``, ``tolerance``) belong to the host and work with every
 compressor (:mod:`mocapcompress.compress.budget`).
+
+Beyond the paper (``docs/beyond.md``), also host options for every compressor:
+``refine`` (error-driven key placement at the same count), ``contacts`` with
+``slide_tolerance`` (keys so planted feet do not slide), ``fit`` (optimised
+key values) and ``interpolation=cubic`` (fitted Hermite tangents).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -21,12 +27,51 @@ from ..model import Clip, KeyframedClip
 from ..options import resolve_options
 from .budget import budget_count, select_keys
 
-__all__ = ["compress", "select", "DEFAULT_METHOD", "HOST_OPTIONS"]
+__all__ = ["compress", "select", "DEFAULT_METHOD", "HOST_OPTIONS", "BEYOND_OPTIONS", "builder"]
 
 DEFAULT_METHOD = "saliency"
 
 #: Options the host handles itself, for every compressor.
 HOST_OPTIONS = ("ratio", "num_keys", "tolerance")
+#: Post-selection options (``docs/beyond.md``), also the host's, with their defaults.
+BEYOND_OPTIONS = {"fit": False, "refine": False, "interpolation": "linear", "contacts": False,
+                  "slide_tolerance": "0.5%"}
+
+
+def _flag(name: str, value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ("1", "true", "yes", "on"):
+        return True
+    if text in ("0", "false", "no", "off"):
+        return False
+    raise OptionError(f"{name} must be true or false, got {value!r}")
+
+
+def beyond_options(options: dict[str, Any]) -> dict[str, Any]:
+    """Pop and check the post-selection options from ``options``; returns them with defaults filled."""
+    out = {k: options.pop(k, v) for k, v in BEYOND_OPTIONS.items()}
+    for k in ("fit", "refine", "contacts"):
+        out[k] = _flag(k, out[k])
+    interp = str(out["interpolation"]).strip().lower()
+    if interp not in ("linear", "cubic"):
+        raise OptionError(f"interpolation must be linear or cubic, got {out['interpolation']!r}")
+    out["interpolation"] = interp
+    return out
+
+
+def builder(fit: bool, interpolation: str) -> Any:
+    """``build(clip, keys) -> KeyframedClip`` for these options."""
+    if interpolation == "cubic":
+        from .cubic import fit_cubic
+
+        return lambda clip, keys: fit_cubic(clip, keys, fit_values=fit)
+    if fit:
+        from .fit import fit_linear
+
+        return fit_linear
+    return lambda clip, keys: clip.keyframed(keys)
 
 
 def select(clip: Clip, method: str | None = None, **options: Any) -> tuple[np.ndarray, str, dict[str, Any]]:
@@ -48,7 +93,7 @@ def select(clip: Clip, method: str | None = None, **options: Any) -> tuple[np.nd
     name = method or DEFAULT_METHOD
     provided = get_registry().compressor(name)
     host = {k: options.pop(k) for k in HOST_OPTIONS if options.get(k) is not None}
-    for k in HOST_OPTIONS:
+    for k in (*HOST_OPTIONS, *BEYOND_OPTIONS):
         options.pop(k, None)
     if len(host) > 1:
         raise OptionError(f"give only one of {', '.join(HOST_OPTIONS)} (got {', '.join(sorted(host))})")
@@ -99,6 +144,17 @@ def compress(
     tolerance : str or float, optional
         Largest world joint error allowed at any frame: ``"1cm"``, ``"5mm"``,
         ``"0.5%"`` of body height, or a number in scene units.
+    fit : bool, optional
+        Optimised key values (:func:`~mocapcompress.compress.fit.fit_linear`).
+    refine : bool, optional
+        Error-driven key placement at the same count
+        (:func:`~mocapcompress.compress.refine.refine_keys`).
+    interpolation : {"linear", "cubic"}, optional
+        ``cubic``: Hermite tangents fitted by least squares
+        (:func:`~mocapcompress.compress.cubic.fit_cubic`).
+    contacts : bool, optional
+        Add keys so planted feet slide at most ``slide_tolerance`` (same forms
+        as ``tolerance``; default ``0.5%`` of body height).
     **options
         The compressor's own options (text values are converted).
 
@@ -110,6 +166,28 @@ def compress(
     stats : CompressionStats
         Deterministic (no timings), so outputs that embed it are reproducible.
     """
+    extra = beyond_options(options)
     keys, name, params = select(clip, method, **options)
-    kclip = clip.keyframed(keys, **{"compress:method": name, "compress:params": params})
+    changed = {k: v for k, v in extra.items() if v != BEYOND_OPTIONS[k]}
+    build = builder(extra["fit"], extra["interpolation"])
+    if extra["refine"] or extra["contacts"]:
+        from .posecurve import world_positions_chunked
+
+        truth = world_positions_chunked(clip)
+        if extra["refine"]:
+            from .refine import refine_keys
+
+            keys = refine_keys(clip, keys, build=build, truth=truth)
+        if extra["contacts"]:
+            from .budget import parse_tolerance
+            from .contacts import enforce_contacts
+
+            tol = parse_tolerance(extra["slide_tolerance"], clip, truth)
+            keys = enforce_contacts(clip, keys, build, tol, truth=truth)
+    meta = {"compress:method": name, "compress:params": {**params, **changed}}
+    if changed.keys() - {"slide_tolerance"}:
+        kclip = build(clip, keys)
+        kclip = replace(kclip, metadata={**clip.metadata, **meta})
+    else:
+        kclip = clip.keyframed(keys, **meta)
     return kclip, measure(clip, kclip, method=name)

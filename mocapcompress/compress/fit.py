@@ -1,0 +1,167 @@
+"""Optimised key values: with the key times fixed, the values that reconstruct the clip best.
+
+The seed method copies the original pose at each key. Between keys playback
+interpolates, so the best value at a key is not the pose there but the one
+that makes the interpolated curve closest to the original over the whole
+segment on either side. With the key times fixed, every interpolated curve is
+linear in the key values: ``x(f) = sum_k B[f, k] v_k`` with ``B`` the hat
+functions of the keys (two non-zeros per row), so the best values are one
+sparse least-squares solve per clip, ``(B^T B) V = B^T X``, shared by every
+channel at once (``X`` is ``(F, C)``: all joints' components side by side).
+
+- Translations and scales: exactly that solve; lerp is what playback does.
+- Rotations: playback slerps, which is not linear in the quaternion
+  components. The components are fitted first (the solve above, then
+  normalised), then refined by Gauss-Newton steps in the tangent space of
+  each key: the residual at each frame is the rotation vector
+  ``log(recon^-1 original)``, spread over the two keys of its segment by
+  the same hat weights, and each key moves by ``exp`` of its solved
+  correction. Keys stay unit by construction and, being small corrections of
+  a continuous fit, continuous.
+
+Everything is one sparse factorisation and a few dense products over all
+frames: no loop over frames or channels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse.linalg import splu
+
+from .. import rotations as rot
+from ..model import Clip, KeyframedClip
+
+__all__ = ["segment_positions", "linear_basis", "solve_normal", "fit_linear", "quat_log", "quat_exp"]
+
+_GN_STEPS = 3  # Gauss-Newton steps on the rotations; the third changes errors by < 1e-4 of the first
+
+
+def segment_positions(keys: NDArray[np.int64], frames: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Segment index ``i`` (keys ``i, i+1``) and local parameter ``t`` in [0, 1] of every frame, as ``sample()``."""
+    K = keys.size
+    if K == 1:
+        return np.zeros(frames.size, np.int64), np.zeros(frames.size)
+    i0 = np.clip(np.searchsorted(keys, frames, side="right") - 1, 0, K - 2)
+    t = (frames - keys[i0]) / (keys[i0 + 1] - keys[i0])
+    return i0.astype(np.int64), t
+
+
+def linear_basis(keys: NDArray[np.int64], num_frames: int) -> sp.csr_matrix:
+    """Hat functions of ``keys`` at every frame: ``(F, K)`` sparse, two non-zeros per row."""
+    f = np.arange(num_frames, dtype=np.float64)
+    i0, t = segment_positions(keys, f)
+    K = keys.size
+    if K == 1:
+        return sp.csr_matrix(np.ones((num_frames, 1)))
+    rows = np.repeat(np.arange(num_frames), 2)
+    cols = np.stack([i0, i0 + 1], axis=1).ravel()
+    vals = np.stack([1.0 - t, t], axis=1).ravel()
+    return sp.csr_matrix((vals, (rows, cols)), shape=(num_frames, K))
+
+
+def solve_normal(A: sp.spmatrix, Y: NDArray[np.float64], ridge: NDArray[np.float64] | float = 0.0) -> NDArray[np.float64]:
+    """Least squares ``min |A x - y|^2 + ridge |x|^2`` for every column of ``Y`` ``(F, C)``; returns ``(n, C)``.
+
+    ``A^T A`` is banded and small (a few times the key count), so one sparse
+    LU of the normal matrix serves every channel.
+    """
+    A = sp.csr_matrix(A)
+    N = (A.T @ A).tocsc()
+    n = N.shape[0]
+    r = np.broadcast_to(np.asarray(ridge, np.float64), (n,))
+    # A hair of ridge everywhere keeps unobserved unknowns (keys with no frame between them) at zero.
+    N = N + sp.diags(r + 1e-12 * (1.0 + N.diagonal().max(initial=0.0)), format="csc")
+    rhs = np.asarray(A.T @ Y)
+    return splu(N).solve(rhs)
+
+
+def quat_log(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation vectors (radians, axis times angle) of unit quaternions ``(..., 4)`` -> ``(..., 3)``."""
+    q = np.where(q[..., 3:] < 0, -q, q)
+    v = q[..., :3]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, q[..., 3:])
+    # angle / s -> 2 as s -> 0 (first order of 2 atan2(s, w) / s with w -> 1).
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
+    return v * scale
+
+
+def quat_exp(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit quaternions ``(..., 4)`` of rotation vectors ``(..., 3)``, inverse of :func:`quat_log`."""
+    angle = np.linalg.norm(r, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    k = np.where(angle > 1e-12, np.sin(half) / np.where(angle > 1e-12, angle, 1.0), 0.5)
+    return np.concatenate([r * k, np.cos(half)], axis=-1)
+
+
+def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: sp.csr_matrix, steps: int) -> NDArray[np.float64]:
+    """Key quaternions ``(K, J, 4)`` whose slerp best matches the clip's rotations (see module notes)."""
+    F, J = clip.num_frames, clip.num_joints
+    K = keys.size
+    q = solve_normal(B, clip.rotations.reshape(F, J * 4)).reshape(K, J, 4)
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    q = np.where(norm > 1e-9, q / np.where(norm > 1e-9, norm, 1.0), clip.rotations[keys])
+    q = rot.make_continuous(q, axis=0)
+    if K == 1:
+        return q
+    i0, t = segment_positions(keys, np.arange(F, dtype=np.float64))
+
+    def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
+        recon = rot.slerp(q[i0], q[i0 + 1], t[:, None])
+        return quat_log(rot.multiply(rot.conjugate(recon), clip.rotations))  # (F, J, 3), body frame
+
+    resid = residual(q)
+    cost = np.einsum("fjc,fjc->j", resid, resid)
+    for _ in range(steps):
+        delta = solve_normal(B, resid.reshape(F, J * 3)).reshape(K, J, 3)
+        trial = rot.make_continuous(rot.normalize(rot.multiply(q, quat_exp(delta))), axis=0)
+        r2 = residual(trial)
+        c2 = np.einsum("fjc,fjc->j", r2, r2)
+        # The step ignores how slerp carries a key's correction across the segment: keep it
+        # only for the joints it helps (large turns between keys), so no step makes a joint worse.
+        better = c2 < cost
+        q = np.where(better[None, :, None], trial, q)
+        resid = np.where(better[None, :, None], r2, resid)
+        cost = np.minimum(c2, cost)
+    return q
+
+
+def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **metadata: object) -> KeyframedClip:
+    """The linear :class:`KeyframedClip` on ``keys`` whose playback best matches ``clip``.
+
+    Parameters
+    ----------
+    clip : Clip
+        Dense original, F frames.
+    keys : ndarray of int, shape (K,)
+        Key frames (strictly increasing, first and last frame included).
+    steps : int
+        Gauss-Newton steps on the rotations (0: component fit, normalised).
+    **metadata
+        Added to the result's metadata.
+
+    Returns
+    -------
+    KeyframedClip
+        Same keys, values that minimise the squared local reconstruction
+        error over all F frames (translations/scales exactly; rotations to
+        Gauss-Newton convergence in the rotation-vector residual).
+    """
+    keys = np.asarray(keys, np.int64)
+    F, J = clip.num_frames, clip.num_joints
+    K = keys.size
+    B = linear_basis(keys, F)
+    tr = solve_normal(B, clip.translations.reshape(F, J * 3)).reshape(K, J, 3)
+    sc = None if clip.scales is None else solve_normal(B, clip.scales.reshape(F, J * 3)).reshape(K, J, 3)
+    q = _fit_rotations(clip, keys, B, steps)
+    # Channels that do not move stay exactly at their value (writers then skip them, as before).
+    still_t = np.all(clip.translations == clip.translations[:1], axis=(0, 2))
+    tr[:, still_t] = clip.translations[0, still_t]
+    still_r = np.all(clip.rotations == clip.rotations[:1], axis=(0, 2))
+    q[:, still_r] = clip.rotations[0, still_r]
+    if sc is not None:
+        still_s = np.all(clip.scales == clip.scales[:1], axis=(0, 2))
+        sc[:, still_s] = clip.scales[0, still_s]
+    return KeyframedClip(clip.skeleton, clip.fps, F, keys, q, tr, sc, "linear", {**clip.metadata, **metadata})

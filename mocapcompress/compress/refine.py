@@ -1,0 +1,165 @@
+"""Error-driven key placement: move keys to where the reconstruction needs them, same budget.
+
+Any compressor's keys can be refined. The objective is the one the project
+reports: the mean world joint error over every frame and joint
+(:mod:`mocapcompress.metrics`), of the reconstruction actually played back,
+i.e. after whatever builds the key values (original poses, :func:`fit_linear`,
+:func:`fit_cubic`) and playback with forward kinematics.
+
+Each round swaps ``m`` keys at once: the ``m`` interior keys whose two
+neighbouring segments carry the least error are dropped (never two
+neighbours in one round), and the ``m`` segments carrying the most error are
+split at their worst frame. The swap is kept if the objective went down
+without the largest joint error rising above the starting keys' one, and
+``m`` doubles; otherwise it is undone and ``m`` halves; a failed single
+swap is followed by the next-ranked ones, a few times. It stops there or
+after ``rounds`` rounds, so the result is never worse than the
+start and has exactly as many keys. One round is one build, one playback and
+one forward-kinematics pass over the clip, all vectorised; there is no loop
+over frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import kinematics
+from ..model import Clip, KeyframedClip
+from .posecurve import world_positions_chunked
+
+__all__ = ["refine_keys", "frame_errors", "Builder"]
+
+_PATIENCE = 4  # after a failed single swap, the next-ranked swaps tried before stopping
+
+Builder = Callable[[Clip, NDArray[np.int64]], KeyframedClip]
+
+
+def _originals(clip: Clip, keys: NDArray[np.int64]) -> KeyframedClip:
+    return clip.keyframed(keys)
+
+
+def frame_errors(kclip: KeyframedClip, truth: NDArray[np.float64]) -> NDArray[np.float64]:
+    """World joint error of ``kclip``'s playback at every frame and joint, shape (F, J)."""
+    recon = kclip.sample()
+    pos = kinematics.world_positions(recon) if recon.num_frames <= 4096 else world_positions_chunked(recon)
+    d = pos - truth
+    return np.sqrt(np.einsum("fjc,fjc->fj", d, d))
+
+
+def _segment_worst(e: NDArray[np.float64], keys: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Per segment: summed per-frame error, and its worst frame strictly inside (-1 if none)."""
+    F = e.size
+    sums = np.add.reduceat(e, keys[:-1])
+    seg = np.searchsorted(keys, np.arange(F), side="right") - 1
+    inside = np.ones(F, bool)
+    inside[keys] = False
+    f = np.flatnonzero(inside)
+    worst = np.full(keys.size - 1, -1, np.int64)
+    if f.size:
+        s = np.minimum(seg[f], keys.size - 2)
+        order = np.lexsort((-e[f], s))  # by segment, worst first
+        first = np.r_[True, s[order][1:] != s[order][:-1]]
+        worst[s[order][first]] = f[order][first]
+    return sums, worst
+
+
+def _pick_drops(cost: NDArray[np.float64], m: int) -> NDArray[np.int64]:
+    """Up to ``m`` indices of ``cost`` (interior keys), cheapest first, no two adjacent."""
+    order = np.argsort(cost, kind="stable")
+    taken = np.zeros(cost.size + 2, bool)
+    out = []
+    for i in order[: 4 * m]:  # loop over at most 4m candidate keys, not frames
+        if not (taken[i] or taken[i + 2]):
+            out.append(i)
+            taken[i + 1] = True
+            if len(out) == m:
+                break
+    return np.asarray(out, np.int64)
+
+
+def refine_keys(
+    clip: Clip,
+    keys: NDArray[np.int64],
+    build: Builder | None = None,
+    rounds: int = 40,
+    truth: NDArray[np.float64] | None = None,
+) -> NDArray[np.int64]:
+    """Keys with the same count as ``keys``, and mean and max world errors no higher.
+
+    Parameters
+    ----------
+    clip : Clip
+        The dense original.
+    keys : ndarray of int, shape (K,)
+        Starting keys from any compressor (first and last frame included;
+        they are never moved).
+    build : callable, optional
+        ``build(clip, keys) -> KeyframedClip``: how key values are made
+        (default: the original poses).
+    rounds : int
+        Most swap rounds to try.
+    truth : ndarray, shape (F, J, 3), optional
+        The clip's world positions, if already computed.
+
+    Returns
+    -------
+    ndarray of int, shape (K,)
+    """
+    build = build or _originals
+    keys = np.asarray(keys, np.int64)
+    if keys.size < 3 or clip.num_frames <= keys.size:
+        return keys
+    truth = world_positions_chunked(clip) if truth is None else truth
+    E = frame_errors(build(clip, keys), truth)
+    e = E.mean(axis=1)
+    best = float(e.mean())
+    # Mean error is the objective, but a swap may not push the worst joint error past the start's.
+    ceiling = float(E.max())
+    m = max(1, keys.size // 8)
+    skip = 0  # single swaps that failed: try the next-ranked pair, a few times
+    for _ in range(rounds):
+        sums, worst = _segment_worst(e, keys)
+        # Cost of dropping interior key i: the error of its two segments (a proxy for the merged one).
+        drop_cost = sums[:-1] + sums[1:]
+        splittable = np.flatnonzero(worst >= 0)
+        m = min(m, splittable.size, keys.size - 2)
+        if m <= 0:
+            break
+        add = worst[splittable[np.argsort(-sums[splittable], kind="stable")[skip : skip + m]]]
+        drop = keys[1 + _pick_drops(drop_cost, m + skip)[skip:]]
+        if add.size == 0 or drop.size == 0:
+            break
+        trial = np.union1d(np.setdiff1d(keys, drop), add)
+        if trial.size != keys.size:  # an added frame beside a dropped key: keep the count exact
+            trial = _match_count(trial, keys.size, drop_cost, keys)
+        TE = frame_errors(build(clip, trial), truth)
+        te = TE.mean(axis=1)
+        score = float(te.mean())
+        if score < best and float(TE.max()) <= ceiling:
+            keys, e, best = trial, te, score
+            m, skip = min(2 * m, max(1, keys.size // 4)), 0
+        elif m > 1:
+            m //= 2
+        elif skip < _PATIENCE:
+            skip += 1
+        else:
+            break
+    return keys
+
+
+def _match_count(trial: NDArray[np.int64], count: int, cost: NDArray[np.float64], old: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Trim or pad ``trial`` to ``count`` keys (rare: only when sets overlap)."""
+    if trial.size > count:
+        interior = trial[1:-1]
+        # Drop the ones the old keys ranked cheapest; new keys rank last.
+        rank = np.full(interior.size, np.inf)
+        pos = np.searchsorted(old[1:-1], interior)
+        known = (pos < old.size - 2) & (old[1:-1][np.minimum(pos, old.size - 3)] == interior)
+        rank[known] = cost[pos[known]]
+        keep = np.sort(np.argsort(rank, kind="stable")[trial.size - count :])
+        return np.r_[trial[0], interior[keep], trial[-1]]
+    missing = np.setdiff1d(old, trial)[: count - trial.size]
+    return np.union1d(trial, missing)

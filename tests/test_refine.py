@@ -1,0 +1,65 @@
+"""Error-driven key placement (compress/refine.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mocapcompress import api
+from mocapcompress.compress import select
+from mocapcompress.compress.cubic import fit_cubic
+from mocapcompress.compress.refine import frame_errors, refine_keys
+from mocapcompress.kinematics import world_positions
+from mocapcompress.model import Clip
+from mocapcompress.testing import make_clip
+
+
+def _burst_clip() -> Clip:
+    """Calm motion with one fast burst: uniform keys waste most of their budget on the calm part."""
+    clip = make_clip(frames=300, fps=60)
+    r = np.array(clip.rotations)
+    burst = np.zeros(300)
+    burst[200:240] = np.sin(np.linspace(0, 6 * np.pi, 40)) * 0.6
+    r[:, 1, 0] += burst
+    r /= np.linalg.norm(r, axis=-1, keepdims=True)
+    return Clip(clip.skeleton, clip.fps, r, clip.translations, metadata=clip.metadata)
+
+
+@pytest.mark.parametrize("method", ["uniform", "saliency", "decimate"])
+def test_same_count_lower_mean_no_higher_max(method: str) -> None:
+    clip = _burst_clip()
+    keys, _, _ = select(clip, method, ratio=0.05)
+    truth = world_positions(clip)
+    better = refine_keys(clip, keys, truth=truth)
+    assert better.size == keys.size and better[0] == 0 and better[-1] == 299
+    assert np.all(np.diff(better) > 0)
+    before = frame_errors(clip.keyframed(keys), truth)
+    after = frame_errors(clip.keyframed(better), truth)
+    assert after.mean() <= before.mean()
+    assert after.max() <= before.max() + 1e-12
+
+
+def test_refine_with_a_builder_optimises_its_playback() -> None:
+    clip = _burst_clip()
+    keys, _, _ = select(clip, "uniform", ratio=0.04)
+    truth = world_positions(clip)
+    refined = refine_keys(clip, keys, build=fit_cubic, truth=truth)
+    assert refined.size == keys.size
+    assert frame_errors(fit_cubic(clip, refined), truth).mean() <= frame_errors(fit_cubic(clip, keys), truth).mean()
+
+
+def test_tiny_key_sets_are_returned_as_is() -> None:
+    clip = make_clip(frames=20)
+    np.testing.assert_array_equal(refine_keys(clip, np.array([0, 19])), [0, 19])
+    every = np.arange(20)
+    np.testing.assert_array_equal(refine_keys(clip, every), every)
+
+
+@pytest.mark.realdata
+def test_compress_option_refine_on_a_walk(shared_data) -> None:
+    clip = api.read(shared_data / "bvh" / "02_01.bvh")
+    plain, s0 = api.compress(clip, ratio=0.04, fit=True)
+    moved, s1 = api.compress(clip, ratio=0.04, fit=True, refine="yes")
+    assert moved.num_keys == plain.num_keys and s1.mean_error <= s0.mean_error
+    assert s1.max_error <= s0.max_error + 1e-12
+    assert moved.metadata["compress:params"]["refine"] is True
