@@ -187,3 +187,70 @@ def test_reader_agrees_with_three_on_sample_files(node: str, shared_data: Path, 
         ours = kinematics.world_positions(clip)
         theirs = np.asarray(p["world"])[:, order]
         np.testing.assert_allclose(ours, theirs, atol=1e-5, err_msg=f.name)
+
+
+def _cubic_cases() -> list[tuple[str, KeyframedClip]]:
+    """Fitted cubic keys (CUBICSPLINE): a synthetic walk, with scales, and the minimum of two keys."""
+    from mocapcompress.compress.cubic import fit_cubic
+
+    clip = make_clip(frames=90)
+    scales = np.ones((90, clip.num_joints, 3))
+    scales[:, 1] = (1.0 + 0.5 * np.sin(np.linspace(0, 3, 90)))[:, None]
+    scaled = Clip(clip.skeleton, clip.fps, clip.rotations, clip.translations, scales, clip.metadata)
+    return [
+        ("cubic", fit_cubic(clip, np.array([0, 10, 11, 40, 89]))),
+        ("cubic_scaled", fit_cubic(scaled, np.array([0, 30, 60, 89]))),
+        ("cubic_two_keys", fit_cubic(clip, np.array([0, 89]), fit_values=False)),
+    ]
+
+
+def test_cubic_output_validates_and_plays_like_sample(node: str, tmp_path: Path) -> None:
+    cases = _cubic_cases()
+    files, jobs = [], []
+    for name, kclip in cases:
+        for suffix in (".glb", ".gltf"):
+            f = tmp_path / f"{name}{suffix}"
+            api.write(f, kclip)
+            files.append(f)
+        jobs.append((tmp_path / f"{name}.glb", np.linspace(0, (kclip.num_frames - 1) / kclip.fps, 301)))
+    for rep in _validate(node, files):
+        _clean(rep)
+        assert rep["infos"] == 0, rep["messages"]
+    for (name, kclip), played in zip(cases, _three(node, tmp_path, jobs)):
+        # Fractional frames too: the spline between keys, not only at frames.
+        frames = np.linspace(0, kclip.num_frames - 1, 301)
+        ref = kclip.sample(frames)
+        dense = KeyframedClip(kclip.skeleton, kclip.fps, 301, np.arange(301), ref.rotations, ref.translations)
+        _assert_plays_like_sample(played, dense, kclip.metadata["unit"], name)
+
+
+@pytest.mark.realdata
+def test_cubic_cmu_clips_validate_and_play_like_sample(node: str, shared_data: Path, tmp_path: Path) -> None:
+    """Fitted, refined cubic keys at 4% on three CMU clips (both releases): validator clean, three.js = sample()."""
+    from mocapcompress_gltf import resolve_unit_scale
+
+    files, jobs, kclips = [], [], []
+    for name in ("05_06.bvh", "02_01_daz.bvh", "16_11.bvh"):
+        kclip, _ = api.compress(api.read(shared_data / "bvh" / name), ratio=0.04, fit=True, refine=True,
+                                interpolation="cubic")
+        assert kclip.interpolation == "cubic"
+        f = tmp_path / f"{Path(name).stem}.glb"
+        api.write(f, kclip)
+        files.append(f)
+        jobs.append((f, np.arange(kclip.num_frames) / kclip.fps))
+        kclips.append(kclip)
+    for rep in _validate(node, files):
+        _clean(rep)
+    for f, kclip, played in zip(files, kclips, _three(node, tmp_path, jobs)):
+        # Steep tangents (05_06 has a foot turning ~180 degrees in 3 frames) make the float32
+        # rounding of the key *times* visible (1.5e-5 at exact frame times): compare at the curve
+        # parameter the player computes from the stored float32 times.
+        times = (kclip.keys / kclip.fps).astype(np.float32).astype(np.float64)
+        t = np.arange(kclip.num_frames) / kclip.fps
+        i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, kclip.num_keys - 2)
+        u = np.clip((t - times[i]) / (times[i + 1] - times[i]), 0.0, 1.0)
+        frames = kclip.keys[i] + u * (kclip.keys[i + 1] - kclip.keys[i])
+        ref = kclip.sample(frames)
+        dense = KeyframedClip(kclip.skeleton, kclip.fps, kclip.num_frames, np.arange(kclip.num_frames),
+                              ref.rotations, ref.translations)
+        _assert_plays_like_sample(played, dense, resolve_unit_scale(kclip)[0], f.name)

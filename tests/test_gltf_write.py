@@ -295,15 +295,15 @@ def test_non_finite_values_are_refused(tmp_path: Path, kclip: KeyframedClip) -> 
     assert not out.exists()
 
 
-def test_cubic_interpolation_is_refused(tmp_path: Path, kclip: KeyframedClip, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_unknown_interpolation_is_refused(tmp_path: Path, kclip: KeyframedClip, monkeypatch: pytest.MonkeyPatch) -> None:
     from mocapcompress import model
     from mocapcompress.errors import UnsupportedFeatureError
 
-    monkeypatch.setattr(model, "INTERPOLATIONS", ("linear", "cubic"))
-    cubic = KeyframedClip(kclip.skeleton, kclip.fps, kclip.num_frames, kclip.keys, kclip.rotations,
-                          kclip.translations, interpolation="cubic")
-    with pytest.raises(UnsupportedFeatureError, match="writes LINEAR keys; got 'cubic'"):
-        api.write(tmp_path / "c.glb", cubic)
+    monkeypatch.setattr(model, "INTERPOLATIONS", ("linear", "cubic", "step"))
+    step = KeyframedClip(kclip.skeleton, kclip.fps, kclip.num_frames, kclip.keys, kclip.rotations,
+                         kclip.translations, interpolation="step")
+    with pytest.raises(UnsupportedFeatureError, match="LINEAR or CUBICSPLINE keys; got 'step'"):
+        api.write(tmp_path / "c.glb", step)
 
 
 @pytest.mark.parametrize("height, unit, name", [(26.0, 0.0254 / 0.45, "CMU"), (66.0, 0.0254, "in"),

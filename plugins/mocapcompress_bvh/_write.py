@@ -215,8 +215,10 @@ def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Call
             raise UnsupportedFeatureError(
                 f"BVH has no scale channels: joint {kclip.skeleton.names[j]!r} has scale "
                 f"({', '.join(f'{v:g}' for v in kclip.scales[k, j])}) at key frame {kclip.keys[k]}", path)
-    every = kclip.num_keys == kclip.num_frames
-    sparse = not every and not dense
+    cubic = kclip.interpolation == "cubic"
+    every = kclip.num_keys == kclip.num_frames and not cubic
+    # BVH and its sidecar hold poses only: cubic keys are written densified (every frame from sample()).
+    sparse = not every and not dense and not cubic
     if every or sparse:
         rotations, translations = kclip.rotations, kclip.translations
     else:

@@ -12,7 +12,9 @@ Layout of what is written (see ``docs/formats/gltf.md``):
   (``offsets`` and ``rest_rotations``), which is also the pose the mesh is built in.
 - one animation: one shared key-time accessor (``keys / fps`` seconds, from 0),
   a rotation channel for every joint whose rotation changes between keys,
-  translation and scale channels where those change; LINEAR samplers.
+  translation and scale channels where those change; LINEAR samplers, or
+  CUBICSPLINE for a ``"cubic"`` clip: per key in-tangent, value, out-tangent,
+  tangents per second (glTF multiplies them by the key interval itself).
 """
 
 from __future__ import annotations
@@ -128,18 +130,30 @@ def _varies(values: NDArray[np.float32]) -> NDArray[np.bool_]:
     return np.any(values != values[:1], axis=(0, 2))
 
 
-def _add_channels(blob: _Blob, anim: Any, times: int, path: str, values: NDArray[np.float32], joints: list[int]) -> None:
-    """One LINEAR sampler per joint in ``joints``, all outputs in one buffer view (joint-major)."""
+def _add_channels(blob: _Blob, anim: Any, times: int, path: str, values: NDArray[np.float32], joints: list[int],
+                  tangents: NDArray[np.float32] | None = None) -> None:
+    """One sampler per joint in ``joints``, all outputs in one buffer view (joint-major).
+
+    With ``tangents`` ``(2, K, J, C)`` (in, out) the samplers are CUBICSPLINE
+    and each key's output is in-tangent, value, out-tangent (3K elements).
+    """
     if not joints:
         return
     K, _, C = values.shape
-    data = np.ascontiguousarray(np.swapaxes(values[:, joints], 0, 1))  # (n, K, C)
+    if tangents is None:
+        per_key = values[:, joints]  # (K, n, C)
+        interp, count = "LINEAR", K
+    else:
+        per_key = np.stack([tangents[0][:, joints], values[:, joints], tangents[1][:, joints]], axis=1)
+        per_key = per_key.reshape(3 * K, len(joints), C)  # (3K, n, C): a0 v0 b0 a1 v1 b1 ...
+        interp, count = "CUBICSPLINE", 3 * K
+    data = np.ascontiguousarray(np.swapaxes(per_key, 0, 1))  # (n, count, C)
     view = blob.view(data)
     kind = {3: "VEC3", 4: "VEC4"}[C]
     lib = blob.lib
     for i, j in enumerate(joints):
-        out = blob.accessor(view, i * K * C * 4, _FLOAT, K, kind)
-        anim.samplers.append(lib.AnimationSampler(input=times, output=out, interpolation="LINEAR"))
+        out = blob.accessor(view, i * count * C * 4, _FLOAT, count, kind)
+        anim.samplers.append(lib.AnimationSampler(input=times, output=out, interpolation=interp))
         anim.channels.append(
             lib.AnimationChannel(sampler=len(anim.samplers) - 1, target=lib.AnimationChannelTarget(node=j, path=path))
         )
@@ -208,8 +222,12 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     info : dict
         ``metres_per_unit``, ``unit_from`` and the channel counts.
     """
-    if kclip.interpolation != "linear":
-        raise UnsupportedFeatureError(f"the glTF writer writes LINEAR keys; got {kclip.interpolation!r} interpolation")
+    if kclip.interpolation not in ("linear", "cubic"):
+        raise UnsupportedFeatureError(
+            f"the glTF writer writes LINEAR or CUBICSPLINE keys; got {kclip.interpolation!r} interpolation")
+    cubic = kclip.interpolation == "cubic"
+    if cubic and kclip.num_keys < 2:
+        kclip = kclip.sample().keyframed([0])  # CUBICSPLINE needs two keys: one pose is LINEAR
     lib = _pygltflib()
     sk = kclip.skeleton
     J = sk.num_joints
@@ -260,15 +278,29 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     t_acc = blob.accessor(t_view, 0, _FLOAT, len(times), "SCALAR", min=[float(times[0])], max=[float(times[-1])])
     name = Path(str(kclip.metadata.get("source", "clip"))).stem or "clip"
     anim = lib.Animation(name=name)
-    rot_joints = [int(j) for j in np.nonzero(_varies(rq32))[0]]
-    tr_joints = [int(j) for j in np.nonzero(_varies(tr32))[0]]
-    sc_joints = [] if sc32 is None else [int(j) for j in np.nonzero(_varies(sc32))[0]]
+    cubic = kclip.interpolation == "cubic"
+    rt32 = tt32 = st32 = None
+    if cubic:
+        # Same scaling as the values: unit for rotations (keys are unit), metres for translations.
+        rt32 = (kclip.rotation_tangents / np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)).astype(np.float32)
+        tt32 = (kclip.translation_tangents * scale).astype(np.float32)
+        st32 = None if sc32 is None else kclip.scale_tangents.astype(np.float32)
+
+    def animated(values: NDArray[np.float32], tangents: NDArray[np.float32] | None) -> list[int]:
+        moving = _varies(values)
+        if tangents is not None:
+            moving |= np.any(tangents != 0, axis=(0, 1, 3))
+        return [int(j) for j in np.nonzero(moving)[0]]
+
+    rot_joints = animated(rq32, rt32)
+    tr_joints = animated(tr32, tt32)
+    sc_joints = [] if sc32 is None else animated(sc32, st32)
     if not (rot_joints or tr_joints or sc_joints):
         rot_joints = [roots[0]]  # an animation needs a channel: the (constant) root rotation keeps the duration
-    _add_channels(blob, anim, t_acc, "rotation", rq32, rot_joints)
-    _add_channels(blob, anim, t_acc, "translation", tr32, tr_joints)
+    _add_channels(blob, anim, t_acc, "rotation", rq32, rot_joints, rt32)
+    _add_channels(blob, anim, t_acc, "translation", tr32, tr_joints, tt32)
     if sc32 is not None:
-        _add_channels(blob, anim, t_acc, "scale", sc32, sc_joints)
+        _add_channels(blob, anim, t_acc, "scale", sc32, sc_joints, st32)
     gltf.animations.append(anim)
 
     info = {

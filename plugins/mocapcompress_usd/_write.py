@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any, Callable
 
@@ -64,7 +65,14 @@ def write_usd(
     """
     px = pxr_modules()
     path = Path(path)
-    if kclip.interpolation != "linear":
+    if kclip.interpolation == "cubic":
+        # UsdSkel has no cubic time samples: the densest faithful linear equivalent is every frame.
+        warnings.warn(f"{path.name}: USD time samples play back linearly; the cubic keys are written as "
+                      f"every frame of their playback ({kclip.num_frames} samples instead of {kclip.num_keys} keys)",
+                      UserWarning, stacklevel=3)
+        dense = kclip.sample()
+        kclip = dense.keyframed(np.arange(dense.num_frames))
+    elif kclip.interpolation != "linear":
         raise UnsupportedFeatureError(
             f"UsdSkel plays time samples back linearly; {kclip.interpolation!r} keys would not reproduce the clip", path
         )
