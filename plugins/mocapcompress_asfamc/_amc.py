@@ -25,6 +25,8 @@ from ._text import read_text, strip_comment
 __all__ = ["Amc", "parse_amc", "HEADERS"]
 
 HEADERS = (":FULLY-SPECIFIED", ":DEGREES", ":RADIANS")
+#: Largest magnitude a channel value may have: beyond it, sums and float32 output overflow.
+MAX_VALUE = 1e12
 
 
 @dataclass(frozen=True)
@@ -136,7 +138,7 @@ def parse_amc(path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ..
             tokens[head].extend(parts[1:])
             where[head].append(no)
     if not frame_numbers:
-        raise FormatError("no frames", path, len(lines) or None)
+        raise FormatError("no frames", path, len(lines) or 1)
     close_frame()
 
     F = len(frame_numbers)
@@ -149,7 +151,7 @@ def parse_amc(path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ..
             arr = np.array(tokens[name], dtype=np.float64).reshape(F, n)
         except ValueError:
             _raise_bad_number(path, lines, name, tokens[name], where[name], n, finite=False)
-        if not np.all(np.isfinite(arr)):
+        if not np.all(np.abs(arr) <= MAX_VALUE):  # also False for NaN
             _raise_bad_number(path, lines, name, tokens[name], where[name], n, finite=True)
         values[name] = arr
     return Amc(path, np.array(frame_numbers, np.int64), values, degrees, fully)
@@ -159,14 +161,16 @@ def _raise_bad_number(path: str, lines: list[str], name: str, tokens: list[str],
     """Find the first bad value of bone ``name`` and raise with its line and column (slow path)."""
     for i, text in enumerate(tokens):
         try:
-            ok = np.isfinite(float(text)) or not finite
+            ok = bool(abs(float(text)) <= MAX_VALUE) or not finite
         except ValueError:
             ok = False
         if not ok:
             no = where[i // n]
             raw = lines[no - 1]
             col = _column(raw, text, raw.find(name) + len(name))
-            what = "is not finite" if finite and _parses(text) else "is not a number"
+            what = "is not a number"
+            if finite and _parses(text):
+                what = "is not finite" if not np.isfinite(float(text)) else f"is beyond +-{MAX_VALUE:g}"
             raise FormatError(f"bone {name!r}: value {text!r} {what}", path, no, col)
     raise AssertionError("unreachable: a value failed to convert but none is bad")  # pragma: no cover
 

@@ -30,6 +30,8 @@ ROOT_TOKENS = ("TX", "TY", "TZ", "RX", "RY", "RZ")
 # Keys a bone block may hold; bodymass and cofmass are spec fields we carry but do not use.
 BONE_KEYS = ("id", "name", "direction", "length", "axis", "dof", "limits", "bodymass", "cofmass")
 _AXIS_ORDER = re.compile(r"^[XYZ]{1,3}$")
+#: Largest magnitude of a number (beyond it, offsets and world positions overflow).
+MAX_VALUE = 1e12
 _SEPARATORS = str.maketrans({",": " ", "(": " ", ")": " "})
 
 
@@ -95,14 +97,20 @@ class Asf:
         return self.units.get("angle", "deg") == "deg"
 
 
-def _floats(tokens: list[str], n: int, what: str, path: str, line: int) -> NDArray[np.float64]:
+def _floats(tokens: list[str], n: int, what: str, path: str, line: int, limits: bool = False) -> NDArray[np.float64]:
     if len(tokens) != n:
         raise FormatError(f"{what} needs {n} number{'s' * (n != 1)}, got {len(tokens)}", path, line)
     try:
-        return np.array([float(t) for t in tokens])
+        values = np.array([float(t) for t in tokens])
     except ValueError:
         bad = next(t for t in tokens if not _is_float(t))
         raise FormatError(f"{what}: {bad!r} is not a number", path, line) from None
+    ok = (np.abs(values) <= MAX_VALUE) | (limits & np.isinf(values))  # limits may be open: (-inf inf)
+    if not np.all(ok):  # NaN is never ok
+        bad = tokens[int(np.argmin(ok))]
+        kind = "is not finite" if not np.isfinite(float(bad)) else f"is beyond +-{MAX_VALUE:g}"
+        raise FormatError(f"{what}: {bad!r} {kind}", path, line)
+    return values
 
 
 def _is_float(text: str) -> bool:
@@ -119,6 +127,8 @@ class _Parser:
     def __init__(self, path: str, text: str) -> None:
         self.path = path
         self.lines: list[tuple[int, list[str], str]] = []
+        # A missing section is reported at the end of the file, where it was looked for last.
+        self.last_line = max(len(text.splitlines()), 1)
         for no, raw in enumerate(text.splitlines(), 1):
             body = strip_comment(raw)
             tokens = body.translate(_SEPARATORS).split()
@@ -162,7 +172,7 @@ class _Parser:
             getattr(self, "_" + key)(no, tokens[1:])
         for key in ("root", "bonedata", "hierarchy"):
             if key not in self.seen:
-                raise self.error(f"no :{key} section", None)
+                raise self.error(f"no :{key} section", self.last_line)
 
     def _version(self, no: int, rest: list[str]) -> None:
         self.version = " ".join(rest)
@@ -187,8 +197,8 @@ class _Parser:
                 if value not in ("deg", "rad"):
                     raise self.error(f"angle unit must be deg or rad, got {tokens[1]!r}", line)
             elif key in ("mass", "length"):
-                if not _is_float(value) or not float(value) > 0:
-                    raise self.error(f"{key} unit must be a positive number, got {value!r}", line)
+                if not _is_float(value) or not 1e-9 <= float(value) <= MAX_VALUE:
+                    raise self.error(f"{key} unit must be a positive number (1e-9 to 1e12), got {value!r}", line)
             self.units[key] = value
 
     def _documentation(self, no: int, rest: list[str]) -> None:
@@ -292,7 +302,8 @@ class _Parser:
         limits: tuple[tuple[float, float], ...] = ()
         if "limits" in fields:
             line, tokens = fields["limits"]
-            values = _floats(tokens, 2 * len(dof), f"bone {name!r} limits (one pair per dof)", self.path, line)
+            values = _floats(tokens, 2 * len(dof), f"bone {name!r} limits (one pair per dof)", self.path, line,
+                             limits=True)
             limits = tuple((float(a), float(b)) for a, b in values.reshape(-1, 2))
         bone_id = None
         if "id" in fields:

@@ -84,7 +84,7 @@ def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_
         "amc:fully_specified": amc.fully_specified,
         "amc:angle": "deg" if degrees else "rad",
     })
-    return to_clip(asf, amc.values, fps, degrees, meta)
+    return _to_clip(path, asf, amc.values, fps, degrees, meta)
 
 
 def read_asf(path: str | os.PathLike[str], fps: float = CMU_FPS) -> Clip:
@@ -94,7 +94,15 @@ def read_asf(path: str | os.PathLike[str], fps: float = CMU_FPS) -> Clip:
     values = {"root": np.zeros((1, len(asf.root.order)))}
     values.update({name: np.zeros((1, len(b.dof))) for name, b in asf.bones.items()})
     meta = {**_metadata(asf), "source": path.name}
-    return to_clip(asf, values, fps, asf.degrees, meta)
+    return _to_clip(path, asf, values, fps, asf.degrees, meta)
+
+
+def _to_clip(path: Path, asf: Asf, *args: object) -> Clip:
+    """:func:`to_clip`, with the model's own checks (non-finite results of finite input) as a FormatError."""
+    try:
+        return to_clip(asf, *args)  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise FormatError(f"the motion does not make a valid clip: {exc}", path) from None
 
 
 def _head_lines(head: bytes) -> list[str]:
