@@ -37,6 +37,8 @@ from mocapcompress.model import INTERPOLATIONS
 __all__ = ["FORMAT", "VERSION", "Sidecar", "sidecar_path", "dumps", "load"]
 
 FORMAT = "mocapcompress-bvh-keys"
+#: Longest source timeline a sidecar may claim (a KeyframedClip this long samples to ~10^9 poses).
+MAX_FRAMES = 10**9
 VERSION = 1
 
 
@@ -124,9 +126,12 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
         offending field) when it is not valid JSON or disagrees with the BVH.
     """
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise FormatError(f"sidecar is not UTF-8 text ({exc.reason})", path) from None
+        line = raw.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise FormatError(f"sidecar is not UTF-8 text ({exc.reason})", path, line, column) from None
     except OSError as exc:
         raise FormatError(f"cannot read the sidecar: {exc.strerror or exc}", path) from None
     try:
@@ -134,8 +139,9 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
     except json.JSONDecodeError as exc:
         raise FormatError(f"invalid JSON in the sidecar: {exc.msg}", path, exc.lineno, exc.colno) from None
 
-    def fail(message: str, key: str | None = None) -> FormatError:
-        return FormatError(message, path, None if key is None else _line_of(text, key))
+    def fail(message: str, key: str) -> FormatError:
+        # A missing field is reported at line 1, where the object starts.
+        return FormatError(message, path, _line_of(text, key) or 1)
 
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise fail(f"not a sparse-BVH sidecar (expected \"format\": \"{FORMAT}\")", "format")
@@ -143,8 +149,8 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
     if version != VERSION:
         raise fail(f"unsupported sidecar version {version!r} (this reader knows version {VERSION})", "version")
     F = doc.get("source_frames")
-    if not _is_int(F) or F < 1:
-        raise fail(f"\"source_frames\" must be a whole number >= 1, found {F!r}", "source_frames")
+    if not _is_int(F) or not 1 <= F <= MAX_FRAMES:
+        raise fail(f"\"source_frames\" must be a whole number from 1 to {MAX_FRAMES}, found {F!r}", "source_frames")
     fps = doc.get("fps")
     if not _is_number(fps) or not math.isfinite(fps) or fps <= 0:
         raise fail(f"\"fps\" must be a positive number, found {fps!r}", "fps")
@@ -153,7 +159,7 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
         raise fail(f"\"interpolation\" must be one of {', '.join(INTERPOLATIONS)}, found {interpolation!r}",
                    "interpolation")
     keys = doc.get("keys")
-    if not isinstance(keys, list) or not all(_is_int(k) for k in keys):
+    if not isinstance(keys, list) or not all(_is_int(k) and abs(k) <= MAX_FRAMES for k in keys):
         raise fail("\"keys\" must be a list of whole frame indices", "keys")
     if len(keys) != bvh_frames:
         raise fail(f"the sidecar lists {len(keys)} keys but the BVH holds {bvh_frames} frames "
