@@ -26,6 +26,7 @@ _GLB_MAGIC = b"glTF"
 _CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
 _DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 _BUFFER_EXTENSIONS = {"EXT_meshopt_compression", "KHR_meshopt_compression"}
+_MAX_IMPLICIT = 1 << 24  # elements of an accessor that has no bufferView (the spec's zero-filled accessor)
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
@@ -33,12 +34,88 @@ def _parse_json(text: bytes, path: Path, where: str) -> dict[str, Any]:
     try:
         doc = json.loads(text.decode("utf-8-sig"))
     except UnicodeDecodeError as exc:
-        raise FormatError(f"{where} is not UTF-8 text (byte {exc.start})", path) from None
+        # Line and column of the bad byte count in the JSON text (the file itself for .gltf).
+        line = text.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (text.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise FormatError(f"{where} is not UTF-8 text (byte {exc.start})", path, line, column) from None
     except json.JSONDecodeError as exc:
         raise FormatError(f"{where}: invalid JSON: {exc.msg}", path, exc.lineno, exc.colno) from None
     if not isinstance(doc, dict):
         raise FormatError(f"{where}: the top level must be a JSON object", path)
     return doc
+
+
+_I, _N, _S, _B, _L, _O = "index", "number", "string", "boolean", "array", "object"
+#: The properties the reader uses, per top-level array: name -> (kind, required). Checked on the raw
+#: JSON so a wrong type becomes a message naming its JSON pointer, not an error deep in the reader.
+_FIELDS: dict[str, dict[str, tuple[str, bool]]] = {
+    "accessors": {"componentType": (_I, True), "count": (_I, True), "type": (_S, True), "bufferView": (_I, False),
+                  "byteOffset": (_I, False), "normalized": (_B, False), "sparse": (_O, False)},
+    "bufferViews": {"buffer": (_I, True), "byteLength": (_I, True), "byteOffset": (_I, False),
+                    "byteStride": (_I, False)},
+    "buffers": {"byteLength": (_I, True), "uri": (_S, False)},
+    "nodes": {"children": (_L, False), "matrix": (_L, False), "translation": (_L, False), "rotation": (_L, False),
+              "scale": (_L, False), "name": (_S, False)},
+    "skins": {"joints": (_L, True), "name": (_S, False)},
+    "animations": {"channels": (_L, True), "samplers": (_L, True), "name": (_S, False)},
+}
+_NESTED: dict[str, dict[str, tuple[str, bool]]] = {
+    "channels": {"sampler": (_I, True), "target": (_O, True)},
+    "target": {"node": (_I, False), "path": (_S, True)},
+    "samplers": {"input": (_I, True), "output": (_I, True), "interpolation": (_S, False)},
+    "sparse": {"count": (_I, True), "indices": (_O, True), "values": (_O, True)},
+    "indices": {"bufferView": (_I, True), "byteOffset": (_I, False), "componentType": (_I, True)},
+    "values": {"bufferView": (_I, True), "byteOffset": (_I, False)},
+}
+#: Longest vector a node property may hold.
+_LENGTHS = {"matrix": 16, "translation": 3, "rotation": 4, "scale": 3}
+
+
+def _kind_ok(value: Any, kind: str) -> bool:
+    if kind == _I:
+        return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    if kind == _N:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return isinstance(value, {_S: str, _B: bool, _L: list, _O: dict}[kind])
+
+
+def _check_object(obj: Any, fields: dict[str, tuple[str, bool]], where: str, path: Path) -> None:
+    if not isinstance(obj, dict):
+        raise FormatError(f"{where} must be a JSON object, got {type(obj).__name__}", path)
+    for name, (kind, required) in fields.items():
+        if name not in obj:
+            if required:
+                raise FormatError(f"{where} has no {name!r}", path)
+            continue
+        value = obj[name]
+        if not _kind_ok(value, kind):
+            what = "an index (integer >= 0)" if kind == _I else f"a JSON {kind}"
+            raise FormatError(f"{where}.{name} must be {what}, got {json.dumps(value)[:40]}", path)
+        if name in _NESTED and kind == _O:
+            _check_object(value, _NESTED[name], f"{where}.{name}", path)
+        elif name in _NESTED:
+            for i, item in enumerate(value):
+                _check_object(item, _NESTED[name], f"{where}.{name}[{i}]", path)
+        elif name in ("children", "joints") and not all(_kind_ok(v, _I) for v in value):
+            raise FormatError(f"{where}.{name} must list node indices (integers >= 0)", path)
+        elif name in _LENGTHS and (len(value) != _LENGTHS[name] or not all(_kind_ok(v, _N) for v in value)):
+            raise FormatError(f"{where}.{name} must be {_LENGTHS[name]} numbers", path)
+
+
+def _check_structure(doc: dict[str, Any], path: Path) -> None:
+    """Raise a FormatError naming the JSON pointer of the first property of the wrong type."""
+    for key in ("asset", "extras"):
+        if key in doc and not isinstance(doc[key], dict):
+            raise FormatError(f"{key} must be a JSON object", path)
+    required = doc.get("extensionsRequired", [])
+    if not isinstance(required, list) or not all(isinstance(e, str) for e in required):
+        raise FormatError("extensionsRequired must be a JSON array of names", path)
+    for top, fields in _FIELDS.items():
+        items = doc.get(top, [])
+        if not isinstance(items, list):
+            raise FormatError(f"{top} must be a JSON array", path)
+        for i, obj in enumerate(items):
+            _check_object(obj, fields, f"{top}[{i}]", path)
 
 
 def _split_glb(raw: bytes, path: Path) -> tuple[dict[str, Any], bytes | None]:
@@ -94,6 +171,8 @@ class Asset:
             raise UnsupportedFeatureError(f"{where}: byte/short matrices (column padding) are not read", self.path)
         count = int(acc.count or 0)
         if acc.bufferView is None:
+            if count > _MAX_IMPLICIT:  # all zeros: no data backs the count, so bound the allocation
+                raise self.error(f"{where}: count {count} without a bufferView (at most {_MAX_IMPLICIT} are read)")
             out = np.zeros((count, ncomp), dtype)
         else:
             out = self._view_elements(acc.bufferView, int(acc.byteOffset or 0), dtype, ncomp, count, where)
@@ -187,6 +266,7 @@ def load(path: Path) -> Asset:
         doc, bin_chunk = _split_glb(raw, path)
     else:
         doc, bin_chunk = _parse_json(raw, path, "glTF JSON"), None
+    _check_structure(doc, path)
     version = str(doc.get("asset", {}).get("version", ""))
     if not version.startswith("2."):
         raise UnsupportedFeatureError(f"asset.version is {version or 'missing'!r}; only glTF 2.0 is read", path)
