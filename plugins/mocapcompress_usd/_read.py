@@ -31,6 +31,12 @@ USD_SUFFIXES = (".usda", ".usdc", ".usdz", ".usd")
 
 # Time samples closer than this (in frames) to an integer frame count as on the grid.
 GRID_TOLERANCE = 1e-6
+#: Frame and time-code rates outside this range are refused as absurd (see docs/hardening.md).
+RATE_RANGE = (1e-3, 1e5)
+#: Most frames an off-grid animation is resampled to (each costs a UsdSkel evaluation).
+MAX_RESAMPLED = 10**6
+#: Authored joint quaternions shorter than this are refused; longer ones are normalised.
+MIN_QUAT_NORM = 1e-6
 
 
 def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | KeyframedClip:
@@ -54,7 +60,7 @@ def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | Keyfram
     """
     px = pxr_modules()
     if Path(path).suffix.lower() in USD_SUFFIXES:
-        return _read_stage(px, path, _open(px, path), skeleton)
+        return _guarded(px, path, path, skeleton)
     # Found by content sniffing: usd-core picks the file format by extension, so read a copy named for it.
     with open(path, "rb") as f:
         head = f.read(8)
@@ -63,9 +69,19 @@ def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | Keyfram
         copy = Path(tmp) / (Path(path).stem + suffix)
         shutil.copyfile(path, copy)
         try:
-            return _read_stage(px, path, _open(px, copy), skeleton)
+            return _guarded(px, path, copy, skeleton)
         except FormatError as exc:  # name the file the user gave, not the copy
             raise type(exc)(exc.message.replace(str(copy), str(path)), path, exc.line, exc.column) from None
+
+
+def _guarded(px: dict[str, Any], path: str | os.PathLike[str], real: str | os.PathLike[str], skeleton: str
+             ) -> Clip | KeyframedClip:
+    """Open ``real`` and read it; usd-core reads binary (crate) values lazily, so a corrupt value
+    raises during traversal, well after the stage opened."""
+    try:
+        return _read_stage(px, path, _open(px, real), skeleton)
+    except px["Tf"].ErrorException as exc:
+        raise _open_error(_error_text(exc), path) from None
 
 
 def _read_stage(px: dict[str, Any], path: str | os.PathLike[str], stage: Any, skeleton: str) -> Clip | KeyframedClip:
@@ -93,13 +109,42 @@ def _read_stage(px: dict[str, Any], path: str | os.PathLike[str], stage: Any, sk
 
 
 def _open(px: dict[str, Any], path: str | os.PathLike[str]) -> Any:
+    _check_text(path)
     try:
         stage = px["Usd"].Stage.Open(os.fspath(path))
     except px["Tf"].ErrorException as exc:
-        raise _open_error(str(exc), path) from None
+        raise _open_error(_error_text(exc), path) from None
     if stage is None:
         raise FormatError("not a readable USD file", path)
     return stage
+
+
+def _check_text(path: str | os.PathLike[str]) -> None:
+    """A .usda layer must be UTF-8: name the line and column of the first bad byte (usd-core cannot)."""
+    if Path(path).suffix.lower() != ".usda":
+        return
+    data = Path(path).read_bytes()
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise FormatError(f"not a readable USD file: byte 0x{data[exc.start]:02x} is not UTF-8 text",
+                          path, line, column) from None
+
+
+def _error_text(exc: BaseException) -> str:
+    """The text of a Tf.ErrorException; its ``str`` fails when the parser quotes undecodable bytes."""
+    try:
+        return str(exc)
+    except UnicodeDecodeError:
+        parts = []
+        for err in exc.args:
+            try:
+                parts.append(str(getattr(err, "commentary", err)))
+            except UnicodeDecodeError:
+                continue
+        return "\n".join(parts)
 
 
 def _open_error(text: str, path: str | os.PathLike[str]) -> FormatError:
@@ -110,8 +155,25 @@ def _open_error(text: str, path: str | os.PathLike[str]) -> FormatError:
         message = where.group(3).strip().rstrip("'").strip()
         message = re.sub(r"\bSdf_\w+::", "", message)
         return FormatError(f"not a readable USD file: {message}", path, int(where.group(1)), int(where.group(2)))
+    prop = re.search(r"in </[^>]*\.([\w:]+)>", text)
+    line = _line_of_property(path, prop.group(1)) if prop else None
+    if line is not None:  # the parser names the property, not the line: find where it is authored
+        message = re.search(r": '([^\n]+?)(?: at '[^\n]*)? in </", text)
+        detail = message.group(1).strip() if message else "parse error"
+        return FormatError(f"not a readable USD file: {detail} (property {prop.group(1)})", path, line)
+    if "is not a valid usda layer" in text:  # the first line is not the '#usda 1.0' header
+        return FormatError("not a readable USD file: the first line must be the '#usda 1.0' header", path, 1, 1)
     reason = re.findall(r": '([^\n]+)'", text)
     return FormatError(f"not a readable USD file: {reason[-1] if reason else text.strip() or 'unknown error'}", path)
+
+
+def _line_of_property(path: str | os.PathLike[str], name: str) -> int | None:
+    """Line of the first ``name =`` in a .usda file (None for binary layers or when absent)."""
+    if Path(path).suffix.lower() != ".usda":
+        return None
+    text = Path(path).read_text(encoding="utf-8", errors="replace")
+    at = re.search(rf"(?<![\w:]){re.escape(name)}\s*(?:\.\w+\s*)?=", text)
+    return None if at is None else text.count("\n", 0, at.start()) + 1
 
 
 def find_skeletons(stage: Any, cache: Any, predicate: Any) -> list[Any]:
@@ -160,8 +222,17 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
 
     fps = float(stage.GetFramesPerSecond())
     tcps = float(stage.GetTimeCodesPerSecond())
+    for name, rate in (("framesPerSecond", fps), ("timeCodesPerSecond", tcps)):
+        if not RATE_RANGE[0] <= rate <= RATE_RANGE[1]:  # also False for NaN
+            raise FormatError(f"the stage's {name} is {rate:g}; it must lie within {RATE_RANGE[0]:g}..{RATE_RANGE[1]:g}",
+                              path)
     samples = np.asarray(anim.GetJointTransformTimeSamples(), np.float64)
+    if not np.all(np.isfinite(samples)):
+        raise FormatError(f"SkelAnimation <{anim.GetPrim().GetPath()}> has a non-finite time sample", path)
     times, keys, dense = _timeline(samples, fps, tcps)
+    if dense and len(times) > MAX_RESAMPLED:
+        raise FormatError(f"SkelAnimation <{anim.GetPrim().GetPath()}>: its off-grid time samples would resample to "
+                          f"{len(times)} frames (at most {MAX_RESAMPLED})", path)
 
     # Per-time-code pxr calls are unavoidable; everything after them is vectorised.
     source = [str(a) for a in anim.GetJointOrder()]
@@ -182,6 +253,7 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
                 path,
             )
         t_anim[i], r_anim[i], s_anim[i] = np.asarray(tr), np.asarray(ro), np.asarray(sc, np.float64)
+    _check_pose_values(path, anim, source, times, t_anim, r_anim, s_anim)
 
     rest_t, rest_r, rest_s = _rest_pose(px, path, skel, query, parents, t_anim, r_anim, s_anim, mapped)
     translations = np.repeat(rest_t[None], N, axis=0)
@@ -218,6 +290,20 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
     return KeyframedClip(skeleton, fps, int(keys[-1]) + 1, keys, rotations, translations, scales, metadata=metadata)
 
 
+def _check_pose_values(path: str | os.PathLike[str], anim: Any, source: list[str], times: list[float | None],
+                       t: NDArray[np.float64], r: NDArray[np.float64], s: NDArray[np.float64]) -> None:
+    """Non-finite values and zero-length quaternions are errors naming the joint and time code; other
+    quaternions are normalised later (authored ones need not be unit)."""
+    where = f"SkelAnimation <{anim.GetPrim().GetPath()}>"
+    norms = np.linalg.norm(r, axis=-1)
+    for what, bad in (("translation", ~np.all(np.isfinite(t), axis=-1)), ("rotation", ~np.all(np.isfinite(r), axis=-1)),
+                      ("scale", ~np.all(np.isfinite(s), axis=-1)), ("zero-length rotation", norms < MIN_QUAT_NORM)):
+        if np.any(bad):
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            kind = what if what.startswith("zero") else f"non-finite {what}"
+            raise FormatError(f"{where}: {kind} of joint {source[j]!r} at time code {times[i]}", path)
+
+
 def _timeline(samples: NDArray[np.float64], fps: float, tcps: float) -> tuple[list[float | None], NDArray[np.int64], bool]:
     """Times to evaluate, key frame indices, and whether the result is a dense resampling.
 
@@ -230,10 +316,14 @@ def _timeline(samples: NDArray[np.float64], fps: float, tcps: float) -> tuple[li
         return [None], np.zeros(1, np.int64), False
     step = tcps / fps
     pos = (samples - samples[0]) / step
+    if pos[-1] > 2**53:  # beyond exact integers in float64: no frame grid (the caller refuses the length)
+        return [None] * (MAX_RESAMPLED + 1), np.arange(0), True
     keys = np.rint(pos).astype(np.int64)
     if np.all(np.abs(pos - keys) <= GRID_TOLERANCE) and np.all(np.diff(keys) > 0):
         return list(samples), keys, False
     frames = int(np.ceil(pos[-1] - GRID_TOLERANCE)) + 1
+    if frames > MAX_RESAMPLED:
+        return [None] * (MAX_RESAMPLED + 1), np.arange(0), True
     times = samples[0] + np.arange(frames) * step
     return list(times), np.arange(frames), True
 
@@ -256,8 +346,8 @@ def _rest_pose(
     animated pose (identity for joints it does not drive).
     """
     J = len(parents)
-    rest = skel.GetRestTransformsAttr().Get()
-    bind = skel.GetBindTransformsAttr().Get()
+    rest = _sized(skel.GetRestTransformsAttr().Get())
+    bind = _sized(skel.GetBindTransformsAttr().Get())
     if rest is not None and len(rest) == J:
         local = np.asarray(query.ComputeJointLocalTransforms(px["Usd"].TimeCode.Default(), True), np.float64)
     elif bind is not None and len(bind) == J:
@@ -265,7 +355,11 @@ def _rest_pose(
         local = world.copy()
         for j in range(J):
             if parents[j] >= 0:
-                local[j] = world[j] @ np.linalg.inv(world[parents[j]])
+                try:
+                    local[j] = world[j] @ np.linalg.inv(world[parents[j]])
+                except np.linalg.LinAlgError:
+                    raise FormatError(f"Skeleton <{skel.GetPath()}>: the bindTransforms matrix of joint {parents[j]} "
+                                      "is singular", path) from None
     else:
         keep = mapped >= 0
         t = np.zeros((J, 3))
@@ -273,7 +367,14 @@ def _rest_pose(
         s = np.ones((J, 3))
         t[mapped[keep]], r[mapped[keep]], s[mapped[keep]] = t_anim[0, keep], rot.normalize(r_anim[0, keep]), s_anim[0, keep]
         return t, r, s
-    t, r, s, shear = matrices_to_trs(local)
+    if not np.all(np.isfinite(local)):
+        raise FormatError(f"Skeleton <{skel.GetPath()}>: the rest or bind transforms hold non-finite values", path)
+    try:
+        t, r, s, shear = matrices_to_trs(local)
+    except np.linalg.LinAlgError:
+        raise FormatError(f"Skeleton <{skel.GetPath()}>: a rest or bind transform is degenerate", path) from None
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(r)) and np.all(np.isfinite(s))):
+        raise FormatError(f"Skeleton <{skel.GetPath()}>: a rest or bind transform is degenerate", path)
     if shear > SHEAR_TOLERANCE:
         raise UnsupportedFeatureError(
             f"Skeleton <{skel.GetPath()}>: a rest transform has shear ({shear:.3g}); only translate/rotate/scale is supported",
@@ -301,3 +402,12 @@ def _end_flags(skel: Any, joint_paths: list[str]) -> NDArray[np.bool_]:
     data = skel.GetPrim().GetCustomDataByKey("mocapcompress:endSites")
     ends = set(str(p) for p in data) if data else set()
     return np.array([p in ends for p in joint_paths], bool)
+
+
+def _sized(value: Any) -> Any:
+    """An authored array value, or None when it is missing or not an array (a mistyped attribute)."""
+    try:
+        len(value)
+    except TypeError:
+        return None
+    return value
