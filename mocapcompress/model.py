@@ -37,6 +37,25 @@ __all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS", "hermite_basis
 INTERPOLATIONS = ("linear", "cubic")
 
 
+#: Frame rates outside this range are refused as absurd (a unit mix-up, not a capture rate).
+FPS_RANGE = (1e-3, 1e5)
+
+
+def _check_fps(fps: float) -> float:
+    value = float(fps)
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"fps must be finite and positive, got {fps}")
+    if not FPS_RANGE[0] <= value <= FPS_RANGE[1]:
+        raise ValueError(f"fps must lie within {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {fps}")
+    return value
+
+
+def _check_finite(what: str, arr: NDArray[np.float64] | None, names: tuple[str, ...]) -> None:
+    if arr is not None and not np.all(np.isfinite(arr)):
+        f, j = np.argwhere(~np.isfinite(arr))[0][:2]
+        raise ValueError(f"{what} has a non-finite value at frame {f}, joint {names[j]!r}")
+
+
 def _frozen(a: ArrayLike, dtype: Any, shape: tuple[int | None, ...], what: str) -> NDArray[Any]:
     """Return a read-only array of ``dtype``, checking it against ``shape`` (None = any)."""
     arr = np.asarray(a, dtype=dtype)
@@ -149,9 +168,7 @@ class Clip:
 
     def __post_init__(self) -> None:
         J = self.skeleton.num_joints
-        fps = float(self.fps)
-        if not np.isfinite(fps) or fps <= 0:
-            raise ValueError(f"fps must be finite and positive, got {self.fps}")
+        fps = _check_fps(self.fps)
         r = _frozen(self.rotations, np.float64, (None, J, 4), "rotations")
         F = r.shape[0]
         if F == 0:
@@ -265,7 +282,10 @@ class KeyframedClip:
             raise ValueError(f"keys must be strictly increasing: keys[{i}]={keys[i]}, keys[{i + 1}]={keys[i + 1]}")
         if self.interpolation not in INTERPOLATIONS:
             raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
+        fps = _check_fps(self.fps)
         given = _frozen(self.rotations, np.float64, (K, J, 4), "rotations")
+        for what, arr in (("rotations", given), ("translations", self.translations), ("scales", self.scales)):
+            _check_finite(what, None if arr is None else np.asarray(arr, np.float64), self.skeleton.names)
         r = rot.make_continuous(given, axis=0)
         cubic = self.interpolation == "cubic"
         if not cubic and any(x is not None for x in (self.rotation_tangents, self.translation_tangents,
@@ -288,7 +308,7 @@ class KeyframedClip:
                 if not np.all(np.isfinite(arr)):
                     raise ValueError(f"{name} has a non-finite value")
                 object.__setattr__(self, name, _frozen(arr, np.float64, (2, K, J, C), name))
-        object.__setattr__(self, "fps", float(self.fps))
+        object.__setattr__(self, "fps", fps)
         object.__setattr__(self, "num_frames", F)
         object.__setattr__(self, "keys", keys)
         object.__setattr__(self, "rotations", _frozen(r, np.float64, (K, J, 4), "rotations"))
