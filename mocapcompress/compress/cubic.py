@@ -121,9 +121,46 @@ def fit_cubic(clip: Clip, keys: NDArray[np.int64], fit_values: bool = True, **me
         # The player normalises: refit to the original directions at the length the spline has there.
         norm = np.linalg.norm((A @ u).reshape(F, J, 4), axis=-1, keepdims=True)
         target = clip.rotations * np.where(norm > 1e-9, norm, 1.0)
+    u = _chord_fallback(A, u, q, clip.rotations, keys)
     q_tan = _tangents(u, keys, clip.fps, (J, 4))
     return KeyframedClip(clip.skeleton, clip.fps, F, keys, q, tr, sc, "cubic", {**clip.metadata, **metadata},
                          rotation_tangents=q_tan, translation_tangents=tr_tan, scale_tangents=sc_tan)
+
+
+def _chord_fallback(A: sp.csr_matrix, u: NDArray[np.float64], q: NDArray[np.float64], truth: NDArray[np.float64],
+                    keys: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Per segment and joint, chord tangents where they beat the fitted ones.
+
+    A rotation that turns by most of a half turn within a few frames (a
+    capture glitch, a fast twist) can pull the fitted component spline
+    through the origin, where normalisation turns it anywhere. With both
+    tangents equal to the chord the Hermite segment is the straight line
+    between its key values (playback is then nlerp, which stays away from the
+    origin because neighbouring keys are continuous). Chosen by the squared
+    rotation angle over the segment's frames.
+    """
+    K, J = q.shape[:2]
+    if K < 2:
+        return u
+    F = truth.shape[0]
+    U = u.reshape(3 * K, J, 4).copy()
+    chord = q[1:] - q[:-1]  # (K-1, J, 4): value-unit tangents of the straight segment
+    lin = U.copy()
+    lin[K : 2 * K - 1] = chord
+    lin[2 * K + 1 :] = chord
+
+    def seg_cost(W: NDArray[np.float64]) -> NDArray[np.float64]:
+        c = (A @ W.reshape(3 * K, -1)).reshape(F, J, 4)
+        c /= np.maximum(np.linalg.norm(c, axis=-1, keepdims=True), 1e-12)
+        ang = rot.angle_between(c, truth)
+        return np.add.reduceat(ang * ang, keys[:-1], axis=0)  # (K-1, J)
+
+    better = seg_cost(lin) < seg_cost(U)
+    if better.any():
+        seg, j = np.nonzero(better)
+        U[K + seg, j] = chord[seg, j]
+        U[2 * K + seg + 1, j] = chord[seg, j]
+    return U.reshape(3 * K, J * 4)
 
 
 def _unit(q: NDArray[np.float64], fallback: NDArray[np.float64]) -> NDArray[np.float64]:
