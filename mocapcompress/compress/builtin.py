@@ -10,6 +10,7 @@ from ..model import Clip
 from .curve_simplify import simplify_keys
 from .decimate import decimate_keys
 from .saliency import DEFAULTS, saliency_keys, saliency_rank
+from .stream import local_saliency_keys
 from .uniform import uniform_keys
 
 
@@ -45,6 +46,12 @@ def mocap_compressors() -> list[Compressor]:
             rank=saliency_rank,
             options=_SALIENCY_OPTIONS,
             description="curve saliency key frames (Bulut & Capin 2007), the default",
+        ),
+        Compressor(
+            name="saliency-local",
+            select=local_saliency_keys,
+            options={k: v for k, v in _SALIENCY_OPTIONS.items() if k != "smooth_extrema"},
+            description="saliency with local thresholds: what compress_stream() selects with bounded latency",
         ),
         Compressor(
             name="uniform",
