@@ -50,12 +50,6 @@ def _check_fps(fps: float) -> float:
     return value
 
 
-def _check_finite(what: str, arr: NDArray[np.float64] | None, names: tuple[str, ...]) -> None:
-    if arr is not None and not np.all(np.isfinite(arr)):
-        f, j = np.argwhere(~np.isfinite(arr))[0][:2]
-        raise ValueError(f"{what} has a non-finite value at frame {f}, joint {names[j]!r}")
-
-
 def _frozen(a: ArrayLike, dtype: Any, shape: tuple[int | None, ...], what: str) -> NDArray[Any]:
     """Return a read-only array of ``dtype``, checking it against ``shape`` (None = any)."""
     arr = np.asarray(a, dtype=dtype)
@@ -284,8 +278,6 @@ class KeyframedClip:
             raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
         fps = _check_fps(self.fps)
         given = _frozen(self.rotations, np.float64, (K, J, 4), "rotations")
-        for what, arr in (("rotations", given), ("translations", self.translations), ("scales", self.scales)):
-            _check_finite(what, None if arr is None else np.asarray(arr, np.float64), self.skeleton.names)
         r = rot.make_continuous(given, axis=0)
         cubic = self.interpolation == "cubic"
         if not cubic and any(x is not None for x in (self.rotation_tangents, self.translation_tangents,
