@@ -6,6 +6,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import compress as _compress
 from .atomic import OutputStage
 from .errors import MocapError
@@ -44,20 +46,52 @@ def read(path: PathLike, format: str | None = None, **options: Any) -> Clip | Ke
     reader = provided.item
     opts = resolve_options(f"reader {reader.name!r}", reader.options, options)
     try:
-        return reader.read(path, **opts)
+        clip = reader.read(path, **opts)
     except MocapError:
         raise
     except OSError as exc:
         raise MocapError(f"{path}: {exc.strerror or exc}") from exc
+    if isinstance(clip, KeyframedClip):
+        _check_keys_finite(path, clip)
+    return clip
+
+
+def _check_keys_finite(path: Path, kclip: KeyframedClip) -> None:
+    """A Clip checks its own values; a KeyframedClip may carry NaN (writers refuse it), a read one may not."""
+    for what in ("rotations", "translations", "scales"):
+        arr = getattr(kclip, what)
+        if arr is not None and not np.all(np.isfinite(arr)):
+            k, j = np.argwhere(~np.isfinite(arr))[0][:2]
+            raise MocapError(f"{path}: {what} has a non-finite value at key {k} (frame {kclip.keys[k]}), "
+                             f"joint {kclip.skeleton.names[j]!r}")
 
 
 def to_keyframed(clip: Clip | KeyframedClip) -> KeyframedClip:
     """A sparse clip as is, or a dense clip with every frame a key."""
     if isinstance(clip, KeyframedClip):
         return clip
-    import numpy as np
-
     return clip.keyframed(np.arange(clip.num_frames))
+
+
+class _GuardedStage(OutputStage):
+    """An :class:`OutputStage` that refuses to stage over an input file (also through links)."""
+
+    def __init__(self, inputs: tuple[Path, ...]) -> None:
+        super().__init__()
+        self._inputs = tuple(p for p in inputs if p.exists())
+
+    def __call__(self, final: str | os.PathLike[str]) -> Path:
+        target = Path(final)
+        if target.exists():
+            for src in self._inputs:
+                if os.path.samefile(target, src):
+                    raise MocapError(f"{target}: refusing to write the output onto the input file {src}")
+        return super().__call__(final)
+
+
+def _input_files(src: Path) -> tuple[Path, ...]:
+    """The input and the side file its reader may read beside it (a sparse BVH's sidecar)."""
+    return src, src.with_name(src.stem + ".keys.json")
 
 
 def write(path: PathLike, clip: Clip | KeyframedClip, format: str | None = None, **options: Any) -> list[Path]:
@@ -72,14 +106,19 @@ def write(path: PathLike, clip: Clip | KeyframedClip, format: str | None = None,
     list of Path
         Every file written (the target first, then side files).
     """
-    path = Path(path)
+    return _write(Path(path), clip, format, (), options)
+
+
+def _write(path: Path, clip: Clip | KeyframedClip, format: str | None, inputs: tuple[Path, ...],
+           options: dict[str, Any]) -> list[Path]:
+    """:func:`write`, refusing to replace any of ``inputs`` with an output or side file."""
     provided = get_registry().writer_for(path, format)
     writer = provided.item
     opts = resolve_options(f"writer {writer.name!r}", writer.options, options)
     if not path.parent.is_dir():
         raise MocapError(f"{path}: the folder {path.parent} does not exist")
     kclip = to_keyframed(clip)
-    with OutputStage() as stage:
+    with _GuardedStage(inputs) as stage:
         try:
             writer.write(path, kclip, stage=stage, **opts)
         except OSError as exc:
@@ -140,7 +179,7 @@ def convert(
     else:
         kclip, stats = compress(clip, method, **compress_options)
         kclip = _with_stats(kclip, stats, src)
-    write(dst, kclip, to_format, **(write_options or {}))
+    _write(dst, kclip, to_format, _input_files(src), dict(write_options or {}))
     if report is not None:
         from .plot.report import write_report
 
