@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from mocapcompress.model import FPS_RANGE
+
 from ._hierarchy import Source, show
 
 __all__ = ["Motion", "parse_motion"]
@@ -81,6 +83,10 @@ def parse_motion(
         raise src.error(f"Frame Time must be a number, found {show(tok)}", ft_off) from None
     if not np.isfinite(frame_time) or frame_time <= 0:
         raise src.error(f"Frame Time must be a positive number of seconds, found {show(tok)}", ft_off)
+    lo, hi = 1.0 / FPS_RANGE[1], 1.0 / FPS_RANGE[0]
+    if not lo <= frame_time <= hi:
+        raise src.error(f"Frame Time {show(tok)} s is {1.0 / frame_time:.6g} fps, outside "
+                        f"{FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} fps", ft_off)
 
     values = _values(src, pos, num_channels, labels)
     found = values.shape[0]
