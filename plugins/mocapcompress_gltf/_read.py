@@ -32,6 +32,7 @@ _PATHS = {"translation": 3, "rotation": 4, "scale": 3}
 _COMMON_FPS = (24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 72.0, 90.0, 100.0, 120.0, 240.0)
 _MIN_FPS, _FALLBACK_FPS, _GRID_TOL = 24.0, 30.0, 1e-3
 _SCALE_TOL = 1e-5
+_MIN_QUAT_NORM = 1e-6
 _F32_STEP = 2.0**-22  # twice float32's relative spacing: how far a stored key time may sit from its frame
 
 
@@ -114,6 +115,11 @@ def _channels(asset: Asset, anim_index: int) -> dict[int, dict[str, Channel]]:
         if not np.all(np.isfinite(outputs)):
             k = int(np.argwhere(~np.isfinite(outputs))[0][0])
             raise asset.error(f"{where}: {path} output has a non-finite value at element {k}")
+        if path == "rotation":  # non-unit quaternions are normalised when sampled; zero ones have no direction
+            values = outputs[1::3] if interp == "CUBICSPLINE" else outputs
+            short = np.linalg.norm(values, axis=-1) < _MIN_QUAT_NORM
+            if np.any(short):
+                raise asset.error(f"{where}: rotation output has a zero-length quaternion at key {int(np.argmax(short))}")
         out.setdefault(node, {})[path] = (inputs, outputs, interp)
     if not out:
         raise UnsupportedFeatureError(f"animations[{anim_index}] animates no node translation, rotation or scale",

@@ -225,7 +225,7 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
     for name, rate in (("framesPerSecond", fps), ("timeCodesPerSecond", tcps)):
         if not RATE_RANGE[0] <= rate <= RATE_RANGE[1]:  # also False for NaN
             raise FormatError(f"the stage's {name} is {rate:g}; it must lie within {RATE_RANGE[0]:g}..{RATE_RANGE[1]:g}",
-                              path)
+                              path, _line_of_property(path, name))
     samples = np.asarray(anim.GetJointTransformTimeSamples(), np.float64)
     if not np.all(np.isfinite(samples)):
         raise FormatError(f"SkelAnimation <{anim.GetPrim().GetPath()}> has a non-finite time sample", path)
