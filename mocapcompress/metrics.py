@@ -24,6 +24,9 @@ from . import kinematics
 from . import rotations as rot
 from .model import Clip, KeyframedClip
 
+#: Frames per chunk of the error measurement (bounds its temporaries; a few MB per joint).
+_CHUNK = 1 << 15
+
 __all__ = ["CompressionStats", "ErrorReport", "measure", "joint_errors"]
 
 
@@ -107,11 +110,20 @@ def error_report(clip: Clip, kclip: KeyframedClip) -> ErrorReport:
         raise ValueError(f"the sparse clip spans {kclip.num_frames} frames, the original {clip.num_frames}")
     from .compress.contacts import foot_slide
 
-    recon = kclip.sample()
-    truth = kinematics.world_positions(clip)
-    recon_pos = kinematics.world_positions(recon)
-    position = np.linalg.norm(recon_pos - truth, axis=-1)
-    angle = np.degrees(rot.angle_between(clip.rotations, recon.rotations))
+    # In chunks of frames: the reconstruction and the FK temporaries never exist at full length
+    # (a 1,000,000-frame clip would need several clip-sized arrays at once).
+    F, J = clip.num_frames, clip.num_joints
+    truth, recon_pos = np.empty((F, J, 3)), np.empty((F, J, 3))
+    position, angle = np.empty((F, J)), np.empty((F, J))
+    for lo in range(0, F, _CHUNK):
+        hi = min(F, lo + _CHUNK)
+        part = Clip(clip.skeleton, clip.fps, clip.rotations[lo:hi], clip.translations[lo:hi],
+                    None if clip.scales is None else clip.scales[lo:hi])
+        recon = kclip.sample(np.arange(lo, hi)) if (lo, hi) != (0, F) else kclip.sample()
+        truth[lo:hi] = kinematics.world_positions(part)
+        recon_pos[lo:hi] = kinematics.world_positions(recon)
+        position[lo:hi] = np.linalg.norm(recon_pos[lo:hi] - truth[lo:hi], axis=-1)
+        angle[lo:hi] = np.degrees(rot.angle_between(part.rotations, recon.rotations))
     angle[:, clip.skeleton.is_end] = 0.0
     slide = foot_slide(clip, kclip, truth=truth, recon=recon_pos)
     return ErrorReport(position, angle, kinematics.body_height(clip, truth), slide)
