@@ -382,3 +382,20 @@ def test_convert_refuses_to_overwrite_the_sidecar_it_read(tmp_path: Path) -> Non
         mc.convert(bvh, tmp_path / "walk", to_format="bvh")
     assert keys.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.bvh", "walk.keys.json"]
+
+
+# ----------------------------------------------------------------------------------------------
+# Large inputs: the error measurement runs in chunks of frames and gives the same numbers
+
+
+def test_chunked_error_report_equals_the_whole_clip_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mocapcompress import metrics
+
+    clip = make_clip(frames=50)
+    kclip = clip.keyframed([0, 7, 20, 33, 49])
+    whole = metrics.error_report(clip, kclip)
+    monkeypatch.setattr(metrics, "_CHUNK", 8)  # 7 chunks, the last one short
+    parts = metrics.error_report(clip, kclip)
+    np.testing.assert_allclose(parts.position, whole.position, atol=1e-12)
+    np.testing.assert_allclose(parts.angle, whole.angle, atol=1e-9)
+    assert parts.body_height == whole.body_height and parts.position.max() > 0
