@@ -18,8 +18,9 @@ such distance over the interval), minus the same drift of the original (a
 real foot rolls a little): the extra slide that compression adds.
 
 :func:`enforce_contacts` adds keys, round by round, at the frame where the
-reconstructed foot strays farthest from the original inside every interval
-whose extra slide exceeds the tolerance; all intervals are handled in one
+reconstructed foot strays farthest (horizontally) from the original inside
+every interval whose extra slide exceeds the tolerance (once every frame is
+within half the tolerance, no drift can exceed it); all intervals are handled in one
 vectorised pass per round.
 """
 
@@ -179,9 +180,12 @@ def enforce_contacts(
         bad = np.flatnonzero(slide > tolerance)
         if bad.size == 0:
             break
-        # Worst frame of each failing interval: where the foot is farthest from the original.
-        dr, ids, frames = _drift(recon - truth, contacts)
-        dev = np.where(np.isin(ids, bad) & ~np.isin(frames, keys), dr, -1.0)
+        # Worst frame of each failing interval: where the foot is farthest (horizontally) from the
+        # original. Once every contact frame is within tolerance / 2, no drift can exceed it.
+        _, ids, frames = _drift(recon, contacts)
+        off = recon[frames, contacts.joint[ids]] - truth[frames, contacts.joint[ids]]
+        off[:, contacts.up] = 0.0
+        dev = np.where(np.isin(ids, bad) & ~np.isin(frames, keys), np.linalg.norm(off, axis=-1), -1.0)
         order = np.lexsort((-dev, ids))
         first = np.r_[True, ids[order][1:] != ids[order][:-1]]
         pick = order[first]
