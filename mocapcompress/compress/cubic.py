@@ -55,12 +55,14 @@ def hermite_design(keys: NDArray[np.int64], num_frames: int) -> sp.csr_matrix:
 
 def _solve(A: sp.csr_matrix, Y: NDArray[np.float64], K: int, fixed: NDArray[np.float64] | None) -> NDArray[np.float64]:
     """Unknowns ``(3K, C)``; with ``fixed`` ``(K, C)`` values, only the tangents are solved."""
+    k = np.arange(K)
     if fixed is None:
         ridge = np.r_[np.zeros(K), np.full(2 * K, _RIDGE)]
-        return solve_normal(A, Y, ridge)
+        # Unknowns in time order (v_i, b_i, a_i per key) make the normal matrix banded.
+        return solve_normal(A, Y, ridge, order=np.stack([k, K + k, 2 * K + k], axis=1).ravel())
     A = sp.csc_matrix(A)
     Av, At = A[:, :K], A[:, K:]
-    tan = solve_normal(At, Y - Av @ fixed, _RIDGE)
+    tan = solve_normal(At, Y - Av @ fixed, _RIDGE, order=np.stack([k, K + k], axis=1).ravel())
     return np.concatenate([fixed, tan])
 
 

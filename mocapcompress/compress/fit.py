@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from scipy.linalg import solveh_banded
 from scipy.sparse.linalg import splu
 
 from .. import rotations as rot
@@ -61,20 +62,43 @@ def linear_basis(keys: NDArray[np.int64], num_frames: int) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(num_frames, K))
 
 
-def solve_normal(A: sp.spmatrix, Y: NDArray[np.float64], ridge: NDArray[np.float64] | float = 0.0) -> NDArray[np.float64]:
+def solve_normal(A: sp.spmatrix, Y: NDArray[np.float64], ridge: NDArray[np.float64] | float = 0.0,
+                 order: NDArray[np.int64] | None = None) -> NDArray[np.float64]:
     """Least squares ``min |A x - y|^2 + ridge |x|^2`` for every column of ``Y`` ``(F, C)``; returns ``(n, C)``.
 
-    ``A^T A`` is banded and small (a few times the key count), so one sparse
-    LU of the normal matrix serves every channel.
+    ``A^T A`` is small (a few times the key count) and, with the unknowns in
+    time order, banded: one banded Cholesky (LAPACK ``pbsv``) serves every
+    channel. ``order`` lists the columns of ``A`` in time order when they are
+    stored otherwise (the cubic design groups values and tangents); a normal
+    matrix that is not narrowly banded falls back to a sparse LU.
     """
-    A = sp.csr_matrix(A)
-    N = (A.T @ A).tocsc()
-    n = N.shape[0]
+    A = sp.csc_matrix(A)
+    n = A.shape[1]
+    if order is not None:
+        A = A[:, order]
     r = np.broadcast_to(np.asarray(ridge, np.float64), (n,))
+    if order is not None:
+        r = r[order]
+    N = (A.T @ A).tocoo()
     # A hair of ridge everywhere keeps unobserved unknowns (keys with no frame between them) at zero.
-    N = N + sp.diags(r + 1e-12 * (1.0 + N.diagonal().max(initial=0.0)), format="csc")
+    diag = N.diagonal()
     rhs = np.asarray(A.T @ Y)
-    return splu(N).solve(rhs)
+    reg = r + 1e-12 * (1.0 + diag.max(initial=0.0))
+    band = int(np.max(np.abs(N.row - N.col), initial=0))
+    if band <= 8:
+        ab = np.zeros((band + 1, n))
+        upper = N.col >= N.row
+        # Upper banded storage: ab[band + i - j, j] = N[i, j].
+        np.add.at(ab, (band + N.row[upper] - N.col[upper], N.col[upper]), N.data[upper])
+        ab[band] += reg
+        x = solveh_banded(ab, rhs, check_finite=False)
+    else:
+        x = splu((N + sp.diags(reg)).tocsc()).solve(rhs)
+    if order is not None:
+        out = np.empty_like(x)
+        out[order] = x
+        return out
+    return x
 
 
 def quat_log(q: NDArray[np.float64]) -> NDArray[np.float64]:
