@@ -12,33 +12,26 @@ from mocapcompress.rotations import IDENTITY
 
 
 def _stepping(frames: int = 240, fps: float = 60.0) -> Clip:
-    """A root with two feet hanging 1 unit below; each foot is planted (still, on the floor) half the time."""
+    """Hips moving forward at 0.5 units/s with two feet 1 unit below.
+
+    Each foot alternates, once a second: half a second planted (its world position held), half a
+    second swinging forward, raised by up to 0.15.
+    """
     sk = Skeleton(["hips", "LeftFoot", "RightFoot", "head"], [-1, 0, 0, 0],
                   [[0, 0, 0], [-0.2, -1, 0], [0.2, -1, 0], [0, 0.8, 0]])
     t = np.arange(frames) / fps
-    phase = (t * 1.0) % 1.0  # one step per second per foot
     tr = np.broadcast_to(sk.offsets, (frames, 4, 3)).copy()
-    tr[:, 0] = [0, 1.0, 0]
-    # Foot motion relative to the hips: swing forward (raised) for half a cycle, planted otherwise.
-    swing = phase < 0.5
+    tr[:, 0] = np.c_[np.zeros(frames), np.ones(frames), 0.5 * t]
     for j, shift in ((1, 0.0), (2, 0.5)):
-        ph = (phase + shift) % 1.0
-        sw = ph < 0.5
-        lift = np.where(sw, 0.15 * np.sin(np.pi * ph / 0.5), 0.0)
-        # Planted: the foot stays put in the world while the hips move forward at 0.5 units/s.
-        tr[:, j, 2] = np.where(sw, -0.125 + 0.5 * (ph / 0.5), 0.375 - 0.5 * (ph - 0.5) / 0.5 * 1.0) - 0.25
-        tr[:, j, 1] = -1.0 + lift
-    del swing
-    tr[:, 0, 2] = 0.5 * t
-    # Planted feet: world z = hips z + local z must be constant over each stance.
-    for j, shift in ((1, 0.0), (2, 0.5)):
-        ph = (phase + shift) % 1.0
+        cycle, ph = np.divmod(t + shift, 1.0)
         stance = ph >= 0.5
-        cycle = np.floor(t + shift)
-        world = np.where(stance, 0.5 * cycle + 0.5 * 0.75, 0.0)
-        tr[stance, j, 2] = world[stance] - tr[stance, 0, 2]
-    rots = np.tile(IDENTITY, (frames, 4, 1))
-    return Clip(sk, fps, rots, tr, metadata={"unit": 1.0})
+        # World z of the foot: held during stance, swept forward by 0.5 during the swing.
+        planted = 0.5 * cycle + 0.25
+        swing_z = planted - 0.5 + ph / 0.5 * 0.5
+        world_z = np.where(stance, planted, swing_z)
+        tr[:, j, 2] = world_z - tr[:, 0, 2]
+        tr[:, j, 1] = -1.0 + np.where(stance, 0.0, 0.15 * np.sin(np.pi * ph / 0.5))
+    return Clip(sk, fps, np.tile(IDENTITY, (frames, 4, 1)), tr, metadata={"unit": 1.0})
 
 
 def test_feet_by_name_and_contacts_found() -> None:
