@@ -13,6 +13,7 @@ import os
 import re
 import shutil
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -120,7 +121,20 @@ def _open(px: dict[str, Any], path: str | os.PathLike[str]) -> Any:
 
 
 def _check_text(path: str | os.PathLike[str]) -> None:
-    """A .usda layer must be UTF-8: name the line and column of the first bad byte (usd-core cannot)."""
+    """A .usda layer must be UTF-8: name the line and column of the first bad byte (usd-core cannot).
+
+    A .usdz must be an intact zip: its CRCs are checked first, since usd-core can spend
+    a long time on a corrupted binary layer inside before giving up.
+    """
+    if Path(path).suffix.lower() == ".usdz":
+        try:
+            with zipfile.ZipFile(path) as archive:
+                bad = archive.testzip()
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError) as exc:
+            raise FormatError(f"not a readable USD file: not an intact usdz (zip) archive ({exc})", path) from None
+        if bad is not None:
+            raise FormatError(f"not a readable USD file: usdz member {bad!r} is corrupt (CRC mismatch)", path)
+        return
     if Path(path).suffix.lower() != ".usda":
         return
     data = Path(path).read_bytes()
