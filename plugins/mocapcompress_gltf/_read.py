@@ -33,6 +33,8 @@ _COMMON_FPS = (24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 72.0, 90.0, 100.0, 120.0, 240
 _MIN_FPS, _FALLBACK_FPS, _GRID_TOL = 24.0, 30.0, 1e-3
 _SCALE_TOL = 1e-5
 _MIN_QUAT_NORM = 1e-6
+_MAX_FRAMES = 10**9  # longest timeline (a sparse clip of a few keys may span it)
+_MAX_DENSE = 1 << 27  # frames x joints evaluated when the keys are off the frame grid (~10 GB of arrays)
 _F32_STEP = 2.0**-22  # twice float32's relative spacing: how far a stored key time may sit from its frame
 
 
@@ -265,9 +267,14 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool) -> Cl
     rate = _clip_fps(asset, chans, fps)
     t_end = max(float(ch[0][-1]) for node in chans.values() for ch in node.values())
     last = t_end * rate
+    if not last < _MAX_FRAMES:
+        raise asset.error(f"animations[{anim_i}] lasts {t_end:g} s: at {rate:g} fps that is more than {_MAX_FRAMES} frames")
     F = (int(math.floor(last)) if _off_grid(last) else int(round(last))) + 1
     # Sparse-exact files are evaluated at their keys only; others at every frame.
     keys = _grid_keys(asset, chans, local_chain, rate, F) if sparse else None
+    if keys is None and F * len(joints) > _MAX_DENSE:
+        raise asset.error(f"animations[{anim_i}] would sample to {F} frames x {len(joints)} joints "
+                          f"(at most {_MAX_DENSE} joint-frames are evaluated densely)")
     frames = np.arange(F) if keys is None else keys
     times = frames / rate
     if keys is not None:
