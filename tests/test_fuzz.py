@@ -169,7 +169,10 @@ def _float32(data: bytes, pos: int, k: int) -> bytes:
         return data
     uri = re.search(rb"base64,([A-Za-z0-9+/=]+)", data)
     if uri is not None:
-        raw = bytearray(base64.b64decode(uri.group(1)))
+        try:
+            raw = bytearray(base64.b64decode(uri.group(1)))
+        except ValueError:  # already broken by an earlier mutation
+            return data
         if len(raw) >= 4:
             off = (pos % (len(raw) // 4)) * 4
             raw[off:off + 4] = value
