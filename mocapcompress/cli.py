@@ -19,7 +19,7 @@ from .bench import DEFAULT_METHODS
 from .errors import MocapError, OptionError
 from .metrics import CompressionStats
 from .model import Clip, KeyframedClip
-from .cli_common import add_compression_arguments, compress_options, reader_shortcuts
+from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, traceback_flag
 from .options import parse_option_pairs
 from .units import guess_unit, known_unit
 
@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--traceback", action="store_true", help="show the full stack on errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("convert", help="read, compress and write one file")
+    p = sub.add_parser("convert", parents=[traceback_flag()], help="read, compress and write one file")
     p.add_argument("input", type=Path)
     p.add_argument("output", type=Path)
     p.add_argument("--from", dest="from_format", metavar="NAME", help="reader name (default: by extension/content)")
@@ -52,14 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", type=Path, metavar="FILE",
                    help="also write saliency and error plots of this conversion (.png, .svg, .pdf or .html)")
 
-    p = sub.add_parser("info", help="describe a motion file")
+    p = sub.add_parser("info", parents=[traceback_flag()], help="describe a motion file")
     p.add_argument("input", type=Path)
     p.add_argument("--from", dest="from_format", metavar="NAME")
     p.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--skeleton", type=Path)
     p.add_argument("--fps", type=float)
 
-    p = sub.add_parser("bench", help="compare compressors on clips at the same key budget")
+    p = sub.add_parser("bench", parents=[traceback_flag()], help="compare compressors on clips at the same key budget")
     p.add_argument("clips", nargs="+", type=Path, metavar="CLIP")
     p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
                    help="comma-separated compressors; without --ratio the first sets the budget "
@@ -73,10 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="leave out each clip's first N frames (a T-pose lead-in, say)")
     p.add_argument("--json", action="store_true", help="print the rows and the summary as JSON")
 
-    p = sub.add_parser("formats", help="list readers, writers and compressors")
+    p = sub.add_parser("formats", parents=[traceback_flag()], help="list readers, writers and compressors")
     p.add_argument("--options", action="store_true", help="also list each one's options")
 
-    sub.add_parser("plugins", help="list loaded plugins, their versions and hooks")
+    sub.add_parser("plugins", parents=[traceback_flag()], help="list loaded plugins, their versions and hooks")
     cli_batch.add_parser(sub)
     cli_plot.add_parser(sub)
     return parser
@@ -243,7 +243,7 @@ def _cmd_plugins(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         version = f"{info.distribution} {info.version}" if info.distribution else "(not installed)"
         print(f"{info.name:<28} {version:<28} {', '.join(info.hooks)}", file=out)
     for failure in plugin_failures():
-        print(f"{failure.name:<28} FAILED to load {failure.value}: {failure.error}", file=out)
+        print(f"{failure.name:<28} FAILED ({failure.value}): {failure.error}", file=out)
     return 0
 
 
@@ -277,3 +277,10 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: Text
     except KeyboardInterrupt:
         print("mocapcompress: interrupted", file=err)
         return 130
+    except Exception as exc:  # noqa: BLE001 - a bug still gets the one-line contract
+        if args.traceback:
+            traceback.print_exc(file=err)
+        where = f" ({args.input})" if getattr(args, "input", None) else ""
+        print(f"mocapcompress: internal error{where}: {type(exc).__name__}: {exc} "
+              f"(a bug: please report it with the output of --traceback)", file=err)
+        return 1

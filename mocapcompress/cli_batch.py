@@ -13,7 +13,7 @@ import argparse
 from pathlib import Path
 from typing import Any, TextIO
 
-from .cli_common import add_compression_arguments, compress_options, reader_shortcuts
+from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, traceback_flag
 from .errors import OptionError
 from .options import parse_option_pairs
 
@@ -37,7 +37,7 @@ def _jobs(text: str) -> int:
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``batch`` on an ``argparse`` subparsers object and return its parser."""
     p = subparsers.add_parser(
-        "batch", help="convert many files (folders, globs) in parallel",
+        "batch", parents=[traceback_flag()], help="convert many files (folders, globs) in parallel",
         description="Convert many motion files, in parallel, into a mirrored output tree.",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -7,9 +7,21 @@ from typing import Any
 
 from .options import parse_option_pairs
 
-__all__ = ["add_compression_arguments", "compress_options", "reader_shortcuts"]
+__all__ = ["add_compression_arguments", "compress_options", "reader_shortcuts", "traceback_flag"]
 
 _COMPRESSION_FLAGS = ("ratio", "tolerance", "sigma", "min_gap")
+
+
+def traceback_flag() -> argparse.ArgumentParser:
+    """A parent parser giving a subcommand ``--traceback`` (so it may follow the subcommand too).
+
+    The default is suppressed, so the flag given before the subcommand is not
+    overwritten by the subcommand's own default.
+    """
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS,
+                   help="show the full stack on errors")
+    return p
 
 
 def add_compression_arguments(p: argparse.ArgumentParser) -> None:

@@ -13,6 +13,7 @@ import argparse
 from pathlib import Path
 from typing import Any, TextIO
 
+from .cli_common import traceback_flag
 from .errors import OptionError
 from .model import Clip, KeyframedClip
 from .options import parse_option_pairs, resolve_options
@@ -82,7 +83,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     sub = plot.add_subparsers(dest="plot_command", required=True, metavar="KIND")
 
-    p = sub.add_parser("saliency", help="a motion curve, its saliency, the mean threshold, clusters and keys",
+    p = sub.add_parser("saliency", parents=[traceback_flag()], help="a motion curve, its saliency, the mean threshold, clusters and keys",
                        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     _common(p, "saliency")
     p.add_argument("--joint", metavar="NAME", help="joint name (default: the joint whose curves nominate most keys)")
@@ -94,7 +95,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     _window_argument(p)
     _saliency_arguments(p)
 
-    p = sub.add_parser("error", help="world joint error over time per method, at one key budget",
+    p = sub.add_parser("error", parents=[traceback_flag()], help="world joint error over time per method, at one key budget",
                        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     _common(p, "error")
     p.add_argument("--methods", default="saliency,uniform,curve-simplify,decimate", metavar="A,B,...",
@@ -107,7 +108,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="error unit (default: cm when the file's unit is known, else %% of body height)")
     _window_argument(p)
 
-    p = sub.add_parser("poses", help="contact sheet of the key poses as stick figures (front and side)",
+    p = sub.add_parser("poses", parents=[traceback_flag()], help="contact sheet of the key poses as stick figures (front and side)",
                        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     _common(p, "poses")
     p.add_argument("--max-poses", type=_positive_int, default=12, dest="max_poses", metavar="N",

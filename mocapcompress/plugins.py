@@ -20,7 +20,9 @@ import pluggy
 from . import hookspecs
 from .hookspecs import PROJECT
 
-__all__ = ["PluginFailure", "PluginInfo", "get_plugin_manager", "plugin_failures", "plugin_infos", "reset"]
+__all__ = [
+    "PluginFailure", "PluginInfo", "get_plugin_manager", "plugin_failures", "plugin_infos", "record_failure", "reset",
+]
 
 DISABLE_ENV = "MOCAPCOMPRESS_DISABLE_PLUGINS"
 
@@ -88,9 +90,22 @@ def get_plugin_manager() -> pluggy.PluginManager:
     return pm
 
 
+def record_failure(name: str, value: str, error: str) -> None:
+    """Note a plugin that failed after loading (a hook that raised), for ``mocapcompress plugins``."""
+    failure = PluginFailure(name, value, error)
+    if failure not in _failures:
+        _failures.append(failure)
+
+
 def plugin_failures() -> list[PluginFailure]:
-    """Plugins that failed to import in the current manager."""
-    get_plugin_manager()
+    """Plugins that failed to import, or whose hooks raised, in the current manager."""
+    from .errors import PluginError
+    from .registry import get_registry
+
+    try:
+        get_registry()  # hooks run when the registry is built
+    except PluginError:
+        pass  # a name clash: the plugins themselves still loaded
     return list(_failures)
 
 

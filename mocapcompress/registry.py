@@ -15,7 +15,7 @@ from typing import Generic, TypeVar
 
 from .errors import PluginError, UnknownFormatError
 from .hookspecs import Compressor, Reader, Writer
-from .plugins import get_plugin_manager
+from .plugins import get_plugin_manager, record_failure
 
 __all__ = ["Registry", "Provided", "get_registry"]
 
@@ -36,9 +36,10 @@ def _collect(hook_name: str, kind: str) -> dict[str, Provided]:
     found: dict[str, Provided] = {}
     for impl in getattr(pm.hook, hook_name).get_hookimpls():
         try:
-            items = impl.function() or []
-        except Exception as exc:  # noqa: BLE001 - a broken plugin must name itself
-            raise PluginError(f"plugin {impl.plugin_name!r} failed in {hook_name}: {exc}") from exc
+            items = list(impl.function() or [])
+        except Exception as exc:  # noqa: BLE001 - one broken plugin must not take the others down
+            record_failure(impl.plugin_name, hook_name, f"{type(exc).__name__}: {exc}")
+            continue
         for item in items:
             if item.name in found:
                 other = found[item.name].plugin
@@ -72,10 +73,19 @@ class Registry:
         raise UnknownFormatError(f"no {kind} named {name!r} (available: {known})")
 
     def _by_extension(self, table: dict[str, Provided], path: Path) -> Provided | None:
+        """The one entry claiming the longest matching extension of ``path``.
+
+        Two plugins claiming the same extension make it ambiguous: rather than
+        let one silently win (a plugin taking over ``.bvh``), resolution stops
+        and names both, so the user picks with ``--from``/``--to``.
+        """
         for ext in _suffixes(path):
-            for provided in table.values():
-                if ext in (e.lower() for e in provided.item.extensions):
-                    return provided
+            claims = [p for p in table.values() if ext in (e.lower() for e in p.item.extensions)]
+            if len(claims) > 1:
+                names = " and ".join(f"{p.item.name!r} (plugin {p.plugin!r})" for p in claims)
+                raise UnknownFormatError(f"{path}: extension {ext} is claimed by {names}; choose one with --from/--to")
+            if claims:
+                return claims[0]
         return None
 
     def compressor(self, name: str) -> Provided[Compressor]:

@@ -17,20 +17,30 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if SHARED_DATA.is_dir():
         return
+    if os.environ.get("MOCAPCOMPRESS_REQUIRE_REALDATA") == "1":
+        # CI has the data: its absence there means the acceptance tests would silently not run.
+        raise pytest.UsageError(f"MOCAPCOMPRESS_REQUIRE_REALDATA=1 but {SHARED_DATA} is absent")
     skip = pytest.mark.skip(reason=f"real data folder {SHARED_DATA} is absent")
     for item in items:
         if "realdata" in item.keywords:
             item.add_marker(skip)
 
 
+# What the Node-based checks say when they skip because Node or its packages are missing.
+NODE_MISSING = ("Node.js is not installed", "tests/js/node_modules")
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
-    """With MOCAPCOMPRESS_REQUIRE_NODE=1 (CI), a Node-based check may not skip."""
+    """With MOCAPCOMPRESS_REQUIRE_NODE=1 (CI), a Node-based check may not skip for want of Node."""
     outcome = yield
     report = outcome.get_result()
-    if report.skipped and "node" in item.keywords and os.environ.get("MOCAPCOMPRESS_REQUIRE_NODE") == "1":
+    if not (report.skipped and "node" in item.keywords and os.environ.get("MOCAPCOMPRESS_REQUIRE_NODE") == "1"):
+        return
+    reason = str(report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr)
+    if any(marker in reason for marker in NODE_MISSING):
         report.outcome = "failed"
-        report.longrepr = f"Node-based check skipped in CI, where it must run: {report.longrepr}"
+        report.longrepr = f"Node-based check skipped in CI, where it must run: {reason}"
 
 
 @pytest.fixture

@@ -100,3 +100,21 @@ def test_info_says_when_the_unit_is_a_guess(capsys: pytest.CaptureFixture[str]) 
     assert "frames    180 at 60 fps (2.983 s)" in out
     assert "not stored" in out and "heuristic" in out and "taken as cm" in out
     assert "Hips  [Xposition Yposition Zposition Zrotation Xrotation Yrotation]" in out
+
+
+def test_traceback_flag_may_follow_the_subcommand(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", str(tmp_path / "nope.bvh"), "--traceback"]) == 1
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_a_bug_still_gets_one_line_and_exit_1(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from mocapcompress import api
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(api, "read", broken)
+    assert main(["info", str(WALK)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert err.startswith(f"mocapcompress: internal error ({WALK}): ZeroDivisionError: boom")

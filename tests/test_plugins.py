@@ -91,11 +91,15 @@ def test_plugins_command_lists_failures(site: Path, capsys: pytest.CaptureFixtur
 
 
 def test_disable_env_blocks_plugin(site: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    make_distribution(site, "countwriter", "countwriter_mod", WRITER_PLUGIN.format(name="count", ext="count"))
+    # a module name no other test imports, so "never imported" is observable
+    make_distribution(site, "countwriter", "blockedwriter_mod", WRITER_PLUGIN.format(name="count", ext="count"))
     monkeypatch.setenv(plugins.DISABLE_ENV, " other, countwriter ")
     plugins.reset()
     assert "count" not in get_registry().writers
-    assert "countwriter_mod" not in {name for name, _ in plugins.get_plugin_manager().list_name_plugin()}
+    pm = plugins.get_plugin_manager()
+    assert pm.is_blocked("countwriter")
+    assert "countwriter" not in {name for name, plugin in pm.list_name_plugin() if plugin is not None}
+    assert "blockedwriter_mod" not in sys.modules  # blocked before import, not unregistered after
 
 
 def test_disabling_one_duplicate_resolves_the_clash(site: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -148,3 +152,44 @@ def make_clip_joints() -> int:
     from mocapcompress.testing import make_skeleton
 
     return make_skeleton().num_joints
+
+
+RAISING_HOOK = """
+    from mocapcompress import hookimpl
+
+    @hookimpl
+    def mocap_readers():
+        raise RuntimeError("hook exploded")
+"""
+
+
+def test_plugin_whose_hook_raises_is_reported_and_built_ins_keep_working(
+    site: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    make_distribution(site, "badhook", "badhook_mod", RAISING_HOOK)
+    reg = get_registry()
+    assert "bvh" in reg.readers and "bvh" in reg.writers  # the built-in formats are untouched
+    out = tmp_path / "walk.bvh"
+    assert main(["convert", str(ROOT / "fixtures" / "walk.bvh"), str(out)]) == 0 and out.exists()
+    assert main(["plugins"]) == 0
+    listing = capsys.readouterr().out
+    assert "badhook" in listing and "FAILED (mocap_readers): RuntimeError: hook exploded" in listing
+
+
+def test_two_plugins_claiming_one_extension_is_an_error_naming_both(site: Path, tmp_path: Path) -> None:
+    make_distribution(site, "shadow", "shadow_mod", WRITER_PLUGIN.format(name="shadowbvh", ext="bvh"))
+    with pytest.raises(mc.UnknownFormatError) as info:
+        mc.write(tmp_path / "x.bvh", _clip())
+    message = str(info.value)
+    assert "extension .bvh is claimed by" in message and "'shadowbvh'" in message and "'bvh'" in message
+    assert not (tmp_path / "x.bvh").exists()
+    mc.write(tmp_path / "x.bvh", _clip(), format="bvh")  # an explicit choice still works
+    assert (tmp_path / "x.bvh").exists()
+
+
+def test_formats_lists_the_providing_plugin(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["formats"]) == 0
+    rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
+    assert "mocapcompress-bvh" in rows["bvh"] and ".bvh" in rows["bvh"]
+    assert "mocapcompress-gltf" in rows["gltf"] and ".glb" in rows["gltf"]
+    assert "mocapcompress.compress.builtin" in rows["saliency"]
