@@ -153,3 +153,27 @@ def test_bvh_densifies_cubic(tmp_path: Path) -> None:
     ref = kc.sample()
     sign = np.sign(np.sum(dense.rotations * ref.rotations, axis=-1, keepdims=True))
     np.testing.assert_allclose(dense.rotations * sign, ref.rotations, atol=1e-4)
+
+
+@pytest.mark.parametrize("opts", [{"fit": True}, {"interpolation": "cubic"}, {"fit": True, "interpolation": "cubic"}])
+def test_tolerance_holds_for_fitted_playback(opts: dict) -> None:
+    clip = make_clip(frames=300, fps=60)
+    plain, s0 = api.compress(clip, tolerance="0.5%")
+    kc, s1 = api.compress(clip, tolerance="0.5%", **opts)
+    assert s1.max_error_pct <= 0.5 and s0.max_error_pct <= 0.5
+    assert kc.num_keys <= plain.num_keys
+    if opts.get("interpolation") == "cubic":
+        assert kc.num_keys < 0.5 * plain.num_keys  # smooth curves: cubic needs far fewer keys
+
+
+def test_hold_tolerance_adds_keys_until_the_bound_holds() -> None:
+    from mocapcompress.compress.refine import frame_errors, hold_tolerance
+    from mocapcompress.kinematics import world_positions
+
+    clip = make_clip(frames=200, fps=60)
+    truth = world_positions(clip)
+    keys = np.array([0, 100, 199])
+    bound = 0.02
+    held = hold_tolerance(clip, keys, fit_linear, bound, truth)
+    assert set(keys) <= set(held) and held.size > keys.size
+    assert frame_errors(fit_linear(clip, held), truth).max() <= bound

@@ -146,6 +146,9 @@ def compress(
         ``"0.5%"`` of body height, or a number in scene units.
     fit : bool, optional
         Optimised key values (:func:`~mocapcompress.compress.fit.fit_linear`).
+        With ``tolerance``, keys are added until the fitted playback is
+        within the bound too (for ``cubic``, also grown from the compressor's
+        own keys; the smaller key set wins).
     refine : bool, optional
         Error-driven key placement at the same count
         (:func:`~mocapcompress.compress.refine.refine_keys`).
@@ -184,6 +187,21 @@ def compress(
 
             tol = parse_tolerance(extra["slide_tolerance"], clip, truth)
             keys = enforce_contacts(clip, keys, build, tol, truth=truth)
+    if "tolerance" in params and (extra["fit"] or extra["interpolation"] != "linear"):
+        # The host met the bound with the original poses; hold it for the fitted playback too.
+        # Cubic playback usually needs far fewer keys: also grow the compressor's own keys until
+        # it is within the bound, and keep the smaller set.
+        from .budget import parse_tolerance
+        from .posecurve import world_positions_chunked
+        from .refine import hold_tolerance
+
+        truth = world_positions_chunked(clip)
+        bound = parse_tolerance(params["tolerance"], clip, truth)
+        keys = hold_tolerance(clip, keys, build, bound, truth)
+        if extra["interpolation"] == "cubic":
+            own, _, _ = select(clip, method, **{k: v for k, v in options.items() if k != "tolerance"})
+            grown = hold_tolerance(clip, own, build, bound, truth)
+            keys = grown if grown.size < keys.size else keys
     meta = {"compress:method": name, "compress:params": {**params, **changed}}
     if changed.keys() - {"slide_tolerance"}:
         kclip = build(clip, keys)

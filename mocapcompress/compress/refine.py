@@ -163,3 +163,41 @@ def _match_count(trial: NDArray[np.int64], count: int, cost: NDArray[np.float64]
         return np.r_[trial[0], interior[keep], trial[-1]]
     missing = np.setdiff1d(old, trial)[: count - trial.size]
     return np.union1d(trial, missing)
+
+
+def hold_tolerance(
+    clip: Clip,
+    keys: NDArray[np.int64],
+    build: Builder,
+    bound: float,
+    truth: NDArray[np.float64] | None = None,
+    max_rounds: int = 64,
+) -> NDArray[np.int64]:
+    """``keys`` plus the frames needed so that ``build``'s playback stays within ``bound`` everywhere.
+
+    The host's ``tolerance`` mode bounds the error of the *original* poses
+    at the keys; fitted values or cubic tangents minimise the squared error
+    instead, which can leave a frame above the bound. Each round adds, in
+    every segment holding a frame above the bound, its worst frame, and
+    rebuilds. With every frame a key any builder here reproduces the clip,
+    so this ends; ``max_rounds`` is a safety stop.
+    """
+    keys = np.asarray(keys, np.int64)
+    truth = world_positions_chunked(clip) if truth is None else truth
+    limit = bound * (1.0 - 1e-9)  # a hair under, against float noise at the check
+    for _ in range(max_rounds):
+        e = frame_errors(build(clip, keys), truth).max(axis=1)
+        if e.max() <= limit or keys.size >= clip.num_frames:
+            break
+        _, worst = _segment_worst(np.where(e > limit, e, 0.0), keys)
+        seg_max = np.maximum.reduceat(e, keys[:-1])
+        new = worst[(seg_max > limit) & (worst >= 0)]
+        new = new[e[new] > limit] if new.size else new
+        if new.size == 0:
+            # The only frames above the bound are keys themselves: add their neighbours.
+            bad = np.intersect1d(np.flatnonzero(e > limit), keys)
+            new = np.setdiff1d(np.clip(np.r_[bad - 1, bad + 1], 0, clip.num_frames - 1), keys)
+            if new.size == 0:
+                break
+        keys = np.union1d(keys, new)
+    return keys
