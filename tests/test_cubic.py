@@ -113,15 +113,12 @@ def test_gltf_writes_cubicspline_and_reads_back(tmp_path: Path) -> None:
     samplers = doc["animations"][0]["samplers"]
     assert {s["interpolation"] for s in samplers} == {"CUBICSPLINE"}
     assert {doc["accessors"][s["output"]]["count"] for s in samplers} == {15}
-    back = api.read(out, sparse=False)
+    back = api.read(out, sparse=False)  # the reader evaluates CUBICSPLINE itself, in metres
     ref = kc.sample()
-    scale = kc.metadata["unit"]
-    np.testing.assert_allclose(back.translations * 1.0, back.translations)  # reader returns metres or units
-    factor = float(np.max(np.abs(back.translations))) / float(np.max(np.abs(ref.translations)))
-    np.testing.assert_allclose(back.translations, ref.translations * factor, atol=1e-5)
+    assert back.metadata["unit"] == 1.0
+    np.testing.assert_allclose(back.translations, ref.translations * kc.metadata["unit"], atol=1e-6)
     sign = np.sign(np.sum(back.rotations * ref.rotations, axis=-1, keepdims=True))
     np.testing.assert_allclose(back.rotations * sign, ref.rotations, atol=1e-5)
-    assert factor == pytest.approx(1.0) or factor == pytest.approx(scale)
 
 
 def test_usd_densifies_cubic_with_a_warning(tmp_path: Path) -> None:
