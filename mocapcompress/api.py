@@ -11,6 +11,7 @@ import numpy as np
 from . import compress as _compress
 from .atomic import OutputStage
 from .errors import MocapError
+from .hookspecs import Reader
 from .metrics import CompressionStats, measure
 from .model import Clip, KeyframedClip
 from .options import resolve_options
@@ -74,24 +75,33 @@ def to_keyframed(clip: Clip | KeyframedClip) -> KeyframedClip:
 
 
 class _GuardedStage(OutputStage):
-    """An :class:`OutputStage` that refuses to stage over an input file (also through links)."""
+    """An :class:`OutputStage` that refuses to replace or remove an input file (also through links)."""
 
     def __init__(self, inputs: tuple[Path, ...]) -> None:
         super().__init__()
-        self._inputs = tuple(p for p in inputs if p.exists())
+        self._inputs = inputs
+
+    def _refuse_inputs(self, target: Path) -> None:
+        for src in self._inputs:
+            same = os.path.samefile(target, src) if target.exists() and src.exists() else (
+                target.absolute() == src.absolute()
+            )
+            if same:
+                raise MocapError(f"{target}: refusing to write the output onto the input file {src}")
 
     def __call__(self, final: str | os.PathLike[str]) -> Path:
-        target = Path(final)
-        if target.exists():
-            for src in self._inputs:
-                if os.path.samefile(target, src):
-                    raise MocapError(f"{target}: refusing to write the output onto the input file {src}")
+        self._refuse_inputs(Path(final))
         return super().__call__(final)
 
+    def remove(self, final: str | os.PathLike[str]) -> None:
+        self._refuse_inputs(Path(final))
+        super().remove(final)
 
-def _input_files(src: Path) -> tuple[Path, ...]:
-    """The input and the side file its reader may read beside it (a sparse BVH's sidecar)."""
-    return src, src.with_name(src.stem + ".keys.json")
+
+def _input_files(src: Path, reader: Reader) -> tuple[Path, ...]:
+    """The input and the side files its reader says it may read beside it."""
+    side = reader.side_files(src) if reader.side_files is not None else ()
+    return (src, *map(Path, side))
 
 
 def write(path: PathLike, clip: Clip | KeyframedClip, format: str | None = None, **options: Any) -> list[Path]:
@@ -118,12 +128,17 @@ def _write(path: Path, clip: Clip | KeyframedClip, format: str | None, inputs: t
     if not path.parent.is_dir():
         raise MocapError(f"{path}: the folder {path.parent} does not exist")
     kclip = to_keyframed(clip)
-    with _GuardedStage(inputs) as stage:
-        try:
-            writer.write(path, kclip, stage=stage, **opts)
-        except OSError as exc:
-            raise MocapError(f"{path}: {exc.strerror or exc}") from exc
+    stage = _GuardedStage(inputs)
+    try:
+        writer.write(path, kclip, stage=stage, **opts)
         written = stage.targets
+        stage.commit(last=path)  # side files first: the main file never appears without them
+    except OSError as exc:
+        stage.discard()
+        raise MocapError(f"{exc.filename or path}: {exc.strerror or exc}") from exc
+    except BaseException:
+        stage.discard()
+        raise
     return written
 
 
@@ -179,7 +194,8 @@ def convert(
     else:
         kclip, stats = compress(clip, method, **compress_options)
         kclip = _with_stats(kclip, stats, src)
-    _write(dst, kclip, to_format, _input_files(src), dict(write_options or {}))
+    reader = get_registry().reader_for(src, from_format).item
+    _write(dst, kclip, to_format, _input_files(src, reader), dict(write_options or {}))
     if report is not None:
         from .plot.report import write_report
 

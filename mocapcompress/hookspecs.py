@@ -21,8 +21,9 @@ plugins, checks for clashes and builds the format registry.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pluggy
@@ -67,7 +68,9 @@ class Reader:
     :class:`~mocapcompress.model.KeyframedClip` (for formats that store keys)
     and raises :class:`~mocapcompress.errors.FormatError` for bad input.
     ``sniff(head)`` gets the first 4096 bytes and says whether they look like
-    this format; it must be cheap and never raise.
+    this format; it must be cheap and never raise. ``side_files(path)`` lists
+    the other files a read of ``path`` may open (a sidecar, a skeleton), so the
+    host never lets a conversion overwrite them.
     """
 
     name: str
@@ -76,6 +79,7 @@ class Reader:
     sniff: Callable[[bytes], bool] | None = None
     options: Mapping[str, Option] = field(default_factory=dict)
     description: str = ""
+    side_files: Callable[[Path], Sequence[Path]] | None = None
 
 
 @dataclass(frozen=True)

@@ -342,3 +342,12 @@ def test_cli_converts_a_motion_to_bvh(acclaim: Path, tmp_path: Path) -> None:
         if name in got:
             np.testing.assert_allclose(got[name], want[name], atol=1e-4, err_msg=name)
     assert set(src.skeleton.names) - set(got) <= {n for n, e in zip(src.skeleton.names, src.skeleton.is_end) if e}
+
+
+def test_convert_never_writes_over_the_skeleton_it_read(fixtures_dir: Path, tmp_path: Path) -> None:
+    shutil.copy(fixtures_dir / "acclaim.asf", tmp_path / "acclaim.asf")
+    shutil.copy(fixtures_dir / "acclaim_01.amc", tmp_path / "acclaim_01.amc")
+    before = (tmp_path / "acclaim.asf").read_bytes()
+    with pytest.raises(mc.MocapError, match="refusing to write the output onto the input file"):
+        mc.convert(tmp_path / "acclaim_01.amc", tmp_path / "acclaim.asf", to_format="bvh", method="none")
+    assert (tmp_path / "acclaim.asf").read_bytes() == before

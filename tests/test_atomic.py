@@ -33,3 +33,56 @@ def test_failure_leaves_existing_file_untouched_and_no_temporaries(tmp_path: Pat
             raise RuntimeError("writer crashed")
     assert target.read_text() == "precious"
     assert [p.name for p in tmp_path.iterdir()] == ["out.bvh"]
+
+
+def test_a_failing_rename_puts_every_replaced_file_back(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    main, side = tmp_path / "walk.gltf", tmp_path / "walk.bin"
+    main.write_text("old main")
+    side.write_text("old side")
+    real_replace = os.replace
+    calls = []
+
+    def flaky_replace(src, dst):
+        calls.append(dst)
+        if len(calls) == 2:  # the second move fails: the first was already done
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    stage = OutputStage()
+    stage(main).write_text("new main")
+    stage(side).write_text("new side")
+    monkeypatch.setattr(os, "replace", flaky_replace)
+    with pytest.raises(OSError, match="No space left"):
+        stage.commit(last=main)
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert main.read_text() == "old main" and side.read_text() == "old side"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.bin", "walk.gltf"]
+    assert calls[0] == side  # the side file moves before the main file
+
+
+def test_removal_happens_only_with_a_successful_commit(tmp_path: Path) -> None:
+    stale = tmp_path / "walk.keys.json"
+    stale.write_text("{}")
+    with pytest.raises(RuntimeError):
+        with OutputStage() as stage:
+            stage(tmp_path / "walk.bvh").write_text("dense")
+            stage.remove(stale)
+            raise RuntimeError("writer crashed")
+    assert stale.exists() and not (tmp_path / "walk.bvh").exists()
+    with OutputStage() as stage:
+        stage(tmp_path / "walk.bvh").write_text("dense")
+        stage.remove(stale)
+    assert not stale.exists() and (tmp_path / "walk.bvh").read_text() == "dense"
+
+
+def test_a_folder_in_the_way_fails_before_anything_moves(tmp_path: Path) -> None:
+    main = tmp_path / "out.bvh"
+    main.write_text("old")
+    (tmp_path / "out.keys.json").mkdir()
+    stage = OutputStage()
+    stage(main).write_text("new")
+    with pytest.raises(IsADirectoryError):
+        stage(tmp_path / "out.keys.json")
+    stage.discard()
+    assert main.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.bvh", "out.keys.json"]

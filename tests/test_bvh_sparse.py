@@ -99,12 +99,41 @@ def test_keys_option_and_every_frame_a_key(tmp_path: Path) -> None:
     assert api.write(full, clip) == [full.absolute()]  # lossless case: no sidecar
 
 
-def test_dense_write_next_to_a_stale_sidecar_warns(tmp_path: Path) -> None:
+def test_dense_write_over_a_sparse_one_removes_its_stale_sidecar(tmp_path: Path) -> None:
     clip = make_clip(frames=21)
     out = tmp_path / "a.bvh"
     api.write(out, clip.keyframed([0, 5, 20]))
-    with pytest.warns(UserWarning, match="a.keys.json exists beside the dense BVH"):
-        api.write(out, clip.keyframed([0, 5, 20]), dense=True)
+    assert (tmp_path / "a.keys.json").exists()
+    api.write(out, clip.keyframed([0, 5, 20]), dense=True)
+    assert not (tmp_path / "a.keys.json").exists()
+    back = api.read(out)
+    assert isinstance(back, Clip) and back.num_frames == 21
+
+
+def test_a_bvh_under_another_name_never_claims_the_inputs_sidecar(tmp_path: Path) -> None:
+    clip = make_clip(frames=21)
+    src = tmp_path / "walk.bvh"
+    api.write(src, clip.keyframed([0, 5, 20]))
+    before = (tmp_path / "walk.keys.json").read_bytes()
+    api.convert(src, tmp_path / "walk.v2", to_format="bvh", method="uniform", ratio=0.5)
+    assert (tmp_path / "walk.keys.json").read_bytes() == before
+    assert (tmp_path / "walk.v2.keys.json").exists()
+    assert isinstance(api.read(src), KeyframedClip) and isinstance(api.read(tmp_path / "walk.v2", "bvh"), KeyframedClip)
+
+
+def test_convert_refuses_to_replace_the_inputs_sidecar(tmp_path: Path) -> None:
+    from mocapcompress.errors import MocapError
+
+    clip = make_clip(frames=21)
+    src = tmp_path / "walk.bvh"
+    api.write(src, clip.keyframed([0, 5, 20]))
+    side = tmp_path / "walk.keys.json"
+    before = side.read_bytes()
+    # walk.BVH is another file on a case-sensitive file system, but its sidecar is walk.keys.json
+    with pytest.raises(MocapError, match="refusing to write the output onto the input file .*walk.keys.json"):
+        api.convert(src, tmp_path / "walk.BVH", method="uniform", ratio=0.5)
+    assert side.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.bvh", "walk.keys.json"]
 
 
 def test_cli_sparse_in_sparse_out_keeps_the_keys(tmp_path: Path) -> None:

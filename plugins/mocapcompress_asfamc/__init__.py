@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from mocapcompress import Option, Reader, hookimpl
 
-from ._read import CMU_FPS, read_amc, read_asf, sniff_amc, sniff_asf
+from ._read import CMU_FPS, default_skeleton, read_amc, read_asf, sniff_amc, sniff_asf
 
 _FPS = Option(float, CMU_FPS, "frames per second (AMC stores none; 120 is the CMU capture rate)")
 
@@ -17,6 +17,7 @@ def mocap_readers() -> list[Reader]:
             extensions=(".amc",),
             read=read_amc,
             sniff=sniff_amc,
+            side_files=lambda path: [default_skeleton(path)],
             options={
                 "skeleton": Option(str, "", "ASF skeleton file (default: SUBJECT.asf beside SUBJECT_TRIAL.amc)"),
                 "fps": _FPS,

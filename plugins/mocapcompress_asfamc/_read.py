@@ -19,6 +19,12 @@ __all__ = ["read_amc", "read_asf", "find_skeleton", "sniff_amc", "sniff_asf", "C
 CMU_FPS = 120.0
 
 
+def default_skeleton(amc: str | os.PathLike[str]) -> Path:
+    """``SUBJECT.asf`` beside ``SUBJECT_TRIAL.amc`` (CMU naming: ``02_01.amc`` uses ``02.asf``)."""
+    amc = Path(amc)
+    return amc.with_name(amc.stem.split("_", 1)[0] + ".asf")
+
+
 def find_skeleton(amc: Path, skeleton: str = "") -> Path:
     """The ASF for ``amc``: ``skeleton`` if given, else ``SUBJECT.asf`` beside ``SUBJECT_TRIAL.amc``.
 
@@ -31,8 +37,8 @@ def find_skeleton(amc: Path, skeleton: str = "") -> Path:
         if not path.is_file():
             raise FormatError(f"skeleton file {path} does not exist", amc)
         return path
-    subject = amc.stem.split("_", 1)[0]
-    path = amc.with_name(subject + ".asf")
+    path = default_skeleton(amc)
+    subject = path.stem
     if not path.is_file():
         # Case-insensitive file systems aside, accept SUBJECT.ASF too.
         upper = amc.with_name(subject + ".ASF")

@@ -9,6 +9,7 @@ from __future__ import annotations
 from mocapcompress.hookspecs import Option, Reader, Writer, hookimpl
 
 from ._read import read_bvh, sniff
+from ._sidecar import sidecar_path
 from ._write import write_bvh
 
 __all__ = ["mocap_readers", "mocap_writers"]
@@ -22,6 +23,7 @@ def mocap_readers() -> list[Reader]:
             extensions=(".bvh",),
             read=read_bvh,
             sniff=sniff,
+            side_files=lambda path: [sidecar_path(path)],
             options={
                 "lenient": Option(bool, False, "accept a 'Frames:' count that disagrees with the data (warns)"),
                 "keys": Option(str, "", "sidecar path (default: NAME.keys.json beside the file, if present)"),

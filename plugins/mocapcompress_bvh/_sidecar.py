@@ -43,9 +43,14 @@ VERSION = 1
 
 
 def sidecar_path(bvh: str | os.PathLike[str]) -> Path:
-    """``walk.keys.json`` beside ``walk.bvh``."""
+    """``walk.keys.json`` beside ``walk.bvh``; ``walk.v2.keys.json`` beside ``walk.v2``.
+
+    Only a ``.bvh`` suffix is dropped, so a BVH written under another name never
+    claims the sidecar of the ``walk.bvh`` next to it.
+    """
     p = Path(bvh)
-    return p.with_name(p.stem + ".keys.json")
+    base = p.stem if p.suffix.lower() == ".bvh" else p.name
+    return p.with_name(base + ".keys.json")
 
 
 @dataclass(frozen=True)

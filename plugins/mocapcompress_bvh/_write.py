@@ -15,7 +15,6 @@ motion (a translation that moves on a joint without position channels).
 from __future__ import annotations
 
 import os
-import warnings
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -238,5 +237,4 @@ def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Call
             params=params if isinstance(params, dict) else None,
         ), encoding="utf-8", newline="\n")
     elif side.exists():
-        warnings.warn(f"{side} exists beside the dense BVH {path.name} and will be read with it; remove it",
-                      UserWarning, stacklevel=3)
+        stage.remove(side)  # a sidecar from an earlier sparse write would misread this dense file
