@@ -214,3 +214,26 @@ def test_any_angles_round_trip_through_the_euler_writer(order: str, angles: np.n
         back = round_trip(clip, Path(tmp))
     # 6 decimals of a degree is 1e-8 rad; angle_between itself resolves ~5e-8 near zero.
     assert rot.angle_between(back.rotations, clip.rotations).max() < 5e-7
+
+
+def test_partial_rotation_channels_grow_when_the_written_rotation_needs_them(tmp_path: Path, fixtures_dir: Path) -> None:
+    """rig:Hand has CHANNELS 2 Zrotation Yposition: slerped or fitted poses need all three axes."""
+    from mocapcompress import rotations as rot
+    from mocapcompress.testing import assert_poses_close
+
+    src = api.read(fixtures_dir / "bvh_mixed_orders.bvh")
+    hand = src.skeleton.index("rig:Hand")
+    # a pose the source layout cannot hold: a twist about X on the one-axis joint
+    r = np.array(src.rotations)
+    r[:, hand] = rot.multiply(r[:, hand], rot.from_euler(np.tile([[0.0, 25.0, 40.0]], (src.num_frames, 1)), "ZYX"))
+    twisted = Clip(src.skeleton, src.fps, r, src.translations, metadata=src.metadata)
+    out = tmp_path / "twisted.bvh"
+    api.write(out, twisted)
+    back = api.read(out)
+    assert_poses_close(twisted, back, rel=1e-6)
+    layout = back.metadata["bvh:channels"][hand]
+    assert layout[:2] == ("Zrotation", "Yposition") and sorted(c for c in layout if c.endswith("rotation")) == [
+        "Xrotation", "Yrotation", "Zrotation"]
+    # an untouched round trip keeps the source's own two channels
+    api.write(tmp_path / "same.bvh", src)
+    assert api.read(tmp_path / "same.bvh").metadata["bvh:channels"][hand] == ("Zrotation", "Yposition")

@@ -95,9 +95,28 @@ def channel_layout(
             ch = DEFAULT_ROOT[:3] + tuple(c for c in ch if c.endswith("rotation"))
         if not any(c.endswith("rotation") for c in ch) and turns[j] and not (sk.is_end[j] and not has_children[j]):
             ch = ch + DEFAULT_JOINT
+        ch = _complete_rotation(ch, rotations[:, j])
         layout.append(ch)
         end_site.append(bool(sk.is_end[j] and not has_children[j] and not ch))
     return layout, end_site
+
+
+def _complete_rotation(ch: tuple[str, ...], q: NDArray[np.float64]) -> tuple[str, ...]:
+    """``ch`` with the missing rotation axes added when its 1 or 2 axes cannot hold ``q (F, 4)``.
+
+    A source joint with ``CHANNELS 2 Zrotation Xrotation`` stays that way while
+    the rotations written keep the third angle zero (a BVH -> BVH round trip);
+    after interpolation or fitted key values they generally do not, and
+    dropping the third angle would silently change the pose.
+    """
+    n = sum(c.endswith("rotation") for c in ch)
+    if n == 0 or n == 3:
+        return ch
+    order = rotation_order(ch)
+    missing = continuous_euler(q[:, None], order)[:, 0, n:]  # degrees, (F, 3 - n)
+    if np.abs(missing).max() <= 1e-6:
+        return ch
+    return ch + tuple(f"{a}rotation" for a in order[n:])
 
 
 def _number(x: float) -> str:
