@@ -193,3 +193,13 @@ def test_explicit_euler_orders_win_over_channel_names() -> None:
     assert joint_orders(clip.with_metadata(**{"asf:channels": layout})) == ["XYZ"] * J
     both = clip.with_metadata(**{"asf:channels": layout, "euler_orders": ("ZYX",) * J})
     assert joint_orders(both) == ["ZYX"] * J
+
+
+@pytest.mark.parametrize("option", [{"sigma": float("inf")}, {"min_gap": float("inf")}, {"sigma": float("nan")},
+                                    {"sigma": 1e300}, {"min_gap": -1.0}, {"sigma": 0.0}])
+def test_unusable_scales_are_an_option_error(option: dict) -> None:
+    import mocapcompress as mc
+    from mocapcompress.testing import make_clip
+
+    with pytest.raises(mc.OptionError, match="sigma|min_gap"):
+        mc.compress(make_clip(frames=40), "saliency", **option)

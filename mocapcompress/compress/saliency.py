@@ -24,6 +24,8 @@ rounds of windowed maxima for step 6. No Python loop runs over frames.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +60,18 @@ class SaliencyResult:
     keys: NDArray[np.int64]
     candidates: NDArray[np.int64]
     importance: NDArray[np.float64]
+
+
+#: Longest sigma or min_gap accepted, seconds: beyond it a clip is one blur, and kernels grow without bound.
+MAX_SCALE_SECONDS = 3600.0
+
+
+def check_scales(sigma: float, min_gap: float) -> None:
+    """Raise ValueError unless ``0 < sigma`` and ``0 <= min_gap``, both finite and at most an hour."""
+    if not (math.isfinite(sigma) and 0 < sigma <= MAX_SCALE_SECONDS):
+        raise ValueError(f"sigma must be a positive number of seconds up to {MAX_SCALE_SECONDS:g}, got {sigma}")
+    if not (math.isfinite(min_gap) and 0 <= min_gap <= MAX_SCALE_SECONDS):
+        raise ValueError(f"min_gap must be a number of seconds from 0 to {MAX_SCALE_SECONDS:g}, got {min_gap}")
 
 
 def curve_saliency(values: NDArray[np.float64], sigma_frames: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -210,10 +224,7 @@ def saliency_analysis(
         or on the raw curve, whose capture noise has an extremum almost
         everywhere (False).
     """
-    if not sigma > 0:
-        raise ValueError(f"sigma must be positive seconds, got {sigma}")
-    if min_gap < 0:
-        raise ValueError(f"min_gap must be >= 0 seconds, got {min_gap}")
+    check_scales(sigma, min_gap)
     F = clip.num_frames
     ends = np.unique(np.array([0, F - 1], np.int64))
     importance = np.zeros(F)

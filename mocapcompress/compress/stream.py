@@ -58,7 +58,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from ..model import Clip, Skeleton
 from .curves import euler_curves, joint_orders
-from .saliency import DEFAULTS
+from .saliency import DEFAULTS, check_scales
 
 __all__ = ["StreamSelector", "compress_stream", "local_saliency_keys", "latency_frames"]
 
@@ -70,10 +70,7 @@ def _radius(sigma_frames: float) -> int:
 
 
 def _params(fps: float, sigma: float, min_gap: float) -> tuple[float, int]:
-    if not sigma > 0:
-        raise ValueError(f"sigma must be positive seconds, got {sigma}")
-    if min_gap < 0:
-        raise ValueError(f"min_gap must be >= 0 seconds, got {min_gap}")
+    check_scales(sigma, min_gap)
     return sigma * fps, max(1, int(round(min_gap * fps)))
 
 
