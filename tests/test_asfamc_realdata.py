@@ -105,8 +105,6 @@ def _kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def pair() -> tuple[Clip, Clip]:
-    if "bvh" not in get_registry().readers:
-        pytest.skip("the BVH reader is not registered yet: nothing independent to compare with")
     amc = mc.read(ROOT_DATA / "asfamc" / "01_01.amc")
     bvh = mc.read(ROOT_DATA / "bvh" / "01_01.bvh")
     bvh = bvh.sample() if isinstance(bvh, KeyframedClip) else bvh
@@ -167,17 +165,11 @@ def _world_metres(clip: Clip | KeyframedClip, default_unit: float) -> tuple[tupl
 
 @pytest.mark.parametrize("suffix", [".bvh", ".glb", ".usda"])
 def test_01_01_converts_through_the_pipeline(suffix: str, shared_data: Path, tmp_path: Path) -> None:
-    writer = {".bvh": "bvh", ".glb": "gltf", ".usda": "usd"}[suffix]
-    reg = get_registry()
-    if writer not in reg.writers:
-        pytest.xfail(f"the {writer} writer is not registered yet")
     src = shared_data / "asfamc" / "01_01.amc"
     dst = tmp_path / ("01_01" + suffix)
     stats = api.convert(src, dst)
     assert dst.is_file() and stats is not None
     assert 0 < stats.num_keys < stats.num_frames == 2751
-    if writer not in reg.readers:
-        return
     source = mc.read(src)
     names, want = _world_metres(source, source.metadata["unit"])
     back = mc.read(dst)

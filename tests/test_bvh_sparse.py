@@ -176,7 +176,11 @@ def test_dense_bvh_error_equals_the_reported_error(path: Path, tmp_path: Path) -
     assert api.write(out, kclip, dense=True) == [out.absolute()]
     dense = api.read(out)
     assert isinstance(dense, Clip) and dense.num_frames == clip.num_frames
-    err = np.linalg.norm(kinematics.world_positions(dense) - kinematics.world_positions(clip), axis=-1)
+    truth = kinematics.world_positions(clip)
+    err = np.linalg.norm(kinematics.world_positions(dense) - truth, axis=-1)  # (F, J)
+    expected = np.linalg.norm(kinematics.world_positions(kclip.sample()) - truth, axis=-1)
+    # frame by frame and joint by joint, not only the maximum
+    assert np.abs(err - expected).max() <= 1e-6 * stats.body_height
     assert abs(err.max() - stats.max_error) <= 1e-6 * stats.body_height
     assert abs(measure(clip, api.to_keyframed(dense), "x").max_error - stats.max_error) <= 1e-6 * stats.body_height
 

@@ -155,6 +155,13 @@ def test_euler_curves_stay_continuous_through_gimbal_lock(order: str, tmp_path: 
 @pytest.mark.realdata
 @pytest.mark.parametrize("path", SHARED_BVH, ids=lambda p: p.name)
 def test_reconstructed_angle_curves_have_no_jumps(path: Path, tmp_path: Path) -> None:
+    """Euler curves move no more than the rotation they encode demands.
+
+    Near gimbal lock (middle angle beta near +-90 degrees) the outer angles must
+    swing by up to d_theta / cos(beta) for a rotation step d_theta; anything
+    beyond twice that (plus 0.5 degree of rounding) is a branch flip or a wrap,
+    i.e. jitter the conversion added.
+    """
     clip = api.read(path)
     keys = np.unique(np.r_[np.arange(0, clip.num_frames, 25), clip.num_frames - 1])
     out = tmp_path / "dense.bvh"
@@ -163,8 +170,25 @@ def test_reconstructed_angle_curves_have_no_jumps(path: Path, tmp_path: Path) ->
     assert values.shape[0] == clip.num_frames
     mask = rotation_columns(out)
     assert mask.size == values.shape[1]
-    if clip.num_frames > 1:
-        assert np.abs(np.diff(values[:, mask], axis=0)).max() < 180.0
+    if clip.num_frames < 2:
+        return
+    back = api.read(out)
+    step = np.degrees(rot.angle_between(back.rotations[1:], back.rotations[:-1]))  # (F-1, J)
+    column = 0
+    for j, channels in enumerate(back.metadata["bvh:channels"]):
+        cols = [column + i for i, c in enumerate(channels) if c.endswith("rotation")]
+        column += len(channels)
+        if len(cols) != 3:
+            continue
+        angles = values[:, cols]
+        cos_beta = np.maximum(np.abs(np.cos(np.radians(angles[:, 1]))), 1e-3)
+        allowed = 2.0 * step[:, j] / np.minimum(cos_beta[1:], cos_beta[:-1]) + 0.5
+        jumps = np.abs(np.diff(angles, axis=0)).max(axis=1)
+        f = int(np.argmax(jumps - allowed))
+        assert jumps[f] <= allowed[f], (
+            f"joint {back.skeleton.names[j]!r}, frame {f}->{f + 1}: Euler jump {jumps[f]:.2f} deg for a "
+            f"{step[f, j]:.2f} deg rotation step (allowed {allowed[f]:.2f})"
+        )
 
 
 def test_numbers_and_frame_time_are_written_exactly(fixtures_dir: Path, tmp_path: Path) -> None:

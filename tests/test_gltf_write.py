@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import base64
 import json
 import sys
@@ -207,26 +209,15 @@ def test_glb_container_is_aligned(tmp_path: Path, kclip: KeyframedClip) -> None:
 
 def test_extras_carry_source_method_and_stats(tmp_path: Path) -> None:
     clip = make_clip(frames=50).with_metadata(source="walk.bvh")
-    kclip, stats = api.compress(clip, "uniform") if _has("uniform") else (_keys(clip), None)
-    kclip = kclip.__class__(**{**kclip.__dict__, "metadata": {**kclip.metadata, "compress:stats": {"max_error": 0.5}}})
+    kclip, _ = api.compress(clip, "uniform")
+    kclip = dataclasses.replace(kclip, metadata={**kclip.metadata, "compress:stats": {"max_error": 0.5}})
     out = tmp_path / "x.glb"
     api.write(out, kclip)
     extras = _doc(out)[0]["asset"]["extras"]
     assert extras["source"] == "walk.bvh"
     assert extras["compress:stats"] == {"max_error": 0.5}
-    if stats is not None:
-        assert extras["compress:method"] == "uniform"
+    assert extras["compress:method"] == "uniform"
     assert _doc(out)[0]["animations"][0]["name"] == "walk"
-
-
-def _has(method: str) -> bool:
-    from mocapcompress.registry import get_registry
-
-    try:
-        get_registry().compressor(method)
-    except Exception:
-        return False
-    return True
 
 
 def test_size_ratio_recorded(tmp_path: Path) -> None:
