@@ -261,3 +261,15 @@ def test_partial_rotation_channels_grow_when_the_written_rotation_needs_them(tmp
     # an untouched round trip keeps the source's own two channels
     api.write(tmp_path / "same.bvh", src)
     assert api.read(tmp_path / "same.bvh").metadata["bvh:channels"][hand] == ("Zrotation", "Yposition")
+
+
+@pytest.mark.parametrize("keyword", ["ROOT", "JOINT", "OFFSET", "CHANNELS"])
+def test_a_joint_named_like_a_keyword_is_refused_before_writing(keyword: str, tmp_path: Path) -> None:
+    sk = make_skeleton()
+    names = list(sk.names)
+    names[1] = keyword
+    clip = make_clip(frames=5, skeleton=Skeleton(names, sk.parents, sk.offsets, is_end=sk.is_end))
+    out = tmp_path / "kw.bvh"
+    with pytest.raises(UnsupportedFeatureError, match=f"starts with the BVH keyword '{keyword}'"):
+        api.write(out, clip)
+    assert not out.exists()

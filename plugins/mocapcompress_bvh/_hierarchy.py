@@ -21,7 +21,8 @@ CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation"
 _CANONICAL = {n.lower(): n for n in CHANNEL_NAMES}
 _TOKEN = re.compile(rb"\S+")
 # Words that cannot start a joint name (case-sensitive: a joint may well be called "root").
-_NAME_STOPS = {b"OFFSET", b"CHANNELS", b"JOINT", b"}", b"{", b"ROOT", b"MOTION"}
+#: Tokens that end a joint name (a name may hold spaces, so it runs until one of these).
+NAME_STOPS = {b"OFFSET", b"CHANNELS", b"JOINT", b"}", b"{", b"ROOT", b"MOTION"}
 
 
 def canonical_channel(token: str) -> str | None:
@@ -153,10 +154,10 @@ class _Parser:
             tok, off = self.next(context)
             if tok == b"{":
                 break
-            if words and tok in _NAME_STOPS:
+            if words and tok in NAME_STOPS:
                 raise self.src.error(f"expected '{{' after {keyword} {decode_name(b' '.join(words))}, found {show(tok)}", off)
             if not words:
-                if tok in _NAME_STOPS and tok != b"MOTION":
+                if tok in NAME_STOPS and tok != b"MOTION":
                     raise self.src.error(f"expected a joint name after {keyword}, found {show(tok)}", off)
                 first = off
             words.append(tok)
@@ -221,7 +222,7 @@ class _Parser:
         for i in range(count):
             tok, toff = self.next(context)
             name = canonical_channel(tok.decode("latin-1"))
-            if name is None and tok not in _NAME_STOPS and tok.upper() != b"END":
+            if name is None and tok not in NAME_STOPS and tok.upper() != b"END":
                 raise self.src.error(
                     f"unknown channel {show(tok)} {context} (channels are {', '.join(CHANNEL_NAMES)})", toff
                 )

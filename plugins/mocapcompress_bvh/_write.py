@@ -30,6 +30,7 @@ from mocapcompress.model import KeyframedClip, Skeleton
 from . import _sidecar
 from ._euler import continuous_euler
 from ._hierarchy import CHANNEL_NAMES
+from ._hierarchy import NAME_STOPS
 from ._read import rotation_order
 
 __all__ = ["write_bvh", "channel_layout", "DEFAULT_ROOT", "DEFAULT_JOINT"]
@@ -130,6 +131,12 @@ def _check_names(path: Path, sk: Skeleton, end_site: Sequence[bool]) -> None:
         if not name.strip() or "  " in name or name != name.strip() or any(c in name for c in "{}\t\r\n"):
             raise UnsupportedFeatureError(
                 f"joint name {name!r} cannot be written to BVH (braces, tabs, line breaks or runs of spaces)", path
+            )
+        first = name.split(" ", 1)[0].encode("utf-8", "replace")
+        if first in NAME_STOPS and first != b"MOTION":
+            raise UnsupportedFeatureError(
+                f"joint name {name!r} starts with the BVH keyword {first.decode()!r}: no BVH reader could tell it "
+                f"from the keyword; rename the joint", path
             )
 
 
