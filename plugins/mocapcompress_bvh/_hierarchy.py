@@ -20,8 +20,8 @@ __all__ = ["Hierarchy", "Source", "parse_hierarchy", "CHANNEL_NAMES", "canonical
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CANONICAL = {n.lower(): n for n in CHANNEL_NAMES}
 _TOKEN = re.compile(rb"\S+")
-# Words that cannot start a joint name (case-sensitive: a joint may well be called "root").
-#: Tokens that end a joint name (a name may hold spaces, so it runs until one of these).
+#: Words that cannot start a joint name, and end one (a name may hold spaces); case-sensitive:
+#: a joint may well be called "root".
 NAME_STOPS = {b"OFFSET", b"CHANNELS", b"JOINT", b"}", b"{", b"ROOT", b"MOTION"}
 
 
