@@ -8,8 +8,6 @@ as in BVH and Acclaim files, lower case is extrinsic, as in scipy.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -24,12 +22,13 @@ __all__ = [
     "make_continuous",
     "angle_between",
     "from_euler",
-    "to_euler",
     "from_matrix",
     "to_matrix",
 ]
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+# Quaternions back to Euler angles, continuous in time, live in mocapcompress.euler.
 
 
 def normalize(q: ArrayLike) -> NDArray[np.float64]:
@@ -135,27 +134,6 @@ def from_euler(angles: ArrayLike, order: str, degrees: bool = True) -> NDArray[n
     shape = angles.shape[:-1]
     rot = Rotation.from_euler(order, angles.reshape(-1, 3), degrees=degrees)
     return rot.as_quat().reshape(*shape, 4)
-
-
-def to_euler(q: ArrayLike, order: str, degrees: bool = True, axis: int = 0) -> NDArray[np.float64]:
-    """Euler angles ``(..., 3)`` in ``order``, continuous along ``axis``.
-
-    scipy returns each sample on its principal branch (middle angle within
-    +-90 degrees for Tait-Bryan orders), which is continuous except across
-    gimbal lock; ``numpy.unwrap`` then removes the 360-degree wraps so curves
-    never jump between neighbouring frames.
-    """
-    q = np.asarray(q, dtype=np.float64)
-    shape = q.shape[:-1]
-    with warnings.catch_warnings():
-        # Gimbal-lock samples: scipy warns and sets the third angle to zero;
-        # the rotation is still exact, so the warning is noise here.
-        warnings.simplefilter("ignore", UserWarning)
-        e = Rotation.from_quat(q.reshape(-1, 4)).as_euler(order, degrees=False)
-    e = e.reshape(*shape, 3)
-    if e.ndim > 1 and shape[axis] > 1:
-        e = np.unwrap(e, axis=axis)
-    return np.degrees(e) if degrees else e
 
 
 def from_matrix(m: ArrayLike) -> NDArray[np.float64]:

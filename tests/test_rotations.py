@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
 from mocapcompress import rotations as rot
+from mocapcompress.euler import continuous_euler
 
 ORDERS = ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]
 
@@ -59,7 +60,7 @@ def test_euler_round_trip_is_continuous(order: str) -> None:
     t = np.linspace(0, 1, 400)
     angles = np.c_[400 * t, 80 * np.sin(3 * t), -300 * t]
     q = rot.from_euler(angles, order)
-    back = rot.to_euler(q, order)
+    back = continuous_euler(q[:, None], order)[:, 0]
     assert np.allclose(np.abs(np.sum(rot.from_euler(back, order) * q, axis=-1)), 1.0)
     assert np.max(np.abs(np.diff(back, axis=0))) < 10.0  # no 360-degree jumps
 

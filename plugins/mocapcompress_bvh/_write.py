@@ -28,7 +28,7 @@ from mocapcompress.errors import UnsupportedFeatureError
 from mocapcompress.model import KeyframedClip, Skeleton
 
 from . import _sidecar
-from ._euler import continuous_euler
+from mocapcompress.euler import continuous_euler
 from ._hierarchy import CHANNEL_NAMES
 from ._hierarchy import NAME_STOPS
 from ._read import rotation_order

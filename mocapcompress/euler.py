@@ -1,4 +1,4 @@
-"""Quaternions back to Euler angles without flips between frames.
+"""Quaternions back to Euler angles without flips between frames (BVH output, Euler curves).
 
 scipy returns each sample on its principal branch (middle angle within
 +-90 degrees). Every Tait-Bryan rotation has a second solution
