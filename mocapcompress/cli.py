@@ -17,7 +17,7 @@ from typing import Any, TextIO
 from . import __version__, api, cli_batch, cli_plot
 from .bench import DEFAULT_METHODS
 from .errors import MocapError, OptionError
-from .metrics import CompressionStats
+from .metrics import CompressionStats, stats_rows
 from .model import Clip, KeyframedClip
 from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, traceback_flag
 from .options import parse_option_pairs
@@ -84,23 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def format_stats(stats: CompressionStats) -> str:
     """The stats as an aligned two-column table."""
-    def dist(x: float, cm: float | None, pct: float) -> str:
-        text = f"{x:.4g} units, {pct:.3g}% of height"
-        return text + (f", {cm:.3g} cm" if cm is not None else "")
-    rows = [
-        ("method", stats.method),
-        ("keys", f"{stats.num_keys} of {stats.num_frames} frames ({stats.key_percent:.2f}%)"),
-        ("mean error", dist(stats.mean_error, stats.mean_error_cm, stats.mean_error_pct)),
-        ("rms error", dist(stats.rms_error, stats.rms_error_cm, stats.rms_error_pct)),
-        ("max error", dist(stats.max_error, stats.max_error_cm, stats.max_error_pct)
-         + f" at frame {stats.worst_frame}, joint {stats.worst_joint}"),
-        ("angle error", f"mean {stats.mean_angle_error_deg:.3g} deg, max {stats.max_angle_error_deg:.3g} deg"
-         + (f" (joint {stats.worst_angle_joint})" if stats.worst_angle_joint else "")),
-    ]
-    if stats.seconds is not None:
-        rows.append(("time", f"{1000 * stats.seconds:.1f} ms"))
-    if stats.file_size_ratio is not None:
-        rows.append(("file size", f"{100 * stats.file_size_ratio:.1f}% of the input (main output file)"))
+    rows = stats_rows(stats)
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 

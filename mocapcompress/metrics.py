@@ -27,7 +27,7 @@ from .model import Clip, KeyframedClip
 #: Frames per chunk of the error measurement (bounds its temporaries; a few MB per joint).
 _CHUNK = 1 << 15
 
-__all__ = ["CompressionStats", "ErrorReport", "measure", "joint_errors"]
+__all__ = ["CompressionStats", "ErrorReport", "measure", "joint_errors", "stats_rows"]
 
 
 @dataclass(frozen=True)
@@ -183,3 +183,32 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
         mean_foot_slide=float(report.foot_slide.mean()) if report.foot_slide.size else 0.0,
         max_foot_slide_cm=cm(float(report.foot_slide.max(initial=0.0))),
     )
+
+
+def stats_rows(stats: CompressionStats) -> list[tuple[str, str]]:
+    """The stats as (label, text) rows, for the CLI table and the HTML report."""
+    def dist(x: float, cm: float | None, pct: float) -> str:
+        return f"{x:.4g} units, {pct:.3g}% of height" + (f", {cm:.3g} cm" if cm is not None else "")
+
+    rows = [
+        ("method", stats.method),
+        ("keys", f"{stats.num_keys} of {stats.num_frames} frames ({stats.key_percent:.2f}%)"),
+        ("unit", f"{stats.unit:g} m per scene unit" if stats.unit else
+         "not stored in the file: no cm figures; writers that need metres (glTF) guess it from the "
+         "figure's height ('mocapcompress info' shows the guess)"),
+        ("mean error", dist(stats.mean_error, stats.mean_error_cm, stats.mean_error_pct)),
+        ("rms error", dist(stats.rms_error, stats.rms_error_cm, stats.rms_error_pct)),
+        ("max error", dist(stats.max_error, stats.max_error_cm, stats.max_error_pct)
+         + f" at frame {stats.worst_frame}, joint {stats.worst_joint}"),
+        ("angle error", f"mean {stats.mean_angle_error_deg:.3g} deg, max {stats.max_angle_error_deg:.3g} deg"
+         + (f" (joint {stats.worst_angle_joint})" if stats.worst_angle_joint else "")),
+    ]
+    if stats.foot_contacts:
+        slide = f"{stats.max_foot_slide:.4g} units" + (
+            f", {stats.max_foot_slide_cm:.3g} cm" if stats.max_foot_slide_cm is not None else "")
+        rows.append(("foot slide", f"max {slide} over {stats.foot_contacts} contacts"))
+    if stats.seconds is not None:
+        rows.append(("time", f"{1000 * stats.seconds:.1f} ms"))
+    if stats.file_size_ratio is not None:
+        rows.append(("file size", f"{100 * stats.file_size_ratio:.1f}% of the input (main output file)"))
+    return rows

@@ -17,7 +17,7 @@ from pathlib import Path
 from ..atomic import OutputStage
 from ..compress.saliency import DEFAULTS
 from ..errors import MocapError
-from ..metrics import CompressionStats
+from ..metrics import CompressionStats, stats_rows
 from ..model import Clip, KeyframedClip
 from ._figure import new_figure, output_format, save_figure, to_bytes
 from .data import ErrorData, SaliencyData, error_unit, method_error, most_informative_joint, saliency_data
@@ -46,24 +46,8 @@ def report_data(
     return sal, ErrorData((err,), kclip.num_keys, clip.num_frames, float(clip.fps), name)
 
 
-def _stats_rows(stats: CompressionStats) -> list[tuple[str, str]]:
-    def dist(x: float, cm: float | None, pct: float) -> str:
-        return f"{x:.4g} units, {pct:.3g}% of height" + (f", {cm:.3g} cm" if cm is not None else "")
-
-    return [
-        ("method", stats.method),
-        ("keys", f"{stats.num_keys} of {stats.num_frames} frames ({stats.key_percent:.2f}%)"),
-        ("mean error", dist(stats.mean_error, stats.mean_error_cm, stats.mean_error_pct)),
-        ("rms error", dist(stats.rms_error, stats.rms_error_cm, stats.rms_error_pct)),
-        ("max error", dist(stats.max_error, stats.max_error_cm, stats.max_error_pct)
-         + f" at frame {stats.worst_frame}, joint {stats.worst_joint}"),
-        ("angle error", f"mean {stats.mean_angle_error_deg:.3g}°, max {stats.max_angle_error_deg:.3g}° "
-                        f"({stats.worst_angle_joint})"),
-    ]
-
-
 def _html_page(title: str, images: list[tuple[str, bytes]], stats: CompressionStats, width: int) -> str:
-    rows = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in _stats_rows(stats))
+    rows = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in stats_rows(stats))
     figs = "\n".join(
         f'<figure><img alt="{html.escape(alt)}" width="{width}" '
         f'src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}"><figcaption>{html.escape(alt)}'
