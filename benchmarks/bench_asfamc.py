@@ -9,7 +9,6 @@ traced memory of one read.
 from __future__ import annotations
 
 import sys
-import time
 import tracemalloc
 from pathlib import Path
 
@@ -18,16 +17,9 @@ from mocapcompress_asfamc._amc import parse_amc
 from mocapcompress_asfamc._asf import parse_asf
 from mocapcompress_asfamc._convert import to_clip
 
+from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "asfamc"
-
-
-def best(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def main(repeats: int = 5) -> None:

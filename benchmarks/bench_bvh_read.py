@@ -15,7 +15,6 @@ from __future__ import annotations
 import csv
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,17 +22,10 @@ import numpy as np
 from mocapcompress import api
 from mocapcompress.testing import make_clip, make_skeleton
 
+from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
-
-
-def best(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def header_lines(path: Path) -> int:

@@ -24,6 +24,14 @@ import numpy as np
 from mocapcompress.compress import select
 from mocapcompress.testing import make_clip, make_skeleton
 
+from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+
+
+def best_cpu(fn, repeat: int) -> float:
+    # CPU time of this process: the machine is shared, and wall time then
+    # mostly measures the other processes.
+    return best(fn, repeat, clock=time.process_time)
+
 CASES = [
     ("saliency", {}),
     ("uniform", {"ratio": 0.04}),
@@ -39,17 +47,6 @@ def clip_of(frames: int):
     return make_clip(frames=frames, fps=120.0, seed=1, skeleton=make_skeleton(chain=5, branches=5))
 
 
-def best_time(fn, repeat: int) -> float:
-    # CPU time of this process: the machine is shared, and wall time then
-    # mostly measures the other processes.
-    times = []
-    for _ in range(repeat):
-        start = time.process_time()
-        fn()
-        times.append(time.process_time() - start)
-    return min(times)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="skip the 100k-frame clip")
@@ -62,7 +59,7 @@ def main() -> None:
         cells, per_frame = [], {}
         for F in sizes:
             repeat = 5 if F <= 10_000 else 2
-            t = best_time(lambda: select(clips[F], method, **dict(opts)), repeat)
+            t = best_cpu(lambda: select(clips[F], method, **dict(opts)), repeat)
             per_frame[F] = t / F
             cells.append(f"{1000 * t:10.2f}ms")
         first, last = per_frame[1_000], per_frame[sizes[-1]]

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,17 +20,10 @@ import numpy as np
 import mocapcompress as mc
 from mocapcompress.testing import make_clip, make_skeleton
 
+from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"
 CLIPS = ("05_06.bvh", "01_01.bvh", "01_03.bvh", "16_11.bvh", "02_01_daz.bvh")
-
-
-def best(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def cmu(tmp: Path, repeats: int) -> None:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,16 +19,9 @@ import numpy as np
 import mocapcompress as mc
 from mocapcompress.testing import make_clip, make_skeleton
 
+from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+
 FRAMES = 10_000
-
-
-def best(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def main(repeats: int = 3) -> None:
