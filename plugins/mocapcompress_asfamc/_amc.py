@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from mocapcompress.errors import FormatError
 
-from ._text import read_text, strip_comment
+from ._text import is_number, read_text, strip_comment
 
 __all__ = ["Amc", "parse_amc", "HEADERS"]
 
@@ -169,7 +169,7 @@ def _raise_bad_number(path: str, lines: list[str], name: str, tokens: list[str],
             raw = lines[no - 1]
             col = _column(raw, text, raw.find(name) + len(name))
             what = "is not a number"
-            if finite and _parses(text):
+            if finite and is_number(text):
                 what = "is not finite" if not np.isfinite(float(text)) else f"is beyond +-{MAX_VALUE:g}"
             raise FormatError(f"bone {name!r}: value {text!r} {what}", path, no, col)
     raise AssertionError("unreachable: a value failed to convert but none is bad")  # pragma: no cover
@@ -178,10 +178,3 @@ def _raise_bad_number(path: str, lines: list[str], name: str, tokens: list[str],
 def _values(n: int) -> str:
     return f"{n} value" if n == 1 else f"{n} values"
 
-
-def _parses(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from mocapcompress.errors import FormatError
 
-from ._text import read_text, strip_comment
+from ._text import is_number, read_text, strip_comment
 
 __all__ = ["Asf", "Bone", "Root", "parse_asf", "SECTIONS", "DOFS"]
 
@@ -103,7 +103,7 @@ def _floats(tokens: list[str], n: int, what: str, path: str, line: int, limits: 
     try:
         values = np.array([float(t) for t in tokens])
     except ValueError:
-        bad = next(t for t in tokens if not _is_float(t))
+        bad = next(t for t in tokens if not is_number(t))
         raise FormatError(f"{what}: {bad!r} is not a number", path, line) from None
     ok = (np.abs(values) <= MAX_VALUE) | (limits & np.isinf(values))  # limits may be open: (-inf inf)
     if not np.all(ok):  # NaN is never ok
@@ -111,14 +111,6 @@ def _floats(tokens: list[str], n: int, what: str, path: str, line: int, limits: 
         kind = "is not finite" if not np.isfinite(float(bad)) else f"is beyond +-{MAX_VALUE:g}"
         raise FormatError(f"{what}: {bad!r} {kind}", path, line)
     return values
-
-
-def _is_float(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 class _Parser:
@@ -197,7 +189,7 @@ class _Parser:
                 if value not in ("deg", "rad"):
                     raise self.error(f"angle unit must be deg or rad, got {tokens[1]!r}", line)
             elif key in ("mass", "length"):
-                if not _is_float(value) or not 1e-9 <= float(value) <= MAX_VALUE:
+                if not is_number(value) or not 1e-9 <= float(value) <= MAX_VALUE:
                     raise self.error(f"{key} unit must be a positive number (1e-9 to 1e12), got {value!r}", line)
             self.units[key] = value
 

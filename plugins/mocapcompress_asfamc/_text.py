@@ -7,7 +7,7 @@ from pathlib import Path
 
 from mocapcompress.errors import FormatError
 
-__all__ = ["read_text", "strip_comment"]
+__all__ = ["read_text", "strip_comment", "is_number"]
 
 
 def read_text(path: str | os.PathLike[str]) -> str:
@@ -30,3 +30,12 @@ def strip_comment(line: str) -> str:
     """``line`` without its ``#`` comment (the spec: ignore text to end of line)."""
     cut = line.find("#")
     return line if cut < 0 else line[:cut]
+
+
+def is_number(text: str) -> bool:
+    """Whether ``float(text)`` accepts ``text`` (finite or not: callers check the range)."""
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
