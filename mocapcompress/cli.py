@@ -19,7 +19,7 @@ from .bench import DEFAULT_METHODS
 from .errors import MocapError, OptionError
 from .metrics import CompressionStats, stats_rows
 from .model import Clip, KeyframedClip
-from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, traceback_flag
+from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, route_options, traceback_flag
 from .options import parse_option_pairs
 from .units import guess_unit, known_unit
 
@@ -90,29 +90,14 @@ def format_stats(stats: CompressionStats) -> str:
 
 
 def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split ``-o key=value`` pairs between the reader and the writer by the options each declares.
-
-    A key both declare goes to both; a key neither declares is an error naming
-    what each accepts, so a typo never passes silently.
-    """
+    """(read options, write options) for ``convert``: each ``-o`` pair to whichever declares it."""
     from .registry import get_registry
 
     reg = get_registry()
     reader = reg.reader_for(args.input, args.from_format).item
     writer = reg.writer_for(args.output, args.to_format).item
-    read_opts = reader_shortcuts(args)
-    write_opts: dict[str, Any] = {}
-    for key, value in parse_option_pairs(args.option).items():
-        if key not in reader.options and key not in writer.options:
-            raise OptionError(
-                f"unknown option {key} (reader {reader.name!r} takes: {', '.join(reader.options) or 'none'}; "
-                f"writer {writer.name!r} takes: {', '.join(writer.options) or 'none'})"
-            )
-        if key in reader.options:
-            read_opts[key] = value
-        if key in writer.options:
-            write_opts[key] = value
-    return read_opts, write_opts
+    return route_options(parse_option_pairs(args.option), reader_shortcuts(args), reader.options,
+                         f"reader {reader.name!r} takes", writer)
 
 
 def _cmd_convert(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:

@@ -13,8 +13,7 @@ import argparse
 from pathlib import Path
 from typing import Any, TextIO
 
-from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, traceback_flag
-from .errors import OptionError
+from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, route_options, traceback_flag
 from .options import parse_option_pairs
 
 __all__ = ["add_parser", "run"]
@@ -71,24 +70,13 @@ def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, 
     from .batch_plan import writer_for_batch
     from .registry import get_registry
 
-    read_opts = reader_shortcuts(args)
     pairs = parse_option_pairs(args.option)
     if not pairs:
-        return read_opts, {}
-    writer = get_registry().writers[writer_for_batch(args.to_format)[0]].item
-    reader_keys = {k for p in get_registry().readers.values() for k in p.item.options}
-    write_opts: dict[str, Any] = {}
-    for key, value in pairs.items():
-        if key not in writer.options and key not in reader_keys:
-            raise OptionError(
-                f"unknown option {key} (writer {writer.name!r} takes: {', '.join(writer.options) or 'none'}; "
-                f"readers take: {', '.join(sorted(reader_keys)) or 'none'})"
-            )
-        if key in writer.options:
-            write_opts[key] = value
-        if key in reader_keys:
-            read_opts[key] = value
-    return read_opts, write_opts
+        return reader_shortcuts(args), {}
+    reg = get_registry()
+    writer = reg.writers[writer_for_batch(args.to_format)[0]].item
+    reader_keys = {k for p in reg.readers.values() for k in p.item.options}
+    return route_options(pairs, reader_shortcuts(args), reader_keys, "readers take", writer)
 
 
 def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Collection
 from typing import Any
 
+from .errors import OptionError
+from .hookspecs import Writer
 from .options import parse_option_pairs
 
-__all__ = ["add_compression_arguments", "compress_options", "reader_shortcuts", "traceback_flag"]
+__all__ = ["add_compression_arguments", "compress_options", "reader_shortcuts", "route_options", "traceback_flag"]
 
 _COMPRESSION_FLAGS = ("ratio", "tolerance", "sigma", "min_gap")
 
@@ -54,3 +57,43 @@ def reader_shortcuts(args: argparse.Namespace) -> dict[str, Any]:
     if getattr(args, "fps", None) is not None:
         opts["fps"] = args.fps
     return opts
+
+
+def route_options(
+    pairs: dict[str, Any],
+    read_opts: dict[str, Any],
+    reader_keys: Collection[str],
+    readers_say: str,
+    writer: Writer,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Send each ``-o key=value`` pair to the reader side, the writer, or both, by who declares it.
+
+    Parameters
+    ----------
+    pairs : dict
+        The ``-o`` pairs.
+    read_opts : dict
+        Reader options already given (``--read-option``, shortcuts); updated copy returned.
+    reader_keys : collection of str
+        The option names the reader(s) declare.
+    readers_say : str
+        How the error names the reader side ("reader 'bvh' takes", "readers take").
+    writer : Writer
+
+    Raises
+    ------
+    OptionError
+        For a key neither side declares, naming what each accepts: a typo never passes silently.
+    """
+    read_opts, write_opts = dict(read_opts), {}
+    for key, value in pairs.items():
+        if key not in reader_keys and key not in writer.options:
+            raise OptionError(
+                f"unknown option {key} ({readers_say}: {', '.join(sorted(reader_keys)) or 'none'}; "
+                f"writer {writer.name!r} takes: {', '.join(writer.options) or 'none'})"
+            )
+        if key in reader_keys:
+            read_opts[key] = value
+        if key in writer.options:
+            write_opts[key] = value
+    return read_opts, write_opts

@@ -494,5 +494,5 @@ def test_cli_option_goes_to_whichever_declares_it(fake: Path) -> None:
     assert a["rotations"] == b["rotations"] and (a["note"], b["note"]) == ("", "n")
     err = io.StringIO()
     assert main_batch([*base, "--out", str(fake / "c"), "-o", "colour=red"], io.StringIO(), err) == 1
-    assert "unknown option colour (writer 'fout' takes: note; readers take:" in err.getvalue()
+    assert "unknown option colour (readers take: " in err.getvalue() and "writer 'fout' takes: note)" in err.getvalue()
     assert not (fake / "c").exists()
