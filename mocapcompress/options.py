@@ -8,10 +8,22 @@ from typing import Any
 from .errors import OptionError
 from .hookspecs import Option
 
-__all__ = ["resolve_options", "parse_option_pairs"]
+__all__ = ["resolve_options", "parse_option_pairs", "parse_bool"]
 
 _TRUE = {"true", "yes", "on", "1"}
 _FALSE = {"false", "no", "off", "0"}
+
+
+def parse_bool(value: Any, what: str) -> bool:
+    """``True``/``False``, or their text forms (true/false, yes/no, on/off, 1/0); else OptionError."""
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in _TRUE:
+        return True
+    if text in _FALSE:
+        return False
+    raise OptionError(f"{what}={value!r} must be true or false")
 
 
 def _convert(value: Any, option: Option, key: str, owner: str) -> Any:
@@ -19,11 +31,7 @@ def _convert(value: Any, option: Option, key: str, owner: str) -> Any:
         return value
     text = value.strip()
     if option.type is bool:
-        if text.lower() in _TRUE:
-            return True
-        if text.lower() in _FALSE:
-            return False
-        raise OptionError(f"{owner}: option {key}={value!r} must be true or false")
+        return parse_bool(text, f"{owner}: option {key}")
     try:
         return option.type(text)
     except (TypeError, ValueError):

@@ -105,7 +105,7 @@ def test_compress_option_fit_is_recorded_and_helps() -> None:
 def test_bad_flag_is_an_option_error() -> None:
     from mocapcompress.errors import OptionError
 
-    with pytest.raises(OptionError, match="fit must be true or false"):
+    with pytest.raises(OptionError, match="fit=.maybe. must be true or false"):
         api.compress(make_clip(frames=20), ratio=0.2, fit="maybe")
     with pytest.raises(OptionError, match="interpolation"):
         api.compress(make_clip(frames=20), ratio=0.2, interpolation="bezier")

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import OptionError
 from ..metrics import CompressionStats, measure
 from ..model import Clip, KeyframedClip
-from ..options import resolve_options
+from ..options import parse_bool, resolve_options
 from .budget import budget_count, select_keys
 
 __all__ = ["compress", "select", "DEFAULT_METHOD", "HOST_OPTIONS", "BEYOND_OPTIONS", "builder"]
@@ -38,22 +38,11 @@ BEYOND_OPTIONS = {"fit": False, "refine": False, "interpolation": "linear", "con
                   "slide_tolerance": "0.5%"}
 
 
-def _flag(name: str, value: Any) -> bool:
-    if isinstance(value, bool):
-        return value
-    text = str(value).strip().lower()
-    if text in ("1", "true", "yes", "on"):
-        return True
-    if text in ("0", "false", "no", "off"):
-        return False
-    raise OptionError(f"{name} must be true or false, got {value!r}")
-
-
 def beyond_options(options: dict[str, Any]) -> dict[str, Any]:
     """Pop and check the post-selection options from ``options``; returns them with defaults filled."""
     out = {k: options.pop(k, v) for k, v in BEYOND_OPTIONS.items()}
     for k in ("fit", "refine", "contacts"):
-        out[k] = _flag(k, out[k])
+        out[k] = parse_bool(out[k], k)
     interp = str(out["interpolation"]).strip().lower()
     if interp not in ("linear", "cubic"):
         raise OptionError(f"interpolation must be linear or cubic, got {out['interpolation']!r}")
