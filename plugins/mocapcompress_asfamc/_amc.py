@@ -114,7 +114,7 @@ def parse_amc(path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ..
             else:
                 degrees = key == ":DEGREES"
             continue
-        if len(parts) == 1 and head.isdigit():
+        if len(parts) == 1 and head.isascii() and head.isdigit():  # not '²' (str.isdigit accepts it)
             number = int(head)
             if frame_numbers and number != frame_numbers[-1] + 1:
                 raise FormatError(f"frame {number} follows frame {frame_numbers[-1]}; frames must be consecutive", path, no)
