@@ -169,11 +169,12 @@ def _open_error(text: str, path: str | os.PathLike[str]) -> FormatError:
         message = where.group(3).strip().rstrip("'").strip()
         message = re.sub(r"\bSdf_\w+::", "", message)
         return FormatError(f"not a readable USD file: {message}", path, int(where.group(1)), int(where.group(2)))
-    prop = re.search(r"in </[^>]*\.([\w:]+)>", text)
+    prop = re.search(r"</[^>]*\.([\w:]+)>", text)
     line = _line_of_property(path, prop.group(1)) if prop else None
     if line is not None:  # the parser names the property, not the line: find where it is authored
         message = re.search(r": '([^\n]+?)(?: at '[^\n]*)? in </", text)
-        detail = message.group(1).strip() if message else "parse error"
+        other = re.search(r"@[^@\n]*@</[^>]*> ([^\n']+)", text)  # '@layer@</Prim.prop> is not a relationship'
+        detail = message.group(1).strip() if message else other.group(1).strip() if other else "parse error"
         return FormatError(f"not a readable USD file: {detail} (property {prop.group(1)})", path, line)
     if "is not a valid usda layer" in text:  # the first line is not the '#usda 1.0' header
         return FormatError("not a readable USD file: the first line must be the '#usda 1.0' header", path, 1, 1)
@@ -385,7 +386,7 @@ def _rest_pose(
         raise FormatError(f"Skeleton <{skel.GetPath()}>: the rest or bind transforms hold non-finite values", path)
     try:
         t, r, s, shear = matrices_to_trs(local)
-    except np.linalg.LinAlgError:
+    except (np.linalg.LinAlgError, ValueError):  # scipy refuses a null or left-handed rotation part
         raise FormatError(f"Skeleton <{skel.GetPath()}>: a rest or bind transform is degenerate", path) from None
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(r)) and np.all(np.isfinite(s))):
         raise FormatError(f"Skeleton <{skel.GetPath()}>: a rest or bind transform is degenerate", path)
