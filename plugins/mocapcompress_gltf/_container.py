@@ -41,7 +41,7 @@ def _parse_json(text: bytes, path: Path, where: str) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise FormatError(f"{where}: invalid JSON: {exc.msg}", path, exc.lineno, exc.colno) from None
     if not isinstance(doc, dict):
-        raise FormatError(f"{where}: the top level must be a JSON object", path)
+        raise FormatError(f"{where}: the top level must be a JSON object", path, 1, 1)
     return doc
 
 

@@ -54,7 +54,7 @@ def _pick(items: list[Any] | None, wanted: str, kind: str, asset: Asset) -> int:
                                       asset.path)
     if wanted == "":
         return 0
-    if wanted.isdigit() and int(wanted) < len(items):
+    if wanted.isascii() and wanted.isdigit() and int(wanted) < len(items):
         return int(wanted)
     names = [getattr(it, "name", None) for it in items]
     if wanted in names:
