@@ -12,7 +12,6 @@ file. Prints a Markdown table; the target is ``read / loadtxt <= 1.5``.
 
 from __future__ import annotations
 
-import csv
 import sys
 import tempfile
 from pathlib import Path
@@ -22,7 +21,7 @@ import numpy as np
 from mocapcompress import api
 from mocapcompress.testing import make_clip, make_skeleton
 
-from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+from _common import best, cmu_clips  # benchmarks/_common.py: scripts run from this folder
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
@@ -34,14 +33,6 @@ def header_lines(path: Path) -> int:
             if line.lstrip().lower().startswith(b"frame time"):
                 return i
     raise ValueError(f"{path}: no Frame Time line")
-
-
-def cmu_files() -> list[Path]:
-    if not (SHARED / "MANIFEST.tsv").is_file():
-        return []
-    with open(SHARED / "MANIFEST.tsv", newline="") as fh:
-        rows = [r for r in csv.reader(fh, delimiter="\t") if r and r[0].startswith("bvh/")]
-    return sorted(SHARED / r[0] for r in rows if "CMU Graphics Lab" in r[-1])
 
 
 def generated(folder: Path) -> Path:
@@ -72,7 +63,7 @@ def stages(path: Path, repeats: int) -> dict[str, float]:
 def main(repeats: int = 5) -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        files = [generated(Path(tmp))] + cmu_files()
+        files = [generated(Path(tmp))] + cmu_clips()
         for path in files:
             skip = header_lines(path)
             api.read(path)  # warm caches and imports

@@ -24,7 +24,7 @@ import numpy as np
 from mocapcompress.compress import select
 from mocapcompress.testing import make_clip, make_skeleton
 
-from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 
 def best_cpu(fn, repeat: int) -> float:

@@ -20,7 +20,7 @@ import numpy as np
 import mocapcompress as mc
 from mocapcompress.testing import make_clip, make_skeleton
 
-from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"
 CLIPS = ("05_06.bvh", "01_01.bvh", "01_03.bvh", "16_11.bvh", "02_01_daz.bvh")

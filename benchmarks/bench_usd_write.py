@@ -19,7 +19,7 @@ import numpy as np
 import mocapcompress as mc
 from mocapcompress.testing import make_clip, make_skeleton
 
-from _timing import best  # benchmarks/_timing.py: scripts run from this folder
+from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 FRAMES = 10_000
 

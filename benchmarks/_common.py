@@ -1,0 +1,36 @@
+"""Helpers shared by the benchmark scripts (run them as ``python benchmarks/bench_*.py``)."""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+#: ``../shared/data`` beside the checkout.
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def cmu_clips(shared: Path = SHARED) -> list[Path]:
+    """The BVH files whose provenance in MANIFEST.tsv is the CMU Graphics Lab database (27 here)."""
+    manifest = shared / "MANIFEST.tsv"
+    if not manifest.is_file():
+        return []
+    with open(manifest, encoding="utf-8", newline="") as fh:
+        rows = [r for r in csv.reader(fh, delimiter="\t") if r and r[0].startswith("bvh/")]
+    return sorted(shared / r[0] for r in rows if "CMU Graphics Lab" in r[-1])
+
+
+
+def best(fn: Callable[[], object], repeats: int, clock: Callable[[], float] = time.perf_counter) -> float:
+    """The shortest of ``repeats`` runs of ``fn``, in seconds of ``clock``.
+
+    The minimum is the least disturbed run; pass ``time.process_time`` for CPU
+    time on a machine shared with other jobs.
+    """
+    times = []
+    for _ in range(repeats):
+        start = clock()
+        fn()
+        times.append(clock() - start)
+    return min(times)
