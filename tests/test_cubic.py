@@ -174,3 +174,25 @@ def test_hold_tolerance_adds_keys_until_the_bound_holds() -> None:
     held = hold_tolerance(clip, keys, fit_linear, bound, truth)
     assert set(keys) <= set(held) and held.size > keys.size
     assert frame_errors(fit_linear(clip, held), truth).max() <= bound
+
+
+def test_constant_channels_stay_constant_and_unanimated_in_gltf(tmp_path) -> None:
+    """A bone's fixed offset gets exact values and zero tangents, so no cubic channel is stored for it."""
+    import json
+    import struct
+
+    import mocapcompress as mc
+    from mocapcompress.testing import make_clip
+
+    clip = make_clip(frames=90)  # only the root translates; every other offset is fixed
+    kclip, _ = mc.compress(clip, "uniform", ratio=0.1, fit=True, interpolation="cubic")
+    moving = np.nonzero(np.ptp(clip.translations, axis=0).max(axis=-1) > 0)[0].tolist()
+    assert moving == [0]
+    assert np.all(kclip.translation_tangents[:, :, 1:] == 0.0)
+    assert np.all(kclip.translations[:, 1:] == clip.translations[0, 1:])
+    out = tmp_path / "c.glb"
+    mc.write(out, kclip)
+    raw = out.read_bytes()
+    doc = json.loads(raw[20 : 20 + struct.unpack("<I", raw[12:16])[0]])
+    translated = [ch for ch in doc["animations"][0]["channels"] if ch["target"]["path"] == "translation"]
+    assert len(translated) == 1

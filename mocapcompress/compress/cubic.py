@@ -106,7 +106,7 @@ def fit_cubic(clip: Clip, keys: NDArray[np.int64], fit_values: bool = True, **me
     def fit(values: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         C = values.shape[-1]
         u = _solve(A, values.reshape(F, J * C), K, fixed(values))
-        return u[:K].reshape(K, J, C), _tangents(u, keys, clip.fps, (J, C))
+        return _pin_constant(values, u[:K].reshape(K, J, C), _tangents(u, keys, clip.fps, (J, C)))
 
     tr, tr_tan = fit(clip.translations)
     sc, sc_tan = (None, None) if clip.scales is None else fit(clip.scales)
@@ -124,9 +124,27 @@ def fit_cubic(clip: Clip, keys: NDArray[np.int64], fit_values: bool = True, **me
         norm = np.linalg.norm((A @ u).reshape(F, J, 4), axis=-1, keepdims=True)
         target = clip.rotations * np.where(norm > 1e-9, norm, 1.0)
     u = _chord_fallback(A, u, q, clip.rotations, keys)
-    q_tan = _tangents(u, keys, clip.fps, (J, 4))
+    q, q_tan = _pin_constant(clip.rotations, q, _tangents(u, keys, clip.fps, (J, 4)))
     return KeyframedClip(clip.skeleton, clip.fps, F, keys, q, tr, sc, "cubic", {**clip.metadata, **metadata},
                          rotation_tangents=q_tan, translation_tangents=tr_tan, scale_tangents=sc_tan)
+
+
+def _pin_constant(
+    values: NDArray[np.float64], keyed: NDArray[np.float64], tangents: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Exact constants, zero tangents, for every joint whose values ``(F, J, C)`` never change.
+
+    Least squares leaves round-off (1e-13) in the tangents of a constant channel
+    (a bone's fixed offset); a writer then sees it as animated and stores a
+    whole cubic channel for nothing (about 3x the bytes of the clip's motion).
+    """
+    still = np.all(values == values[:1], axis=(0, 2))  # (J,)
+    if still.any():
+        keyed = keyed.copy()
+        tangents = tangents.copy()
+        keyed[:, still] = values[0, still]
+        tangents[:, :, still] = 0.0
+    return keyed, tangents
 
 
 def _chord_fallback(A: sp.csr_matrix, u: NDArray[np.float64], q: NDArray[np.float64], truth: NDArray[np.float64],
