@@ -232,6 +232,12 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
     Usd = px["Usd"]
     anim = query.GetAnimQuery()
     joint_paths = [str(j) for j in query.GetJointOrder()]
+    seen: set[str] = set()
+    for j in joint_paths:  # UsdSkel builds a topology even from repeated or empty joint tokens
+        if j in seen or not j:
+            raise FormatError(f"Skeleton <{skel.GetPath()}>: joint {j!r} is listed twice" if j
+                              else f"Skeleton <{skel.GetPath()}>: a joint path is empty", path)
+        seen.add(j)
     J = len(joint_paths)
     parents = np.asarray(query.GetTopology().GetParentIndices(), np.int64)
 
