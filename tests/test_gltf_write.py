@@ -229,8 +229,9 @@ def test_size_ratio_recorded(tmp_path: Path) -> None:
     assert size["bytes"] == out.stat().st_size
     dense = tmp_path / "dense.glb"
     api.write(dense, kclip.sample().keyframed(np.arange(240)), size_ratio=False)
-    assert size["dense_bytes"] == dense.stat().st_size
-    assert size["ratio"] == pytest.approx(dense.stat().st_size / out.stat().st_size)
+    # estimated from the buffer layout: exact but for the JSON digits of counts and offsets
+    assert abs(size["dense_bytes"] - dense.stat().st_size) < 100
+    assert size["ratio"] == pytest.approx(dense.stat().st_size / out.stat().st_size, rel=5e-3)
     assert size["ratio"] > 3
     from mocapcompress_gltf import encoded_size
 
@@ -317,3 +318,20 @@ def test_keys_float32_cannot_separate_are_refused(tmp_path: Path, kclip: Keyfram
     long = KeyframedClip(kclip.skeleton, 120.0, F, keys, kclip.rotations[:4], kclip.translations[:4])
     with pytest.raises(UnsupportedFeatureError, match="too long for float32 key times at 120 fps"):
         api.write(tmp_path / "l.glb", long, size_ratio=False)
+
+
+@pytest.mark.parametrize("suffix, options", [(".glb", {"interpolation": "cubic"}), (".gltf", {}),
+                                             (".gltf", {"embed": True})])
+def test_every_frame_size_estimate_matches_the_real_file(tmp_path: Path, suffix: str, options: dict) -> None:
+    from mocapcompress_gltf import asset_extras
+
+    clip = make_clip(frames=300)
+    embed = options.get("embed", False)
+    kclip, _ = api.compress(clip, "uniform", ratio=0.05, fit=True, interpolation=options.get("interpolation", "linear"))
+    out = tmp_path / f"s{suffix}"
+    api.write(out, kclip, embed=embed) if suffix == ".gltf" else api.write(out, kclip)
+    estimate = asset_extras(out)["mocapcompress:size"]["dense_bytes"]
+    dense = tmp_path / f"d{suffix}"
+    api.write(dense, kclip.sample(), size_ratio=False, **({"embed": embed} if suffix == ".gltf" else {}))
+    real = sum(p.stat().st_size for p in tmp_path.iterdir() if p.name.startswith("d"))
+    assert abs(estimate - real) <= max(100, 0.002 * real), (estimate, real)

@@ -352,11 +352,9 @@ def encode(kclip: KeyframedClip, suffix: str = ".glb", *, unit_scale: float | No
     opts = dict(unit_scale=unit_scale, mesh=mesh)
     extra: dict[str, Any] = {}
     if size_ratio:
-        dense = kclip.sample()
-        dense_k = dense.keyframed(np.arange(dense.num_frames))
-        g, d, _ = build(dense_k, **opts)
-        dm, ds = _serialise(g, d, suffix, embed, bin_name)
-        dense_bytes = len(dm) + (len(ds) if ds is not None else 0)
+        g, d, info = build(kclip, **opts)
+        main, side = _serialise(g, d, suffix, embed, bin_name)
+        dense_bytes = _dense_estimate(kclip, info, len(main) + (len(side) if side is not None else 0), embed)
         # The record changes the file's own size: iterate to the fixed point (a few bytes move).
         size = 0
         for _ in range(_MAX_SIZE_ITERATIONS):
@@ -374,6 +372,26 @@ def encode(kclip: KeyframedClip, suffix: str = ".glb", *, unit_scale: float | No
     main, side = _serialise(g, d, suffix, embed, bin_name)
     info["bytes"] = len(main) + (len(side) if side is not None else 0)
     return main, side, info
+
+
+def _dense_estimate(kclip: KeyframedClip, info: dict[str, Any], size: int, embed: bool) -> int:
+    """Bytes this writer would write for ``kclip.sample()`` with every frame a key.
+
+    Computed from the buffer layout instead of writing that file (which cost
+    3.8x the clip's arrays in memory on a million frames): the dense file
+    animates the same channels (a channel constant over the keys is constant
+    in their reconstruction; tangents count as change), each with ``F`` LINEAR
+    samples where this file has ``K`` (``3 K`` for CUBICSPLINE), and its time
+    accessor has ``F`` entries. The JSON differs only in the digits of counts
+    and offsets (tens of bytes), which the estimate leaves out.
+    """
+    F, K = kclip.num_frames, kclip.num_keys
+    per_sample = 16 * info["rotation_channels"] + 12 * (info["translation_channels"] + info["scale_channels"])
+    per_key = 3 * per_sample if kclip.interpolation == "cubic" and K >= 2 else per_sample
+    extra = 4 * (F - K) + F * per_sample - K * per_key
+    if embed:
+        extra = extra * 4 // 3  # base64 in the JSON
+    return size + extra
 
 
 def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, unit_scale: float | None = None,
