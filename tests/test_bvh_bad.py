@@ -117,3 +117,16 @@ def test_cli_lenient_read_option_accepts_a_frames_mismatch(tmp_path: Path) -> No
                     out=io.StringIO(), err=err)
     assert code == 0, err.getvalue()
     assert api.read(target).num_frames == 3
+
+
+def test_a_value_beyond_1e12_is_an_error_at_its_token(tmp_path: Path, fixtures_dir: Path) -> None:
+    lines = (fixtures_dir / "walk.bvh").read_text().split("\n")
+    at = next(i for i, line in enumerate(lines) if line.startswith("Frame Time")) + 1
+    values = lines[at].split()
+    values[0] = "1e200"
+    lines[at] = " ".join(values)
+    bad = tmp_path / "huge.bvh"
+    bad.write_text("\n".join(lines))
+    with pytest.raises(FormatError) as info:
+        api.read(bad)
+    assert str(info.value) == f"{bad}:{at + 1}:1: value '1e200' in frame 1, channel 1 (Hips Xposition) is beyond +-1e+12"

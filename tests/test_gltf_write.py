@@ -14,7 +14,7 @@ import pytest
 
 from mocapcompress import api, kinematics
 from mocapcompress import rotations as rot
-from mocapcompress.errors import MissingDependencyError, OptionError
+from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
 from mocapcompress.testing import make_clip, make_skeleton
 
@@ -335,3 +335,14 @@ def test_every_frame_size_estimate_matches_the_real_file(tmp_path: Path, suffix:
     api.write(dense, kclip.sample(), size_ratio=False, **({"embed": embed} if suffix == ".gltf" else {}))
     real = sum(p.stat().st_size for p in tmp_path.iterdir() if p.name.startswith("d"))
     assert abs(estimate - real) <= max(100, 0.002 * real), (estimate, real)
+
+
+def test_values_beyond_float32_are_refused_with_a_message(tmp_path: Path) -> None:
+    clip = make_clip(frames=5)
+    t = np.array(clip.translations)
+    t[2, 0, 1] = 1e35
+    huge = Clip(clip.skeleton, clip.fps, clip.rotations, t, metadata=clip.metadata)
+    out = tmp_path / "h.glb"
+    with pytest.raises(MocapError, match="cannot write glTF: translations has a value beyond 1e"):
+        api.write(out, huge)
+    assert not out.exists()

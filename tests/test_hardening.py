@@ -132,13 +132,20 @@ def test_bvh_non_finite_offset_is_an_error(tmp_path: Path, value: str) -> None:
 
 
 def test_bvh_huge_angles_still_make_unit_rotations(tmp_path: Path) -> None:
-    # 1e15 degrees is finite: the reader reduces it to a rotation, not garbage.
+    # 1e11 degrees (within the 1e12 bound) is reduced to a rotation, not garbage.
+    lines = BVH.rstrip("\n").split("\n")
+    lines[-1] = " ".join("1e11" for _ in lines[-1].split())
+    clip = mc.read(_bvh(tmp_path, "\n".join(lines) + "\n"))
+    assert np.allclose(np.linalg.norm(clip.rotations, axis=-1), 1.0)
+
+
+def test_bvh_value_beyond_the_bound_is_an_error_like_amc(tmp_path: Path) -> None:
     lines = BVH.rstrip("\n").split("\n")
     vals = lines[-1].split()
     vals[3] = "1e15"
     lines[-1] = " ".join(vals)
-    clip = mc.read(_bvh(tmp_path, "\n".join(lines) + "\n"))
-    assert np.allclose(np.linalg.norm(clip.rotations, axis=-1), 1.0)
+    with pytest.raises(FormatError, match=r":\d+:\d+: value '1e15' in frame 2, channel 4 .* is beyond \+-1e\+12"):
+        mc.read(_bvh(tmp_path, "\n".join(lines) + "\n"))
 
 
 def test_amc_value_beyond_the_bound_is_an_error_with_line_and_column(tmp_path: Path) -> None:

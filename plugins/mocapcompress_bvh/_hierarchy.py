@@ -20,6 +20,11 @@ __all__ = ["Hierarchy", "Source", "parse_hierarchy", "CHANNEL_NAMES", "canonical
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CANONICAL = {n.lower(): n for n in CHANNEL_NAMES}
 _TOKEN = re.compile(rb"\S+")
+#: Largest magnitude accepted for an OFFSET or motion value: far beyond any real capture
+#: (positions in any unit, angles in degrees), and small enough that every later step (FK,
+#: float32 output, JSON) stays finite.
+MAX_VALUE = 1e12
+
 #: Words that cannot start a joint name, and end one (a name may hold spaces); case-sensitive:
 #: a joint may well be called "root".
 NAME_STOPS = {b"OFFSET", b"CHANNELS", b"JOINT", b"}", b"{", b"ROOT", b"MOTION"}
@@ -121,6 +126,8 @@ class _Parser:
             raise self.src.error(f"{what} must be a number, found {show(tok)}", off) from None
         if not np.isfinite(value):
             raise self.src.error(f"{what} must be finite, found {show(tok)}", off)
+        if abs(value) > MAX_VALUE:
+            raise self.src.error(f"{what} {show(tok)} is beyond +-{MAX_VALUE:g}", off)
         return value
 
     # -- grammar --------------------------------------------------------------

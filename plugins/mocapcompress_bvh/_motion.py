@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from mocapcompress.model import FPS_RANGE
 
-from ._hierarchy import Source, show
+from ._hierarchy import MAX_VALUE, Source, show
 
 __all__ = ["Motion", "parse_motion"]
 
@@ -120,7 +120,7 @@ def _values(src: Source, pos: int, C: int, labels: Sequence[str]) -> NDArray[np.
         if values.shape[0] != 1 or values.shape[1] % C:
             return _scan(src, pos, C, labels)
         values = values.reshape(-1, C)  # all motion on one line
-    if not np.isfinite(values).all():
+    if not (np.abs(values) <= MAX_VALUE).all():  # also catches NaN and inf
         return _scan(src, pos, C, labels)
     return values
 
@@ -150,6 +150,8 @@ def _scan(src: Source, pos: int, C: int, labels: Sequence[str]) -> NDArray[np.fl
                 raise src.error(f"non-numeric value {show(tok)} in {where}", off) from None
             if not np.isfinite(value):
                 raise src.error(f"non-finite value {show(tok)} in {where}", off)
+            if abs(value) > MAX_VALUE:
+                raise src.error(f"value {show(tok)} in {where} is beyond +-{MAX_VALUE:g}", off)
             out.append(value)
         n = len(toks)
         if one_line and n % C:

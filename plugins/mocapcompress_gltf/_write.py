@@ -201,12 +201,22 @@ def _extras(kclip: KeyframedClip, scale: float, how: str, fmt_extra: dict[str, A
     return _jsonable(out)
 
 
-def _check_finite(kclip: KeyframedClip) -> None:
-    for what, arr in (("rotations", kclip.rotations), ("translations", kclip.translations), ("scales", kclip.scales)):
-        if arr is not None and not np.all(np.isfinite(arr)):
-            k, j = np.argwhere(~np.isfinite(arr))[0][:2]
+#: Largest magnitude written (metres or scale factors): float32 holds 3.4e38, JSON min/max must stay finite.
+_MAX_FLOAT = 1e30
+
+
+def _check_finite(kclip: KeyframedClip, scale: float = 1.0) -> None:
+    for what, arr, factor in (("rotations", kclip.rotations, 1.0), ("translations", kclip.translations, scale),
+                              ("scales", kclip.scales, 1.0), ("offsets", kclip.skeleton.offsets[None], scale)):
+        if arr is None:
+            continue
+        bad = ~(np.abs(arr * factor) <= _MAX_FLOAT)  # NaN, inf, or beyond float32's range
+        if bad.any():
+            k, j = np.argwhere(bad)[0][:2]
             name = kclip.skeleton.names[j]
-            raise MocapError(f"cannot write glTF: {what} has a non-finite value at key {k}, joint {name!r}")
+            kind = "a non-finite value" if not np.isfinite(arr[k, j]).all() else f"a value beyond {_MAX_FLOAT:g}"
+            at = "" if what == "offsets" else f"key {k}, "
+            raise MocapError(f"cannot write glTF: {what} has {kind} at {at}joint {name!r}")
 
 
 def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool = True,
@@ -231,8 +241,8 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     lib = _pygltflib()
     sk = kclip.skeleton
     J = sk.num_joints
-    _check_finite(kclip)
     scale, how = resolve_unit_scale(kclip, unit_scale)
+    _check_finite(kclip, scale)
     gltf = lib.GLTF2(asset=lib.Asset(version="2.0", generator=GENERATOR))
     blob = _Blob(gltf, lib)
 
