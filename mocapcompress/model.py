@@ -169,17 +169,22 @@ class Clip:
             raise ValueError("a clip needs at least one frame")
         t = _frozen(self.translations, np.float64, (F, J, 3), "translations")
         s = None if self.scales is None else _frozen(self.scales, np.float64, (F, J, 3), "scales")
+        # One pass each and no full-size temporaries (readers of long clips pay for these checks):
+        # squared norms catch non-finite rotations too; a sum is finite only if every term is.
+        squared = np.einsum("fjc,fjc->fj", r, r)
         for what, arr in (("rotations", r), ("translations", t), ("scales", s)):
-            if arr is not None and not np.all(np.isfinite(arr)):
-                f, j = np.argwhere(~np.isfinite(arr))[0][:2]
-                raise ValueError(f"{what} has a non-finite value at frame {f}, joint {self.skeleton.names[j]!r}")
-        norms = np.linalg.norm(r, axis=-1)
-        if np.any(np.abs(norms - 1.0) > 1e-6):
-            f, j = np.argwhere(np.abs(norms - 1.0) > 1e-6)[0]
+            if arr is not None and not np.isfinite(squared.sum() if arr is r else arr.sum()):
+                bad = ~np.isfinite(arr)
+                if bad.any():
+                    f, j = np.argwhere(bad)[0][:2]
+                    raise ValueError(f"{what} has a non-finite value at frame {f}, joint {self.skeleton.names[j]!r}")
+        off = ~(np.abs(squared - 1.0) <= 2e-6)  # |norm - 1| <= 1e-6
+        if off.any():
+            f, j = np.argwhere(off)[0]
             raise ValueError(
-                f"rotations[{f}, {j}] is not a unit quaternion (norm {norms[f, j]:.6g}); normalize it first"
+                f"rotations[{f}, {j}] is not a unit quaternion (norm {np.sqrt(squared[f, j]):.6g}); normalize it first"
             )
-        dots = np.sum(r[1:] * r[:-1], axis=-1)
+        dots = np.einsum("fjc,fjc->fj", r[1:], r[:-1])
         if np.any(dots < 0.0):
             r = _frozen(rot.make_continuous(r, axis=0), np.float64, (F, J, 4), "rotations")
         object.__setattr__(self, "fps", fps)
