@@ -111,10 +111,10 @@ def make_continuous(q: ArrayLike, axis: int = 0) -> NDArray[np.float64]:
     """
     q = np.moveaxis(np.array(q, dtype=np.float64), axis, 0)
     if q.shape[0] > 1:
-        dots = np.sum(q[1:] * q[:-1], axis=-1)
-        # A flip at step i flips every later sample too: cumulative parity.
-        flips = np.cumsum(dots < 0.0, axis=0) % 2 == 1
-        q[1:][flips] *= -1.0
+        dots = np.einsum("...c,...c->...", q[1:], q[:-1])
+        # A flip at step i flips every later sample too: cumulative parity, applied as a sign.
+        flipped = np.logical_xor.accumulate(dots < 0.0, axis=0)
+        q[1:] *= np.where(flipped, -1.0, 1.0)[..., None]
     return np.moveaxis(q, 0, axis)
 
 

@@ -169,6 +169,13 @@ def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64
     return np.moveaxis(q, 0, -1)
 
 
+def _as_slice(index: list[int]) -> slice | list[int]:
+    """A slice when ``index`` is a run of consecutive integers (a view, not a gather), else the list."""
+    if index and index == list(range(index[0], index[0] + len(index))):
+        return slice(index[0], index[0] + len(index))
+    return index
+
+
 def _build_clip(h: Hierarchy, values: NDArray[np.float64], fps: float, frame_time: str) -> Clip:
     """Turn the parsed hierarchy and ``values (F, C)`` into local rotations and translations."""
     J = len(h.names)
@@ -197,10 +204,12 @@ def _build_clip(h: Hierarchy, values: NDArray[np.float64], fps: float, frame_tim
             angles[:, : len(rot_cols)] = values[:, rot_cols]
             rotations[:, j] = euler_to_quat(angles, orders[j])
     for order, members in groups.items():
-        joints = [j for j, _ in members]
-        cols = np.array([c for _, c in members])  # (n, 3)
+        joints = _as_slice([j for j, _ in members])
+        cols = _as_slice([c for _, cs in members for c in cs])  # 3 n columns, joint-major
+        n = len(members)
         for b in range(0, F, BLOCK):  # blocks of frames, each vectorised over frames and joints
-            rotations[b : b + BLOCK, joints] = euler_to_quat(values[b : b + BLOCK, cols], order)
+            block = values[b : b + BLOCK, cols].reshape(-1, n, 3)
+            rotations[b : b + BLOCK, joints] = euler_to_quat(block, order)
     metadata = {
         "bvh:channels": tuple(h.channels),
         "bvh:orders": tuple(orders),
