@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -80,6 +81,7 @@ def test_plugin_that_fails_to_import_is_reported_and_others_keep_working(site: P
     reg = get_registry()
     assert "fine" in reg.writers
     assert "none" in reg.compressors  # the host's own compressors are unaffected
+    assert {"bvh", "amc", "gltf", "usd"} <= set(reg.readers)  # and so are the built-in formats
 
 
 def test_plugins_command_lists_failures(site: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -147,6 +149,14 @@ def test_example_plugin_installs_through_packaging(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True).stdout
     assert out.split() == ["mocapcompress-jsonpose", "[0,", "5,", "11]", str(make_clip_joints())]
 
+    # and through the CLI, as a user would: BVH in, the plugin's format out, with its own option
+    poses = tmp_path / "walk.poses.json"
+    subprocess.run([sys.executable, "-m", "mocapcompress", "convert", str(ROOT / "fixtures" / "walk.bvh"),
+                    str(poses), "-o", "indent=2"], env=env, check=True, cwd=tmp_path)
+    doc = json.loads(poses.read_text())
+    assert doc["num_frames"] == 180 and doc["keys"][0]["frame"] == 0 and doc["keys"][-1]["frame"] == 179
+    assert poses.read_text().startswith('{\n  "format"')  # indent=2 reached the plugin
+
 
 def make_clip_joints() -> int:
     from mocapcompress.testing import make_skeleton
@@ -193,3 +203,11 @@ def test_formats_lists_the_providing_plugin(capsys: pytest.CaptureFixture[str]) 
     assert "mocapcompress-bvh" in rows["bvh"] and ".bvh" in rows["bvh"]
     assert "mocapcompress-gltf" in rows["gltf"] and ".glb" in rows["gltf"]
     assert "mocapcompress.compress.builtin" in rows["saliency"]
+
+
+def test_plugins_lists_versions_and_hooks(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["plugins"]) == 0
+    rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    for name, hooks in (("mocapcompress-bvh", "mocap_readers, mocap_writers"), ("mocapcompress-asfamc", "mocap_readers"),
+                        ("mocapcompress.compress.builtin", "mocap_compressors")):
+        assert f"mocapcompress {mc.__version__}" in rows[name] and rows[name].rstrip().endswith(hooks), rows[name]
