@@ -273,3 +273,14 @@ def test_a_joint_named_like_a_keyword_is_refused_before_writing(keyword: str, tm
     with pytest.raises(UnsupportedFeatureError, match=f"starts with the BVH keyword '{keyword}'"):
         api.write(out, clip)
     assert not out.exists()
+
+
+def test_blocked_formatting_writes_the_same_bytes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import mocapcompress_bvh._write as bvh_write
+
+    clip = make_clip(frames=50)
+    api.write(tmp_path / "one.bvh", clip)
+    monkeypatch.setattr(bvh_write, "FORMAT_BLOCK", 7)  # 50 frames in 8 blocks, the last one short
+    api.write(tmp_path / "blocks.bvh", clip)
+    assert (tmp_path / "one.bvh").read_bytes() == (tmp_path / "blocks.bvh").read_bytes()
+    assert api.read(tmp_path / "blocks.bvh").num_frames == 50

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -212,9 +212,17 @@ def _frame_time(kclip: KeyframedClip) -> str:
     return _number(1.0 / kclip.fps)
 
 
-def bvh_text(kclip: KeyframedClip, rotations: NDArray[np.float64], translations: NDArray[np.float64],
-             path: Path) -> str:
-    """The whole BVH file for the poses ``rotations (F, J, 4)``, ``translations (F, J, 3)``."""
+#: Frames formatted per block: one C-level format call each, and the text of one block in memory.
+FORMAT_BLOCK = 4096
+
+
+def bvh_chunks(kclip: KeyframedClip, rotations: NDArray[np.float64], translations: NDArray[np.float64],
+               path: Path) -> Iterator[str]:
+    """The BVH file for the poses ``rotations (F, J, 4)``, ``translations (F, J, 3)``, in pieces.
+
+    The header first, then the motion block in blocks of :data:`FORMAT_BLOCK`
+    frames, so a million-frame dense file never exists as one string.
+    """
     sk = kclip.skeleton
     layout, end_site = channel_layout(sk, rotations, translations, kclip.metadata.get("bvh:channels"))
     _check_names(path, sk, end_site)
@@ -224,9 +232,10 @@ def bvh_text(kclip: KeyframedClip, rotations: NDArray[np.float64], translations:
     decimals = int(np.clip(np.ceil(8.5 - np.log10(_rest_scale(sk))), 6, 12))
     row = " ".join(f"%.{decimals}f" if p else ANGLE_FORMAT for p in is_pos) + "\n"
     F = values.shape[0]
-    # One C-level format call for the whole block; no per-frame Python loop.
-    block = (row * F) % tuple(values.ravel()) if values.size else "\n" * F
-    return header + f"MOTION\nFrames: {F}\nFrame Time: {_frame_time(kclip)}\n" + block
+    yield header + f"MOTION\nFrames: {F}\nFrame Time: {_frame_time(kclip)}\n"
+    for b in range(0, F, FORMAT_BLOCK):  # blocks of frames, not frames
+        part = values[b : b + FORMAT_BLOCK]
+        yield (row * part.shape[0]) % tuple(part.ravel()) if values.size else "\n" * part.shape[0]
 
 
 def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Callable[[Path], Path],
@@ -249,7 +258,8 @@ def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Call
     else:
         clip = kclip.sample()
         rotations, translations = clip.rotations, clip.translations
-    stage(path).write_text(bvh_text(kclip, rotations, translations, path), encoding="utf-8", newline="\n")
+    with open(stage(path), "w", encoding="utf-8", newline="\n") as fh:
+        fh.writelines(bvh_chunks(kclip, rotations, translations, path))
     side = _sidecar.sidecar_path(path)
     if sparse:
         stats = kclip.metadata.get("compress:stats")
