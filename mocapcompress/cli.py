@@ -27,6 +27,7 @@ __all__ = ["main", "build_parser"]
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The whole command line: every subcommand with its arguments (``main`` parses with it)."""
     parser = argparse.ArgumentParser(
         prog="mocapcompress",
         description="Convert motion capture between formats and compress it to its key frames.",

@@ -89,6 +89,7 @@ class Registry:
         return None
 
     def compressor(self, name: str) -> Provided[Compressor]:
+        """The compressor called ``name`` (UnknownFormatError listing the installed ones)."""
         return self._by_name(self.compressors, name, "compressor")
 
     def reader_for(self, path: str | os.PathLike[str], name: str | None = None) -> Provided[Reader]:

@@ -27,6 +27,7 @@ vectorised pass per round.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,7 +153,7 @@ def foot_slide(clip: Clip, kclip: KeyframedClip, contacts: Contacts | None = Non
 def enforce_contacts(
     clip: Clip,
     keys: NDArray[np.int64],
-    build,
+    build: Callable[[Clip, NDArray[np.int64]], KeyframedClip],
     tolerance: float,
     contacts: Contacts | None = None,
     truth: NDArray[np.float64] | None = None,

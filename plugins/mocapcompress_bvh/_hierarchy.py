@@ -60,6 +60,7 @@ def show(token: bytes) -> str:
 
 
 def decode_name(token: bytes) -> str:
+    """A joint name from the file's bytes: UTF-8, or Latin-1 for older exporters' files."""
     try:
         return token.decode("utf-8")
     except UnicodeDecodeError:
