@@ -6,7 +6,7 @@ steady gait does not have: a head turn around 0.8 s and a right-arm wave
 around 2.1 s. It is written by the project's own BVH writer; regenerate it
 with::
 
-    /work/venv/bin/python tests/test_plot_fixture.py
+    python tests/test_plot_fixture.py
 
 The test below checks that the committed file is exactly what the generator
 writes, so the fixture and its recipe cannot drift apart.
