@@ -203,6 +203,11 @@ def _cmd_formats(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             if args.options:
                 for key, opt in provided.item.options.items():
                     print(f"      {key}={opt.default!r} ({opt.type.__name__}): {opt.help}", file=out)
+    if args.options:
+        from .compress import BEYOND_OPTIONS, HOST_OPTIONS
+
+        print("options the host takes for every compressor (docs/algorithm.md, docs/beyond.md)", file=out)
+        print("      " + ", ".join([*HOST_OPTIONS, *(f"{k}={v!r}" for k, v in BEYOND_OPTIONS.items())]), file=out)
     return 0
 
 

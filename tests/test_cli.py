@@ -118,3 +118,12 @@ def test_a_bug_still_gets_one_line_and_exit_1(monkeypatch: pytest.MonkeyPatch, c
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert err.startswith(f"mocapcompress: internal error ({WALK}): ZeroDivisionError: boom")
+
+
+def test_formats_options_lists_the_host_compression_options(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["formats", "--options"]) == 0
+    out = capsys.readouterr().out
+    assert "dense=False (bool)" in out  # a writer's own option
+    tail = out.split("options the host takes for every compressor")[1]
+    for key in ("ratio", "tolerance", "fit=False", "interpolation='linear'", "contacts=False"):
+        assert key in tail
