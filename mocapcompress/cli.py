@@ -7,6 +7,7 @@ on stderr), 2 a usage error. ``--traceback`` shows the stack of an error.
 from __future__ import annotations
 
 import argparse
+import os
 from dataclasses import replace
 import sys
 import traceback
@@ -252,6 +253,12 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: Text
     except KeyboardInterrupt:
         print("mocapcompress: interrupted", file=err)
         return 130
+    except BrokenPipeError:
+        # The reader of our output went away (`mocapcompress bench ... | head`): stop quietly, like
+        # other command-line tools, and keep the interpreter's final flush from failing too.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except Exception as exc:  # noqa: BLE001 - a bug still gets the one-line contract
         if args.traceback:
             traceback.print_exc(file=err)

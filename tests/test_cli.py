@@ -127,3 +127,13 @@ def test_formats_options_lists_the_host_compression_options(capsys: pytest.Captu
     tail = out.split("options the host takes for every compressor")[1]
     for key in ("ratio", "tolerance", "fit=False", "interpolation='linear'", "contacts=False"):
         assert key in tail
+
+
+def test_a_closed_output_pipe_ends_quietly() -> None:
+    """``mocapcompress formats | head -1``: the reader leaving is no error worth a message."""
+    proc = subprocess.Popen([sys.executable, "-m", "mocapcompress", "formats", "--options"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the child has imported anything, let alone written
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 141
+    assert err == b""
