@@ -283,25 +283,26 @@ class KeyframedClip:
             raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
         fps = _check_fps(self.fps)
         given = _frozen(self.rotations, np.float64, (K, J, 4), "rotations")
-        r = rot.make_continuous(given, axis=0)
         cubic = self.interpolation == "cubic"
+        # Linear keys are made continuous in sign (slerp takes the short arc either way). Cubic
+        # keys are kept exactly as given: glTF CUBICSPLINE interpolates the stored components, so
+        # flipping one key (even with its tangents) would make a different curve, not the same.
+        r = given if cubic else rot.make_continuous(given, axis=0)
         if not cubic and any(x is not None for x in (self.rotation_tangents, self.translation_tangents,
                                                      self.scale_tangents)):
             raise ValueError("tangents are only meaningful with interpolation='cubic'")
         if cubic:
-            # A key whose sign make_continuous flipped carries its tangents along.
-            flip = np.sign(np.sum(r * given, axis=-1, keepdims=True))
             tangents = {
-                "rotation_tangents": (self.rotation_tangents, 4, flip),
-                "translation_tangents": (self.translation_tangents, 3, 1.0),
-                "scale_tangents": (self.scale_tangents, 3, 1.0),
+                "rotation_tangents": (self.rotation_tangents, 4),
+                "translation_tangents": (self.translation_tangents, 3),
+                "scale_tangents": (self.scale_tangents, 3),
             }
-            for name, (tan, C, sign) in tangents.items():
+            for name, (tan, C) in tangents.items():
                 if name == "scale_tangents" and self.scales is None:
                     if tan is not None:
                         raise ValueError("scale_tangents given without scales")
                     continue
-                arr = np.zeros((2, K, J, C)) if tan is None else _frozen(tan, np.float64, (2, K, J, C), name) * sign
+                arr = np.zeros((2, K, J, C)) if tan is None else _frozen(tan, np.float64, (2, K, J, C), name)
                 if not np.all(np.isfinite(arr)):
                     raise ValueError(f"{name} has a non-finite value")
                 object.__setattr__(self, name, _frozen(arr, np.float64, (2, K, J, C), name))

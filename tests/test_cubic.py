@@ -50,7 +50,8 @@ def test_sample_is_the_gltf_cubicspline_formula() -> None:
     np.testing.assert_allclose(kc.sample(keys.astype(float)).translations, kc.translations, atol=1e-12)
 
 
-def test_sign_flipped_keys_carry_their_tangents() -> None:
+def test_cubic_keys_are_stored_as_given_and_sampled_by_the_gltf_formula() -> None:
+    """A key with a flipped sign stays flipped: CUBICSPLINE interpolates the stored components."""
     clip = _two_joint()
     keys = np.array([0, 15, 30])
     kc = fit_cubic(clip, keys)
@@ -60,7 +61,17 @@ def test_sign_flipped_keys_carry_their_tangents() -> None:
     tan[:, 1] *= -1
     again = KeyframedClip(kc.skeleton, kc.fps, 31, keys, flipped, kc.translations, interpolation="cubic",
                           rotation_tangents=tan, translation_tangents=kc.translation_tangents)
-    np.testing.assert_allclose(again.sample().rotations, kc.sample().rotations, atol=1e-12)
+    np.testing.assert_array_equal(again.rotations, flipped)
+    # glTF 2.0, Appendix C: p(s) = (2s^3 - 3s^2 + 1) v_k + td (s^3 - 2s^2 + s) b_k
+    #                              + (-2s^3 + 3s^2) v_k+1 + td (s^3 - s^2) a_k+1, then normalised
+    f = 18.0  # (at u = 0.5 a flipped still joint would pass through zero, as in any glTF player)
+    td = (keys[2] - keys[1]) / kc.fps
+    u = (f - keys[1]) / (keys[2] - keys[1])
+    p = ((2 * u**3 - 3 * u**2 + 1) * flipped[1] + td * (u**3 - 2 * u**2 + u) * tan[1, 1]
+         + (-2 * u**3 + 3 * u**2) * flipped[2] + td * (u**3 - u**2) * tan[0, 2])
+    expected = p / np.linalg.norm(p, axis=-1, keepdims=True)
+    got = again.sample([f]).rotations[0]
+    np.testing.assert_allclose(np.abs(np.sum(got * expected, axis=-1)), 1.0, atol=1e-12)
 
 
 def test_tangents_need_cubic_and_shapes_are_checked() -> None:
