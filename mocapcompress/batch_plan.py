@@ -38,8 +38,9 @@ MANIFEST_NAME = ".mocapcompress-batch.jsonl"
 LOCK_NAME = ".mocapcompress-batch.lock"
 SKELETON_EXTENSIONS = (".asf",)
 SIDECAR_SUFFIXES = (".keys.json",)
-# OutputStage's temporary names: ".{stem}.{8 random chars}.part{suffix}".
-_PARTIAL = re.compile(r"^\..+\.[a-z0-9_]{8}\.part(\.[^.]+)?$")
+# OutputStage's temporary names: ".{stem}.{8 random chars}.part{suffix}", and the ".old" links
+# a commit keeps of the files it replaces (left behind only if it was killed mid-commit).
+_PARTIAL = re.compile(r"^\..+\.[a-z0-9_]{8}\.(part|old)(\.[^.]+)?$")
 _MAGIC = re.compile(r"[*?\[]")
 
 

@@ -496,3 +496,15 @@ def test_cli_option_goes_to_whichever_declares_it(fake: Path) -> None:
     assert main_batch([*base, "--out", str(fake / "c"), "-o", "colour=red"], io.StringIO(), err) == 1
     assert "unknown option colour (readers take: " in err.getvalue() and "writer 'fout' takes: note)" in err.getvalue()
     assert not (fake / "c").exists()
+
+
+def test_a_killed_commits_old_links_are_swept_too(tmp_path: Path) -> None:
+    from mocapcompress.batch_plan import sweep_partials
+
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in (".walk.ab12cd34.old.bvh", ".walk.ab12cd34.part.bvh", "walk.bvh", ".walk.notours.bvh"):
+        (out / name).write_text("x")
+    removed = sorted(p.name for p in sweep_partials(out, [str(out / "walk.bvh")]))
+    assert removed == [".walk.ab12cd34.old.bvh", ".walk.ab12cd34.part.bvh"]
+    assert sorted(p.name for p in out.iterdir()) == [".walk.notours.bvh", "walk.bvh"]

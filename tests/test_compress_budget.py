@@ -170,3 +170,13 @@ def test_modes_with_animated_scales():
         assert stats.max_error_pct <= 0.5 * (1 + 1e-9)
         assert kclip.scales is not None
         assert mc.compress(clip, method, ratio=0.1)[0].num_keys == 12
+
+
+def test_num_keys_below_first_and_last_is_refused() -> None:
+    import mocapcompress as mc
+    from mocapcompress.testing import make_clip
+
+    with pytest.raises(mc.OptionError, match=r"num_keys must be >= 2 \(first and last frame\), got 1"):
+        mc.compress(make_clip(frames=30), "uniform", num_keys=1)
+    kclip, _ = mc.compress(make_clip(frames=1), "uniform", num_keys=1)  # a one-frame clip has one key
+    assert kclip.num_keys == 1

@@ -225,7 +225,7 @@ def mutate(data: bytes, ops: list[tuple[str, int, int]]) -> bytes:
 # The oracle
 
 
-class Hang(Exception):
+class Hang(BaseException):  # not Exception: no reader's broad handler may swallow it
     """A read ran past TIME_LIMIT."""
 
 

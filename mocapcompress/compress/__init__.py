@@ -99,8 +99,8 @@ def select(clip: Clip, method: str | None = None, **options: Any) -> tuple[np.nd
             num_keys = int(host["num_keys"])
         except (TypeError, ValueError):
             raise OptionError(f"num_keys {host['num_keys']!r} must be an integer") from None
-        if num_keys < 1:
-            raise OptionError(f"num_keys must be >= 1, got {num_keys}")
+        if num_keys < min(2, clip.num_frames):  # the first and last frame are always keys
+            raise OptionError(f"num_keys must be >= {min(2, clip.num_frames)} (first and last frame), got {num_keys}")
     try:
         keys = select_keys(clip, provided.item, opts, num_keys=num_keys, tolerance=host.get("tolerance"))
     except ValueError as exc:  # a compressor rejecting an option value
