@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -17,9 +17,17 @@ from .model import Clip, KeyframedClip
 from .options import resolve_options
 from .registry import get_registry
 
-__all__ = ["read", "write", "convert", "compress", "to_keyframed"]
+__all__ = ["read", "write", "convert", "convert_files", "Conversion", "compress", "to_keyframed"]
 
 PathLike = str | os.PathLike[str]
+
+
+class Conversion(NamedTuple):
+    """What :func:`convert_files` did: its stats, the files it wrote and the files it read."""
+
+    stats: CompressionStats | None
+    outputs: tuple[Path, ...]
+    inputs: tuple[Path, ...]
 
 
 def read(path: PathLike, format: str | None = None, **options: Any) -> Clip | KeyframedClip:
@@ -166,6 +174,34 @@ def convert(
     """Read ``src``, compress it and write ``dst``.
 
     A sparse input (a :class:`KeyframedClip`) keeps its own keys unless a
+    ``method`` (or budget option) is given. Takes the arguments of
+    :func:`convert_files`.
+
+    Returns
+    -------
+    CompressionStats or None
+        The stats of the compression; None when a sparse input was passed through.
+    """
+    return convert_files(src, dst, from_format=from_format, to_format=to_format, method=method,
+                         read_options=read_options, write_options=write_options, report=report,
+                         **compress_options).stats
+
+
+def convert_files(
+    src: PathLike,
+    dst: PathLike,
+    *,
+    from_format: str | None = None,
+    to_format: str | None = None,
+    method: str | None = None,
+    read_options: dict[str, Any] | None = None,
+    write_options: dict[str, Any] | None = None,
+    report: PathLike | None = None,
+    **compress_options: Any,
+) -> Conversion:
+    """:func:`convert`, also returning every file written and every input file read.
+
+    A sparse input (a :class:`KeyframedClip`) keeps its own keys unless a
     ``method`` (or budget option) is given.
 
     Parameters
@@ -177,8 +213,10 @@ def convert(
 
     Returns
     -------
-    CompressionStats or None
-        The stats of the compression; None when a sparse input was passed through.
+    Conversion
+        ``stats`` (None when a sparse input was passed through), ``outputs``
+        (the target first, then side files) and ``inputs`` (``src`` and the
+        side files its reader names that exist, e.g. a sidecar or a skeleton).
     """
     src, dst = Path(src), Path(dst)
     if dst.exists() and src.exists() and os.path.samefile(src, dst):
@@ -195,14 +233,15 @@ def convert(
         kclip, stats = compress(clip, method, **compress_options)
         kclip = _with_stats(kclip, stats, src)
     reader = get_registry().reader_for(src, from_format).item
-    _write(dst, kclip, to_format, _input_files(src, reader), dict(write_options or {}))
+    inputs = _input_files(src, reader)
+    outputs = _write(dst, kclip, to_format, inputs, dict(write_options or {}))
     if report is not None:
         from .plot.report import write_report
 
         if stats is None:  # a sparse input passed through: measure it against its own reconstruction
             stats = measure(kclip.sample(), kclip, method=str(kclip.metadata.get("compress:method", "input keys")))
         write_report(report, clip, kclip, stats)
-    return stats
+    return Conversion(stats, tuple(outputs), tuple(p for p in inputs if p.exists()))
 
 
 def _with_stats(kclip: KeyframedClip, stats: CompressionStats, src: Path) -> KeyframedClip:

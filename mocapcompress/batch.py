@@ -56,6 +56,10 @@ class BatchResult:
         ``cm`` when the source unit is known, else scene units.
     seconds : float
         Time spent on the job (0 for skipped files).
+    outputs, inputs : tuple of str
+        Every file the job wrote (the output first, then side files such as a
+        sidecar or a ``.bin``) and every file it read (the input, then a
+        skeleton or sidecar); ``--resume`` checks them all.
     """
 
     src: str
@@ -68,13 +72,17 @@ class BatchResult:
     max_error: float | None = None
     error_unit: str | None = None
     seconds: float = 0.0
+    outputs: tuple[str, ...] = ()
+    inputs: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
 
     def as_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        """Plain JSON types (tuples as lists), for reports and the resume record."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in
+                ((k, getattr(self, k)) for k in self.__dataclass_fields__)}
 
 
 def _one_line(exc: BaseException) -> str:
@@ -92,7 +100,7 @@ def run_job(job: Job) -> BatchResult:
     start = time.perf_counter()
     try:
         Path(job.dst).parent.mkdir(parents=True, exist_ok=True)
-        stats = api.convert(
+        done = api.convert_files(
             job.src,
             job.dst,
             to_format=job.to,
@@ -103,7 +111,9 @@ def run_job(job: Job) -> BatchResult:
         )
     except Exception as exc:  # noqa: BLE001 - one bad file must not stop the batch
         return BatchResult(job.src, job.dst, "failed", _one_line(exc), seconds=time.perf_counter() - start)
-    result = BatchResult(job.src, job.dst, "ok", seconds=time.perf_counter() - start)
+    stats = done.stats
+    result = BatchResult(job.src, job.dst, "ok", seconds=time.perf_counter() - start,
+                         outputs=tuple(map(str, done.outputs)), inputs=tuple(map(str, done.inputs)))
     if stats is None:
         return result
     scale, unit = (100.0 * stats.unit, "cm") if stats.unit else (1.0, "units")
@@ -354,7 +364,8 @@ def _recorded_result(fields: dict[str, Any] | None) -> BatchResult | None:
     if not isinstance(fields, dict):
         return None
     try:
-        return BatchResult(**{k: v for k, v in fields.items() if k in BatchResult.__dataclass_fields__})
+        return BatchResult(**{k: tuple(v) if isinstance(v, list) else v
+                              for k, v in fields.items() if k in BatchResult.__dataclass_fields__})
     except TypeError:  # written by another version, missing fields
         return None
 

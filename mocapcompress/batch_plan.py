@@ -230,25 +230,38 @@ class Manifest:
         return Path(dst).relative_to(self.out).as_posix()
 
     def completed(self, job: Job, key: str) -> dict[str, Any] | None:
-        """The recorded result of ``job`` if its output is still the one recorded, else None."""
+        """The recorded result of ``job`` if its outputs are still the ones recorded, else None.
+
+        Every file the job wrote (side files too) must still have the recorded
+        size and time, every file it read (the input, a skeleton, a sidecar)
+        too, and no output may be older than an input.
+        """
         entry = self.entries.get(self._rel(job.dst))
         if entry is None or entry.get("src") != job.src or entry.get("settings") != key:
             return None
+        files = entry.get("files") or {job.dst: [entry["dst_mtime_ns"], entry["dst_size"]],
+                                        job.src: [entry["src_mtime_ns"], entry["src_size"]]}
+        read = set(entry.get("inputs") or [job.src])
         try:
-            s, d = os.stat(job.src), os.stat(job.dst)
+            now = {path: [os.stat(path).st_mtime_ns, os.stat(path).st_size] for path in files}
         except OSError:
             return None
-        same = (d.st_mtime_ns, d.st_size, s.st_mtime_ns, s.st_size) == (
-            entry["dst_mtime_ns"], entry["dst_size"], entry["src_mtime_ns"], entry["src_size"])
-        return entry["result"] if same and d.st_mtime_ns >= s.st_mtime_ns else None
+        if now != files:
+            return None
+        newest_input = max(now[p][0] for p in files if p in read)
+        oldest_output = min(now[p][0] for p in files if p not in read)
+        return entry["result"] if oldest_output >= newest_input else None
 
     def record(self, result: BatchResult, key: str) -> None:
         """Append the completed ``result``; durable before the next job is reported."""
-        s, d = os.stat(result.src), os.stat(result.dst)
+        outputs = result.outputs or (result.dst,)
+        inputs = result.inputs or (result.src,)
+        files = {path: [os.stat(path).st_mtime_ns, os.stat(path).st_size] for path in (*outputs, *inputs)}
+        s, d = files[result.src] if result.src in files else files[inputs[0]], files[outputs[0]]
         entry = {
             "dst": self._rel(result.dst), "src": result.src, "settings": key,
-            "src_mtime_ns": s.st_mtime_ns, "src_size": s.st_size,
-            "dst_mtime_ns": d.st_mtime_ns, "dst_size": d.st_size,
+            "src_mtime_ns": s[0], "src_size": s[1], "dst_mtime_ns": d[0], "dst_size": d[1],
+            "files": files, "inputs": list(inputs),
             "result": result.as_dict(),
         }
         self.entries[entry["dst"]] = entry

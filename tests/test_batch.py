@@ -235,3 +235,27 @@ def test_amc_reader_options_pass_through(shared_data: Path, tmp_path: Path) -> N
     args = [str(lib), "--out", str(tmp_path / "c"), "--to", "bvh", "-j", "1", "--skeleton", skeleton, "--fps", "60"]
     assert main_batch(args, io.StringIO(), io.StringIO()) == 0
     assert _tree(tmp_path / "c") == _tree(tmp_path / "b")
+
+
+def test_resume_redoes_a_job_whose_side_file_or_skeleton_changed(tmp_path: Path, fixtures_dir: Path) -> None:
+    """Every file a job wrote (the sidecar too) and read (the ASF too) is part of 'completed'."""
+    from mocapcompress.batch import batch
+
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("acclaim.asf", "acclaim_01.amc"):
+        shutil.copy(fixtures_dir / name, src / name)
+    out = tmp_path / "out"
+    first = batch([src], out, "bvh", method="uniform", ratio=0.7, jobs=1)
+    assert [r.status for r in first] == ["ok"]
+    sidecar = out / "acclaim_01.keys.json"
+    assert sidecar.exists() and str(sidecar) in first[0].outputs and str(src / "acclaim.asf") in first[0].inputs
+    assert [r.status for r in batch([src], out, "bvh", method="uniform", ratio=0.7, jobs=1, resume=True)] == ["skipped"]
+
+    sidecar.unlink()  # an incomplete output: the BVH without its sidecar
+    assert [r.status for r in batch([src], out, "bvh", method="uniform", ratio=0.7, jobs=1, resume=True)] == ["ok"]
+    assert sidecar.exists()
+
+    asf = src / "acclaim.asf"  # the skeleton the job read changed
+    asf.write_text(asf.read_text() + "\n# edited\n")
+    assert [r.status for r in batch([src], out, "bvh", method="uniform", ratio=0.7, jobs=1, resume=True)] == ["ok"]
