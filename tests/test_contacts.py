@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from mocapcompress import api
 from mocapcompress.compress.contacts import detect_contacts, enforce_contacts, foot_joints, foot_slide
@@ -72,3 +73,24 @@ def test_stats_report_foot_slide_and_option_reaches_compress() -> None:
     kc, held = api.compress(clip, "uniform", num_keys=5, contacts="true", slide_tolerance="1cm")
     assert held.max_foot_slide <= 0.01 + 1e-12 and kc.num_keys > 5
     assert held.max_foot_slide_cm == held.max_foot_slide * 100
+
+
+@pytest.mark.realdata
+def test_contacts_after_the_tolerance_stage_keep_both_bounds_or_warn(shared_data) -> None:
+    import warnings
+
+    import mocapcompress as mc
+    from mocapcompress.model import Clip
+
+    full = mc.read(shared_data / "bvh" / "05_06.bvh")
+    clip = Clip(full.skeleton, full.fps, full.rotations[:500], full.translations[:500], metadata=full.metadata)
+    for opts in ({"interpolation": "cubic"}, {"fit": True}, {}):
+        kclip, stats = mc.compress(clip, tolerance="2%", contacts=True, slide_tolerance="0.5%", **opts)
+        assert stats.max_error_pct <= 2.0 + 1e-9, opts
+        assert stats.max_foot_slide <= 0.005 * stats.body_height * (1 + 1e-9), opts
+    # where fitted values keep the slide out of reach, the caller is told, not misled
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _, stats = mc.compress(clip, ratio=0.04, contacts=True, slide_tolerance="0.5%", fit=True)
+    missed = stats.max_foot_slide > 0.005 * stats.body_height * (1 + 1e-9)
+    assert missed == any("planted foot still slides" in str(w.message) for w in caught)

@@ -16,6 +16,7 @@ key values) and ``interpolation=cubic`` (fitted Hermite tangents).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 from typing import Any
 
@@ -162,39 +163,54 @@ def compress(
     keys, name, params = select(clip, method, **options)
     changed = {k: v for k, v in extra.items() if v != BEYOND_OPTIONS[k]}
     build = builder(extra["fit"], extra["interpolation"])
-    if extra["refine"] or extra["contacts"]:
+    reshaped = extra["fit"] or extra["interpolation"] != "linear" or extra["contacts"]
+    truth = bound = None
+    if extra["refine"] or extra["contacts"] or ("tolerance" in params and reshaped):
+        from .budget import parse_tolerance
         from .posecurve import world_positions_chunked
 
         truth = world_positions_chunked(clip)
-        if extra["refine"]:
-            from .refine import refine_keys
+        if "tolerance" in params:  # plain tolerance mode was fully met by select()
+            bound = parse_tolerance(params["tolerance"], clip, truth)
+    if extra["refine"]:
+        from .refine import refine_keys
 
-            keys = refine_keys(clip, keys, build=build, truth=truth)
-        if extra["contacts"]:
-            from .budget import parse_tolerance
-            from .contacts import enforce_contacts
-
-            tol = parse_tolerance(extra["slide_tolerance"], clip, truth)
-            keys = enforce_contacts(clip, keys, build, tol, truth=truth)
-    if "tolerance" in params and (extra["fit"] or extra["interpolation"] != "linear"):
+        keys = refine_keys(clip, keys, build=build, truth=truth)
+    if bound is not None and (extra["fit"] or extra["interpolation"] != "linear"):
         # The host met the bound with the original poses; hold it for the fitted playback too.
         # Cubic playback usually needs far fewer keys: also grow the compressor's own keys until
         # it is within the bound, and keep the smaller set.
-        from .budget import parse_tolerance
-        from .posecurve import world_positions_chunked
         from .refine import hold_tolerance
 
-        truth = world_positions_chunked(clip)
-        bound = parse_tolerance(params["tolerance"], clip, truth)
         keys = hold_tolerance(clip, keys, build, bound, truth)
         if extra["interpolation"] == "cubic":
             own, _, _ = select(clip, method, **{k: v for k, v in options.items() if k != "tolerance"})
             grown = hold_tolerance(clip, own, build, bound, truth)
             keys = grown if grown.size < keys.size else keys
+    slide_bound = None
+    if extra["contacts"]:
+        # After the tolerance stage, so the contact keys are added to the set that is kept.
+        from .contacts import enforce_contacts
+
+        slide_bound = parse_tolerance(extra["slide_tolerance"], clip, truth)
+        keys = enforce_contacts(clip, keys, build, slide_bound, truth=truth)
+        if bound is not None:
+            from .refine import hold_tolerance
+
+            keys = hold_tolerance(clip, keys, build, bound, truth)  # new keys move fitted values too
     meta = {"compress:method": name, "compress:params": {**params, **changed}}
     if changed.keys() - {"slide_tolerance"}:
         kclip = build(clip, keys)
         kclip = replace(kclip, metadata={**clip.metadata, **meta})
     else:
         kclip = clip.keyframed(keys, **meta)
-    return kclip, measure(clip, kclip, method=name)
+    stats = measure(clip, kclip, method=name)
+    if slide_bound is not None and stats.max_foot_slide > slide_bound * (1 + 1e-9):
+        # Fitted values are a global fit: a key added in a contact moves other keys too, so the
+        # bound can stay out of reach. Say so rather than pretend (the stats carry the slide).
+        warnings.warn(
+            f"contacts: a planted foot still slides {stats.max_foot_slide:.4g} scene units, more than "
+            f"slide_tolerance {slide_bound:.4g}, after {kclip.num_keys} keys"
+            + (" (fit=true moves the values at every key; try without it)" if extra["fit"] else ""),
+            UserWarning, stacklevel=2)
+    return kclip, stats
