@@ -183,8 +183,11 @@ def _run_pool(
     while queue:
         suspects = yield from _pool_pass(queue, workers, on_start)
         for job in suspects:
-            # Alone on a pool of one, a crash is pinned on the job that causes it.
-            if (yield from _pool_pass(deque([job]), 1, on_start)):
+            # Alone on a pool of one, a crash is pinned on the job that causes it. A pool that broke
+            # before the job was even submitted leaves it in `single`: that too is a failure, never
+            # a job without a result.
+            single = deque([job])
+            if (yield from _pool_pass(single, 1, on_start)) or single:
                 yield BatchResult(job.src, job.dst, "failed", "worker process died (killed, out of memory or crashed)")
 
 
