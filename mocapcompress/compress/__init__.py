@@ -192,7 +192,7 @@ def compress(
         # After the tolerance stage, so the contact keys are added to the set that is kept.
         from .contacts import enforce_contacts
 
-        slide_bound = parse_tolerance(extra["slide_tolerance"], clip, truth)
+        slide_bound = parse_tolerance(extra["slide_tolerance"], clip, truth, what="slide_tolerance")
         keys = enforce_contacts(clip, keys, build, slide_bound, truth=truth)
         if bound is not None:
             from .refine import hold_tolerance

@@ -44,7 +44,7 @@ def budget_count(ratio: float, num_frames: int) -> int:
     return min(num_frames, max(2, round(ratio * num_frames)))
 
 
-def parse_tolerance(value: Any, clip: Clip, truth: NDArray[np.float64] | None = None) -> float:
+def parse_tolerance(value: Any, clip: Clip, truth: NDArray[np.float64] | None = None, what: str = "tolerance") -> float:
     """A tolerance in scene units from ``1cm``, ``5mm``, ``0.02m``, ``0.5%`` (of body height) or a number.
 
     Raises
@@ -58,17 +58,17 @@ def parse_tolerance(value: Any, clip: Clip, truth: NDArray[np.float64] | None = 
     else:
         m = _TOL.match(str(value))
         if not m:
-            raise OptionError(f"tolerance {value!r} must look like 1cm, 5mm, 0.5% or a number of scene units")
+            raise OptionError(f"{what} {value!r} must look like 1cm, 5mm, 0.5% or a number of scene units")
         number, unit = float(m.group(1)), m.group(2)
     if not np.isfinite(number) or number < 0:
-        raise OptionError(f"tolerance must be a non-negative number, got {value!r}")
+        raise OptionError(f"{what} must be a non-negative number, got {value!r}")
     if unit == "%":
         return number / 100.0 * kinematics.body_height(clip, truth)
     if unit in _METRES:
         metres_per_unit = clip.metadata.get("unit")
         if not metres_per_unit:
             raise OptionError(
-                f"tolerance {value!r} is in {unit} but the clip's unit is unknown; "
+                f"{what} {value!r} is in {unit} but the clip's unit is unknown; "
                 f"give it in % of body height or in scene units"
             )
         return number * _METRES[unit] / float(metres_per_unit)
