@@ -49,10 +49,18 @@ def read(path: PathLike, format: str | None = None, **options: Any) -> Clip | Ke
         the dense clip.
     """
     path = Path(path)
+    return _read_with(_reader_for(path, format), path, options)
+
+
+def _reader_for(path: Path, format: str | None) -> Reader:
+    """The reader for an existing file ``path`` (by name, extension, then content)."""
     if not path.is_file():
         raise MocapError(f"{path}: no such file" if not path.exists() else f"{path}: not a file")
-    provided = get_registry().reader_for(path, format)
-    reader = provided.item
+    return get_registry().reader_for(path, format).item
+
+
+def _read_with(reader: Reader, path: Path, options: dict[str, Any]) -> Clip | KeyframedClip:
+    """``reader.read(path, **options)`` with the options checked and OS errors as MocapError."""
     opts = resolve_options(f"reader {reader.name!r}", reader.options, options)
     try:
         clip = reader.read(path, **opts)
@@ -225,14 +233,14 @@ def convert_files(
         from .plot.report import check_report_path
 
         check_report_path(report)
-    clip = read(src, from_format, **(read_options or {}))
+    reader = _reader_for(src, from_format)  # once: content sniffing reads the file's head
+    clip = _read_with(reader, src, dict(read_options or {}))
     stats: CompressionStats | None = None
     if isinstance(clip, KeyframedClip) and method is None and not compress_options:
         kclip = clip
     else:
         kclip, stats = compress(clip, method, **compress_options)
         kclip = _with_stats(kclip, stats, src)
-    reader = get_registry().reader_for(src, from_format).item
     inputs = _input_files(src, reader)
     outputs = _write(dst, kclip, to_format, inputs, dict(write_options or {}))
     if report is not None:
