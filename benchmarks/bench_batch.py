@@ -29,8 +29,8 @@ import time
 from pathlib import Path
 
 import mocapcompress
-from mocapcompress.batch import batch
-from mocapcompress.compress import DEFAULT_METHOD
+from mocapcompress.batching.run import batch
+from mocapcompress.compression.pipeline import DEFAULT_METHOD
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
@@ -50,7 +50,7 @@ def _tree(out: Path) -> dict[str, bytes]:
 
 def _warm_worker() -> int:
     """Import the host and load every plugin, as a worker's first job would."""
-    from mocapcompress.registry import get_registry
+    from mocapcompress.host.registry import get_registry
 
     return len(get_registry().readers)
 

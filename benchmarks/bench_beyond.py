@@ -18,7 +18,7 @@ import re
 import time
 from pathlib import Path
 
-from mocapcompress import api
+from mocapcompress import conversion
 
 CMU = re.compile(r"^\d+_\d+")
 VARIANTS = [
@@ -45,11 +45,11 @@ def main() -> None:
     print("|---|---:|---:|" + "---:|" * (len(VARIANTS) + 2))
     for path in clips:
         unit = 0.01 if "_daz" in path.name else 0.0564444
-        clip = api.read(path).with_metadata(unit=unit)
+        clip = conversion.read(path).with_metadata(unit=unit)
         row = {"clip": path.name, "frames": clip.num_frames}
         for label, method, opts in VARIANTS:
             t0 = time.perf_counter()
-            kclip, stats = api.compress(clip, method, ratio=args.ratio, **opts)
+            kclip, stats = conversion.compress(clip, method, ratio=args.ratio, **opts)
             row[label] = {"mean_cm": stats.mean_error_cm, "max_cm": stats.max_error_cm, "keys": kclip.num_keys,
                           "ms": 1000 * (time.perf_counter() - t0), "max_foot_slide_cm": stats.max_foot_slide_cm}
         row["keys"] = row["paper"]["keys"]

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mocapcompress import api
+from mocapcompress import conversion
 from mocapcompress.testing import make_clip, make_skeleton
 
 from _common import best, cmu_clips  # benchmarks/_common.py: scripts run from this folder
@@ -39,7 +39,7 @@ def generated(folder: Path) -> Path:
     sk = make_skeleton(chain=6, branches=5)  # 31 joints with channels + 5 end sites
     clip = make_clip(frames=10_000, fps=120.0, skeleton=sk)
     path = folder / "generated_10000x31.bvh"
-    api.write(path, clip)
+    conversion.write(path, clip)
     return path
 
 
@@ -66,10 +66,10 @@ def main(repeats: int = 5) -> None:
         files = [generated(Path(tmp))] + cmu_clips()
         for path in files:
             skip = header_lines(path)
-            api.read(path)  # warm caches and imports
-            t_read = best(lambda: api.read(path), repeats)
+            conversion.read(path)  # warm caches and imports
+            t_read = best(lambda: conversion.read(path), repeats)
             t_loadtxt = best(lambda: np.loadtxt(path, skiprows=skip, comments=None), repeats)
-            clip = api.read(path)
+            clip = conversion.read(path)
             rows.append((path.name, clip.num_frames, path.stat().st_size / 2**20, t_read, t_loadtxt))
             if path.name.startswith("generated"):
                 split = stages(path, repeats)

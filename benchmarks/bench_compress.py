@@ -9,7 +9,7 @@ Targets (issue 3): saliency under 10 ms on 800 frames x 31 joints; its
 per-frame cost flat (within 1.3x) from 1k to 100k frames; ``decimate`` and
 the ``tolerance`` mode O(F log F) in practice, i.e. per-frame cost growing
 no faster than log F. Times are the best of a few runs of key selection only
-(``mocapcompress.compress.select``), not the error measurement, in CPU time
+(``mocapcompress.compression.pipeline.select``), not the error measurement, in CPU time
 of this process (``time.process_time``).
 """
 
@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from mocapcompress.compress import select
+from mocapcompress.compression.pipeline import select
 from mocapcompress.testing import make_clip, make_skeleton
 
 from _common import best  # benchmarks/_common.py: scripts run from this folder

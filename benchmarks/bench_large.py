@@ -5,7 +5,7 @@ afterwards. Each stage runs in a fresh subprocess so its peak RSS
 (``resource.getrusage(RUSAGE_SELF).ru_maxrss``) is its own:
 
 - ``read``: ``mocapcompress.read`` of the BVH (the dense Clip);
-- ``compress``: read + ``mocapcompress.compress`` (saliency, the default);
+- ``compress``: read + ``mocapcompress.compression.pipeline`` (saliency, the default);
 - ``convert``: ``mocapcompress.convert`` BVH -> .glb, the whole pipeline;
 - ``convert-nosize``: the same with the glTF writer option ``size_ratio=false``
   (by default the writer also builds the every-frame file to record the size ratio).

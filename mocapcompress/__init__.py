@@ -10,9 +10,9 @@ Quick use::
 
 from __future__ import annotations
 
-from .api import compress, convert, read, to_keyframed, write
-from .batch import batch
-from .errors import (
+from mocapcompress.conversion import compress, convert, read, to_keyframed, write
+from mocapcompress.batching.run import batch
+from mocapcompress.errors import (
     FormatError,
     MissingDependencyError,
     MocapError,
@@ -21,9 +21,9 @@ from .errors import (
     UnknownFormatError,
     UnsupportedFeatureError,
 )
-from .hookspecs import Compressor, Option, Reader, Writer, hookimpl
-from .metrics import CompressionStats
-from .model import Clip, KeyframedClip, Skeleton
+from mocapcompress.host.hookspecs import Compressor, Option, Reader, Writer, hookimpl
+from mocapcompress.metrics import CompressionStats
+from mocapcompress.model import Clip, KeyframedClip, Skeleton
 
 __all__ = [
     "Clip",

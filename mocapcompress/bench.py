@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from .compress import select
-from .compress.budget import budget_count
-from .errors import OptionError
-from .metrics import measure
-from .model import Clip, KeyframedClip
+from mocapcompress.compression.pipeline import select
+from mocapcompress.compression.budget import budget_count
+from mocapcompress.errors import OptionError
+from mocapcompress.metrics import measure
+from mocapcompress.model import Clip, KeyframedClip
 
 __all__ = ["BenchRow", "DEFAULT_METHODS", "bench_clip", "run_bench", "format_table", "summarize"]
 
@@ -133,12 +133,12 @@ def run_bench(
     read_options: dict[str, Any] | None = None,
     skip: int = 0,
 ) -> list[BenchRow]:
-    """:func:`bench_clip` on every file of ``paths``, read with :func:`mocapcompress.api.read`."""
-    from . import api
+    """:func:`bench_clip` on every file of ``paths``, read with :func:`mocapcompress.conversion.read`."""
+    from mocapcompress import conversion
 
     rows: list[BenchRow] = []
     for path in paths:
-        clip = api.read(path, from_format, **(read_options or {}))
+        clip = conversion.read(path, from_format, **(read_options or {}))
         rows += bench_clip(clip, os.path.basename(os.fspath(path)), methods, ratio, unit, skip)
     return rows
 

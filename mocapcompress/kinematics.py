@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from . import rotations as rot
-from .model import Clip
+from mocapcompress import rotations as rot
+from mocapcompress.model import Clip
 
 __all__ = ["world_transforms", "world_positions", "body_height"]
 

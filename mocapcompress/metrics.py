@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kinematics
-from . import rotations as rot
-from .model import Clip, KeyframedClip
+from mocapcompress import kinematics
+from mocapcompress import rotations as rot
+from mocapcompress.model import Clip, KeyframedClip
 
 #: Frames per chunk of the error measurement (bounds its temporaries; a few MB per joint).
 _CHUNK = 1 << 15
@@ -41,7 +41,7 @@ class CompressionStats:
     are filled in by whoever knows them. ``foot_contacts`` counts the foot
     contact intervals detected on the original; ``*_foot_slide`` is the extra
     horizontal slide of a planted foot in the reconstruction (scene units,
-    :mod:`mocapcompress.compress.contacts`).
+    :mod:`mocapcompress.compression.contacts`).
     """
 
     method: str
@@ -95,7 +95,7 @@ class ErrorReport:
         Largest extent of the first original pose, scene units.
     foot_slide : ndarray, shape (N,)
         Extra horizontal slide of each detected foot contact in the
-        reconstruction, scene units (:mod:`mocapcompress.compress.contacts`).
+        reconstruction, scene units (:mod:`mocapcompress.compression.contacts`).
     """
 
     position: NDArray[np.float64]
@@ -108,7 +108,7 @@ def error_report(clip: Clip, kclip: KeyframedClip) -> ErrorReport:
     """Position and angle errors of ``kclip`` against ``clip`` at every original frame."""
     if kclip.num_frames != clip.num_frames:
         raise ValueError(f"the sparse clip spans {kclip.num_frames} frames, the original {clip.num_frames}")
-    from .compress.contacts import foot_slide
+    from mocapcompress.compression.contacts import foot_slide
 
     # In chunks of frames: the reconstruction and the FK temporaries never exist at full length
     # (a 1,000,000-frame clip would need several clip-sized arrays at once).

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import rotations as rot
+from mocapcompress import rotations as rot
 
 __all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS", "hermite_basis"]
 

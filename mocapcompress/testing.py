@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from . import api, kinematics
-from . import rotations as rot
-from .model import Clip, KeyframedClip, Skeleton
+from mocapcompress import conversion, kinematics
+from mocapcompress import rotations as rot
+from mocapcompress.model import Clip, KeyframedClip, Skeleton
 
 __all__ = ["make_skeleton", "make_clip", "world_error", "assert_poses_close", "assert_round_trip"]
 
@@ -91,7 +91,7 @@ def assert_round_trip(
 
     Returns what was read, for further checks.
     """
-    api.write(path, clip, **(write_options or {}))
-    back = api.read(Path(path), **(read_options or {}))
+    conversion.write(path, clip, **(write_options or {}))
+    back = conversion.read(Path(path), **(read_options or {}))
     assert_poses_close(clip, back, rel=rel)
     return back

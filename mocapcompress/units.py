@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from . import kinematics
-from .model import Clip, KeyframedClip
+from mocapcompress import kinematics
+from mocapcompress.model import Clip, KeyframedClip
 
 __all__ = ["HUMAN_HEIGHT_M", "COMMON_UNITS", "known_unit", "guess_unit"]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from mocapcompress import plugins
+from mocapcompress.host import manager as plugins
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = ROOT / "fixtures"

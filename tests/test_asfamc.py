@@ -12,7 +12,7 @@ import mocapcompress as mc
 from mocapcompress import kinematics
 from mocapcompress.cli import main
 from mocapcompress.errors import FormatError, OptionError
-from mocapcompress.registry import get_registry
+from mocapcompress.host.registry import get_registry
 
 S2 = np.sqrt(0.5)
 

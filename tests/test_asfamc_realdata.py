@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import mocapcompress as mc
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 from mocapcompress.model import Clip, KeyframedClip
-from mocapcompress.registry import get_registry
+from mocapcompress.host.registry import get_registry
 
 pytestmark = pytest.mark.realdata
 
@@ -167,7 +167,7 @@ def _world_metres(clip: Clip | KeyframedClip, default_unit: float) -> tuple[tupl
 def test_01_01_converts_through_the_pipeline(suffix: str, shared_data: Path, tmp_path: Path) -> None:
     src = shared_data / "asfamc" / "01_01.amc"
     dst = tmp_path / ("01_01" + suffix)
-    stats = api.convert(src, dst)
+    stats = conversion.convert(src, dst)
     assert dst.is_file() and stats is not None
     assert 0 < stats.num_keys < stats.num_frames == 2751
     source = mc.read(src)

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 import mocapcompress as mc
-from mocapcompress.batch import batch
-from mocapcompress.batch_plan import MANIFEST_NAME
+from mocapcompress.batching.run import batch
+from mocapcompress.batching.plan import MANIFEST_NAME
 from mocapcompress.cli import main
 from mocapcompress.kinematics import world_positions
 from mocapcompress.model import KeyframedClip
@@ -239,7 +239,7 @@ def test_amc_reader_options_pass_through(shared_data: Path, tmp_path: Path) -> N
 
 def test_resume_redoes_a_job_whose_side_file_or_skeleton_changed(tmp_path: Path, fixtures_dir: Path) -> None:
     """Every file a job wrote (the sidecar too) and read (the ASF too) is part of 'completed'."""
-    from mocapcompress.batch import batch
+    from mocapcompress.batching.run import batch
 
     src = tmp_path / "src"
     src.mkdir()

@@ -17,11 +17,17 @@ from pathlib import Path
 
 import pytest
 
-from mocapcompress.batch import BatchResult, batch
-from mocapcompress.batch_plan import LOCK_NAME, MANIFEST_NAME, OutputLock
+from mocapcompress.batching.run import BatchResult, batch
+from mocapcompress.batching.plan import LOCK_NAME, MANIFEST_NAME, OutputLock
 from mocapcompress.cli import main
 from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
-from mocapcompress.progress import LogProgress, TerminalProgress, format_summary, make_progress, summarize
+from mocapcompress.batching.progress import (
+    LogProgress,
+    TerminalProgress,
+    format_summary,
+    make_progress,
+    summarize,
+)
 
 
 def main_batch(argv, out=None, err=None) -> int:
@@ -499,7 +505,7 @@ def test_cli_option_goes_to_whichever_declares_it(fake: Path) -> None:
 
 
 def test_a_killed_commits_old_links_are_swept_too(tmp_path: Path) -> None:
-    from mocapcompress.batch_plan import sweep_partials
+    from mocapcompress.batching.plan import sweep_partials
 
     out = tmp_path / "out"
     out.mkdir()

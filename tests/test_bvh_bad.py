@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from mocapcompress import api
+from mocapcompress import conversion
 from mocapcompress.cli import main
 from mocapcompress.errors import FormatError
 
@@ -61,7 +61,7 @@ def test_every_bad_bvh_fixture_has_a_golden_message() -> None:
 def test_golden_message(name: str) -> None:
     path = BAD / name
     with pytest.raises(FormatError) as info:
-        api.read(path)
+        conversion.read(path)
     assert str(info.value) == f"{path}:{GOLDEN[name]}"
     assert info.value.path == str(path) and info.value.line is not None and info.value.column is not None
 
@@ -71,16 +71,16 @@ def test_golden_sidecar_message(name: str) -> None:
     path = BAD / name
     sidecar = path.with_name(path.stem + ".keys.json")
     with pytest.raises(FormatError) as info:
-        api.read(path)
+        conversion.read(path)
     assert str(info.value) == f"{sidecar}:{GOLDEN_SIDECAR[name]}"
     # The BVH itself is valid: without the sidecar it reads as its 3 stored poses.
-    assert api.read(path, sparse=False).num_frames == 3
+    assert conversion.read(path, sparse=False).num_frames == 3
 
 
 def test_given_sidecar_path_that_does_not_exist(tmp_path: Path) -> None:
     missing = tmp_path / "nope.keys.json"
     with pytest.raises(FormatError) as info:
-        api.read(BAD / "sidecar_key_count.bvh", keys=str(missing))
+        conversion.read(BAD / "sidecar_key_count.bvh", keys=str(missing))
     assert str(info.value) == f"{missing}: sidecar not found (reader option keys=...)"
 
 
@@ -116,7 +116,7 @@ def test_cli_lenient_read_option_accepts_a_frames_mismatch(tmp_path: Path) -> No
                      "--method", "none"],
                     out=io.StringIO(), err=err)
     assert code == 0, err.getvalue()
-    assert api.read(target).num_frames == 3
+    assert conversion.read(target).num_frames == 3
 
 
 def test_a_value_beyond_1e12_is_an_error_at_its_token(tmp_path: Path, fixtures_dir: Path) -> None:
@@ -128,5 +128,5 @@ def test_a_value_beyond_1e12_is_an_error_at_its_token(tmp_path: Path, fixtures_d
     bad = tmp_path / "huge.bvh"
     bad.write_text("\n".join(lines))
     with pytest.raises(FormatError) as info:
-        api.read(bad)
+        conversion.read(bad)
     assert str(info.value) == f"{bad}:{at + 1}:1: value '1e200' in frame 1, channel 1 (Hips Xposition) is beyond +-1e+12"

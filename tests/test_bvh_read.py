@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mocapcompress import api
+from mocapcompress import conversion
 from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip
 from mocapcompress_bvh import sniff
@@ -25,7 +25,7 @@ def _same_rotation(q: np.ndarray, order: str, angles: list[float]) -> None:
 
 
 def test_mixed_orders_six_channels_and_partial_channels(fixtures_dir: Path) -> None:
-    clip = api.read(fixtures_dir / "bvh_mixed_orders.bvh")
+    clip = conversion.read(fixtures_dir / "bvh_mixed_orders.bvh")
     assert isinstance(clip, Clip)
     sk = clip.skeleton
     assert sk.names == ("rig:Hips", "rig:Spine", "rig:Head", "rig:Head_end", "rig:Arm", "rig:Hand")
@@ -61,8 +61,8 @@ def test_mixed_orders_six_channels_and_partial_channels(fixtures_dir: Path) -> N
 
 
 def test_line_endings_whitespace_bom_and_one_line_agree(fixtures_dir: Path) -> None:
-    mixed = api.read(fixtures_dir / "bvh_line_endings.bvh")  # CRLF hierarchy, LF motion, blank line
-    one = api.read(fixtures_dir / "bvh_one_line.bvh")  # BOM, CRLF, every value on one line
+    mixed = conversion.read(fixtures_dir / "bvh_line_endings.bvh")  # CRLF hierarchy, LF motion, blank line
+    one = conversion.read(fixtures_dir / "bvh_one_line.bvh")  # BOM, CRLF, every value on one line
     for clip in (mixed, one):
         assert clip.num_frames == 3
         assert clip.fps == 1 / 0.0083333
@@ -79,9 +79,9 @@ def test_line_endings_whitespace_bom_and_one_line_agree(fixtures_dir: Path) -> N
 def test_frames_mismatch_lenient_warns_and_reads_the_data(fixtures_dir: Path) -> None:
     path = fixtures_dir / "bad" / "frames_mismatch.bvh"
     with pytest.raises(FormatError, match="Frames: says 4 but the motion block holds 3 frames"):
-        api.read(path)
+        conversion.read(path)
     with pytest.warns(UserWarning, match=r"frames_mismatch.bvh:17:9: Frames: says 4 but .* holds 3 frames"):
-        clip = api.read(path, lenient=True)
+        clip = conversion.read(path, lenient=True)
     assert clip.num_frames == 3
 
 
@@ -106,7 +106,7 @@ def test_sniff(head: bytes, expected: bool) -> None:
 def test_format_found_by_content_without_extension(fixtures_dir: Path, tmp_path: Path) -> None:
     src = tmp_path / "motion.txt"
     shutil.copyfile(fixtures_dir / "bvh_mixed_orders.bvh", src)
-    clip = api.read(src)
+    clip = conversion.read(src)
     assert clip.skeleton.names[0] == "rig:Hips"
 
 
@@ -124,7 +124,7 @@ def test_end_site_names_stay_unique_and_keywords_can_be_names(tmp_path: Path) ->
         "JOINT Left Hand\n{\nOFFSET 0 0 1\nCHANNELS 1 Zrotation\n}\n"
         "}\nMOTION\nFrames: 1\nFrame Time: 1\n1 2 3 4 5 6 7\n"
     )
-    clip = api.read(_write(tmp_path, text))
+    clip = conversion.read(_write(tmp_path, text))
     assert clip.skeleton.names == ("root", "End", "End_end2", "End_end", "Left Hand")
     assert clip.skeleton.is_end.tolist() == [False, False, True, False, False]
     assert clip.metadata["bvh:channels"][3] == ()
@@ -136,7 +136,7 @@ def test_several_roots(tmp_path: Path) -> None:
         "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n}\n"
         "ROOT B\n{\nOFFSET 5 0 0\nCHANNELS 1 Yrotation\n}\nMOTION\nFrames: 2\nFrame Time: 0.5\n1 2 3 10\n4 5 6 20\n"
     )
-    clip = api.read(_write(tmp_path, text))
+    clip = conversion.read(_write(tmp_path, text))
     assert clip.skeleton.parents.tolist() == [-1, -1]
     np.testing.assert_allclose(clip.translations[:, 0], [[1, 2, 3], [4, 5, 6]])
     _same_rotation(clip.rotations[1, 1], "YXZ", [20, 0, 0])
@@ -155,7 +155,7 @@ def _manifest(shared: Path) -> dict[str, dict[str, str]]:
 @pytest.mark.parametrize("path", SHARED_BVH, ids=lambda p: p.name)
 def test_every_shared_file_reads_as_the_manifest_says(path: Path, shared_data: Path) -> None:
     entry = _manifest(shared_data)[path.name]
-    clip = api.read(path)
+    clip = conversion.read(path)
     sk = clip.skeleton
     joints = ~sk.is_end
     assert clip.num_frames == int(entry["frames"])
@@ -179,8 +179,8 @@ def test_old_mac_line_endings(fixtures_dir: Path, tmp_path: Path) -> None:
     data = (fixtures_dir / "bvh_mixed_orders.bvh").read_bytes().replace(b"\n", b"\r")
     path = tmp_path / "cr.bvh"
     path.write_bytes(data)
-    clip = api.read(path)
-    ref = api.read(fixtures_dir / "bvh_mixed_orders.bvh")
+    clip = conversion.read(path)
+    ref = conversion.read(fixtures_dir / "bvh_mixed_orders.bvh")
     np.testing.assert_array_equal(clip.rotations, ref.rotations)
     np.testing.assert_array_equal(clip.translations, ref.translations)
 
@@ -191,6 +191,6 @@ def test_a_joint_called_motion(tmp_path: Path) -> None:
         "\tJOINT MOTION\n\t{\n\t\tOFFSET 0 1 0\n\t\tCHANNELS 1 Xrotation\n\t}\n}\n"
         "MOTION\nFrames: 1\nFrame Time: 0.1\n1 2 3 45\n"
     )
-    clip = api.read(_write(tmp_path, text))
+    clip = conversion.read(_write(tmp_path, text))
     assert clip.skeleton.names == ("Motion", "MOTION")
     _same_rotation(clip.rotations[0, 1], "XYZ", [45, 0, 0])

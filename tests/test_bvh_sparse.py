@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 from mocapcompress.cli import main
 from mocapcompress.metrics import CompressionStats, measure
 from mocapcompress.model import Clip, KeyframedClip
@@ -34,7 +34,7 @@ CMU = _cmu_clips()
 
 def compressed(clip: Clip) -> tuple[KeyframedClip, CompressionStats]:
     """The compression stage's output with its stats attached, as ``convert`` passes it to writers."""
-    kclip, stats = api.compress(clip)
+    kclip, stats = conversion.compress(clip)
     return replace(kclip, metadata={**kclip.metadata, "compress:stats": stats.as_dict()}), stats
 
 
@@ -70,55 +70,55 @@ def test_sparse_write_and_read_back(tmp_path: Path) -> None:
     kclip = clip.keyframed(keys, **{"compress:method": "uniform"})
     out = tmp_path / "walk.bvh"
     side = tmp_path / "walk.keys.json"
-    assert api.write(out, kclip) == [out.absolute(), side.absolute()]
+    assert conversion.write(out, kclip) == [out.absolute(), side.absolute()]
     doc = json.loads(side.read_text())
     assert doc["format"] == "mocapcompress-bvh-keys" and doc["version"] == 1
     assert doc["keys"] == keys.tolist() and doc["source_frames"] == 61
     assert doc["fps"] == 30.0 and doc["interpolation"] == "linear" and doc["method"] == "uniform"
     assert doc["bvh"] == "walk.bvh" and doc["stats"] is None
-    back = api.read(out)
+    back = conversion.read(out)
     assert isinstance(back, KeyframedClip)
     np.testing.assert_array_equal(back.keys, keys)
     assert back.num_frames == 61 and back.fps == 30.0
     err = np.linalg.norm(kinematics.world_positions(back.sample()) - kinematics.world_positions(kclip.sample()), axis=-1)
     assert err.max() <= 1e-6 * kinematics.body_height(clip)
-    plain = api.read(out, sparse=False)
+    plain = conversion.read(out, sparse=False)
     assert isinstance(plain, Clip) and plain.num_frames == keys.size
 
 
 def test_keys_option_and_every_frame_a_key(tmp_path: Path) -> None:
     clip = make_clip(frames=21)
     out = tmp_path / "a.bvh"
-    api.write(out, clip.keyframed([0, 5, 20]))
+    conversion.write(out, clip.keyframed([0, 5, 20]))
     moved = tmp_path / "elsewhere.json"
     (tmp_path / "a.keys.json").rename(moved)
-    assert isinstance(api.read(out), Clip)  # no sidecar beside it: a plain 3-frame clip
-    back = api.read(out, keys=str(moved))
+    assert isinstance(conversion.read(out), Clip)  # no sidecar beside it: a plain 3-frame clip
+    back = conversion.read(out, keys=str(moved))
     assert isinstance(back, KeyframedClip) and back.keys.tolist() == [0, 5, 20]
     full = tmp_path / "full.bvh"
-    assert api.write(full, clip) == [full.absolute()]  # lossless case: no sidecar
+    assert conversion.write(full, clip) == [full.absolute()]  # lossless case: no sidecar
 
 
 def test_dense_write_over_a_sparse_one_removes_its_stale_sidecar(tmp_path: Path) -> None:
     clip = make_clip(frames=21)
     out = tmp_path / "a.bvh"
-    api.write(out, clip.keyframed([0, 5, 20]))
+    conversion.write(out, clip.keyframed([0, 5, 20]))
     assert (tmp_path / "a.keys.json").exists()
-    api.write(out, clip.keyframed([0, 5, 20]), dense=True)
+    conversion.write(out, clip.keyframed([0, 5, 20]), dense=True)
     assert not (tmp_path / "a.keys.json").exists()
-    back = api.read(out)
+    back = conversion.read(out)
     assert isinstance(back, Clip) and back.num_frames == 21
 
 
 def test_a_bvh_under_another_name_never_claims_the_inputs_sidecar(tmp_path: Path) -> None:
     clip = make_clip(frames=21)
     src = tmp_path / "walk.bvh"
-    api.write(src, clip.keyframed([0, 5, 20]))
+    conversion.write(src, clip.keyframed([0, 5, 20]))
     before = (tmp_path / "walk.keys.json").read_bytes()
-    api.convert(src, tmp_path / "walk.v2", to_format="bvh", method="uniform", ratio=0.5)
+    conversion.convert(src, tmp_path / "walk.v2", to_format="bvh", method="uniform", ratio=0.5)
     assert (tmp_path / "walk.keys.json").read_bytes() == before
     assert (tmp_path / "walk.v2.keys.json").exists()
-    assert isinstance(api.read(src), KeyframedClip) and isinstance(api.read(tmp_path / "walk.v2", "bvh"), KeyframedClip)
+    assert isinstance(conversion.read(src), KeyframedClip) and isinstance(conversion.read(tmp_path / "walk.v2", "bvh"), KeyframedClip)
 
 
 def test_convert_refuses_to_replace_the_inputs_sidecar(tmp_path: Path) -> None:
@@ -126,12 +126,12 @@ def test_convert_refuses_to_replace_the_inputs_sidecar(tmp_path: Path) -> None:
 
     clip = make_clip(frames=21)
     src = tmp_path / "walk.bvh"
-    api.write(src, clip.keyframed([0, 5, 20]))
+    conversion.write(src, clip.keyframed([0, 5, 20]))
     side = tmp_path / "walk.keys.json"
     before = side.read_bytes()
     # walk.BVH is another file on a case-sensitive file system, but its sidecar is walk.keys.json
     with pytest.raises(MocapError, match="refusing to write the output onto the input file .*walk.keys.json"):
-        api.convert(src, tmp_path / "walk.BVH", method="uniform", ratio=0.5)
+        conversion.convert(src, tmp_path / "walk.BVH", method="uniform", ratio=0.5)
     assert side.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.bvh", "walk.keys.json"]
 
@@ -139,7 +139,7 @@ def test_convert_refuses_to_replace_the_inputs_sidecar(tmp_path: Path) -> None:
 def test_cli_sparse_in_sparse_out_keeps_the_keys(tmp_path: Path) -> None:
     clip = make_clip(frames=41)
     src = tmp_path / "src.bvh"
-    api.write(src, clip.keyframed([0, 7, 19, 40], **{"compress:method": "uniform"}))
+    conversion.write(src, clip.keyframed([0, 7, 19, 40], **{"compress:method": "uniform"}))
     dst = tmp_path / "dst.bvh"
     err = io.StringIO()
     assert main(["convert", str(src), str(dst)], out=io.StringIO(), err=err) == 0, err.getvalue()
@@ -152,12 +152,12 @@ def test_cli_sparse_in_sparse_out_keeps_the_keys(tmp_path: Path) -> None:
 @pytest.mark.realdata
 @pytest.mark.parametrize("path", CMU, ids=lambda p: p.name)
 def test_sparse_bvh_with_sidecar_reproduces_the_compressed_clip(path: Path, tmp_path: Path) -> None:
-    clip = api.read(path)
+    clip = conversion.read(path)
     kclip, stats = compressed(clip)
     assert kclip.num_keys < clip.num_frames
     out = tmp_path / "clip.bvh"
-    api.write(out, kclip)
-    back = api.read(out)
+    conversion.write(out, kclip)
+    back = conversion.read(out)
     assert isinstance(back, KeyframedClip)
     np.testing.assert_array_equal(back.keys, kclip.keys)
     assert back.num_frames == clip.num_frames and back.fps == clip.fps
@@ -170,11 +170,11 @@ def test_sparse_bvh_with_sidecar_reproduces_the_compressed_clip(path: Path, tmp_
 @pytest.mark.realdata
 @pytest.mark.parametrize("path", CMU, ids=lambda p: p.name)
 def test_dense_bvh_error_equals_the_reported_error(path: Path, tmp_path: Path) -> None:
-    clip = api.read(path)
+    clip = conversion.read(path)
     kclip, stats = compressed(clip)
     out = tmp_path / "dense.bvh"
-    assert api.write(out, kclip, dense=True) == [out.absolute()]
-    dense = api.read(out)
+    assert conversion.write(out, kclip, dense=True) == [out.absolute()]
+    dense = conversion.read(out)
     assert isinstance(dense, Clip) and dense.num_frames == clip.num_frames
     truth = kinematics.world_positions(clip)
     err = np.linalg.norm(kinematics.world_positions(dense) - truth, axis=-1)  # (F, J)
@@ -182,18 +182,18 @@ def test_dense_bvh_error_equals_the_reported_error(path: Path, tmp_path: Path) -
     # frame by frame and joint by joint, not only the maximum
     assert np.abs(err - expected).max() <= 1e-6 * stats.body_height
     assert abs(err.max() - stats.max_error) <= 1e-6 * stats.body_height
-    assert abs(measure(clip, api.to_keyframed(dense), "x").max_error - stats.max_error) <= 1e-6 * stats.body_height
+    assert abs(measure(clip, conversion.to_keyframed(dense), "x").max_error - stats.max_error) <= 1e-6 * stats.body_height
 
 
 @pytest.mark.realdata
 @pytest.mark.parametrize("path", CMU[:6], ids=lambda p: p.name)
 def test_sparse_bvh_without_its_sidecar_is_a_valid_k_frame_bvh(path: Path, tmp_path: Path) -> None:
-    clip = api.read(path)
+    clip = conversion.read(path)
     kclip, _ = compressed(clip)
     out = tmp_path / "keys_only.bvh"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     (tmp_path / "keys_only.keys.json").unlink()
-    ours = api.read(out)
+    ours = conversion.read(out)
     assert isinstance(ours, Clip) and ours.num_frames == kclip.num_keys
     stored = Clip(kclip.skeleton, kclip.fps, kclip.rotations, kclip.translations)
     assert_poses_close(ours, stored, rel=1e-6)
@@ -210,9 +210,9 @@ def test_sparse_bvh_to_other_formats_keeps_the_original_timing(ext: str, module:
     pytest.importorskip(module)
     clip = make_clip(frames=61, fps=30.0)
     src = tmp_path / "sparse.bvh"
-    api.write(src, clip.keyframed([0, 10, 33, 60]))
+    conversion.write(src, clip.keyframed([0, 10, 33, 60]))
     dst = tmp_path / f"out{ext}"
-    assert api.convert(src, dst) is None  # a sparse input passes through with its own keys
-    back = api.read(dst)
+    assert conversion.convert(src, dst) is None  # a sparse input passes through with its own keys
+    back = conversion.read(dst)
     assert isinstance(back, KeyframedClip)
     assert back.keys.tolist() == [0, 10, 33, 60] and back.num_frames == 61 and back.fps == pytest.approx(30.0)

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 from mocapcompress import rotations as rot
 from mocapcompress.errors import UnsupportedFeatureError
 from mocapcompress.model import Clip, Skeleton
@@ -40,8 +40,8 @@ def rotation_columns(path: Path) -> np.ndarray:
 
 def round_trip(clip: Clip, tmp_path: Path, name: str = "out.bvh") -> Clip:
     out = tmp_path / name
-    assert api.write(out, clip) == [out.absolute()]  # every frame a key: no sidecar
-    back = api.read(out)
+    assert conversion.write(out, clip) == [out.absolute()]  # every frame a key: no sidecar
+    back = conversion.read(out)
     assert isinstance(back, Clip)
     return back
 
@@ -49,7 +49,7 @@ def round_trip(clip: Clip, tmp_path: Path, name: str = "out.bvh") -> Clip:
 @pytest.mark.realdata
 @pytest.mark.parametrize("path", SHARED_BVH, ids=lambda p: p.name)
 def test_bvh_to_bvh_keeps_world_positions_and_channel_layout(path: Path, tmp_path: Path) -> None:
-    clip = api.read(path)
+    clip = conversion.read(path)
     back = round_trip(clip, tmp_path)
     assert back.num_frames == clip.num_frames
     assert back.skeleton.names == clip.skeleton.names
@@ -62,7 +62,7 @@ def test_bvh_to_bvh_keeps_world_positions_and_channel_layout(path: Path, tmp_pat
 
 
 def test_fixture_round_trip_is_stable(fixtures_dir: Path, tmp_path: Path) -> None:
-    clip = api.read(fixtures_dir / "bvh_mixed_orders.bvh")
+    clip = conversion.read(fixtures_dir / "bvh_mixed_orders.bvh")
     back = round_trip(clip, tmp_path, "a.bvh")
     assert back.metadata["bvh:channels"] == clip.metadata["bvh:channels"]
     assert_poses_close(back, clip, rel=1e-9)
@@ -97,7 +97,7 @@ def test_a_moving_joint_gets_position_channels(tmp_path: Path) -> None:
 
 
 def test_stale_layout_metadata_does_not_lose_motion(fixtures_dir: Path, tmp_path: Path) -> None:
-    clip = api.read(fixtures_dir / "bvh_mixed_orders.bvh")
+    clip = conversion.read(fixtures_dir / "bvh_mixed_orders.bvh")
     t = np.array(clip.translations)
     t[1, 1, 0] += 2.0  # rig:Spine has no position channels in its layout
     back = round_trip(Clip(clip.skeleton, clip.fps, clip.rotations, t, metadata=clip.metadata), tmp_path)
@@ -112,7 +112,7 @@ def test_scales_other_than_one_are_refused(tmp_path: Path) -> None:
     scaled = Clip(clip.skeleton, clip.fps, clip.rotations, clip.translations, scales)
     out = tmp_path / "scaled.bvh"
     with pytest.raises(UnsupportedFeatureError, match=r"BVH has no scale channels: joint 'b0_j2' has scale \(1, 2, 1\) at key frame 4$"):
-        api.write(out, scaled)
+        conversion.write(out, scaled)
     assert list(tmp_path.iterdir()) == []
     ones = Clip(clip.skeleton, clip.fps, clip.rotations, clip.translations, np.ones((10, clip.num_joints, 3)))
     back = round_trip(ones, tmp_path)
@@ -162,17 +162,17 @@ def test_reconstructed_angle_curves_have_no_jumps(path: Path, tmp_path: Path) ->
     beyond twice that (plus 0.5 degree of rounding) is a branch flip or a wrap,
     i.e. jitter the conversion added.
     """
-    clip = api.read(path)
+    clip = conversion.read(path)
     keys = np.unique(np.r_[np.arange(0, clip.num_frames, 25), clip.num_frames - 1])
     out = tmp_path / "dense.bvh"
-    api.write(out, clip.keyframed(keys), dense=True)
+    conversion.write(out, clip.keyframed(keys), dense=True)
     _, values = motion_block(out)
     assert values.shape[0] == clip.num_frames
     mask = rotation_columns(out)
     assert mask.size == values.shape[1]
     if clip.num_frames < 2:
         return
-    back = api.read(out)
+    back = conversion.read(out)
     step = np.degrees(rot.angle_between(back.rotations[1:], back.rotations[:-1]))  # (F-1, J)
     column = 0
     for j, channels in enumerate(back.metadata["bvh:channels"]):
@@ -192,7 +192,7 @@ def test_reconstructed_angle_curves_have_no_jumps(path: Path, tmp_path: Path) ->
 
 
 def test_numbers_and_frame_time_are_written_exactly(fixtures_dir: Path, tmp_path: Path) -> None:
-    clip = api.read(fixtures_dir / "bvh_line_endings.bvh")
+    clip = conversion.read(fixtures_dir / "bvh_line_endings.bvh")
     round_trip(clip, tmp_path)
     header, values = motion_block(tmp_path / "out.bvh")
     assert header[-1] == "Frame Time: .0083333"  # the source text, not a re-rounded 1 / fps
@@ -215,7 +215,7 @@ def test_write_through_the_cli_options(fixtures_dir: Path, tmp_path: Path) -> No
     code = main(["convert", str(fixtures_dir / "bvh_mixed_orders.bvh"), str(out), "--method", "none",
                  "--option", "dense=true"], out=io.StringIO(), err=err)
     assert code == 0, err.getvalue()
-    assert_poses_close(api.read(out), api.read(fixtures_dir / "bvh_mixed_orders.bvh"), rel=1e-9)
+    assert_poses_close(conversion.read(out), conversion.read(fixtures_dir / "bvh_mixed_orders.bvh"), rel=1e-9)
 
 
 @settings(max_examples=60, deadline=None)
@@ -245,22 +245,22 @@ def test_partial_rotation_channels_grow_when_the_written_rotation_needs_them(tmp
     from mocapcompress import rotations as rot
     from mocapcompress.testing import assert_poses_close
 
-    src = api.read(fixtures_dir / "bvh_mixed_orders.bvh")
+    src = conversion.read(fixtures_dir / "bvh_mixed_orders.bvh")
     hand = src.skeleton.index("rig:Hand")
     # a pose the source layout cannot hold: a twist about X on the one-axis joint
     r = np.array(src.rotations)
     r[:, hand] = rot.multiply(r[:, hand], rot.from_euler(np.tile([[0.0, 25.0, 40.0]], (src.num_frames, 1)), "ZYX"))
     twisted = Clip(src.skeleton, src.fps, r, src.translations, metadata=src.metadata)
     out = tmp_path / "twisted.bvh"
-    api.write(out, twisted)
-    back = api.read(out)
+    conversion.write(out, twisted)
+    back = conversion.read(out)
     assert_poses_close(twisted, back, rel=1e-6)
     layout = back.metadata["bvh:channels"][hand]
     assert layout[:2] == ("Zrotation", "Yposition") and sorted(c for c in layout if c.endswith("rotation")) == [
         "Xrotation", "Yrotation", "Zrotation"]
     # an untouched round trip keeps the source's own two channels
-    api.write(tmp_path / "same.bvh", src)
-    assert api.read(tmp_path / "same.bvh").metadata["bvh:channels"][hand] == ("Zrotation", "Yposition")
+    conversion.write(tmp_path / "same.bvh", src)
+    assert conversion.read(tmp_path / "same.bvh").metadata["bvh:channels"][hand] == ("Zrotation", "Yposition")
 
 
 @pytest.mark.parametrize("keyword", ["ROOT", "JOINT", "OFFSET", "CHANNELS"])
@@ -271,7 +271,7 @@ def test_a_joint_named_like_a_keyword_is_refused_before_writing(keyword: str, tm
     clip = make_clip(frames=5, skeleton=Skeleton(names, sk.parents, sk.offsets, is_end=sk.is_end))
     out = tmp_path / "kw.bvh"
     with pytest.raises(UnsupportedFeatureError, match=f"starts with the BVH keyword '{keyword}'"):
-        api.write(out, clip)
+        conversion.write(out, clip)
     assert not out.exists()
 
 
@@ -279,8 +279,8 @@ def test_blocked_formatting_writes_the_same_bytes(tmp_path: Path, monkeypatch: p
     import mocapcompress_bvh._write as bvh_write
 
     clip = make_clip(frames=50)
-    api.write(tmp_path / "one.bvh", clip)
+    conversion.write(tmp_path / "one.bvh", clip)
     monkeypatch.setattr(bvh_write, "FORMAT_BLOCK", 7)  # 50 frames in 8 blocks, the last one short
-    api.write(tmp_path / "blocks.bvh", clip)
+    conversion.write(tmp_path / "blocks.bvh", clip)
     assert (tmp_path / "one.bvh").read_bytes() == (tmp_path / "blocks.bvh").read_bytes()
-    assert api.read(tmp_path / "blocks.bvh").num_frames == 50
+    assert conversion.read(tmp_path / "blocks.bvh").num_frames == 50

@@ -108,12 +108,12 @@ def test_traceback_flag_may_follow_the_subcommand(tmp_path: Path, capsys: pytest
 
 
 def test_a_bug_still_gets_one_line_and_exit_1(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    from mocapcompress import api
+    from mocapcompress import conversion
 
     def broken(*args, **kwargs):
         raise ZeroDivisionError("boom")
 
-    monkeypatch.setattr(api, "read", broken)
+    monkeypatch.setattr(conversion, "read", broken)
     assert main(["info", str(WALK)]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1

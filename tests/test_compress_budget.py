@@ -9,11 +9,11 @@ import pytest
 
 import mocapcompress as mc
 from mocapcompress import kinematics
-from mocapcompress.compress.budget import budget_count, fill_to_count, parse_tolerance, refine_to_tolerance
-from mocapcompress.compress.curve_simplify import simplify_positions
-from mocapcompress.compress.decimate import decimate_positions
-from mocapcompress.compress.posecurve import chord_error
-from mocapcompress.compress.uniform import evenly_spaced
+from mocapcompress.compression.budget import budget_count, fill_to_count, parse_tolerance, refine_to_tolerance
+from mocapcompress.compression.methods.curve_simplify import simplify_positions
+from mocapcompress.compression.methods.decimate import decimate_positions
+from mocapcompress.compression.posecurve import chord_error
+from mocapcompress.compression.methods.uniform import evenly_spaced
 from mocapcompress.metrics import error_report
 from mocapcompress.testing import make_clip
 

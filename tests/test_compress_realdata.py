@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import mocapcompress as mc
-from mocapcompress.compress.saliency import saliency_keys
+from mocapcompress.compression.methods.saliency import saliency_keys
 
 pytestmark = pytest.mark.realdata
 
@@ -56,7 +56,7 @@ def test_tolerance_and_ratio_on_a_real_clip(shared_data):
 
 
 def test_euler_orders_come_from_the_file(shared_data):
-    from mocapcompress.compress.curves import joint_orders
+    from mocapcompress.compression.curves import joint_orders
 
     clip = mc.read(shared_data / "bvh" / "02_01_daz.bvh")
     orders = joint_orders(clip)

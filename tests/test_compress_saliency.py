@@ -7,8 +7,8 @@ import pytest
 
 import mocapcompress as mc
 from mocapcompress import rotations as rot
-from mocapcompress.compress.curves import euler_curves, joint_orders, motion_curves
-from mocapcompress.compress.saliency import _suppress_close, saliency_analysis, saliency_keys
+from mocapcompress.compression.curves import euler_curves, joint_orders, motion_curves
+from mocapcompress.compression.methods.saliency import _suppress_close, saliency_analysis, saliency_keys
 from mocapcompress.model import Clip, Skeleton
 from mocapcompress.testing import make_clip
 
@@ -184,7 +184,7 @@ def test_analysis_reports_candidates_and_importance():
 
 
 def test_explicit_euler_orders_win_over_channel_names() -> None:
-    from mocapcompress.compress.curves import joint_orders
+    from mocapcompress.compression.curves import joint_orders
     from mocapcompress.testing import make_clip
 
     clip = make_clip(frames=5)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocapcompress import api
-from mocapcompress.compress.contacts import detect_contacts, enforce_contacts, foot_joints, foot_slide
+from mocapcompress import conversion
+from mocapcompress.compression.contacts import detect_contacts, enforce_contacts, foot_joints, foot_slide
 from mocapcompress.kinematics import world_positions
 from mocapcompress.model import Clip, Skeleton
 from mocapcompress.rotations import IDENTITY
@@ -68,9 +68,9 @@ def test_enforce_contacts_bounds_the_slide() -> None:
 
 def test_stats_report_foot_slide_and_option_reaches_compress() -> None:
     clip = _stepping()
-    _, plain = api.compress(clip, "uniform", num_keys=5)
+    _, plain = conversion.compress(clip, "uniform", num_keys=5)
     assert plain.foot_contacts > 0 and plain.max_foot_slide > 0.01
-    kc, held = api.compress(clip, "uniform", num_keys=5, contacts="true", slide_tolerance="1cm")
+    kc, held = conversion.compress(clip, "uniform", num_keys=5, contacts="true", slide_tolerance="1cm")
     assert held.max_foot_slide <= 0.01 + 1e-12 and kc.num_keys > 5
     assert held.max_foot_slide_cm == held.max_foot_slide * 100
 

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapcompress import api
+from mocapcompress import conversion
 from mocapcompress import rotations as rot
-from mocapcompress.compress.cubic import fit_cubic, hermite_design
-from mocapcompress.compress.fit import fit_linear
+from mocapcompress.compression.cubic import fit_cubic, hermite_design
+from mocapcompress.compression.fit import fit_linear
 from mocapcompress.metrics import measure
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
 from mocapcompress.testing import make_clip
@@ -107,9 +107,9 @@ def test_cubic_beats_linear_and_keeps_unit_keys() -> None:
 
 def test_compress_interpolation_cubic() -> None:
     clip = make_clip(frames=200, fps=60)
-    kc, stats = api.compress(clip, ratio=0.05, interpolation="cubic", fit="true")
+    kc, stats = conversion.compress(clip, ratio=0.05, interpolation="cubic", fit="true")
     assert kc.interpolation == "cubic" and kc.metadata["compress:params"]["interpolation"] == "cubic"
-    _, plain = api.compress(clip, ratio=0.05)
+    _, plain = conversion.compress(clip, ratio=0.05)
     assert stats.mean_error < plain.mean_error
 
 
@@ -119,12 +119,12 @@ def test_gltf_writes_cubicspline_and_reads_back(tmp_path: Path) -> None:
     clip = make_clip(frames=90)
     kc = fit_cubic(clip, np.array([0, 10, 11, 40, 89]))
     out = tmp_path / "c.gltf"
-    api.write(out, kc)
+    conversion.write(out, kc)
     doc = json.loads(out.read_text())
     samplers = doc["animations"][0]["samplers"]
     assert {s["interpolation"] for s in samplers} == {"CUBICSPLINE"}
     assert {doc["accessors"][s["output"]]["count"] for s in samplers} == {15}
-    back = api.read(out, sparse=False)  # the reader evaluates CUBICSPLINE itself, in metres
+    back = conversion.read(out, sparse=False)  # the reader evaluates CUBICSPLINE itself, in metres
     ref = kc.sample()
     assert back.metadata["unit"] == 1.0
     np.testing.assert_allclose(back.translations, ref.translations * kc.metadata["unit"], atol=1e-6)
@@ -138,8 +138,8 @@ def test_usd_densifies_cubic_with_a_warning(tmp_path: Path) -> None:
     kc = fit_cubic(clip, np.array([0, 13, 39]))
     out = tmp_path / "c.usda"
     with pytest.warns(UserWarning, match="written as every frame"):
-        api.write(out, kc)
-    back = api.read(out)
+        conversion.write(out, kc)
+    back = conversion.read(out)
     dense = back.sample() if isinstance(back, KeyframedClip) else back
     assert dense.num_frames == 40
     ref = kc.sample()
@@ -153,10 +153,10 @@ def test_bvh_densifies_cubic(tmp_path: Path) -> None:
     out = tmp_path / "c.bvh"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        api.write(out, kc)
+        conversion.write(out, kc)
     assert "Frames: 40" in out.read_text()
     assert not any(p.name != "c.bvh" for p in tmp_path.iterdir())  # no sidecar: every frame is written
-    back = api.read(out)
+    back = conversion.read(out)
     dense = back.sample() if isinstance(back, KeyframedClip) else back
     ref = kc.sample()
     sign = np.sign(np.sum(dense.rotations * ref.rotations, axis=-1, keepdims=True))
@@ -166,8 +166,8 @@ def test_bvh_densifies_cubic(tmp_path: Path) -> None:
 @pytest.mark.parametrize("opts", [{"fit": True}, {"interpolation": "cubic"}, {"fit": True, "interpolation": "cubic"}])
 def test_tolerance_holds_for_fitted_playback(opts: dict) -> None:
     clip = make_clip(frames=300, fps=60)
-    plain, s0 = api.compress(clip, tolerance="0.5%")
-    kc, s1 = api.compress(clip, tolerance="0.5%", **opts)
+    plain, s0 = conversion.compress(clip, tolerance="0.5%")
+    kc, s1 = conversion.compress(clip, tolerance="0.5%", **opts)
     assert s1.max_error_pct <= 0.5 and s0.max_error_pct <= 0.5
     assert kc.num_keys <= plain.num_keys
     if opts.get("interpolation") == "cubic":
@@ -175,7 +175,7 @@ def test_tolerance_holds_for_fitted_playback(opts: dict) -> None:
 
 
 def test_hold_tolerance_adds_keys_until_the_bound_holds() -> None:
-    from mocapcompress.compress.refine import frame_errors, hold_tolerance
+    from mocapcompress.compression.refine import frame_errors, hold_tolerance
     from mocapcompress.kinematics import world_positions
 
     clip = make_clip(frames=200, fps=60)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 from mocapcompress import rotations as rot
 from mocapcompress.errors import FormatError, UnsupportedFeatureError
 
@@ -88,7 +88,7 @@ def test_fixtures_are_current() -> None:
 
 def test_two_joint_fixture() -> None:
     pytest.importorskip("pygltflib")
-    clip = api.read(FIXTURES / "gltf_two_joints.gltf", sparse=False, fps=4)
+    clip = conversion.read(FIXTURES / "gltf_two_joints.gltf", sparse=False, fps=4)
     assert clip.skeleton.names == ("hip", "knee") and list(clip.skeleton.parents) == [-1, 0]
     assert clip.num_frames == 5 and clip.metadata["gltf:animation"] == "bend"
     angles = np.degrees(rot.angle_between(clip.rotations[:, 1], rot.IDENTITY))
@@ -121,7 +121,7 @@ def test_golden_messages(name: str, kind: type, message: str) -> None:
     pytest.importorskip("pygltflib")
     path = FIXTURES / "bad" / name
     with pytest.raises(kind) as info:
-        api.read(path)
+        conversion.read(path)
     assert type(info.value) is kind
     text = str(info.value)
     assert text.startswith(f"{path}:") and message in text, text

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
 from mocapcompress.testing import make_clip
@@ -92,10 +92,10 @@ def test_validator_on_synthetic_clips(node: str, tmp_path: Path) -> None:
     for name, kclip in _synthetic():
         for suffix, opts in ((".glb", {}), (".gltf", {}), ("_embed.gltf", {"embed": True}), ("_nomesh.glb", {"mesh": False})):
             f = tmp_path / f"{name}{suffix}"
-            api.write(f, kclip, **opts)
+            conversion.write(f, kclip, **opts)
             files.append(f)
     spaced = tmp_path / "a walk (1).gltf"  # the buffer URI is percent-encoded
-    api.write(spaced, _synthetic()[0][1])
+    conversion.write(spaced, _synthetic()[0][1])
     files.append(spaced)
     reports = _validate(node, files)
     assert len(reports) == len(files)
@@ -111,7 +111,7 @@ def test_three_plays_synthetic_clips(node: str, tmp_path: Path) -> None:
     jobs = []
     for name, kclip in cases:
         f = tmp_path / f"{name}.glb"
-        api.write(f, kclip)
+        conversion.write(f, kclip)
         jobs.append((f, np.arange(kclip.num_frames) / kclip.fps))
     for (name, kclip), played in zip(cases, _three(node, tmp_path, jobs)):
         scale = kclip.metadata["unit"]
@@ -127,11 +127,11 @@ def cmu_outputs(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[Path, Ke
     tmp = tmp_path_factory.mktemp("cmu_gltf")
     out = []
     for src in bvh:
-        kclip, _ = api.compress(api.read(src))
+        kclip, _ = conversion.compress(conversion.read(src))
         kclip = kclip.__class__(**{**kclip.__dict__, "metadata": {**kclip.metadata, "source": src.name}})
         glb, gltf = tmp / f"{src.stem}.glb", tmp / f"{src.stem}.gltf"
-        api.write(glb, kclip)
-        api.write(gltf, kclip)
+        conversion.write(glb, kclip)
+        conversion.write(gltf, kclip)
         from mocapcompress_gltf import resolve_unit_scale
 
         out.append((glb, kclip, resolve_unit_scale(kclip)[0]))
@@ -167,7 +167,7 @@ def test_validator_on_clips_from_other_sources(node: str, shared_data: Path, tmp
     files = []
     for src in sources:
         f = tmp_path / f"{src.stem}.glb"
-        api.write(f, api.read(src))
+        conversion.write(f, conversion.read(src))
         files.append(f)
     for rep in _validate(node, files):
         _clean(rep)
@@ -178,7 +178,7 @@ def test_validator_on_clips_from_other_sources(node: str, shared_data: Path, tmp
 def test_reader_agrees_with_three_on_sample_files(node: str, shared_data: Path, tmp_path: Path) -> None:
     """Third-party files: the reader's world joint positions equal three.js playback at the same times."""
     files = [shared_data / "gltf" / n for n in ("RiggedFigure.glb", "RiggedSimple.glb", "SimpleSkin.gltf")]
-    clips = [api.read(f, sparse=False) for f in files]
+    clips = [conversion.read(f, sparse=False) for f in files]
     played = _three(node, tmp_path, [(f, np.arange(c.num_frames) / c.fps) for f, c in zip(files, clips)])
     for f, clip, p in zip(files, clips, played):
         # The reader orders joints parents-first; map three's skin order onto it by node name.
@@ -191,7 +191,7 @@ def test_reader_agrees_with_three_on_sample_files(node: str, shared_data: Path, 
 
 def _cubic_cases() -> list[tuple[str, KeyframedClip]]:
     """Fitted cubic keys (CUBICSPLINE): a synthetic walk, with scales, and the minimum of two keys."""
-    from mocapcompress.compress.cubic import fit_cubic
+    from mocapcompress.compression.cubic import fit_cubic
 
     clip = make_clip(frames=90)
     scales = np.ones((90, clip.num_joints, 3))
@@ -210,7 +210,7 @@ def test_cubic_output_validates_and_plays_like_sample(node: str, tmp_path: Path)
     for name, kclip in cases:
         for suffix in (".glb", ".gltf"):
             f = tmp_path / f"{name}{suffix}"
-            api.write(f, kclip)
+            conversion.write(f, kclip)
             files.append(f)
         jobs.append((tmp_path / f"{name}.glb", np.linspace(0, (kclip.num_frames - 1) / kclip.fps, 301)))
     for rep in _validate(node, files):
@@ -231,11 +231,11 @@ def test_cubic_cmu_clips_validate_and_play_like_sample(node: str, shared_data: P
 
     files, jobs, kclips = [], [], []
     for name in ("05_06.bvh", "02_01_daz.bvh", "16_11.bvh"):
-        kclip, _ = api.compress(api.read(shared_data / "bvh" / name), ratio=0.04, fit=True, refine=True,
+        kclip, _ = conversion.compress(conversion.read(shared_data / "bvh" / name), ratio=0.04, fit=True, refine=True,
                                 interpolation="cubic")
         assert kclip.interpolation == "cubic"
         f = tmp_path / f"{Path(name).stem}.glb"
-        api.write(f, kclip)
+        conversion.write(f, kclip)
         files.append(f)
         jobs.append((f, np.arange(kclip.num_frames) / kclip.fps))
         kclips.append(kclip)

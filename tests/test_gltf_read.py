@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 from mocapcompress import rotations as rot
 from mocapcompress.errors import FormatError, UnsupportedFeatureError
 from mocapcompress.model import Clip, KeyframedClip
@@ -34,8 +34,8 @@ def _metres(clip: Clip | KeyframedClip, scale: float) -> np.ndarray:
 @pytest.mark.parametrize("name, options", [("a.glb", {}), ("a.gltf", {}), ("a.gltf", {"embed": True})])
 def test_round_trip_restores_keys_exactly(tmp_path: Path, kclip: KeyframedClip, name: str, options: dict) -> None:
     out = tmp_path / name
-    api.write(out, kclip, **options)
-    back = api.read(out)
+    conversion.write(out, kclip, **options)
+    back = conversion.read(out)
     assert isinstance(back, KeyframedClip)
     assert back.skeleton.names == kclip.skeleton.names
     np.testing.assert_array_equal(back.skeleton.parents, kclip.skeleton.parents)
@@ -50,11 +50,11 @@ def test_round_trip_restores_keys_exactly(tmp_path: Path, kclip: KeyframedClip, 
 
 def test_dense_and_fps_options(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "a.glb"
-    api.write(out, kclip)
-    dense = api.read(out, sparse=False)
+    conversion.write(out, kclip)
+    dense = conversion.read(out, sparse=False)
     assert isinstance(dense, Clip) and dense.num_frames == 60 and dense.fps == 30.0
     np.testing.assert_allclose(_metres(dense, 1.0), _metres(kclip, 0.01), atol=1e-7)
-    half = api.read(out, sparse="false", fps="15")
+    half = conversion.read(out, sparse="false", fps="15")
     assert half.fps == 15.0 and half.num_frames == 30
     np.testing.assert_allclose(_metres(half, 1.0), _metres(kclip.sample(np.arange(0, 60, 2.0)), 0.01), atol=1e-7)
 
@@ -72,7 +72,7 @@ def _interp_file(tmp_path: Path, interpolation: str) -> tuple[Path, np.ndarray]:
     sk_clip = make_clip(frames=2, fps=4.0)
     kc = sk_clip.keyframed([0, 1])
     out = tmp_path / "i.gltf"
-    api.write(out, kc, embed=True, size_ratio=False)
+    conversion.write(out, kc, embed=True, size_ratio=False)
     t = np.array([0.0, 0.5, 1.0, 1.5], np.float32)
     x = t.astype(np.float64) ** 3
     vals = np.zeros((4, 3), np.float32)
@@ -105,7 +105,7 @@ def _interp_file(tmp_path: Path, interpolation: str) -> tuple[Path, np.ndarray]:
 
 def test_step_interpolation(tmp_path: Path) -> None:
     path, x = _interp_file(tmp_path, "STEP")
-    clip = api.read(path, fps=4)
+    clip = conversion.read(path, fps=4)
     assert isinstance(clip, Clip) and clip.num_frames == 7  # STEP is not sparse-exact: dense
     expect = np.repeat(x, 2)[:7]  # frames at 0, .25, .5, ...: each key holds until the next
     np.testing.assert_allclose(clip.translations[:, 0, 0], expect, atol=1e-6)
@@ -113,7 +113,7 @@ def test_step_interpolation(tmp_path: Path) -> None:
 
 def test_cubicspline_interpolation(tmp_path: Path) -> None:
     path, _ = _interp_file(tmp_path, "CUBICSPLINE")
-    clip = api.read(path, fps=8)
+    clip = conversion.read(path, fps=8)
     t = np.arange(13) / 8.0
     # Hermite segments with the exact derivative reproduce the cubic t^3 exactly.
     np.testing.assert_allclose(clip.translations[:, 0, 0], t**3, atol=1e-5)
@@ -121,7 +121,7 @@ def test_cubicspline_interpolation(tmp_path: Path) -> None:
 
 def test_linear_fps_inferred_from_keys(tmp_path: Path) -> None:
     path, x = _interp_file(tmp_path, "LINEAR")
-    clip = api.read(path)
+    clip = conversion.read(path)
     assert isinstance(clip, KeyframedClip) and clip.fps == 24.0 and clip.num_frames == 37
     np.testing.assert_array_equal(clip.keys, [0, 12, 24, 36])
     np.testing.assert_allclose(clip.translations[:, 0, 0], x, atol=1e-6)
@@ -137,7 +137,7 @@ def test_infer_fps() -> None:
 
 def test_ancestor_transforms_fold_into_the_root(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "p.gltf"
-    api.write(out, kclip, embed=True)
+    conversion.write(out, kclip, embed=True)
     q = rot.from_euler([90.0, 0.0, 0.0], "XYZ")  # Z-up to Y-up style parent, plus an offset
 
     def change(doc: dict) -> None:
@@ -146,7 +146,7 @@ def test_ancestor_transforms_fold_into_the_root(tmp_path: Path, kclip: Keyframed
         scene[scene.index(0)] = len(doc["nodes"]) - 1
 
     _edit(out, change)
-    back = api.read(out)
+    back = conversion.read(out)
     assert back.skeleton.names == kclip.skeleton.names
     world = _metres(kclip, 0.01)
     expect = rot.rotate(q, world) + [1, 2, 3]
@@ -159,7 +159,7 @@ def test_reads_every_sample_file(shared_data: Path) -> None:
     files = sorted((shared_data / "gltf").rglob("*.gl*"))
     assert len(files) >= 4
     for f in files:
-        clip = api.read(f)
+        clip = conversion.read(f)
         dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
         doc_skin = len(clip.skeleton.names)
         assert doc_skin >= 2 and dense.num_frames >= 2, f
@@ -171,7 +171,7 @@ def test_reads_every_sample_file(shared_data: Path) -> None:
 @pytest.mark.realdata
 def test_sample_file_holds_its_first_key_from_time_zero(shared_data: Path) -> None:
     """RiggedSimple: keys start at 1/24 s; the clip starts at t = 0 holding the first key."""
-    clip = api.read(shared_data / "gltf" / "RiggedSimple_gltf" / "RiggedSimple.gltf", sparse=False)
+    clip = conversion.read(shared_data / "gltf" / "RiggedSimple_gltf" / "RiggedSimple.gltf", sparse=False)
     assert clip.fps == 24.0 and clip.num_frames == 51  # keys at 1/24 .. 50/24 s on a 24 fps grid
     # Frame 0 (t = 0) holds the first key (t = 1/24): equal poses.
     np.testing.assert_allclose(clip.rotations[0], clip.rotations[1], atol=1e-7)
@@ -183,20 +183,20 @@ def test_sample_file_holds_its_first_key_from_time_zero(shared_data: Path) -> No
 @pytest.fixture
 def good_gltf(tmp_path: Path, kclip: KeyframedClip) -> Path:
     out = tmp_path / "g.gltf"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     return out
 
 
 def test_no_skin(good_gltf: Path) -> None:
     _edit(good_gltf, lambda d: (d.pop("skins"), d["nodes"][-1].pop("skin")))
     with pytest.raises(UnsupportedFeatureError, match=r"g\.gltf: no skin"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_no_animation(good_gltf: Path) -> None:
     _edit(good_gltf, lambda d: d.pop("animations"))
     with pytest.raises(UnsupportedFeatureError, match=r"g\.gltf: no animation"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_matrix_animated_node(good_gltf: Path) -> None:
@@ -208,7 +208,7 @@ def test_matrix_animated_node(good_gltf: Path) -> None:
 
     _edit(good_gltf, change)
     with pytest.raises(FormatError, match=r"animates the rotation of nodes\[1\] \('b0_j0'\), which has a 'matrix'"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_missing_and_truncated_buffer(good_gltf: Path) -> None:
@@ -216,57 +216,57 @@ def test_missing_and_truncated_buffer(good_gltf: Path) -> None:
     data = side.read_bytes()
     side.write_bytes(data[:100])
     with pytest.raises(FormatError, match=r"buffers\[0\] is truncated: byteLength \d+, but 100 bytes"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
     side.unlink()
     with pytest.raises(FormatError, match=r"buffers\[0\]: cannot read 'g.bin'"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_broken_data_uri(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "e.gltf"
-    api.write(out, kclip, embed=True)
+    conversion.write(out, kclip, embed=True)
     _edit(out, lambda d: d["buffers"][0].update(uri=d["buffers"][0]["uri"][:-7] + "!!!"))
     with pytest.raises(FormatError, match="broken base64"):
-        api.read(out)
+        conversion.read(out)
 
 
 def test_accessor_past_its_buffer_view(good_gltf: Path) -> None:
     _edit(good_gltf, lambda d: d["accessors"][-1].update(count=10_000))
     with pytest.raises(FormatError, match=r"accessors\[\d+\] .*run past bufferViews"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_truncated_glb(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "t.glb"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     raw = out.read_bytes()
     out.write_bytes(raw[: len(raw) // 2])
     with pytest.raises(FormatError, match=r"t\.glb: GLB file truncated: the header says \d+ bytes"):
-        api.read(out)
+        conversion.read(out)
 
 
 def test_invalid_json_names_line_and_column(tmp_path: Path) -> None:
     bad = tmp_path / "bad.gltf"
     bad.write_text('{\n  "asset": {"version": "2.0"},\n  "nodes": [,]\n}\n')
     with pytest.raises(FormatError, match=r"bad\.gltf:3:13: glTF JSON: invalid JSON"):
-        api.read(bad)
+        conversion.read(bad)
 
 
 def test_unsupported_version_and_interpolation(good_gltf: Path) -> None:
     doc = json.loads(good_gltf.read_text())
     _edit(good_gltf, lambda d: d["animations"][0]["samplers"][0].update(interpolation="BEZIER"))
     with pytest.raises(UnsupportedFeatureError, match="interpolation 'BEZIER'"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
     doc["asset"]["version"] = "1.0"
     good_gltf.write_text(json.dumps(doc))
     with pytest.raises(UnsupportedFeatureError, match="only glTF 2.0"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_bad_node_values(good_gltf: Path) -> None:
     _edit(good_gltf, lambda d: d["nodes"][8].update(rotation=[0, 0, 0, 0]))
     with pytest.raises(FormatError, match=r"g\.gltf: node 'b1_end': .*rotation non-zero"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_non_finite_key_values(good_gltf: Path) -> None:
@@ -280,20 +280,20 @@ def test_non_finite_key_values(good_gltf: Path) -> None:
     side.write_bytes(bytes(data))
     message = r"g\.gltf: animations\[0\]\.channels\[\d+\]: translation output has a non-finite value at element 0"
     with pytest.raises(FormatError, match=message):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_compressed_buffer_views_are_refused(good_gltf: Path) -> None:
     _edit(good_gltf, lambda d: d.update(extensionsUsed=["EXT_meshopt_compression"],
                                         extensionsRequired=["EXT_meshopt_compression"]))
     with pytest.raises(UnsupportedFeatureError, match="required extension EXT_meshopt_compression"):
-        api.read(good_gltf)
+        conversion.read(good_gltf)
 
 
 def test_unknown_skin_option(good_gltf: Path) -> None:
     with pytest.raises(FormatError, match=r"no skin 'hero'; the file has 0:'skeleton'"):
-        api.read(good_gltf, skin="hero")
-    assert api.read(good_gltf, skin="skeleton").num_joints == api.read(good_gltf, skin="0").num_joints
+        conversion.read(good_gltf, skin="hero")
+    assert conversion.read(good_gltf, skin="skeleton").num_joints == conversion.read(good_gltf, skin="0").num_joints
 
 
 # --- property: any skeleton and key set survives the round trip -------------------------------------------
@@ -327,8 +327,8 @@ def _sparse_clips(draw) -> KeyframedClip:
 @given(kclip=_sparse_clips(), suffix=st.sampled_from([".glb", ".gltf"]))
 def test_round_trip_property(tmp_path: Path, kclip: KeyframedClip, suffix: str) -> None:
     out = tmp_path / f"p{suffix}"
-    api.write(out, kclip, size_ratio=False)
-    back = api.read(out)
+    conversion.write(out, kclip, size_ratio=False)
+    back = conversion.read(out)
     assert isinstance(back, KeyframedClip)
     assert back.skeleton.names == kclip.skeleton.names and back.num_frames == kclip.num_frames
     np.testing.assert_array_equal(back.keys, kclip.keys)
@@ -348,9 +348,9 @@ def test_long_clip_keys_stay_on_the_grid(tmp_path: Path) -> None:
     kc = KeyframedClip(clip.skeleton, 120.0, F, keys, clip.rotations[:5], clip.translations[:5],
                        metadata={"unit": 0.01})
     out = tmp_path / "long.glb"
-    api.write(out, kc, size_ratio=False)
+    conversion.write(out, kc, size_ratio=False)
     _edit_glb_drop_extras(out)
-    back = api.read(out)  # fps inferred: 120 from the 1-frame gap... and the grid holds every key
+    back = conversion.read(out)  # fps inferred: 120 from the 1-frame gap... and the grid holds every key
     assert isinstance(back, KeyframedClip) and back.fps == 120.0 and back.num_frames == F
     np.testing.assert_array_equal(back.keys, keys)
 
@@ -374,15 +374,15 @@ def test_content_sniffing(tmp_path: Path, kclip: KeyframedClip) -> None:
     from mocapcompress_gltf import _sniff
 
     glb, gltf = tmp_path / "a.glb", tmp_path / "b.gltf"
-    api.write(glb, kclip)
-    api.write(gltf, kclip, embed=True)
+    conversion.write(glb, kclip)
+    conversion.write(gltf, kclip, embed=True)
     assert _sniff(glb.read_bytes()[:4096]) and _sniff(gltf.read_bytes()[:4096])
     assert not _sniff(b"HIERARCHY\nROOT Hips\n") and not _sniff(b'{"joints": [], "fps": 30}')
     long = tmp_path / "long.gltf"  # "asset" comes after kilobytes of accessors
     from mocapcompress.testing import make_skeleton
 
-    api.write(long, make_clip(frames=30, skeleton=make_skeleton(chain=6, branches=6)).keyframed([0, 9, 29]))
+    conversion.write(long, make_clip(frames=30, skeleton=make_skeleton(chain=6, branches=6)).keyframed([0, 9, 29]))
     assert b'"asset"' not in long.read_bytes()[:4096] and _sniff(long.read_bytes()[:4096])
     renamed = tmp_path / "clip.data"
     renamed.write_bytes(glb.read_bytes())
-    assert api.read(renamed).num_keys == kclip.num_keys  # no extension match: found by content
+    assert conversion.read(renamed).num_keys == kclip.num_keys  # no extension match: found by content

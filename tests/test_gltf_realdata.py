@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 from mocapcompress.model import KeyframedClip
 
 pytestmark = pytest.mark.realdata
@@ -26,10 +26,10 @@ def _bvh_files() -> list[str]:
 
 @pytest.mark.parametrize("name", _bvh_files())
 def test_bvh_to_gltf_reads_back_the_compressed_reconstruction(shared_data: Path, tmp_path: Path, name: str) -> None:
-    kclip, _ = api.compress(api.read(shared_data / "bvh" / name))
+    kclip, _ = conversion.compress(conversion.read(shared_data / "bvh" / name))
     out = tmp_path / (Path(name).stem + ".glb")
-    api.write(out, kclip)
-    back = api.read(out)
+    conversion.write(out, kclip)
+    back = conversion.read(out)
     assert isinstance(back, KeyframedClip)
     np.testing.assert_array_equal(back.keys, kclip.keys)
     assert back.skeleton.names == kclip.skeleton.names
@@ -44,8 +44,8 @@ def test_bvh_to_gltf_reads_back_the_compressed_reconstruction(shared_data: Path,
 def test_convert_05_06_is_ten_times_smaller_than_every_frame(shared_data: Path, tmp_path: Path) -> None:
     src = shared_data / "bvh" / "05_06.bvh"
     sparse, dense = tmp_path / "05_06.glb", tmp_path / "05_06_none.glb"
-    api.convert(src, sparse)
-    api.convert(src, dense, method="none")
+    conversion.convert(src, sparse)
+    conversion.convert(src, dense, method="none")
     ratio = dense.stat().st_size / sparse.stat().st_size
     assert ratio >= 10, f"only {ratio:.2f}x smaller"
     extras = summary(sparse)
@@ -60,10 +60,10 @@ def test_convert_05_06_is_ten_times_smaller_than_every_frame(shared_data: Path, 
 
 
 def test_unknown_unit_is_recorded(shared_data: Path, tmp_path: Path) -> None:
-    clip = api.read(shared_data / "bvh" / "05_06.bvh")
-    kclip = api.to_keyframed(replace(clip, metadata={k: v for k, v in clip.metadata.items() if k != "unit"}))
+    clip = conversion.read(shared_data / "bvh" / "05_06.bvh")
+    kclip = conversion.to_keyframed(replace(clip, metadata={k: v for k, v in clip.metadata.items() if k != "unit"}))
     out = tmp_path / "u.glb"
-    api.write(out, kclip.sample().keyframed([0, kclip.num_frames - 1]))
+    conversion.write(out, kclip.sample().keyframed([0, kclip.num_frames - 1]))
     info = summary(out)["mocapcompress:clip"]
     assert info["unit_from"].startswith("heuristic")
     height_m = kinematics.body_height(clip) * info["metres_per_unit"]

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 from mocapcompress import rotations as rot
 from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
@@ -56,7 +56,7 @@ def kclip() -> KeyframedClip:
 
 def test_nodes_skin_and_bind_pose(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "walk.glb"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     doc, blob = _doc(out)
     sk = kclip.skeleton
     J = sk.num_joints
@@ -89,7 +89,7 @@ def test_nodes_skin_and_bind_pose(tmp_path: Path, kclip: KeyframedClip) -> None:
 
 def test_one_shared_time_accessor_and_linear_channels(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "walk.glb"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     doc, blob = _doc(out)
     (anim,) = doc["animations"]
     inputs = {s["input"] for s in anim["samplers"]}
@@ -123,7 +123,7 @@ def test_constant_channels_are_written_on_the_node(tmp_path: Path) -> None:
     clip = Clip(clip.skeleton, clip.fps, rotations, clip.translations, metadata=clip.metadata)
     kclip = _keys(clip, 9)
     out = tmp_path / "c.gltf"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     doc, _ = _doc(out)
     animated = {(c["target"]["node"], c["target"]["path"]) for c in doc["animations"][0]["channels"]}
     assert (2, "rotation") not in animated
@@ -141,7 +141,7 @@ def test_scales_animated_where_they_change(tmp_path: Path) -> None:
     scales[:, 2] = [2.0, 1.0, 1.0]  # constant, not one: on the node
     clip = Clip(clip.skeleton, clip.fps, clip.rotations, clip.translations, scales, clip.metadata)
     out = tmp_path / "s.glb"
-    api.write(out, _keys(clip, 5))
+    conversion.write(out, _keys(clip, 5))
     doc, _ = _doc(out)
     scaled = [c["target"]["node"] for c in doc["animations"][0]["channels"] if c["target"]["path"] == "scale"]
     assert scaled == [1]
@@ -151,14 +151,14 @@ def test_scales_animated_where_they_change(tmp_path: Path) -> None:
 
 def test_units_metadata_option_and_heuristic(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "u.glb"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     doc, _ = _doc(out)
     info = doc["asset"]["extras"]["mocapcompress:clip"]
     assert info["metres_per_unit"] == 0.01 and info["unit_from"] == "metadata"
     root_t = np.asarray(doc["nodes"][0]["translation"])
     np.testing.assert_allclose(root_t, kclip.translations[0, 0] * 0.01, rtol=1e-6)
 
-    api.write(out, kclip, unit_scale="0.5")
+    conversion.write(out, kclip, unit_scale="0.5")
     doc, _ = _doc(out)
     assert doc["asset"]["extras"]["mocapcompress:clip"]["unit_from"] == "option"
     np.testing.assert_allclose(doc["nodes"][0]["translation"], kclip.translations[0, 0] * 0.5, rtol=1e-6)
@@ -170,18 +170,18 @@ def test_units_metadata_option_and_heuristic(tmp_path: Path, kclip: KeyframedCli
     c = Clip(sk, c.fps, c.rotations, c.translations, metadata={})
     height = kinematics.body_height(c)
     assert 100 < height < 250
-    api.write(out, c.keyframed([0, 9]))
+    conversion.write(out, c.keyframed([0, 9]))
     doc, _ = _doc(out)
     info = doc["asset"]["extras"]["mocapcompress:clip"]
     assert info["metres_per_unit"] == 0.01 and info["unit_from"].startswith("heuristic")
 
     with pytest.raises(OptionError, match="unit_scale"):
-        api.write(out, kclip, unit_scale=-1.0)
+        conversion.write(out, kclip, unit_scale=-1.0)
 
 
 def test_gltf_with_side_bin_and_embedded(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "my walk.gltf"
-    written = api.write(out, kclip)
+    written = conversion.write(out, kclip)
     assert {p.name for p in written} == {"my walk.gltf", "my walk.bin"}
     doc = json.loads(out.read_text())
     assert doc["buffers"][0]["uri"] == "my%20walk.bin"
@@ -189,7 +189,7 @@ def test_gltf_with_side_bin_and_embedded(tmp_path: Path, kclip: KeyframedClip) -
     assert not list(tmp_path.glob(".*part*")), "staged temporaries left behind"
 
     emb = tmp_path / "emb.gltf"
-    assert [p.name for p in api.write(emb, kclip, embed=True)] == ["emb.gltf"]
+    assert [p.name for p in conversion.write(emb, kclip, embed=True)] == ["emb.gltf"]
     doc_e, blob_e = _doc(emb)
     assert doc_e["buffers"][0]["uri"].startswith("data:application/octet-stream;base64,")
     assert blob_e == (tmp_path / "my walk.bin").read_bytes()
@@ -197,7 +197,7 @@ def test_gltf_with_side_bin_and_embedded(tmp_path: Path, kclip: KeyframedClip) -
 
 def test_glb_container_is_aligned(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "a.glb"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     raw = out.read_bytes()
     assert raw[:4] == b"glTF" and int.from_bytes(raw[4:8], "little") == 2
     assert int.from_bytes(raw[8:12], "little") == len(raw)
@@ -209,10 +209,10 @@ def test_glb_container_is_aligned(tmp_path: Path, kclip: KeyframedClip) -> None:
 
 def test_extras_carry_source_method_and_stats(tmp_path: Path) -> None:
     clip = make_clip(frames=50).with_metadata(source="walk.bvh")
-    kclip, _ = api.compress(clip, "uniform")
+    kclip, _ = conversion.compress(clip, "uniform")
     kclip = dataclasses.replace(kclip, metadata={**kclip.metadata, "compress:stats": {"max_error": 0.5}})
     out = tmp_path / "x.glb"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     extras = _doc(out)[0]["asset"]["extras"]
     assert extras["source"] == "walk.bvh"
     assert extras["compress:stats"] == {"max_error": 0.5}
@@ -224,11 +224,11 @@ def test_size_ratio_recorded(tmp_path: Path) -> None:
     clip = make_clip(frames=240)
     kclip = _keys(clip, 24)
     out = tmp_path / "r.glb"
-    api.write(out, kclip)
+    conversion.write(out, kclip)
     size = _doc(out)[0]["asset"]["extras"]["mocapcompress:size"]
     assert size["bytes"] == out.stat().st_size
     dense = tmp_path / "dense.glb"
-    api.write(dense, kclip.sample().keyframed(np.arange(240)), size_ratio=False)
+    conversion.write(dense, kclip.sample().keyframed(np.arange(240)), size_ratio=False)
     # estimated from the buffer layout: exact but for the JSON digits of counts and offsets
     assert abs(size["dense_bytes"] - dense.stat().st_size) < 100
     assert size["ratio"] == pytest.approx(dense.stat().st_size / out.stat().st_size, rel=5e-3)
@@ -240,7 +240,7 @@ def test_size_ratio_recorded(tmp_path: Path) -> None:
 
 def test_no_mesh_option(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "n.glb"
-    api.write(out, kclip, mesh="false")
+    conversion.write(out, kclip, mesh="false")
     doc, _ = _doc(out)
     assert "meshes" not in doc and len(doc["nodes"]) == kclip.num_joints
 
@@ -251,7 +251,7 @@ def test_several_roots_get_a_common_parent(tmp_path: Path) -> None:
     rots = rot.from_euler(np.linspace(0, 40, F)[:, None, None] * np.ones((F, 3, 3)), "ZYX")
     clip = Clip(sk, 10, rots, np.broadcast_to(sk.offsets, (F, 3, 3)), metadata={"unit": 1.0})
     out = tmp_path / "m.glb"
-    api.write(out, clip.keyframed([0, 2, 4]))
+    conversion.write(out, clip.keyframed([0, 2, 4]))
     doc, _ = _doc(out)
     assert doc["nodes"][3] == {"name": "skeleton", "children": [0, 1]}
     assert doc["skins"][0]["skeleton"] == 3
@@ -260,7 +260,7 @@ def test_several_roots_get_a_common_parent(tmp_path: Path) -> None:
 def test_single_frame_clip(tmp_path: Path) -> None:
     clip = make_clip(frames=1)
     out = tmp_path / "one.glb"
-    api.write(out, clip)
+    conversion.write(out, clip)
     doc, blob = _doc(out)
     anim = doc["animations"][0]
     assert len(anim["channels"]) >= 1
@@ -271,7 +271,7 @@ def test_missing_pygltflib(tmp_path: Path, kclip: KeyframedClip, monkeypatch: py
     monkeypatch.setitem(sys.modules, "pygltflib", None)
     out = tmp_path / "x.glb"
     with pytest.raises(MissingDependencyError, match=r"pip install 'mocapcompress\[gltf\]'"):
-        api.write(out, kclip)
+        conversion.write(out, kclip)
     assert not out.exists()
 
 
@@ -283,7 +283,7 @@ def test_non_finite_values_are_refused(tmp_path: Path, kclip: KeyframedClip) -> 
     bad = KeyframedClip(kclip.skeleton, kclip.fps, kclip.num_frames, kclip.keys, kclip.rotations, t)
     out = tmp_path / "x.glb"
     with pytest.raises(MocapError, match="translations has a non-finite value at key 3, joint 'root'"):
-        api.write(out, bad)
+        conversion.write(out, bad)
     assert not out.exists()
 
 
@@ -295,7 +295,7 @@ def test_unknown_interpolation_is_refused(tmp_path: Path, kclip: KeyframedClip, 
     step = KeyframedClip(kclip.skeleton, kclip.fps, kclip.num_frames, kclip.keys, kclip.rotations,
                          kclip.translations, interpolation="step")
     with pytest.raises(UnsupportedFeatureError, match="LINEAR or CUBICSPLINE keys; got 'step'"):
-        api.write(tmp_path / "c.glb", step)
+        conversion.write(tmp_path / "c.glb", step)
 
 
 @pytest.mark.parametrize("height, unit, name", [(26.0, 0.0254 / 0.45, "CMU"), (66.0, 0.0254, "in"),
@@ -317,7 +317,7 @@ def test_keys_float32_cannot_separate_are_refused(tmp_path: Path, kclip: Keyfram
     keys = [0, F - 3, F - 2, F - 1]
     long = KeyframedClip(kclip.skeleton, 120.0, F, keys, kclip.rotations[:4], kclip.translations[:4])
     with pytest.raises(UnsupportedFeatureError, match="too long for float32 key times at 120 fps"):
-        api.write(tmp_path / "l.glb", long, size_ratio=False)
+        conversion.write(tmp_path / "l.glb", long, size_ratio=False)
 
 
 @pytest.mark.parametrize("suffix, options", [(".glb", {"interpolation": "cubic"}), (".gltf", {}),
@@ -327,12 +327,12 @@ def test_every_frame_size_estimate_matches_the_real_file(tmp_path: Path, suffix:
 
     clip = make_clip(frames=300)
     embed = options.get("embed", False)
-    kclip, _ = api.compress(clip, "uniform", ratio=0.05, fit=True, interpolation=options.get("interpolation", "linear"))
+    kclip, _ = conversion.compress(clip, "uniform", ratio=0.05, fit=True, interpolation=options.get("interpolation", "linear"))
     out = tmp_path / f"s{suffix}"
-    api.write(out, kclip, embed=embed) if suffix == ".gltf" else api.write(out, kclip)
+    conversion.write(out, kclip, embed=embed) if suffix == ".gltf" else conversion.write(out, kclip)
     estimate = asset_extras(out)["mocapcompress:size"]["dense_bytes"]
     dense = tmp_path / f"d{suffix}"
-    api.write(dense, kclip.sample(), size_ratio=False, **({"embed": embed} if suffix == ".gltf" else {}))
+    conversion.write(dense, kclip.sample(), size_ratio=False, **({"embed": embed} if suffix == ".gltf" else {}))
     real = sum(p.stat().st_size for p in tmp_path.iterdir() if p.name.startswith("d"))
     assert abs(estimate - real) <= max(100, 0.002 * real), (estimate, real)
 
@@ -344,5 +344,5 @@ def test_values_beyond_float32_are_refused_with_a_message(tmp_path: Path) -> Non
     huge = Clip(clip.skeleton, clip.fps, clip.rotations, t, metadata=clip.metadata)
     out = tmp_path / "h.glb"
     with pytest.raises(MocapError, match="cannot write glTF: translations has a value beyond 1e"):
-        api.write(out, huge)
+        conversion.write(out, huge)
     assert not out.exists()

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 import mocapcompress as mc
-from mocapcompress import api
+from mocapcompress import conversion
 from mocapcompress.errors import FormatError, MocapError, UnsupportedFeatureError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
-from mocapcompress.registry import get_registry
+from mocapcompress.host.registry import get_registry
 from mocapcompress.testing import make_clip
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
@@ -189,7 +189,7 @@ def test_model_refuses_absurd_rates() -> None:
 
 
 def test_read_refuses_a_sparse_clip_with_non_finite_keys(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """KeyframedClip may hold NaN (writers refuse it with their own message); api.read never returns one."""
+    """KeyframedClip may hold NaN (writers refuse it with their own message); conversion.read never returns one."""
     k = make_clip().keyframed([0, 30, 59])
     bad = k.translations.copy()
     bad[1, 2, 0] = np.nan

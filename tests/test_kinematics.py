@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mocapcompress import api, kinematics
+from mocapcompress import conversion, kinematics
 
 SHARED_BVH = sorted((Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bvh").glob("*.bvh"))
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
@@ -79,7 +79,7 @@ def reference_world_positions(path: Path) -> np.ndarray:
 
 
 def _check(path: Path) -> None:
-    clip = api.read(path)
+    clip = conversion.read(path)
     ours = kinematics.world_positions(clip)
     ref = reference_world_positions(path)
     assert ours.shape == ref.shape
@@ -94,7 +94,7 @@ def test_fixture_with_mixed_orders_matches_scipy() -> None:
 def test_hand_computed_chain() -> None:
     # Root at (0.5, 90, -1.5) rotated; the reference and the project must agree, and the
     # spine must sit 10 units from the root along the root's rotated +Y axis.
-    clip = api.read(FIXTURES / "bvh_mixed_orders.bvh")
+    clip = conversion.read(FIXTURES / "bvh_mixed_orders.bvh")
     pos = kinematics.world_positions(clip)
     root_r = Rotation.from_euler("ZXY", [10, 20, 30], degrees=True)
     np.testing.assert_allclose(pos[0, 1], [0.5, 90, -1.5] + root_r.apply([0, 10, 0]), atol=1e-12)
@@ -110,4 +110,4 @@ def test_world_positions_match_scipy_on_real_files(path: Path) -> None:
 def test_body_height_is_the_first_pose_extent(shared_data: Path) -> None:
     path = shared_data / "bvh" / "02_01.bvh"
     ref = reference_world_positions(path)[0]
-    assert kinematics.body_height(api.read(path)) == pytest.approx(float(np.max(ref.max(0) - ref.min(0))), rel=1e-12)
+    assert kinematics.body_height(conversion.read(path)) == pytest.approx(float(np.max(ref.max(0) - ref.min(0))), rel=1e-12)

@@ -11,10 +11,10 @@ import pytest
 
 pytest.importorskip("matplotlib", reason="the 'plot' extra is part of the test environment")
 
-from mocapcompress import api
+from mocapcompress import conversion
 from mocapcompress.cli import main
-from mocapcompress.compress import compress
-from mocapcompress.compress.saliency import saliency_analysis
+from mocapcompress.compression.pipeline import compress
+from mocapcompress.compression.methods.saliency import saliency_analysis
 from mocapcompress.plot.data import saliency_data
 from mocapcompress.testing import make_clip
 from test_plot_images import assert_png, assert_svg
@@ -43,7 +43,7 @@ def run(*argv: str) -> tuple[int, str, str]:
 @pytest.fixture
 def bvh(tmp_path: Path) -> Path:
     path = tmp_path / "synthetic.bvh"
-    api.write(path, make_clip(frames=160, fps=40.0, seed=11))
+    conversion.write(path, make_clip(frames=160, fps=40.0, seed=11))
     return path
 
 
@@ -53,14 +53,14 @@ def test_saliency_command(tmp_path: Path, bvh: Path) -> None:
                          "--width", "700", "--height", "450", "--dpi", "90")
     assert code == 0, err
     assert_png(out_png, 700, 450)
-    clip = api.read(bvh)
+    clip = conversion.read(bvh)
     d = saliency_data(clip, "b0_j1", "Xrotation")
     assert f"wrote {out_png}: b0_j1.Xrot, {len(d.runs)} candidate clusters" in out
     assert f"of {saliency_analysis(clip).keys.size} keys" in out
 
 
 def test_saliency_options_and_ratio(tmp_path: Path, bvh: Path) -> None:
-    clip = api.read(bvh)
+    clip = conversion.read(bvh)
     code, out, err = run("saliency", str(bvh), "--joint", "root", "--sigma", "0.1", "--ratio", "0.2",
                          "--compress-option", "smooth_extrema=false", "-o", str(tmp_path / "s.svg"))
     assert code == 0, err
@@ -89,7 +89,7 @@ def test_error_command(tmp_path: Path, bvh: Path) -> None:
                          "-o", str(tmp_path / "e.png"), "--width", "640", "--height", "360")
     assert code == 0, err
     assert_png(tmp_path / "e.png", 640, 360)
-    clip = api.read(bvh)
+    clip = conversion.read(bvh)
     stats = [compress(clip, m, ratio=0.1)[1] for m in ("saliency", "uniform")]
     assert f"{stats[0].num_keys} keys each" in out
     # The file has no unit: errors are in % of body height, as the stats give them.
@@ -101,12 +101,12 @@ def test_poses_command_dense_and_sparse(tmp_path: Path, bvh: Path) -> None:
     code, out, err = run("poses", str(bvh), "--max-poses", "5", "-o", str(tmp_path / "p.png"))
     assert code == 0, err
     assert_png(tmp_path / "p.png", 1200, 800, min_ink=0.005)  # thin stick figures: little ink
-    keys = compress(api.read(bvh))[0].num_keys
+    keys = compress(conversion.read(bvh))[0].num_keys
     assert f"5 of {keys} key poses" in out
     # A sparse file (BVH + sidecar) shows its own keys.
     sparse = tmp_path / "sparse.bvh"
-    kclip, _ = compress(api.read(bvh), "uniform", num_keys=7)
-    api.write(sparse, kclip)
+    kclip, _ = compress(conversion.read(bvh), "uniform", num_keys=7)
+    conversion.write(sparse, kclip)
     code, out, err = run("poses", str(sparse), "-o", str(tmp_path / "q.png"))
     assert code == 0, err
     assert "7 of 7 key poses" in out
@@ -172,7 +172,7 @@ def test_readme_pictures_come_from_the_documented_commands(tmp_path: Path, monke
         diff = np.abs(fresh - mpimg.imread(committed)).mean()
         assert diff < 0.01, f"{committed} is stale (mean pixel difference {diff:.3f}): rerun docs/plots.md's commands"
     # The wave (frames ~100-150) is where the right arm's saliency clusters are.
-    d = saliency_data(api.read(WALK), "RightArm", "Zrotation")
+    d = saliency_data(conversion.read(WALK), "RightArm", "Zrotation")
     assert d.runs.size and np.any((d.picks > 100) & (d.picks < 150))
 
 
@@ -180,7 +180,7 @@ def test_readme_pictures_come_from_the_documented_commands(tmp_path: Path, monke
 def test_tiny_bvh_fixtures(tmp_path: Path, fixtures_dir: Path, name: str) -> None:
     """Two- and three-frame files still make valid pictures (no clusters, first and last keys)."""
     path = fixtures_dir / name
-    clip = api.read(path)
+    clip = conversion.read(path)
     for kind in ("saliency", "error", "poses"):
         target = tmp_path / f"{kind}.png"
         code, out, err = run(kind, str(path), "-o", str(target), "--width", "400", "--height", "300")
@@ -192,7 +192,7 @@ def test_tiny_bvh_fixtures(tmp_path: Path, fixtures_dir: Path, name: str) -> Non
 @pytest.mark.realdata
 def test_real_cmu_walk(tmp_path: Path, shared_data: Path) -> None:
     path = sorted((shared_data / "bvh").rglob("*.bvh"))[0]
-    clip = api.read(path)
+    clip = conversion.read(path)
     for kind in ("saliency", "error", "poses"):
         target = tmp_path / f"{kind}.png"
         code, out, err = run(kind, str(path), "-o", str(target))

@@ -7,15 +7,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocapcompress import api, kinematics
-from mocapcompress.compress import compress
-from mocapcompress.compress.budget import budget_count
-from mocapcompress.compress.curves import motion_curves
-from mocapcompress.compress.saliency import DEFAULTS, curve_saliency, saliency_analysis
+from mocapcompress import conversion, kinematics
+from mocapcompress.compression.pipeline import compress
+from mocapcompress.compression.budget import budget_count
+from mocapcompress.compression.curves import motion_curves
+from mocapcompress.compression.methods.saliency import DEFAULTS, curve_saliency, saliency_analysis
 from mocapcompress.errors import OptionError
 from mocapcompress.metrics import joint_errors
 from mocapcompress.plot.data import (
-    curve_channels, error_data, most_informative_joint, pick_poses, poses_data, saliency_data,
+    curve_channels,
+    error_data,
+    most_informative_joint,
+    pick_poses,
+    poses_data,
+    saliency_data,
 )
 from mocapcompress.testing import make_clip
 
@@ -29,8 +34,8 @@ def clip():
 def bvh_clip(tmp_path: Path):
     """A synthetic clip through the BVH writer and reader (Euler channels, as real files have)."""
     path = tmp_path / "synthetic.bvh"
-    api.write(path, make_clip(frames=200, fps=50.0, seed=7))
-    return api.read(path)
+    conversion.write(path, make_clip(frames=200, fps=50.0, seed=7))
+    return conversion.read(path)
 
 
 def _direct(clip, label, **options):

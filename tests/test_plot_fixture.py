@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mocapcompress import api
+from mocapcompress import conversion
 from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, Skeleton
 
@@ -104,7 +104,7 @@ def make_walk(frames: int = 180, fps: float = 60.0) -> Clip:
 
 
 def write_walk(path: Path = WALK) -> Path:
-    api.write(path, make_walk())
+    conversion.write(path, make_walk())
     return path
 
 
@@ -116,7 +116,7 @@ def test_bundled_walk_is_what_the_generator_writes(tmp_path: Path) -> None:
 def test_bundled_walk_reads_as_the_generated_clip() -> None:
     from mocapcompress.testing import assert_poses_close
 
-    back = api.read(WALK)
+    back = conversion.read(WALK)
     assert back.num_frames == 180 and back.fps == 60.0
     assert_poses_close(make_walk(), back, rel=1e-5)
 

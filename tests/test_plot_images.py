@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("matplotlib", reason="the 'plot' extra is part of the test environment")  # noqa: E402
 import matplotlib.image as mpimg
 
-from mocapcompress.compress import compress
+from mocapcompress.compression.pipeline import compress
 from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
 from mocapcompress.plot import plot_error, plot_poses, plot_saliency
 from mocapcompress.plot.report import report_data, write_report

@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 import mocapcompress as mc
-from mocapcompress import plugins
+from mocapcompress.host import manager as plugins
 from mocapcompress.cli import main
 from mocapcompress.errors import PluginError
-from mocapcompress.registry import get_registry
+from mocapcompress.host.registry import get_registry
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -89,7 +89,7 @@ def test_plugins_command_lists_failures(site: Path, capsys: pytest.CaptureFixtur
     assert main(["plugins"]) == 0
     out = capsys.readouterr().out
     assert "broken" in out and "FAILED" in out and "no_such_module_xyz" in out
-    assert "mocapcompress.compress.builtin" in out
+    assert "mocapcompress.compression.methods.builtin" in out
 
 
 def test_disable_env_blocks_plugin(site: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -202,12 +202,12 @@ def test_formats_lists_the_providing_plugin(capsys: pytest.CaptureFixture[str]) 
     rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
     assert "mocapcompress-bvh" in rows["bvh"] and ".bvh" in rows["bvh"]
     assert "mocapcompress-gltf" in rows["gltf"] and ".glb" in rows["gltf"]
-    assert "mocapcompress.compress.builtin" in rows["saliency"]
+    assert "mocapcompress.compression.methods.builtin" in rows["saliency"]
 
 
 def test_plugins_lists_versions_and_hooks(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["plugins"]) == 0
     rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
     for name, hooks in (("mocapcompress-bvh", "mocap_readers, mocap_writers"), ("mocapcompress-asfamc", "mocap_readers"),
-                        ("mocapcompress.compress.builtin", "mocap_compressors")):
+                        ("mocapcompress.compression.methods.builtin", "mocap_compressors")):
         assert f"mocapcompress {mc.__version__}" in rows[name] and rows[name].rstrip().endswith(hooks), rows[name]

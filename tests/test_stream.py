@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocapcompress import api
-from mocapcompress.compress.stream import StreamSelector, compress_stream, latency_frames, local_saliency_keys
+from mocapcompress import conversion
+from mocapcompress.compression.stream import (
+    StreamSelector,
+    compress_stream,
+    latency_frames,
+    local_saliency_keys,
+)
 from mocapcompress.model import Clip
 from mocapcompress.testing import make_clip
 
@@ -92,11 +97,11 @@ def test_angles_that_wrap_stream_identically() -> None:
 
 @pytest.mark.realdata
 def test_stream_equals_offline_on_a_cmu_clip(shared_data) -> None:
-    clip = api.read(shared_data / "bvh" / "05_06.bvh")
+    clip = conversion.read(shared_data / "bvh" / "05_06.bvh")
     _check(clip, "random")
 
 
 def test_registered_as_a_compressor() -> None:
     clip = make_clip(frames=300, fps=60)
-    kclip, _ = api.compress(clip, "saliency-local")
+    kclip, _ = conversion.compress(clip, "saliency-local")
     np.testing.assert_array_equal(kclip.keys, local_saliency_keys(clip))

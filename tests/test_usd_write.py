@@ -268,7 +268,7 @@ def test_plugin_import_does_not_load_pxr_and_missing_pxr_is_reported(tmp_path: P
     code = f"""
 import sys
 import mocapcompress_usd, mocapcompress
-from mocapcompress.registry import get_registry
+from mocapcompress.host.registry import get_registry
 get_registry()
 assert "pxr" not in sys.modules, "pxr imported at plugin import"
 sys.modules["pxr"] = None  # as if usd-core were not installed

@@ -16,8 +16,8 @@ drawn; without it the drawing functions raise
 
 from __future__ import annotations
 
-from .error import plot_error
-from .poses import plot_poses
-from .saliency import plot_saliency
+from mocapcompress.plot.error import plot_error
+from mocapcompress.plot.poses import plot_poses
+from mocapcompress.plot.saliency import plot_saliency
 
 __all__ = ["plot_saliency", "plot_error", "plot_poses"]

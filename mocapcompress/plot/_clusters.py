@@ -1,6 +1,6 @@
 """Steps 3 and 4 of the saliency method for drawing: each curve's candidate clusters and their picks.
 
-:func:`~mocapcompress.compress.saliency.saliency_analysis` keeps only the
+:func:`~mocapcompress.compression.methods.saliency.saliency_analysis` keeps only the
 union of the picks; the pictures need them per curve, with the runs they
 came from. Same rules, vectorised over all curves: the tests check that the
 union of the picks here equals the method's candidates.
@@ -41,7 +41,7 @@ def clusters(values: NDArray[np.float64], S: NDArray[np.float64], smooth: NDArra
     A run nominates its first frame of highest score, where an extremum of
     the (smoothed) curve outranks any saliency (``ext + rel / (1 + rel)``).
     Curves whose saliency is numerically zero get no runs, as in
-    :func:`~mocapcompress.compress.saliency.saliency_analysis`.
+    :func:`~mocapcompress.compression.methods.saliency.saliency_analysis`.
     """
     C, F = S.shape
     mean = S.mean(axis=1)

@@ -11,8 +11,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from ..atomic import OutputStage
-from ..errors import MissingDependencyError, MocapError, OptionError
+from mocapcompress.atomic import OutputStage
+from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
 
 __all__ = ["require_matplotlib", "new_figure", "save_figure", "check_size", "frame_window", "FORMATS"]
 

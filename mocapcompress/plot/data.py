@@ -23,14 +23,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import kinematics
-from ..compress import compress
-from ..compress.curves import motion_curves
-from ..compress.saliency import DEFAULTS, curve_saliency, saliency_analysis
-from ..errors import OptionError
-from ..metrics import CompressionStats, joint_errors
-from ..model import Clip, KeyframedClip
-from ._clusters import clusters as _clusters
+from mocapcompress import kinematics
+from mocapcompress.compression.pipeline import compress
+from mocapcompress.compression.curves import motion_curves
+from mocapcompress.compression.methods.saliency import DEFAULTS, curve_saliency, saliency_analysis
+from mocapcompress.errors import OptionError
+from mocapcompress.metrics import CompressionStats, joint_errors
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.plot._clusters import clusters as _clusters
 
 __all__ = [
     "SaliencyData", "saliency_data", "curve_channels", "most_informative_joint",
@@ -55,7 +55,7 @@ class SaliencyData:
     Attributes
     ----------
     label : str
-        The curve's label in :func:`~mocapcompress.compress.curves.motion_curves`
+        The curve's label in :func:`~mocapcompress.compression.curves.motion_curves`
         (``"hip.Xrot"``).
     channel : str
         BVH-style channel name (``"Xrotation"``, ``"Yposition"``).

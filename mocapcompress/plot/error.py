@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from ..model import Clip, KeyframedClip
-from ._figure import frame_window, new_figure, save_figure
-from .data import ErrorData, error_data
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.plot._figure import frame_window, new_figure, save_figure
+from mocapcompress.plot.data import ErrorData, error_data
 
 __all__ = ["draw_error", "plot_error", "UNIT_LABELS"]
 

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from ..model import KeyframedClip
-from ._figure import new_figure, save_figure
-from .data import PosesData, poses_data
+from mocapcompress.model import KeyframedClip
+from mocapcompress.plot._figure import new_figure, save_figure
+from mocapcompress.plot.data import PosesData, poses_data
 
 __all__ = ["draw_poses", "plot_poses", "grid_shape"]
 

@@ -14,15 +14,22 @@ import html
 import os
 from pathlib import Path
 
-from ..atomic import OutputStage
-from ..compress.saliency import DEFAULTS
-from ..errors import MocapError
-from ..metrics import CompressionStats, stats_rows
-from ..model import Clip, KeyframedClip
-from ._figure import new_figure, output_format, save_figure, to_bytes
-from .data import ErrorData, SaliencyData, error_unit, method_error, most_informative_joint, saliency_data
-from .error import draw_error
-from .saliency import draw_saliency
+from mocapcompress.atomic import OutputStage
+from mocapcompress.compression.methods.saliency import DEFAULTS
+from mocapcompress.errors import MocapError
+from mocapcompress.metrics import CompressionStats, stats_rows
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.plot._figure import new_figure, output_format, save_figure, to_bytes
+from mocapcompress.plot.data import (
+    ErrorData,
+    SaliencyData,
+    error_unit,
+    method_error,
+    most_informative_joint,
+    saliency_data,
+)
+from mocapcompress.plot.error import draw_error
+from mocapcompress.plot.saliency import draw_saliency
 
 __all__ = ["write_report", "report_data"]
 

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..model import Clip, KeyframedClip
-from ._figure import frame_window, new_figure, save_figure
-from .data import SaliencyData, saliency_data
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.plot._figure import frame_window, new_figure, save_figure
+from mocapcompress.plot.data import SaliencyData, saliency_data
 
 __all__ = ["draw_saliency", "plot_saliency"]
 

@@ -6,7 +6,7 @@ See ``docs/formats/bvh.md`` for conventions, options and the sparse-BVH sidecar.
 
 from __future__ import annotations
 
-from mocapcompress.hookspecs import Option, Reader, Writer, hookimpl
+from mocapcompress.host.hookspecs import Option, Reader, Writer, hookimpl
 
 from ._read import read_bvh, sniff
 from ._sidecar import sidecar_path

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..model import Clip
+from mocapcompress.model import Clip
 
 __all__ = ["uniform_keys", "evenly_spaced"]
 

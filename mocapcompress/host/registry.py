@@ -13,9 +13,9 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Generic, TypeVar
 
-from .errors import PluginError, UnknownFormatError
-from .hookspecs import Compressor, Reader, Writer
-from .plugins import get_plugin_manager, record_failure
+from mocapcompress.errors import PluginError, UnknownFormatError
+from mocapcompress.host.hookspecs import Compressor, Reader, Writer
+from mocapcompress.host.manager import get_plugin_manager, record_failure
 
 __all__ = ["Registry", "Provided", "get_registry"]
 

@@ -13,8 +13,14 @@ import argparse
 from pathlib import Path
 from typing import Any, TextIO
 
-from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, route_options, traceback_flag
-from .options import parse_option_pairs
+from mocapcompress.cli.common import (
+    add_compression_arguments,
+    compress_options,
+    reader_shortcuts,
+    route_options,
+    traceback_flag,
+)
+from mocapcompress.host.options import parse_option_pairs
 
 __all__ = ["add_parser", "run"]
 
@@ -67,8 +73,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
     """(read options, write options): ``-o`` pairs go to whichever declares them, as for ``convert``."""
-    from .batch_plan import writer_for_batch
-    from .registry import get_registry
+    from mocapcompress.batching.plan import writer_for_batch
+    from mocapcompress.host.registry import get_registry
 
     pairs = parse_option_pairs(args.option)
     if not pairs:
@@ -81,8 +87,8 @@ def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, 
 
 def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Run a parsed ``batch`` command; progress and the summary go to ``err``."""
-    from .batch import batch
-    from .progress import make_progress
+    from mocapcompress.batching.run import batch
+    from mocapcompress.batching.progress import make_progress
 
     read_opts, write_opts = _route_options(args)
     results = batch(

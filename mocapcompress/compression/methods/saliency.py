@@ -32,8 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
-from ..model import Clip
-from .curves import DEFAULT_ORDER, curve_blocks
+from mocapcompress.model import Clip
+from mocapcompress.compression.curves import DEFAULT_ORDER, curve_blocks
 
 __all__ = ["SaliencyResult", "saliency_analysis", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS"]
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import kinematics
-from ..model import Clip
+from mocapcompress import kinematics
+from mocapcompress.model import Clip
 
 __all__ = ["pose_curve", "world_positions_chunked", "chord_error", "single_frame_errors"]
 

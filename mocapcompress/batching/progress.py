@@ -1,6 +1,6 @@
 """Showing a batch: a progress bar on a terminal, plain log lines otherwise, a summary at the end.
 
-Both reporters implement the protocol :func:`mocapcompress.batch.batch`
+Both reporters implement the protocol :func:`mocapcompress.batching.run.batch`
 calls: ``start(total)``, ``started(job)`` (when a job starts in-process or
 is handed to a pool process; Dask runs do not report starts), ``finished(result, done, total)``
 and ``close(results)``.
@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
 if TYPE_CHECKING:
-    from .batch import BatchResult, Job
+    from mocapcompress.batching.run import BatchResult, Job
 
 __all__ = ["TerminalProgress", "LogProgress", "make_progress", "summarize", "format_summary", "write_report"]
 

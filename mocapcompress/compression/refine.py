@@ -26,9 +26,9 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import kinematics
-from ..model import Clip, KeyframedClip
-from .posecurve import world_positions_chunked
+from mocapcompress import kinematics
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.compression.posecurve import world_positions_chunked
 
 __all__ = ["refine_keys", "frame_errors", "Builder"]
 

@@ -33,9 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import kinematics
-from ..model import Clip, KeyframedClip
-from .posecurve import world_positions_chunked
+from mocapcompress import kinematics
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.compression.posecurve import world_positions_chunked
 
 __all__ = ["Contacts", "foot_joints", "detect_contacts", "foot_slide", "enforce_contacts"]
 

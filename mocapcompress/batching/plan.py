@@ -26,11 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .errors import MocapError, OptionError, UnknownFormatError
-from .registry import get_registry
+from mocapcompress.errors import MocapError, OptionError, UnknownFormatError
+from mocapcompress.host.registry import get_registry
 
 if TYPE_CHECKING:
-    from .batch import BatchResult
+    from mocapcompress.batching.run import BatchResult
 
 __all__ = ["Job", "plan_jobs", "writer_for_batch", "settings_key", "Manifest", "OutputLock", "sweep_partials", "MANIFEST_NAME"]
 
@@ -155,7 +155,7 @@ def plan_jobs(
         For a source that names nothing, an unknown writer, a read option no
         reader declares, or no input at all.
     """
-    from .batch import BatchResult
+    from mocapcompress.batching.run import BatchResult
 
     reg = get_registry()
     writer, out_ext = writer_for_batch(to)

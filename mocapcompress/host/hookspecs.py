@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 import pluggy
 
 if TYPE_CHECKING:
-    from .model import Clip, KeyframedClip
+    from mocapcompress.model import Clip, KeyframedClip
 
 __all__ = ["hookspec", "hookimpl", "Option", "Reader", "Writer", "Compressor", "PROJECT"]
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..model import Clip
+from mocapcompress.model import Clip
 
 __all__ = ["MotionCurves", "motion_curves", "curve_blocks", "euler_curves", "joint_orders", "DEFAULT_ORDER"]
 

@@ -26,9 +26,9 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .. import rotations as rot
-from ..model import Clip, KeyframedClip, hermite_basis
-from .fit import segment_positions, solve_normal
+from mocapcompress import rotations as rot
+from mocapcompress.model import Clip, KeyframedClip, hermite_basis
+from mocapcompress.compression.fit import segment_positions, solve_normal
 
 __all__ = ["hermite_design", "fit_cubic"]
 

@@ -15,14 +15,21 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from . import __version__, api, cli_batch, cli_plot
-from .bench import DEFAULT_METHODS
-from .errors import MocapError, OptionError
-from .metrics import CompressionStats, stats_rows
-from .model import Clip, KeyframedClip
-from .cli_common import add_compression_arguments, compress_options, reader_shortcuts, route_options, traceback_flag
-from .options import parse_option_pairs
-from .units import guess_unit, known_unit
+from mocapcompress import __version__, conversion
+from mocapcompress.cli import batch as cli_batch, plot as cli_plot
+from mocapcompress.bench import DEFAULT_METHODS
+from mocapcompress.errors import MocapError, OptionError
+from mocapcompress.metrics import CompressionStats, stats_rows
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.cli.common import (
+    add_compression_arguments,
+    compress_options,
+    reader_shortcuts,
+    route_options,
+    traceback_flag,
+)
+from mocapcompress.host.options import parse_option_pairs
+from mocapcompress.units import guess_unit, known_unit
 
 __all__ = ["main", "build_parser"]
 
@@ -93,7 +100,7 @@ def format_stats(stats: CompressionStats) -> str:
 
 def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
     """(read options, write options) for ``convert``: each ``-o`` pair to whichever declares it."""
-    from .registry import get_registry
+    from mocapcompress.host.registry import get_registry
 
     reg = get_registry()
     reader = reg.reader_for(args.input, args.from_format).item
@@ -105,7 +112,7 @@ def _route_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, 
 def _cmd_convert(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     options = parse_option_pairs(args.option)  # malformed pairs fail before any file is opened
     read_opts, write_opts = _route_options(args) if options else (reader_shortcuts(args), {})
-    stats = api.convert(
+    stats = conversion.convert(
         args.input,
         args.output,
         from_format=args.from_format,
@@ -141,7 +148,7 @@ def _tree_lines(clip: Clip | KeyframedClip) -> list[str]:
 
 
 def _cmd_info(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
-    clip = api.read(args.input, args.from_format, **reader_shortcuts(args))
+    clip = conversion.read(args.input, args.from_format, **reader_shortcuts(args))
     sparse = isinstance(clip, KeyframedClip)
     frames = clip.num_frames
     duration = (frames - 1) / clip.fps
@@ -168,7 +175,7 @@ def _cmd_info(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 def _cmd_bench(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     import json
 
-    from . import bench
+    from mocapcompress import bench
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if not methods:
@@ -193,7 +200,7 @@ def _cmd_bench(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 
 
 def _cmd_formats(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
-    from .registry import get_registry
+    from mocapcompress.host.registry import get_registry
 
     reg = get_registry()
     for title, table in (("readers", reg.readers), ("writers", reg.writers), ("compressors", reg.compressors)):
@@ -205,7 +212,7 @@ def _cmd_formats(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
                 for key, opt in provided.item.options.items():
                     print(f"      {key}={opt.default!r} ({opt.type.__name__}): {opt.help}", file=out)
     if args.options:
-        from .compress import BEYOND_OPTIONS, HOST_OPTIONS
+        from mocapcompress.compression.pipeline import BEYOND_OPTIONS, HOST_OPTIONS
 
         print("options the host takes for every compressor (docs/algorithm.md, docs/beyond.md)", file=out)
         print("      " + ", ".join([*HOST_OPTIONS, *(f"{k}={v!r}" for k, v in BEYOND_OPTIONS.items())]), file=out)
@@ -213,7 +220,7 @@ def _cmd_formats(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 
 
 def _cmd_plugins(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
-    from .plugins import plugin_failures, plugin_infos
+    from mocapcompress.host.manager import plugin_failures, plugin_infos
 
     for info in plugin_infos():
         version = f"{info.distribution} {info.version}" if info.distribution else "(not installed)"

@@ -6,9 +6,9 @@ import argparse
 from collections.abc import Collection
 from typing import Any
 
-from .errors import OptionError
-from .hookspecs import Writer
-from .options import parse_option_pairs
+from mocapcompress.errors import OptionError
+from mocapcompress.host.hookspecs import Writer
+from mocapcompress.host.options import parse_option_pairs
 
 __all__ = ["add_compression_arguments", "compress_options", "reader_shortcuts", "route_options", "traceback_flag"]
 

@@ -31,8 +31,8 @@ from numpy.typing import NDArray
 from scipy.linalg import solveh_banded
 from scipy.sparse.linalg import splu
 
-from .. import rotations as rot
-from ..model import Clip, KeyframedClip
+from mocapcompress import rotations as rot
+from mocapcompress.model import Clip, KeyframedClip
 
 __all__ = ["segment_positions", "linear_basis", "solve_normal", "fit_linear", "quat_log", "quat_exp"]
 

@@ -8,14 +8,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from . import compress as _compress
-from .atomic import OutputStage
-from .errors import MocapError
-from .hookspecs import Reader
-from .metrics import CompressionStats, measure
-from .model import Clip, KeyframedClip
-from .options import resolve_options
-from .registry import get_registry
+from mocapcompress.compression import pipeline as _compress
+from mocapcompress.atomic import OutputStage
+from mocapcompress.errors import MocapError
+from mocapcompress.host.hookspecs import Reader
+from mocapcompress.metrics import CompressionStats, measure
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.host.options import resolve_options
+from mocapcompress.host.registry import get_registry
 
 __all__ = ["read", "write", "convert", "convert_files", "Conversion", "compress", "to_keyframed"]
 
@@ -159,7 +159,7 @@ def _write(path: Path, clip: Clip | KeyframedClip, format: str | None, inputs: t
 
 
 def compress(clip: Clip | KeyframedClip, method: str | None = None, **options: Any) -> tuple[KeyframedClip, CompressionStats]:
-    """Select key frames; see :func:`mocapcompress.compress.compress`.
+    """Select key frames; see :func:`mocapcompress.compression.pipeline.compress`.
 
     A :class:`KeyframedClip` is first sampled to its dense timeline.
     """
@@ -230,7 +230,7 @@ def convert_files(
     if dst.exists() and src.exists() and os.path.samefile(src, dst):
         raise MocapError(f"{dst}: refusing to write the output onto the input file")
     if report is not None:
-        from .plot.report import check_report_path
+        from mocapcompress.plot.report import check_report_path
 
         check_report_path(report)
     reader = _reader_for(src, from_format)  # once: content sniffing reads the file's head
@@ -244,7 +244,7 @@ def convert_files(
     inputs = _input_files(src, reader)
     outputs = _write(dst, kclip, to_format, inputs, dict(write_options or {}))
     if report is not None:
-        from .plot.report import write_report
+        from mocapcompress.plot.report import write_report
 
         if stats is None:  # a sparse input passed through: measure it against its own reconstruction
             stats = measure(kclip.sample(), kclip, method=str(kclip.metadata.get("compress:method", "input keys")))

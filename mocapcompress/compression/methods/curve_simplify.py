@@ -15,9 +15,9 @@ import heapq
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import kinematics
-from ..model import Clip
-from .posecurve import chord_error, pose_curve
+from mocapcompress import kinematics
+from mocapcompress.model import Clip
+from mocapcompress.compression.posecurve import chord_error, pose_curve
 
 __all__ = ["simplify_keys", "simplify_positions"]
 

@@ -4,9 +4,9 @@
 and returns a :class:`~mocapcompress.model.KeyframedClip` with the
 :class:`~mocapcompress.metrics.CompressionStats` that measure it. Compressors
 are plugins (``mocap_compressors``); the built-in ones live in
-:mod:`mocapcompress.compress.builtin`. The budget and error modes (``ratio``,
+:mod:`mocapcompress.compression.methods.builtin`. The budget and error modes (``ratio``,
 ``num_keys``, ``tolerance``) belong to the host and work with every
-compressor (:mod:`mocapcompress.compress.budget`).
+compressor (:mod:`mocapcompress.compression.budget`).
 
 Beyond the paper (``docs/beyond.md``), also host options for every compressor:
 ``refine`` (error-driven key placement at the same count), ``contacts`` with
@@ -22,11 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import OptionError
-from ..metrics import CompressionStats, measure
-from ..model import Clip, KeyframedClip
-from ..options import parse_bool, resolve_options
-from .budget import budget_count, select_keys
+from mocapcompress.errors import OptionError
+from mocapcompress.metrics import CompressionStats, measure
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.host.options import parse_bool, resolve_options
+from mocapcompress.compression.budget import budget_count, select_keys
 
 __all__ = ["compress", "select", "DEFAULT_METHOD", "HOST_OPTIONS", "BEYOND_OPTIONS", "builder"]
 
@@ -54,11 +54,11 @@ def beyond_options(options: dict[str, Any]) -> dict[str, Any]:
 def builder(fit: bool, interpolation: str) -> Any:
     """``build(clip, keys) -> KeyframedClip`` for these options."""
     if interpolation == "cubic":
-        from .cubic import fit_cubic
+        from mocapcompress.compression.cubic import fit_cubic
 
         return lambda clip, keys: fit_cubic(clip, keys, fit_values=fit)
     if fit:
-        from .fit import fit_linear
+        from mocapcompress.compression.fit import fit_linear
 
         return fit_linear
     return lambda clip, keys: clip.keyframed(keys)
@@ -78,7 +78,7 @@ def select(clip: Clip, method: str | None = None, **options: Any) -> tuple[np.nd
     params : dict
         Its resolved options plus the host mode given (``ratio``, ``num_keys`` or ``tolerance``).
     """
-    from ..registry import get_registry
+    from mocapcompress.host.registry import get_registry
 
     name = method or DEFAULT_METHOD
     provided = get_registry().compressor(name)
@@ -135,16 +135,16 @@ def compress(
         Largest world joint error allowed at any frame: ``"1cm"``, ``"5mm"``,
         ``"0.5%"`` of body height, or a number in scene units.
     fit : bool, optional
-        Optimised key values (:func:`~mocapcompress.compress.fit.fit_linear`).
+        Optimised key values (:func:`~mocapcompress.compression.fit.fit_linear`).
         With ``tolerance``, keys are added until the fitted playback is
         within the bound too (for ``cubic``, also grown from the compressor's
         own keys; the smaller key set wins).
     refine : bool, optional
         Error-driven key placement at the same count
-        (:func:`~mocapcompress.compress.refine.refine_keys`).
+        (:func:`~mocapcompress.compression.refine.refine_keys`).
     interpolation : {"linear", "cubic"}, optional
         ``cubic``: Hermite tangents fitted by least squares
-        (:func:`~mocapcompress.compress.cubic.fit_cubic`).
+        (:func:`~mocapcompress.compression.cubic.fit_cubic`).
     contacts : bool, optional
         Add keys so planted feet slide at most ``slide_tolerance`` (same forms
         as ``tolerance``; default ``0.5%`` of body height).
@@ -166,21 +166,21 @@ def compress(
     reshaped = extra["fit"] or extra["interpolation"] != "linear" or extra["contacts"]
     truth = bound = None
     if extra["refine"] or extra["contacts"] or ("tolerance" in params and reshaped):
-        from .budget import parse_tolerance
-        from .posecurve import world_positions_chunked
+        from mocapcompress.compression.budget import parse_tolerance
+        from mocapcompress.compression.posecurve import world_positions_chunked
 
         truth = world_positions_chunked(clip)
         if "tolerance" in params:  # plain tolerance mode was fully met by select()
             bound = parse_tolerance(params["tolerance"], clip, truth)
     if extra["refine"]:
-        from .refine import refine_keys
+        from mocapcompress.compression.refine import refine_keys
 
         keys = refine_keys(clip, keys, build=build, truth=truth)
     if bound is not None and (extra["fit"] or extra["interpolation"] != "linear"):
         # The host met the bound with the original poses; hold it for the fitted playback too.
         # Cubic playback usually needs far fewer keys: also grow the compressor's own keys until
         # it is within the bound, and keep the smaller set.
-        from .refine import hold_tolerance
+        from mocapcompress.compression.refine import hold_tolerance
 
         keys = hold_tolerance(clip, keys, build, bound, truth)
         if extra["interpolation"] == "cubic":
@@ -190,12 +190,12 @@ def compress(
     slide_bound = None
     if extra["contacts"]:
         # After the tolerance stage, so the contact keys are added to the set that is kept.
-        from .contacts import enforce_contacts
+        from mocapcompress.compression.contacts import enforce_contacts
 
         slide_bound = parse_tolerance(extra["slide_tolerance"], clip, truth, what="slide_tolerance")
         keys = enforce_contacts(clip, keys, build, slide_bound, truth=truth)
         if bound is not None:
-            from .refine import hold_tolerance
+            from mocapcompress.compression.refine import hold_tolerance
 
             keys = hold_tolerance(clip, keys, build, bound, truth)  # new keys move fitted values too
     meta = {"compress:method": name, "compress:params": {**params, **changed}}

@@ -7,8 +7,8 @@ file. A file that fails is recorded with a one-line reason and the batch goes
 on (unless ``fail_fast``).
 
 Nothing half-written survives: every output is staged and renamed by
-:func:`mocapcompress.api.write`, and a completion record
-(:class:`~mocapcompress.batch_plan.Manifest`) says which outputs a finished
+:func:`mocapcompress.conversion.write`, and a completion record
+(:class:`~mocapcompress.batching.plan.Manifest`) says which outputs a finished
 job produced, so ``resume`` never trusts a file merely because it exists.
 """
 
@@ -24,9 +24,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from . import api
-from .batch_plan import Job, Manifest, OutputLock, plan_jobs, settings_key, sweep_partials
-from .errors import MissingDependencyError, MocapError
+from mocapcompress import conversion
+from mocapcompress.batching.plan import Job, Manifest, OutputLock, plan_jobs, settings_key, sweep_partials
+from mocapcompress.errors import MissingDependencyError, MocapError
 
 __all__ = ["BatchResult", "Job", "batch", "run_job"]
 
@@ -100,7 +100,7 @@ def run_job(job: Job) -> BatchResult:
     start = time.perf_counter()
     try:
         Path(job.dst).parent.mkdir(parents=True, exist_ok=True)
-        done = api.convert_files(
+        done = conversion.convert_files(
             job.src,
             job.dst,
             to_format=job.to,
@@ -275,7 +275,7 @@ def batch(
         Writer name (or one of its extensions, such as ``glb``); outputs get
         the writer's first extension.
     method, **compress_options
-        Passed to :func:`mocapcompress.api.convert` for every file.
+        Passed to :func:`mocapcompress.conversion.convert` for every file.
     jobs : int, optional
         Worker processes (default ``os.cpu_count()``); 1 runs in this process.
         With ``dask="local"`` the number of Dask workers (default 2).
@@ -295,7 +295,7 @@ def batch(
         no reader declares is an error).
     progress : object, optional
         Something with ``start(total)``, ``started(job)``, ``finished(result,
-        done, total)`` and ``close(results)`` (see :mod:`mocapcompress.progress`),
+        done, total)`` and ``close(results)`` (see :mod:`mocapcompress.batching.progress`),
         or a plain callable ``(result, done, total)``. The library prints
         nothing by itself.
 
@@ -356,7 +356,7 @@ def batch(
     final = [results[r.src, r.dst] for r in early] + [results[j.src, j.dst] for j in planned]
     reporter.close(final)
     if report is not None:
-        from .progress import write_report
+        from mocapcompress.batching.progress import write_report
 
         write_report(report, final)
     return final

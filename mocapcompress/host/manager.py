@@ -17,8 +17,8 @@ from importlib import metadata
 
 import pluggy
 
-from . import hookspecs
-from .hookspecs import PROJECT
+from mocapcompress.host import hookspecs
+from mocapcompress.host.hookspecs import PROJECT
 
 __all__ = [
     "PluginFailure", "PluginInfo", "get_plugin_manager", "plugin_failures", "plugin_infos", "record_failure", "reset",
@@ -27,7 +27,7 @@ __all__ = [
 DISABLE_ENV = "MOCAPCOMPRESS_DISABLE_PLUGINS"
 
 # The host's own compressors are registered directly, like pytest's built-ins.
-_INTERNAL_PLUGINS = ("mocapcompress.compress.builtin",)
+_INTERNAL_PLUGINS = ("mocapcompress.compression.methods.builtin",)
 
 
 @dataclass(frozen=True)
@@ -99,8 +99,8 @@ def record_failure(name: str, value: str, error: str) -> None:
 
 def plugin_failures() -> list[PluginFailure]:
     """Plugins that failed to import, or whose hooks raised, in the current manager."""
-    from .errors import PluginError
-    from .registry import get_registry
+    from mocapcompress.errors import PluginError
+    from mocapcompress.host.registry import get_registry
 
     try:
         get_registry()  # hooks run when the registry is built
@@ -137,6 +137,6 @@ def reset() -> None:
     get_plugin_manager.cache_clear()
     _dists.clear()
     _failures.clear()
-    from . import registry
+    from mocapcompress.host import registry
 
     registry.get_registry.cache_clear()

@@ -14,9 +14,9 @@ import heapq
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import kinematics
-from ..model import Clip
-from .posecurve import chord_error, pose_curve, single_frame_errors
+from mocapcompress import kinematics
+from mocapcompress.model import Clip
+from mocapcompress.compression.posecurve import chord_error, pose_curve, single_frame_errors
 
 __all__ = ["decimate_keys", "decimate_positions"]
 

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..hookspecs import Compressor, Option, hookimpl
-from ..model import Clip
-from .curve_simplify import simplify_keys
-from .decimate import decimate_keys
-from .saliency import DEFAULTS, saliency_keys, saliency_rank
-from .stream import local_saliency_keys
-from .uniform import uniform_keys
+from mocapcompress.host.hookspecs import Compressor, Option, hookimpl
+from mocapcompress.model import Clip
+from mocapcompress.compression.methods.curve_simplify import simplify_keys
+from mocapcompress.compression.methods.decimate import decimate_keys
+from mocapcompress.compression.methods.saliency import DEFAULTS, saliency_keys, saliency_rank
+from mocapcompress.compression.stream import local_saliency_keys
+from mocapcompress.compression.methods.uniform import uniform_keys
 
 
 def _keep_all(clip: Clip) -> NDArray[np.int64]:

@@ -13,10 +13,10 @@ import argparse
 from pathlib import Path
 from typing import Any, TextIO
 
-from .cli_common import traceback_flag
-from .errors import OptionError
-from .model import Clip, KeyframedClip
-from .options import parse_option_pairs, resolve_options
+from mocapcompress.cli.common import traceback_flag
+from mocapcompress.errors import OptionError
+from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.host.options import parse_option_pairs, resolve_options
 
 __all__ = ["add_parser", "run"]
 
@@ -122,19 +122,19 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _read(args: argparse.Namespace) -> Clip | KeyframedClip:
-    from . import api
+    from mocapcompress import conversion
 
     opts: dict[str, Any] = parse_option_pairs(args.read_option)
     if args.skeleton is not None:
         opts["skeleton"] = str(args.skeleton)
     if args.fps is not None:
         opts["fps"] = args.fps
-    return api.read(args.input, args.from_format, **opts)
+    return conversion.read(args.input, args.from_format, **opts)
 
 
 def _saliency_options(args: argparse.Namespace) -> dict[str, Any]:
     """The saliency options given on the command line, typed by the compressor's own schema."""
-    from .registry import get_registry
+    from mocapcompress.host.registry import get_registry
 
     given: dict[str, Any] = parse_option_pairs(args.compress_option)
     for key in ("sigma", "min_gap"):
@@ -157,9 +157,9 @@ def _dense(clip: Clip | KeyframedClip) -> Clip:
 
 
 def _cmd_saliency(args: argparse.Namespace, out: TextIO) -> int:
-    from .compress import compress
-    from .plot.data import most_informative_joint
-    from .plot.saliency import plot_saliency
+    from mocapcompress.compression.pipeline import compress
+    from mocapcompress.plot.data import most_informative_joint
+    from mocapcompress.plot.saliency import plot_saliency
 
     clip = _dense(_read(args))
     opts = _saliency_options(args)
@@ -175,7 +175,7 @@ def _cmd_saliency(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _cmd_error(args: argparse.Namespace, out: TextIO) -> int:
-    from .plot.error import plot_error
+    from mocapcompress.plot.error import plot_error
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if not methods:
@@ -189,8 +189,8 @@ def _cmd_error(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _cmd_poses(args: argparse.Namespace, out: TextIO) -> int:
-    from .compress import compress
-    from .plot.poses import plot_poses
+    from mocapcompress.compression.pipeline import compress
+    from mocapcompress.plot.poses import plot_poses
 
     clip = _read(args)
     opts = _saliency_options(args) if (args.method or "saliency") == "saliency" else {}

@@ -22,13 +22,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import kinematics
-from .. import rotations as rot
-from ..errors import OptionError
-from ..hookspecs import Compressor
-from ..model import Clip
-from .decimate import decimate_positions
-from .posecurve import world_positions_chunked
+from mocapcompress import kinematics
+from mocapcompress import rotations as rot
+from mocapcompress.errors import OptionError
+from mocapcompress.host.hookspecs import Compressor
+from mocapcompress.model import Clip
+from mocapcompress.compression.methods.decimate import decimate_positions
+from mocapcompress.compression.posecurve import world_positions_chunked
 
 __all__ = ["budget_count", "parse_tolerance", "select_keys", "refine_to_tolerance", "fill_to_count"]
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from .errors import OptionError
-from .hookspecs import Option
+from mocapcompress.errors import OptionError
+from mocapcompress.host.hookspecs import Option
 
 __all__ = ["resolve_options", "parse_option_pairs", "parse_bool"]
 
