@@ -17,13 +17,13 @@ from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.host.options import resolve_options
 from mocapcompress.host.registry import get_registry
 
-__all__ = ["read", "write", "convert", "convert_files", "Conversion", "compress", "to_keyframed"]
+__all__ = ["read", "write", "convert", "Conversion", "compress", "to_keyframed"]
 
 PathLike = str | os.PathLike[str]
 
 
 class Conversion(NamedTuple):
-    """What :func:`convert_files` did: its stats, the files it wrote and the files it read."""
+    """What :func:`convert` did: its stats, the files it wrote and the files it read."""
 
     stats: CompressionStats | None
     outputs: tuple[Path, ...]
@@ -178,36 +178,8 @@ def convert(
     write_options: dict[str, Any] | None = None,
     report: PathLike | None = None,
     **compress_options: Any,
-) -> CompressionStats | None:
-    """Read ``src``, compress it and write ``dst``.
-
-    A sparse input (a :class:`KeyframedClip`) keeps its own keys unless a
-    ``method`` (or budget option) is given. Takes the arguments of
-    :func:`convert_files`.
-
-    Returns
-    -------
-    CompressionStats or None
-        The stats of the compression; None when a sparse input was passed through.
-    """
-    return convert_files(src, dst, from_format=from_format, to_format=to_format, method=method,
-                         read_options=read_options, write_options=write_options, report=report,
-                         **compress_options).stats
-
-
-def convert_files(
-    src: PathLike,
-    dst: PathLike,
-    *,
-    from_format: str | None = None,
-    to_format: str | None = None,
-    method: str | None = None,
-    read_options: dict[str, Any] | None = None,
-    write_options: dict[str, Any] | None = None,
-    report: PathLike | None = None,
-    **compress_options: Any,
 ) -> Conversion:
-    """:func:`convert`, also returning every file written and every input file read.
+    """Read ``src``, compress it and write ``dst``.
 
     A sparse input (a :class:`KeyframedClip`) keeps its own keys unless a
     ``method`` (or budget option) is given.

@@ -212,7 +212,7 @@ def test_sparse_bvh_to_other_formats_keeps_the_original_timing(ext: str, module:
     src = tmp_path / "sparse.bvh"
     conversion.write(src, clip.keyframed([0, 10, 33, 60]))
     dst = tmp_path / f"out{ext}"
-    assert conversion.convert(src, dst) is None  # a sparse input passes through with its own keys
+    assert conversion.convert(src, dst).stats is None  # a sparse input passes through with its own keys
     back = conversion.read(dst)
     assert isinstance(back, KeyframedClip)
     assert back.keys.tolist() == [0, 10, 33, 60] and back.num_frames == 61 and back.fps == pytest.approx(30.0)

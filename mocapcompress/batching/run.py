@@ -100,7 +100,7 @@ def run_job(job: Job) -> BatchResult:
     start = time.perf_counter()
     try:
         Path(job.dst).parent.mkdir(parents=True, exist_ok=True)
-        done = conversion.convert_files(
+        done = conversion.convert(
             job.src,
             job.dst,
             to_format=job.to,

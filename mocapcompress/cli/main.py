@@ -122,7 +122,7 @@ def _cmd_convert(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         write_options=write_opts,
         report=args.report,
         **compress_options(args),
-    )
+    ).stats
     if args.stats and stats is not None:
         try:
             ratio = args.output.stat().st_size / args.input.stat().st_size

@@ -65,8 +65,7 @@ def convert_case(clip: str, setting: str, suffix: str, out_dir: Path) -> Iterato
 
     src = SHARED / clip
     dst = out_dir / (Path(clip).stem + suffix)
-    conversion = mc.conversion.convert_files(src, dst, **SETTINGS[setting]) if hasattr(mc, "conversion") \
-        else mc.conversion.convert_files(src, dst, **SETTINGS[setting])
+    conversion = mc.convert(src, dst, **SETTINGS[setting])
     for i, path in enumerate(conversion.outputs):
         role = "main" if i == 0 else path.name[len(dst.stem):]
         text = _usda_text_hash(path) if path.suffix == ".usdc" else ""
