@@ -8,7 +8,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mocapcompress.compression import pipeline as _compress
+from mocapcompress.compression.pipeline import compress, settings_of
+from mocapcompress.compression.settings import CompressionSettings
 from mocapcompress.atomic import OutputStage
 from mocapcompress.errors import MocapError
 from mocapcompress.host.hookspecs import Reader
@@ -158,22 +159,13 @@ def _write(path: Path, clip: Clip | KeyframedClip, format: str | None, inputs: t
     return written
 
 
-def compress(clip: Clip | KeyframedClip, method: str | None = None, **options: Any) -> tuple[KeyframedClip, CompressionStats]:
-    """Select key frames; see :func:`mocapcompress.compression.pipeline.compress`.
-
-    A :class:`KeyframedClip` is first sampled to its dense timeline.
-    """
-    dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
-    return _compress.compress(dense, method, **options)
-
-
 def convert(
     src: PathLike,
     dst: PathLike,
     *,
     from_format: str | None = None,
     to_format: str | None = None,
-    method: str | None = None,
+    method: str | CompressionSettings | None = None,
     read_options: dict[str, Any] | None = None,
     write_options: dict[str, Any] | None = None,
     report: PathLike | None = None,
@@ -186,6 +178,10 @@ def convert(
 
     Parameters
     ----------
+    method, **compress_options
+        A compressor name and its and the host's options (see :func:`compress`),
+        or complete :class:`~mocapcompress.compression.settings.CompressionSettings`;
+        checked before the input is read.
     report : str or PathLike, optional
         Also write the saliency and error plots of this conversion there
         (``.png``, ``.svg``, ``.pdf``, or ``.html`` with the images embedded;
@@ -205,13 +201,14 @@ def convert(
         from mocapcompress.plot.report import check_report_path
 
         check_report_path(report)
+    settings = settings_of(method, compress_options)  # a bad option fails before any file is read
     reader = _reader_for(src, from_format)  # once: content sniffing reads the file's head
     clip = _read_with(reader, src, dict(read_options or {}))
     stats: CompressionStats | None = None
     if isinstance(clip, KeyframedClip) and method is None and not compress_options:
         kclip = clip
     else:
-        kclip, stats = compress(clip, method, **compress_options)
+        kclip, stats = compress(clip, settings)
         kclip = _with_stats(kclip, stats, src)
     inputs = _input_files(src, reader)
     outputs = _write(dst, kclip, to_format, inputs, dict(write_options or {}))

@@ -1,4 +1,4 @@
-"""Forward kinematics, vectorised over frames (the only loop is over joints)."""
+"""Forward kinematics, vectorised over frames (the only loop is over joints), chunked over long clips."""
 
 from __future__ import annotations
 
@@ -6,9 +6,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
-from mocapcompress.model import Clip
+from mocapcompress.model import Clip, Skeleton
 
-__all__ = ["world_transforms", "world_positions", "body_height"]
+__all__ = ["world_transforms", "world_positions", "pose_positions", "body_height", "CHUNK"]
+
+#: Frames per forward-kinematics block: the handful of temporaries per joint stay in cache, so the
+#: cost per frame does not grow with the clip and memory beyond the output stays bounded.
+CHUNK = 4096
 
 
 def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -32,52 +36,98 @@ def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float6
     offsets.
     """
     if clip.scales is not None:
-        return _world_transforms_scaled(clip)
-    parents = clip.skeleton.parents
-    F, J = clip.num_frames, clip.num_joints
+        world, pos = _scaled(clip.skeleton.parents, clip.rotations, clip.translations, clip.scales)
+        return _rotation_part(world), pos
+    return _unscaled(clip.skeleton.parents, clip.rotations, clip.translations)
+
+
+def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64],
+              translations: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    F, J = rotations.shape[:2]
     world_rot = np.empty((F, J, 4))
     world_pos = np.empty((F, J, 3))
     for j in range(J):  # J is small (tens); each step is vectorised over all frames
         p = parents[j]
         if p < 0:
-            world_rot[:, j] = clip.rotations[:, j]
-            world_pos[:, j] = clip.translations[:, j]
+            world_rot[:, j] = rotations[:, j]
+            world_pos[:, j] = translations[:, j]
         else:
-            world_pos[:, j] = world_pos[:, p] + rot.rotate(world_rot[:, p], clip.translations[:, j])
-            world_rot[:, j] = rot.multiply(world_rot[:, p], clip.rotations[:, j])
+            world_pos[:, j] = world_pos[:, p] + rot.rotate(world_rot[:, p], translations[:, j])
+            world_rot[:, j] = rot.multiply(world_rot[:, p], rotations[:, j])
     return world_rot, world_pos
 
 
-def _world_transforms_scaled(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """World transforms with scales, through 3x3 matrices so non-uniform scales stay exact.
-
-    The rotation returned is the rotation part of each world matrix (polar
-    decomposition), which equals the composed rotations when scales are uniform
-    and positive.
-    """
-    parents = clip.skeleton.parents
-    F, J = clip.num_frames, clip.num_joints
-    local = rot.to_matrix(clip.rotations) * clip.scales[:, :, None, :]  # R @ diag(S)
+def _scaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], translations: NDArray[np.float64],
+            scales: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """World 3x3 matrices ``(F, J, 3, 3)`` and positions with scales, so non-uniform scales stay exact."""
+    F, J = rotations.shape[:2]
+    local = rot.to_matrix(rotations) * scales[:, :, None, :]  # R @ diag(S)
     world = np.empty((F, J, 3, 3))
     world_pos = np.empty((F, J, 3))
     for j in range(J):
         p = parents[j]
         if p < 0:
             world[:, j] = local[:, j]
-            world_pos[:, j] = clip.translations[:, j]
+            world_pos[:, j] = translations[:, j]
         else:
             world[:, j] = world[:, p] @ local[:, j]
-            world_pos[:, j] = world_pos[:, p] + np.einsum("fab,fb->fa", world[:, p], clip.translations[:, j])
+            world_pos[:, j] = world_pos[:, p] + np.einsum("fab,fb->fa", world[:, p], translations[:, j])
+    return world, world_pos
+
+
+def _rotation_part(world: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rotation of each world matrix (polar decomposition): the composed rotations for uniform positive scales."""
     u, _, vt = np.linalg.svd(world)
     polar = u @ vt
     # A reflection (negative scale) has det -1: flip one axis to get a rotation.
     polar[np.linalg.det(polar) < 0] *= -1.0
-    return rot.from_matrix(polar), world_pos
+    return rot.from_matrix(polar)
 
 
-def world_positions(clip: Clip) -> NDArray[np.float64]:
-    """World joint positions, shape (F, J, 3); see :func:`world_transforms`."""
-    return world_transforms(clip)[1]
+def pose_positions(
+    skeleton: Skeleton,
+    rotations: NDArray[np.float64],
+    translations: NDArray[np.float64],
+    scales: NDArray[np.float64] | None = None,
+    *,
+    chunk: int | None = CHUNK,
+) -> NDArray[np.float64]:
+    """World joint positions of poses on ``skeleton``, ``chunk`` frames at a time.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    rotations : ndarray, shape (N, J, 4)
+        Local unit quaternions, ``xyzw``.
+    translations : ndarray, shape (N, J, 3)
+    scales : ndarray, shape (N, J, 3), optional
+    chunk : int or None
+        Frames per block; None for one block.
+
+    Returns
+    -------
+    ndarray, shape (N, J, 3)
+    """
+    parents = skeleton.parents
+    N = rotations.shape[0]
+    step = N if chunk is None else max(1, int(chunk))
+    if N <= step:
+        if scales is None:
+            return _unscaled(parents, rotations, translations)[1]
+        return _scaled(parents, rotations, translations, scales)[1]
+    out = np.empty((N, skeleton.num_joints, 3))
+    for lo in range(0, N, step):
+        hi = min(N, lo + step)
+        if scales is None:
+            out[lo:hi] = _unscaled(parents, rotations[lo:hi], translations[lo:hi])[1]
+        else:
+            out[lo:hi] = _scaled(parents, rotations[lo:hi], translations[lo:hi], scales[lo:hi])[1]
+    return out
+
+
+def world_positions(clip: Clip, *, chunk: int | None = CHUNK) -> NDArray[np.float64]:
+    """World joint positions, shape (F, J, 3); see :func:`world_transforms` and :func:`pose_positions`."""
+    return pose_positions(clip.skeleton, clip.rotations, clip.translations, clip.scales, chunk=chunk)
 
 
 def body_height(clip: Clip, positions: NDArray[np.float64] | None = None) -> float:
@@ -86,6 +136,7 @@ def body_height(clip: Clip, positions: NDArray[np.float64] | None = None) -> flo
     Returns 1.0 for a degenerate pose (every joint at one point) so relative
     errors stay defined.
     """
-    p = world_positions(clip)[0] if positions is None else positions[0]
+    p = pose_positions(clip.skeleton, clip.rotations[:1], clip.translations[:1],
+                       None if clip.scales is None else clip.scales[:1])[0] if positions is None else positions[0]
     extent = float(np.max(p.max(axis=0) - p.min(axis=0)))
     return extent if extent > 0 else 1.0

@@ -14,7 +14,9 @@ takes the original to the reconstruction, in degrees, over joints that rotate
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -22,12 +24,16 @@ from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress import rotations as rot
+from mocapcompress.contacts import Contacts, detect_contacts, foot_slide
 from mocapcompress.model import Clip, KeyframedClip
 
 #: Frames per chunk of the error measurement (bounds its temporaries; a few MB per joint).
 _CHUNK = 1 << 15
 
-__all__ = ["CompressionStats", "ErrorReport", "measure", "joint_errors", "stats_rows"]
+__all__ = [
+    "CompressionStats", "ErrorReport", "Reference", "error_report", "joint_errors", "measure", "position_errors",
+    "reconstruction_errors", "reconstruction_positions", "stats_rows",
+]
 
 
 @dataclass(frozen=True)
@@ -41,7 +47,7 @@ class CompressionStats:
     are filled in by whoever knows them. ``foot_contacts`` counts the foot
     contact intervals detected on the original; ``*_foot_slide`` is the extra
     horizontal slide of a planted foot in the reconstruction (scene units,
-    :mod:`mocapcompress.compression.contacts`).
+    :mod:`mocapcompress.contacts`).
     """
 
     method: str
@@ -75,10 +81,88 @@ class CompressionStats:
         return asdict(self)
 
 
+class Reference:
+    """The original clip as the compression stages and the metrics see it, each part computed once.
+
+    Every stage of :func:`mocapcompress.compression.compress` and :func:`measure`
+    compare a reconstruction with these world positions, so the original's
+    forward kinematics runs at most once per compression (and not at all when
+    nothing asks for it, as in a plain key selection).
+
+    Parameters
+    ----------
+    clip : Clip
+        The original.
+    """
+
+    def __init__(self, clip: Clip) -> None:
+        self.clip = clip
+
+    @cached_property
+    def positions(self) -> NDArray[np.float64]:
+        """World joint positions of every frame, shape (F, J, 3), scene units."""
+        return kinematics.world_positions(self.clip)
+
+    @cached_property
+    def body_height(self) -> float:
+        """Largest extent of the first pose, scene units (the scale of ``%`` errors)."""
+        return kinematics.body_height(self.clip, self.positions)
+
+    @property
+    def unit(self) -> float | None:
+        """Metres per scene unit, when known."""
+        unit = self.clip.metadata.get("unit")
+        return None if unit is None else float(unit)
+
+    @cached_property
+    def contacts(self) -> Contacts:
+        """Foot contacts of the original (:func:`~mocapcompress.contacts.detect_contacts`)."""
+        return detect_contacts(self.clip, self.positions)
+
+
+def position_errors(positions: NDArray[np.float64], truth: NDArray[np.float64]) -> NDArray[np.float64]:
+    """World joint position error, shape (N, J): the one distance every stage and metric uses.
+
+    Parameters
+    ----------
+    positions, truth : ndarray, shape (N, J, 3)
+        World positions of a reconstruction and of the original at the same frames.
+    """
+    return np.linalg.norm(positions - truth, axis=-1)
+
+
+def reconstruction_positions(kclip: KeyframedClip) -> NDArray[np.float64]:
+    """World joint positions of ``kclip``'s playback at every original frame, shape (F, J, 3).
+
+    Sampled and run through forward kinematics :data:`_CHUNK` frames at a time, so
+    the dense reconstruction never exists at full length.
+    """
+    out = np.empty((kclip.num_frames, kclip.num_joints, 3))
+    for lo, hi, recon in _sampled(kclip):
+        out[lo:hi] = kinematics.world_positions(recon)
+    return out
+
+
+def reconstruction_errors(kclip: KeyframedClip, reference: Reference) -> NDArray[np.float64]:
+    """World joint error of ``kclip``'s playback at every frame and joint, shape (F, J)."""
+    return position_errors(reconstruction_positions(kclip), reference.positions)
+
+
+def _sampled(kclip: KeyframedClip) -> Iterator[tuple[int, int, Clip]]:
+    """``(lo, hi, kclip.sample(lo..hi-1))`` over the whole timeline, :data:`_CHUNK` frames at a time."""
+    F = kclip.num_frames
+    if F <= _CHUNK:
+        yield 0, F, kclip.sample()
+        return
+    for lo in range(0, F, _CHUNK):
+        hi = min(F, lo + _CHUNK)
+        yield lo, hi, kclip.sample(np.arange(lo, hi))
+
+
 def joint_errors(clip: Clip, recon: Clip, truth: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    """World joint position distance per frame and joint, shape (F, J), scene units."""
+    """World joint position distance per frame and joint between two dense clips, shape (F, J), scene units."""
     truth = kinematics.world_positions(clip) if truth is None else truth
-    return np.linalg.norm(kinematics.world_positions(recon) - truth, axis=-1)
+    return position_errors(kinematics.world_positions(recon), truth)
 
 
 @dataclass(frozen=True)
@@ -95,7 +179,7 @@ class ErrorReport:
         Largest extent of the first original pose, scene units.
     foot_slide : ndarray, shape (N,)
         Extra horizontal slide of each detected foot contact in the
-        reconstruction, scene units (:mod:`mocapcompress.compression.contacts`).
+        reconstruction, scene units (:mod:`mocapcompress.contacts`).
     """
 
     position: NDArray[np.float64]
@@ -104,32 +188,28 @@ class ErrorReport:
     foot_slide: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
-def error_report(clip: Clip, kclip: KeyframedClip) -> ErrorReport:
-    """Position and angle errors of ``kclip`` against ``clip`` at every original frame."""
+def error_report(clip: Clip, kclip: KeyframedClip, reference: Reference | None = None) -> ErrorReport:
+    """Position and angle errors of ``kclip`` against ``clip`` at every original frame.
+
+    ``reference`` is ``Reference(clip)`` when the caller already has it.
+    """
     if kclip.num_frames != clip.num_frames:
         raise ValueError(f"the sparse clip spans {kclip.num_frames} frames, the original {clip.num_frames}")
-    from mocapcompress.compression.contacts import foot_slide
-
-    # In chunks of frames: the reconstruction and the FK temporaries never exist at full length
-    # (a 1,000,000-frame clip would need several clip-sized arrays at once).
+    ref = Reference(clip) if reference is None else reference
     F, J = clip.num_frames, clip.num_joints
-    truth, recon_pos = np.empty((F, J, 3)), np.empty((F, J, 3))
-    position, angle = np.empty((F, J)), np.empty((F, J))
-    for lo in range(0, F, _CHUNK):
-        hi = min(F, lo + _CHUNK)
-        part = Clip(clip.skeleton, clip.fps, clip.rotations[lo:hi], clip.translations[lo:hi],
-                    None if clip.scales is None else clip.scales[lo:hi])
-        recon = kclip.sample(np.arange(lo, hi)) if (lo, hi) != (0, F) else kclip.sample()
-        truth[lo:hi] = kinematics.world_positions(part)
+    recon_pos = np.empty((F, J, 3))
+    angle = np.empty((F, J))
+    for lo, hi, recon in _sampled(kclip):
         recon_pos[lo:hi] = kinematics.world_positions(recon)
-        position[lo:hi] = np.linalg.norm(recon_pos[lo:hi] - truth[lo:hi], axis=-1)
-        angle[lo:hi] = np.degrees(rot.angle_between(part.rotations, recon.rotations))
+        angle[lo:hi] = np.degrees(rot.angle_between(clip.rotations[lo:hi], recon.rotations))
     angle[:, clip.skeleton.is_end] = 0.0
-    slide = foot_slide(clip, kclip, truth=truth, recon=recon_pos)
-    return ErrorReport(position, angle, kinematics.body_height(clip, truth), slide)
+    position = position_errors(recon_pos, ref.positions)
+    slide = foot_slide(ref.contacts, ref.positions, recon_pos)
+    return ErrorReport(position, angle, ref.body_height, slide)
 
 
-def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None = None) -> CompressionStats:
+def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None = None,
+            reference: Reference | None = None) -> CompressionStats:
     """Compare ``kclip.sample()`` with ``clip`` at every original frame.
 
     Parameters
@@ -142,8 +222,10 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
         Name recorded in the stats.
     seconds : float, optional
         Time the key selection took.
+    reference : Reference, optional
+        ``Reference(clip)``, when the caller already has it.
     """
-    report = error_report(clip, kclip)
+    report = error_report(clip, kclip, reference)
     err = report.position
     f, j = np.unravel_index(int(np.argmax(err)), err.shape)
     unit = clip.metadata.get("unit")

@@ -9,7 +9,9 @@ import pytest
 
 import mocapcompress as mc
 from mocapcompress import kinematics
-from mocapcompress.compression.budget import budget_count, fill_to_count, parse_tolerance, refine_to_tolerance
+from mocapcompress.compression.budget import budget_count, fill_to_count, refine_to_tolerance
+from mocapcompress.compression.settings import Tolerance
+from mocapcompress.metrics import Reference
 from mocapcompress.compression.methods.curve_simplify import simplify_positions
 from mocapcompress.compression.methods.decimate import decimate_positions
 from mocapcompress.compression.posecurve import chord_error
@@ -32,6 +34,10 @@ def test_ratio_out_of_range_is_an_option_error(bad):
 def test_ratio_and_tolerance_together_is_an_error():
     with pytest.raises(mc.OptionError, match="only one"):
         mc.compress(make_clip(frames=20), ratio=0.5, tolerance="1cm")
+
+
+def parse_tolerance(value, clip):
+    return Tolerance.parse(value).scene_units(Reference(clip))
 
 
 def test_parse_tolerance_units():
@@ -62,9 +68,8 @@ def test_tolerance_in_cm_against_the_metric():
 
 def test_refine_matches_one_at_a_time_greedy():
     clip = make_clip(frames=90, fps=30, seed=7)
-    truth = kinematics.world_positions(clip)
     tol = 0.8
-    got = refine_to_tolerance(clip, np.array([0, 89]), tol, truth)
+    got = refine_to_tolerance(Reference(clip), np.array([0, 89]), tol)
     keys = [0, 89]
     while True:  # brute force: the worst frame of the whole clip, one at a time
         kc = clip.keyframed(sorted(keys))
@@ -80,7 +85,7 @@ def test_fill_to_count_is_nested_and_lowers_the_error():
     start = np.array([0, 199])
     errs, previous = [], set()
     for n in (2, 5, 20, 60):
-        keys = fill_to_count(clip, start, n)
+        keys = fill_to_count(Reference(clip), start, n)
         assert keys.size == n and keys[0] == 0 and keys[-1] == 199
         assert previous <= set(keys.tolist())  # a bigger budget only adds keys
         previous = set(keys.tolist())

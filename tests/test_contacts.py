@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from mocapcompress import conversion
-from mocapcompress.compression.contacts import detect_contacts, enforce_contacts, foot_joints, foot_slide
+from mocapcompress.compression.contacts import enforce_contacts
+from mocapcompress.contacts import detect_contacts, foot_joints, foot_slide
+from mocapcompress.metrics import Reference, reconstruction_positions
 from mocapcompress.kinematics import world_positions
 from mocapcompress.model import Clip, Skeleton
 from mocapcompress.rotations import IDENTITY
@@ -51,19 +53,22 @@ def test_feet_by_name_and_contacts_found() -> None:
 def test_slide_is_zero_for_the_original_and_positive_when_keys_are_sparse() -> None:
     clip = _stepping()
     c = detect_contacts(clip)
-    np.testing.assert_allclose(foot_slide(clip, clip.keyframed(np.arange(clip.num_frames)), c), 0.0, atol=1e-12)
-    sparse = clip.keyframed([0, 80, 160, 239])
-    assert foot_slide(clip, sparse, c).max() > 0.1
+    truth = world_positions(clip)
+    every = reconstruction_positions(clip.keyframed(np.arange(clip.num_frames)))
+    np.testing.assert_allclose(foot_slide(c, truth, every), 0.0, atol=1e-12)
+    sparse = reconstruction_positions(clip.keyframed([0, 80, 160, 239]))
+    assert foot_slide(c, truth, sparse).max() > 0.1
 
 
 def test_enforce_contacts_bounds_the_slide() -> None:
     clip = _stepping()
-    c = detect_contacts(clip)
+    ref = Reference(clip)
     keys = np.array([0, 80, 160, 239])
     build = lambda cl, k: cl.keyframed(k)  # noqa: E731
-    fixed = enforce_contacts(clip, keys, build, 0.01, c)
+    fixed = enforce_contacts(ref, keys, build, 0.01)
     assert set(keys) <= set(fixed) and fixed.size > keys.size
-    assert foot_slide(clip, clip.keyframed(fixed), c).max() <= 0.01
+    recon = reconstruction_positions(clip.keyframed(fixed))
+    assert foot_slide(detect_contacts(clip), ref.positions, recon).max() <= 0.01
 
 
 def test_stats_report_foot_slide_and_option_reaches_compress() -> None:

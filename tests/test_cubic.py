@@ -175,16 +175,16 @@ def test_tolerance_holds_for_fitted_playback(opts: dict) -> None:
 
 
 def test_hold_tolerance_adds_keys_until_the_bound_holds() -> None:
-    from mocapcompress.compression.refine import frame_errors, hold_tolerance
-    from mocapcompress.kinematics import world_positions
+    from mocapcompress.compression.refine import hold_tolerance
+    from mocapcompress.metrics import Reference, reconstruction_errors
 
     clip = make_clip(frames=200, fps=60)
-    truth = world_positions(clip)
+    ref = Reference(clip)
     keys = np.array([0, 100, 199])
     bound = 0.02
-    held = hold_tolerance(clip, keys, fit_linear, bound, truth)
+    held = hold_tolerance(ref, keys, fit_linear, bound)
     assert set(keys) <= set(held) and held.size > keys.size
-    assert frame_errors(fit_linear(clip, held), truth).max() <= bound
+    assert reconstruction_errors(fit_linear(clip, held), ref).max() <= bound
 
 
 def test_constant_channels_stay_constant_and_unanimated_in_gltf(tmp_path) -> None:

@@ -8,7 +8,8 @@ import pytest
 from mocapcompress import conversion
 from mocapcompress.compression.pipeline import select
 from mocapcompress.compression.cubic import fit_cubic
-from mocapcompress.compression.refine import frame_errors, refine_keys
+from mocapcompress.compression.refine import refine_keys
+from mocapcompress.metrics import Reference, reconstruction_errors
 from mocapcompress.kinematics import world_positions
 from mocapcompress.model import Clip
 from mocapcompress.testing import make_clip
@@ -29,12 +30,12 @@ def _burst_clip() -> Clip:
 def test_same_count_lower_mean_no_higher_max(method: str) -> None:
     clip = _burst_clip()
     keys, _, _ = select(clip, method, ratio=0.05)
-    truth = world_positions(clip)
-    better = refine_keys(clip, keys, truth=truth)
+    ref = Reference(clip)
+    better = refine_keys(ref, keys)
     assert better.size == keys.size and better[0] == 0 and better[-1] == 299
     assert np.all(np.diff(better) > 0)
-    before = frame_errors(clip.keyframed(keys), truth)
-    after = frame_errors(clip.keyframed(better), truth)
+    before = reconstruction_errors(clip.keyframed(keys), ref)
+    after = reconstruction_errors(clip.keyframed(better), ref)
     assert after.mean() <= before.mean()
     assert after.max() <= before.max() + 1e-12
 
@@ -42,17 +43,18 @@ def test_same_count_lower_mean_no_higher_max(method: str) -> None:
 def test_refine_with_a_builder_optimises_its_playback() -> None:
     clip = _burst_clip()
     keys, _, _ = select(clip, "uniform", ratio=0.04)
-    truth = world_positions(clip)
-    refined = refine_keys(clip, keys, build=fit_cubic, truth=truth)
+    ref = Reference(clip)
+    refined = refine_keys(ref, keys, build=fit_cubic)
     assert refined.size == keys.size
-    assert frame_errors(fit_cubic(clip, refined), truth).mean() <= frame_errors(fit_cubic(clip, keys), truth).mean()
+    assert (reconstruction_errors(fit_cubic(clip, refined), ref).mean()
+            <= reconstruction_errors(fit_cubic(clip, keys), ref).mean())
 
 
 def test_tiny_key_sets_are_returned_as_is() -> None:
     clip = make_clip(frames=20)
-    np.testing.assert_array_equal(refine_keys(clip, np.array([0, 19])), [0, 19])
+    np.testing.assert_array_equal(refine_keys(Reference(clip), np.array([0, 19])), [0, 19])
     every = np.arange(20)
-    np.testing.assert_array_equal(refine_keys(clip, every), every)
+    np.testing.assert_array_equal(refine_keys(Reference(clip), every), every)
 
 
 @pytest.mark.realdata

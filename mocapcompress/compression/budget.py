@@ -16,63 +16,21 @@ compared with the original world positions, end sites included.
 
 from __future__ import annotations
 
-import re
-from typing import Any
-
 import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress import rotations as rot
-from mocapcompress.errors import OptionError
-from mocapcompress.host.hookspecs import Compressor
-from mocapcompress.model import Clip
 from mocapcompress.compression.methods.decimate import decimate_positions
-from mocapcompress.compression.posecurve import world_positions_chunked
+from mocapcompress.compression.settings import budget_count
+from mocapcompress.compression.stage import Work
+from mocapcompress.errors import OptionError
+from mocapcompress.metrics import Reference, position_errors
+from mocapcompress.model import Clip
 
-__all__ = ["budget_count", "parse_tolerance", "select_keys", "refine_to_tolerance", "fill_to_count"]
+__all__ = ["select_under_budget", "budget_count", "refine_to_tolerance", "fill_to_count"]
 
-_TOL = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(mm|cm|m|%|units?)?\s*$")
-_METRES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 _CHUNK = 4096  # frames per interpolation + forward-kinematics block
-
-
-def budget_count(ratio: float, num_frames: int) -> int:
-    """Keys for a ratio: ``max(2, round(ratio * F))``, never more than F."""
-    if not 0.0 < ratio <= 1.0:
-        raise OptionError(f"ratio must be in (0, 1], got {ratio}")
-    return min(num_frames, max(2, round(ratio * num_frames)))
-
-
-def parse_tolerance(value: Any, clip: Clip, truth: NDArray[np.float64] | None = None, what: str = "tolerance") -> float:
-    """A tolerance in scene units from ``1cm``, ``5mm``, ``0.02m``, ``0.5%`` (of body height) or a number.
-
-    Raises
-    ------
-    OptionError
-        For text that is not a tolerance, or a metric unit on a clip whose
-        unit is unknown.
-    """
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        number, unit = float(value), None
-    else:
-        m = _TOL.match(str(value))
-        if not m:
-            raise OptionError(f"{what} {value!r} must look like 1cm, 5mm, 0.5% or a number of scene units")
-        number, unit = float(m.group(1)), m.group(2)
-    if not np.isfinite(number) or number < 0:
-        raise OptionError(f"{what} must be a non-negative number, got {value!r}")
-    if unit == "%":
-        return number / 100.0 * kinematics.body_height(clip, truth)
-    if unit in _METRES:
-        metres_per_unit = clip.metadata.get("unit")
-        if not metres_per_unit:
-            raise OptionError(
-                f"{what} {value!r} is in {unit} but the clip's unit is unknown; "
-                f"give it in % of body height or in scene units"
-            )
-        return number * _METRES[unit] / float(metres_per_unit)
-    return number
 
 
 class _Segments:
@@ -83,9 +41,9 @@ class _Segments:
     frame where it occurs, in one vectorised pass over all their frames.
     """
 
-    def __init__(self, clip: Clip, truth: NDArray[np.float64]) -> None:
-        self.clip = clip
-        self.truth = truth
+    def __init__(self, reference: Reference) -> None:
+        self.clip = reference.clip
+        self.truth = reference.positions
 
     def evaluate(self, a: NDArray[np.int64], b: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         n = b - a - 1
@@ -111,9 +69,8 @@ class _Segments:
             sc = None
             if c.scales is not None:
                 sc = c.scales[l] + (c.scales[h] - c.scales[l]) * tt[:, None, None]
-            recon = Clip(c.skeleton, c.fps, rots, tr, sc)
-            diff = kinematics.world_positions(recon) - self.truth[frames[s0:s1]]
-            e[s0:s1] = np.sqrt(np.einsum("fjc,fjc->fj", diff, diff).max(axis=1))
+            recon = kinematics.pose_positions(c.skeleton, rots, tr, sc, chunk=None)
+            e[s0:s1] = position_errors(recon, self.truth[frames[s0:s1]]).max(axis=1)
         seg_max = np.maximum.reduceat(e, offsets)
         hits = np.flatnonzero(e == seg_max[seg])
         # Segments are contiguous and in frame order: the first hit of each is its earliest worst frame.
@@ -126,19 +83,16 @@ class _Segments:
         return err, at
 
 
-def refine_to_tolerance(
-    clip: Clip, keys: NDArray[np.int64], tolerance: float, truth: NDArray[np.float64] | None = None
-) -> NDArray[np.int64]:
+def refine_to_tolerance(reference: Reference, keys: NDArray[np.int64], tolerance: float) -> NDArray[np.int64]:
     """Insert worst-error frames until every frame's max joint error is at most ``tolerance``.
 
     Each segment is refined on its own (inserting into one never changes
     another's error), so splitting every failing segment at its worst frame,
     round after round, gives exactly the keys of one-at-a-time greedy
     insertion, with one vectorised evaluation per round of only the new
-    segments.
+    segments. ``tolerance`` is in scene units.
     """
-    truth = world_positions_chunked(clip) if truth is None else truth
-    segs = _Segments(clip, truth)
+    segs = _Segments(reference)
     keys = np.asarray(keys, np.int64)
     done: list[NDArray[np.int64]] = [keys]
     a, b = keys[:-1], keys[1:]
@@ -157,9 +111,7 @@ def refine_to_tolerance(
     return np.unique(np.concatenate(done))
 
 
-def fill_to_count(
-    clip: Clip, keys: NDArray[np.int64], count: int, truth: NDArray[np.float64] | None = None
-) -> NDArray[np.int64]:
+def fill_to_count(reference: Reference, keys: NDArray[np.int64], count: int) -> NDArray[np.int64]:
     """Insert worst-error frames until there are exactly ``count`` keys.
 
     Batched greedy: each round splits the segments of largest error, at most
@@ -167,10 +119,9 @@ def fill_to_count(
     segments are always split first. Segment errors are cached; only the two
     halves of a split are re-evaluated.
     """
-    truth = world_positions_chunked(clip) if truth is None else truth
-    segs = _Segments(clip, truth)
+    segs = _Segments(reference)
     keys = np.unique(np.asarray(keys, np.int64))
-    count = min(count, clip.num_frames)
+    count = min(count, reference.clip.num_frames)
     a, b = keys[:-1], keys[1:]
     err, at = segs.evaluate(a, b)
     while keys.size < count:
@@ -194,51 +145,47 @@ def fill_to_count(
     return keys
 
 
-def _own_keys(clip: Clip, comp: Compressor, opts: dict[str, Any]) -> NDArray[np.int64]:
-    return np.asarray(comp.select(clip, **opts), dtype=np.int64)
-
-
-def select_keys(
-    clip: Clip,
-    comp: Compressor,
-    opts: dict[str, Any],
-    *,
-    num_keys: int | None = None,
-    tolerance: Any = None,
-) -> NDArray[np.int64]:
-    """The keys of ``comp`` on ``clip``, under an optional budget or error bound.
-
-    Parameters
-    ----------
-    clip : Clip
-    comp : Compressor
-    opts : dict
-        The compressor's resolved options (a ``num_keys`` entry, if it declares
-        one, is overwritten by the budget).
-    num_keys : int, optional
-        Exact key count.
-    tolerance : str or float, optional
-        Error bound, see :func:`parse_tolerance`.
+def select_under_budget(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    """First stage: the compressor's keys under the budget the settings give (``keys`` is ignored).
 
     Returns
     -------
     ndarray of int, shape (K,)
+        Strictly increasing, first and last frame included.
+
+    Raises
+    ------
+    OptionError
+        For a compressor whose keys are not strictly increasing from 0 to F - 1, or
+        whose ``rank`` has the wrong shape.
     """
+    clip, settings = work.clip, work.settings
     F = clip.num_frames
-    if num_keys is None and tolerance is None:
-        return _own_keys(clip, comp, opts)
-    if tolerance is not None:
-        truth = world_positions_chunked(clip)
-        bound = parse_tolerance(tolerance, clip, truth)
-        base = _own_keys(clip, comp, opts)
-        return refine_to_tolerance(clip, base, bound, truth)
-    count = min(F, max(min(2, F), int(num_keys)))  # type: ignore[arg-type]
+    count = settings.key_count(F)
+    if settings.tolerance is not None:
+        bound = work.bound
+        assert bound is not None
+        chosen = refine_to_tolerance(work.reference, work.own_keys, bound)
+    elif count is None:
+        chosen = work.own_keys
+    else:
+        chosen = _keys_for_count(work, count)
+    if chosen.ndim != 1 or chosen.size == 0 or chosen[0] != 0 or chosen[-1] != F - 1 or np.any(np.diff(chosen) <= 0):
+        raise OptionError(
+            f"compressor {settings.method!r} returned keys that are not strictly increasing from 0 to {F - 1}")
+    return chosen
+
+
+def _keys_for_count(work: Work, count: int) -> NDArray[np.int64]:
+    """Exactly ``count`` keys: the compressor's own count, its top ranks, or its keys topped up or thinned."""
+    clip, comp = work.clip, work.compressor
+    F = clip.num_frames
     if "num_keys" in comp.options:
-        keys = np.asarray(comp.select(clip, **{**opts, "num_keys": count}), np.int64)
+        keys = work.method_keys(num_keys=count)
         if keys.size == count:
             return keys
     elif comp.rank is not None:
-        rank = np.asarray(comp.rank(clip, **opts), dtype=np.float64)
+        rank = np.asarray(comp.rank(clip, **work.settings.method_options), dtype=np.float64)
         if rank.shape != (F,):
             raise OptionError(f"compressor {comp.name!r}: rank must have shape ({F},), got {rank.shape}")
         rank = rank.copy()
@@ -248,9 +195,9 @@ def select_keys(
         best = finite[np.lexsort((finite, -rank[finite]))][:count]
         keys = np.sort(best)
     else:
-        keys = _own_keys(clip, comp, opts)
+        keys = work.own_keys
     if keys.size > count:
-        keys = decimate_positions(world_positions_chunked(clip), start=keys, num_keys=count)
+        keys = decimate_positions(work.reference.positions, start=keys, num_keys=count)
     if keys.size < count:
-        keys = fill_to_count(clip, keys, count)
+        keys = fill_to_count(work.reference, keys, count)
     return keys

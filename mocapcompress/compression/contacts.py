@@ -1,168 +1,54 @@
-"""Foot contacts: when a foot is planted, and keys so that playback does not slide it.
+"""Stage: keys so that playback does not slide a planted foot (``contacts=true``).
 
-Detection, on the original's world positions:
-
-- foot joints are those whose name contains ``foot``, ``toe``, ``ankle`` or
-  ``heel`` (case-insensitive; end sites below them included);
-- the up axis is the one along which the first pose is tallest (Y for BVH);
-- a joint is in contact at a frame when it is within ``height`` (fraction of
-  body height) of its own lowest level over the clip (its 2nd percentile, so
-  a few noisy frames do not set the floor) **and** its horizontal speed is
-  below ``speed`` body heights per second;
-- contact intervals are maximal runs of such frames lasting at least
-  ``min_duration`` seconds.
-
-Foot slide of a reconstruction over an interval is how far the foot drifts
-horizontally from where it was at the interval's first frame (the largest
-such distance over the interval), minus the same drift of the original (a
-real foot rolls a little): the extra slide that compression adds.
-
-:func:`enforce_contacts` adds keys, round by round, at the frame where the
-reconstructed foot strays farthest (horizontally) from the original inside
-every interval whose extra slide exceeds the tolerance (once every frame is
-within half the tolerance, no drift can exceed it); all intervals are handled in one
-vectorised pass per round.
+Contacts are detected once on the original (:mod:`mocapcompress.contacts`, through
+the :class:`~mocapcompress.metrics.Reference`). :func:`enforce_contacts` adds keys,
+round by round, at the frame where the reconstructed foot strays farthest
+(horizontally) from the original inside every interval whose extra slide exceeds the
+tolerance (once every frame is within half the tolerance, no drift can exceed it); all
+intervals are handled in one vectorised pass per round.
 """
 
 from __future__ import annotations
 
-import re
-from collections.abc import Callable
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import NDArray
 
-from mocapcompress import kinematics
-from mocapcompress.model import Clip, KeyframedClip
-from mocapcompress.compression.posecurve import world_positions_chunked
+from mocapcompress.compression.refine import hold_tolerance
+from mocapcompress.compression.stage import Builder, Work
+from mocapcompress.contacts import drift, foot_slide
+from mocapcompress.metrics import Reference, reconstruction_positions
 
-__all__ = ["Contacts", "foot_joints", "detect_contacts", "foot_slide", "enforce_contacts"]
-
-_FOOT = re.compile(r"foot|toe|ankle|heel", re.IGNORECASE)
+__all__ = ["hold_contacts", "enforce_contacts"]
 
 
-@dataclass(frozen=True)
-class Contacts:
-    """Contact intervals of one clip.
+def hold_contacts(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Stage: with ``contacts=true``, :func:`enforce_contacts`, then the tolerance held again.
 
-    Attributes
-    ----------
-    joint : ndarray of int, shape (N,)
-        The foot joint of each interval.
-    start, end : ndarray of int, shape (N,)
-        First and last frame of each interval (inclusive).
-    up : int
-        Up axis (0, 1, 2).
+    Runs after the tolerance stage so the contact keys are added to the set that is kept;
+    new keys move fitted values too, so the bound is re-held after them.
     """
-
-    joint: NDArray[np.int64]
-    start: NDArray[np.int64]
-    end: NDArray[np.int64]
-    up: int
-
-    @property
-    def count(self) -> int:
-        return int(self.joint.size)
-
-
-def foot_joints(clip: Clip) -> NDArray[np.int64]:
-    """Indices of the joints whose name says foot, toe, ankle or heel."""
-    return np.array([j for j, n in enumerate(clip.skeleton.names) if _FOOT.search(n)], np.int64)
-
-
-def _runs(mask: NDArray[np.bool_], min_len: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
-    """Runs of True along axis 0 of ``mask`` ``(F, n)``: column, first and last frame, length >= ``min_len``."""
-    F, n = mask.shape
-    padded = np.zeros((n, F + 2), np.int8)
-    padded[:, 1:-1] = mask.T
-    d = np.diff(padded, axis=1)
-    sc, s = np.nonzero(d == 1)
-    ec, e = np.nonzero(d == -1)  # both in row-major order, so they pair up
-    keep = (e - s) >= min_len
-    return sc[keep].astype(np.int64), s[keep].astype(np.int64), (e[keep] - 1).astype(np.int64)
-
-
-def detect_contacts(
-    clip: Clip,
-    truth: NDArray[np.float64] | None = None,
-    height: float = 0.03,
-    speed: float = 0.3,
-    min_duration: float = 0.1,
-) -> Contacts:
-    """Ground-contact intervals of the feet; see the module notes.
-
-    Parameters
-    ----------
-    clip : Clip
-    truth : ndarray, shape (F, J, 3), optional
-        World positions of ``clip``, if already computed.
-    height : float
-        Contact band above each joint's floor, as a fraction of body height.
-    speed : float
-        Largest horizontal speed of a planted joint, body heights per second.
-    min_duration : float
-        Shortest contact, seconds.
-    """
-    truth = world_positions_chunked(clip) if truth is None else truth
-    up = int(np.argmax(np.ptp(truth[0], axis=0)))
-    feet = foot_joints(clip)
-    empty = np.zeros(0, np.int64)
-    if feet.size == 0 or clip.num_frames < 3:
-        return Contacts(empty, empty, empty, up)
-    bh = kinematics.body_height(clip, truth)
-    p = truth[:, feet]  # (F, n, 3)
-    h = p[..., up]
-    floor = np.percentile(h, 2.0, axis=0)
-    horiz = np.delete(p, up, axis=-1)
-    v = np.zeros(h.shape)
-    v[1:-1] = np.linalg.norm(horiz[2:] - horiz[:-2], axis=-1) * (0.5 * clip.fps)  # central differences
-    v[0], v[-1] = v[1], v[-2]
-    mask = (h - floor < height * bh) & (v < speed * bh)
-    col, s, e = _runs(mask, max(2, int(round(min_duration * clip.fps))))
-    return Contacts(feet[col], s, e, up)
-
-
-def _drift(pos: NDArray[np.float64], c: Contacts) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
-    """Per contact frame: horizontal distance from the interval's first frame; with interval ids and frames."""
-    lengths = c.end - c.start + 1
-    ids = np.repeat(np.arange(c.count), lengths)
-    frames = c.start[ids] + (np.arange(ids.size) - np.repeat(np.cumsum(lengths) - lengths, lengths))
-    j = c.joint[ids]
-    d = pos[frames, j] - pos[c.start[ids], j]
-    d[:, c.up] = 0.0
-    return np.linalg.norm(d, axis=-1), ids, frames
-
-
-def foot_slide(clip: Clip, kclip: KeyframedClip, contacts: Contacts | None = None,
-               truth: NDArray[np.float64] | None = None,
-               recon: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    """Extra horizontal slide of each contact interval in ``kclip``'s playback, scene units, shape (N,)."""
-    truth = world_positions_chunked(clip) if truth is None else truth
-    contacts = detect_contacts(clip, truth) if contacts is None else contacts
-    if contacts.count == 0:
-        return np.zeros(0)
-    recon = world_positions_chunked(kclip.sample()) if recon is None else recon
-    dr, ids, _ = _drift(recon, contacts)
-    do, _, _ = _drift(truth, contacts)
-    out = np.zeros(contacts.count)
-    np.maximum.at(out, ids, dr - do)
-    return out
+    if not work.settings.contacts:
+        return keys
+    slide = work.settings.slide_tolerance.scene_units(work.reference)
+    keys = enforce_contacts(work.reference, keys, work.build, slide)
+    bound = work.bound
+    return keys if bound is None else hold_tolerance(work.reference, keys, work.build, bound)
 
 
 def enforce_contacts(
-    clip: Clip,
+    reference: Reference,
     keys: NDArray[np.int64],
-    build: Callable[[Clip, NDArray[np.int64]], KeyframedClip],
+    build: Builder,
     tolerance: float,
-    contacts: Contacts | None = None,
-    truth: NDArray[np.float64] | None = None,
     max_rounds: int = 30,
 ) -> NDArray[np.int64]:
     """``keys`` plus the keys needed so no contact interval slides more than ``tolerance`` (scene units).
 
     Parameters
     ----------
+    reference : Reference
+        The original, its world positions and its contacts.
+    keys : ndarray of int, shape (K,)
     build : callable
         ``build(clip, keys) -> KeyframedClip``, how key values are made.
     tolerance : float
@@ -170,20 +56,19 @@ def enforce_contacts(
     max_rounds : int
         Safety stop; each round adds at most one key per failing interval.
     """
-    truth = world_positions_chunked(clip) if truth is None else truth
-    contacts = detect_contacts(clip, truth) if contacts is None else contacts
+    clip, truth, contacts = reference.clip, reference.positions, reference.contacts
     keys = np.asarray(keys, np.int64)
     if contacts.count == 0:
         return keys
     for _ in range(max_rounds):
-        recon = world_positions_chunked(build(clip, keys).sample())
-        slide = foot_slide(clip, None, contacts, truth, recon)  # type: ignore[arg-type]
+        recon = reconstruction_positions(build(clip, keys))
+        slide = foot_slide(contacts, truth, recon)
         bad = np.flatnonzero(slide > tolerance)
         if bad.size == 0:
             break
         # Worst frame of each failing interval: where the foot is farthest (horizontally) from the
         # original. Once every contact frame is within tolerance / 2, no drift can exceed it.
-        _, ids, frames = _drift(recon, contacts)
+        _, ids, frames = drift(recon, contacts)
         off = recon[frames, contacts.joint[ids]] - truth[frames, contacts.joint[ids]]
         off[:, contacts.up] = 0.0
         dev = np.where(np.isin(ids, bad) & ~np.isin(frames, keys), np.linalg.norm(off, axis=-1), -1.0)

@@ -21,32 +21,15 @@ over frames.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 from numpy.typing import NDArray
 
-from mocapcompress import kinematics
-from mocapcompress.model import Clip, KeyframedClip
-from mocapcompress.compression.posecurve import world_positions_chunked
+from mocapcompress.compression.stage import Builder, Work, original_poses
+from mocapcompress.metrics import Reference, reconstruction_errors
 
-__all__ = ["refine_keys", "frame_errors", "Builder"]
+__all__ = ["refine_keys", "hold_tolerance", "refine_stage", "hold_bound"]
 
 _PATIENCE = 4  # after a failed single swap, the next-ranked swaps tried before stopping
-
-Builder = Callable[[Clip, NDArray[np.int64]], KeyframedClip]
-
-
-def _originals(clip: Clip, keys: NDArray[np.int64]) -> KeyframedClip:
-    return clip.keyframed(keys)
-
-
-def frame_errors(kclip: KeyframedClip, truth: NDArray[np.float64]) -> NDArray[np.float64]:
-    """World joint error of ``kclip``'s playback at every frame and joint, shape (F, J)."""
-    recon = kclip.sample()
-    pos = kinematics.world_positions(recon) if recon.num_frames <= 4096 else world_positions_chunked(recon)
-    d = pos - truth
-    return np.sqrt(np.einsum("fjc,fjc->fj", d, d))
 
 
 def _segment_worst(e: NDArray[np.float64], keys: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
@@ -80,19 +63,40 @@ def _pick_drops(cost: NDArray[np.float64], m: int) -> NDArray[np.int64]:
     return np.asarray(out, np.int64)
 
 
+def refine_stage(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Stage: with ``refine=true``, :func:`refine_keys` with the settings' key values."""
+    return refine_keys(work.reference, keys, work.build) if work.settings.refine else keys
+
+
+def hold_bound(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Stage: with a ``tolerance`` and fitted or cubic values, add keys until that playback is within it too.
+
+    The budget stage met the bound with the original poses at the keys. Cubic playback
+    usually needs far fewer keys, so the compressor's own keys are also grown until they
+    are within the bound, and the smaller set wins.
+    """
+    bound = work.bound
+    if bound is None or not work.settings.reshapes_values:
+        return keys
+    held = hold_tolerance(work.reference, keys, work.build, bound)
+    if work.settings.interpolation == "cubic":
+        grown = hold_tolerance(work.reference, work.own_keys, work.build, bound)
+        held = grown if grown.size < held.size else held
+    return held
+
+
 def refine_keys(
-    clip: Clip,
+    reference: Reference,
     keys: NDArray[np.int64],
     build: Builder | None = None,
     rounds: int = 40,
-    truth: NDArray[np.float64] | None = None,
 ) -> NDArray[np.int64]:
     """Keys with the same count as ``keys``, and mean and max world errors no higher.
 
     Parameters
     ----------
-    clip : Clip
-        The dense original.
+    reference : Reference
+        The dense original and its world positions.
     keys : ndarray of int, shape (K,)
         Starting keys from any compressor (first and last frame included;
         they are never moved).
@@ -101,19 +105,17 @@ def refine_keys(
         (default: the original poses).
     rounds : int
         Most swap rounds to try.
-    truth : ndarray, shape (F, J, 3), optional
-        The clip's world positions, if already computed.
 
     Returns
     -------
     ndarray of int, shape (K,)
     """
-    build = build or _originals
+    clip = reference.clip
+    build = build or original_poses
     keys = np.asarray(keys, np.int64)
     if keys.size < 3 or clip.num_frames <= keys.size:
         return keys
-    truth = world_positions_chunked(clip) if truth is None else truth
-    E = frame_errors(build(clip, keys), truth)
+    E = reconstruction_errors(build(clip, keys), reference)
     e = E.mean(axis=1)
     best = float(e.mean())
     # Mean error is the objective, but a swap may not push the worst joint error past the start's.
@@ -135,7 +137,7 @@ def refine_keys(
         trial = np.union1d(np.setdiff1d(keys, drop), add)
         if trial.size != keys.size:  # an added frame beside a dropped key: keep the count exact
             trial = _match_count(trial, keys.size, drop_cost, keys)
-        TE = frame_errors(build(clip, trial), truth)
+        TE = reconstruction_errors(build(clip, trial), reference)
         te = TE.mean(axis=1)
         score = float(te.mean())
         if score < best and float(TE.max()) <= ceiling:
@@ -166,11 +168,10 @@ def _match_count(trial: NDArray[np.int64], count: int, cost: NDArray[np.float64]
 
 
 def hold_tolerance(
-    clip: Clip,
+    reference: Reference,
     keys: NDArray[np.int64],
     build: Builder,
     bound: float,
-    truth: NDArray[np.float64] | None = None,
     max_rounds: int = 64,
 ) -> NDArray[np.int64]:
     """``keys`` plus the frames needed so that ``build``'s playback stays within ``bound`` everywhere.
@@ -182,11 +183,11 @@ def hold_tolerance(
     rebuilds. With every frame a key any builder here reproduces the clip,
     so this ends; ``max_rounds`` is a safety stop.
     """
+    clip = reference.clip
     keys = np.asarray(keys, np.int64)
-    truth = world_positions_chunked(clip) if truth is None else truth
     limit = bound * (1.0 - 1e-9)  # a hair under, against float noise at the check
     for _ in range(max_rounds):
-        e = frame_errors(build(clip, keys), truth).max(axis=1)
+        e = reconstruction_errors(build(clip, keys), reference).max(axis=1)
         if e.max() <= limit or keys.size >= clip.num_frames:
             break
         _, worst = _segment_worst(np.where(e > limit, e, 0.0), keys)

@@ -113,7 +113,9 @@ class Compressor:
     **options)``, when given, returns a priority per frame, shape (F,), higher
     meaning more important; the host uses it for exact key budgets
     (``ratio=``). Methods without ``rank`` get budgets by greedy error-driven
-    insertion.
+    insertion. A method that works on world joint positions sets
+    ``needs_positions``: ``select`` then also gets ``positions=`` (F, J, 3), the
+    forward kinematics the host computes once per compression anyway.
     """
 
     name: str
@@ -121,6 +123,7 @@ class Compressor:
     rank: Callable[..., Any] | None = None
     options: Mapping[str, Option] = field(default_factory=dict)
     description: str = ""
+    needs_positions: bool = False
 
 
 @hookspec

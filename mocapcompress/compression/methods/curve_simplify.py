@@ -17,7 +17,9 @@ from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress.model import Clip
+from mocapcompress.compression.methods.common import COUNT_OPTION, EPSILON_OPTION
 from mocapcompress.compression.posecurve import chord_error, pose_curve
+from mocapcompress.host.hookspecs import Compressor, hookimpl
 
 __all__ = ["simplify_keys", "simplify_positions"]
 
@@ -50,7 +52,8 @@ def simplify_positions(
     return np.array(sorted(keys), dtype=np.int64)
 
 
-def simplify_keys(clip: Clip, epsilon: float = 1.0, num_keys: int = 0) -> NDArray[np.int64]:
+def simplify_keys(clip: Clip, epsilon: float = 1.0, num_keys: int = 0,
+                  positions: NDArray[np.float64] | None = None) -> NDArray[np.int64]:
     """Key frames of ``clip`` by pose-curve simplification.
 
     Parameters
@@ -61,10 +64,23 @@ def simplify_keys(clip: Clip, epsilon: float = 1.0, num_keys: int = 0) -> NDArra
         percentage of body height from its segment's chord.
     num_keys : int
         Exact number of keys (0: use ``epsilon``).
+    positions : ndarray, shape (F, J, 3), optional
+        World joint positions of ``clip``, if already computed.
     """
-    P = pose_curve(clip)
+    P = pose_curve(clip) if positions is None else positions
     if num_keys > 0:
         return simplify_positions(P, num_keys=num_keys)
     if epsilon < 0:
         raise ValueError(f"epsilon must be >= 0 (% of body height), got {epsilon}")
     return simplify_positions(P, max_error=epsilon / 100.0 * kinematics.body_height(clip, P))
+
+
+@hookimpl
+def mocap_compressors() -> list[Compressor]:
+    return [Compressor(
+        name="curve-simplify",
+        select=simplify_keys,
+        options={"epsilon": EPSILON_OPTION, "num_keys": COUNT_OPTION},
+        description="Douglas-Peucker split of the pose curve (baseline, Lim & Thalmann 2001)",
+        needs_positions=True,
+    )]

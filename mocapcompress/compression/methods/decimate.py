@@ -15,8 +15,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import kinematics
-from mocapcompress.model import Clip
+from mocapcompress.compression.methods.common import COUNT_OPTION, EPSILON_OPTION
 from mocapcompress.compression.posecurve import chord_error, pose_curve, single_frame_errors
+from mocapcompress.host.hookspecs import Compressor, hookimpl
+from mocapcompress.model import Clip
 
 __all__ = ["decimate_keys", "decimate_positions"]
 
@@ -89,7 +91,8 @@ def decimate_positions(
     return keys[~removed[keys]]
 
 
-def decimate_keys(clip: Clip, epsilon: float = 1.0, num_keys: int = 0) -> NDArray[np.int64]:
+def decimate_keys(clip: Clip, epsilon: float = 1.0, num_keys: int = 0,
+                  positions: NDArray[np.float64] | None = None) -> NDArray[np.int64]:
     """Key frames of ``clip`` by greedy decimation.
 
     Parameters
@@ -100,11 +103,24 @@ def decimate_keys(clip: Clip, epsilon: float = 1.0, num_keys: int = 0) -> NDArra
         joint further than this percentage of body height from the chord.
     num_keys : int
         Exact number of keys to keep (0: use ``epsilon``).
+    positions : ndarray, shape (F, J, 3), optional
+        World joint positions of ``clip``, if already computed.
     """
-    P = pose_curve(clip)
+    P = pose_curve(clip) if positions is None else positions
     if num_keys > 0:
         return decimate_positions(P, num_keys=num_keys)
     if epsilon < 0:
         raise ValueError(f"epsilon must be >= 0 (% of body height), got {epsilon}")
     height = kinematics.body_height(clip, P)
     return decimate_positions(P, max_error=epsilon / 100.0 * height)
+
+
+@hookimpl
+def mocap_compressors() -> list[Compressor]:
+    return [Compressor(
+        name="decimate",
+        select=decimate_keys,
+        options={"epsilon": EPSILON_OPTION, "num_keys": COUNT_OPTION},
+        description="drop the cheapest frame repeatedly (baseline, Togawa & Okuda 2005)",
+        needs_positions=True,
+    )]

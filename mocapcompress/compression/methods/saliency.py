@@ -34,8 +34,11 @@ from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from mocapcompress.model import Clip
 from mocapcompress.compression.curves import DEFAULT_ORDER, curve_blocks
+from mocapcompress.host.hookspecs import Compressor, Option, hookimpl
 
-__all__ = ["SaliencyResult", "saliency_analysis", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS"]
+__all__ = [
+    "SaliencyResult", "saliency_analysis", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS", "OPTIONS",
+]
 
 # Calibrated on the CMU clips of ../shared/data/bvh (docs/algorithm.md, "Calibration").
 DEFAULTS = {"sigma": 0.05, "min_gap": 0.175, "root_translation": True, "euler_order": DEFAULT_ORDER,
@@ -259,3 +262,25 @@ def saliency_rank(clip: Clip, **options: object) -> NDArray[np.float64]:
     rank[res.keys] = res.importance[res.keys]
     rank[[0, clip.num_frames - 1]] = np.inf
     return rank
+
+
+#: The method's options, shared with ``saliency-local`` (:mod:`.saliency_local`).
+OPTIONS = {
+    "sigma": Option(float, DEFAULTS["sigma"], "Gaussian scale in seconds (the coarse one is 2 sigma)"),
+    "min_gap": Option(float, DEFAULTS["min_gap"], "minimum seconds between keys; closer keys compete by importance"),
+    "root_translation": Option(bool, DEFAULTS["root_translation"], "count the root translation curves"),
+    "euler_order": Option(str, DEFAULTS["euler_order"], "Euler order for joints the source gives no channels for"),
+    "smooth_extrema": Option(bool, DEFAULTS["smooth_extrema"],
+                             "find run extrema on the curve smoothed at sigma (false: the raw curve)"),
+}
+
+
+@hookimpl
+def mocap_compressors() -> list[Compressor]:
+    return [Compressor(
+        name="saliency",
+        select=saliency_keys,
+        rank=saliency_rank,
+        options=OPTIONS,
+        description="curve saliency key frames (Bulut & Capin 2007), the default",
+    )]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from mocapcompress.compression.methods.common import COUNT_OPTION
+from mocapcompress.host.hookspecs import Compressor, Option, hookimpl
 from mocapcompress.model import Clip
 
 __all__ = ["uniform_keys", "evenly_spaced"]
@@ -30,3 +32,13 @@ def uniform_keys(clip: Clip, interval: float = 0.25, num_keys: int = 0) -> NDArr
             raise ValueError(f"interval must be positive seconds, got {interval}")
         num_keys = int(np.ceil((F - 1) / (interval * clip.fps))) + 1
     return evenly_spaced(F, max(2, num_keys))
+
+
+@hookimpl
+def mocap_compressors() -> list[Compressor]:
+    return [Compressor(
+        name="uniform",
+        select=uniform_keys,
+        options={"interval": Option(float, 0.25, "seconds between keys"), "num_keys": COUNT_OPTION},
+        description="every k-th frame (baseline)",
+    )]
