@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
 if TYPE_CHECKING:
-    from mocapcompress.batching.run import BatchResult, Job
+    from mocapcompress.batching.jobs import BatchResult, Job
 
 __all__ = ["TerminalProgress", "LogProgress", "make_progress", "summarize", "format_summary", "write_report"]
 

@@ -20,69 +20,18 @@ from collections import deque
 from collections.abc import Callable, Generator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from mocapcompress import conversion
-from mocapcompress.batching.plan import Job, Manifest, OutputLock, plan_jobs, settings_key, sweep_partials
+from mocapcompress.batching.jobs import BatchResult, Job
+from mocapcompress.batching.plan import Manifest, OutputLock, plan_jobs, settings_key, sweep_partials
 from mocapcompress.errors import MissingDependencyError, MocapError
 
 __all__ = ["BatchResult", "Job", "batch", "run_job"]
 
 PathLike = str | os.PathLike[str]
-
-
-@dataclass(frozen=True)
-class BatchResult:
-    """What happened to one input file.
-
-    Attributes
-    ----------
-    src, dst : str
-        Absolute input and output paths.
-    status : {"ok", "failed", "skipped"}
-        ``skipped``: already done (``resume``) or not run after a failure
-        (``fail_fast``); ``error`` says which.
-    error : str or None
-        One line: the :class:`~mocapcompress.errors.MocapError` message, or
-        ``ExceptionType: message`` for anything unexpected.
-    frames, keys : int or None
-        Source frames and keys written (None when unknown, e.g. a sparse
-        input passed through unchanged).
-    mean_error, max_error : float or None
-        World joint position error, in ``error_unit``.
-    error_unit : {"cm", "units"} or None
-        ``cm`` when the source unit is known, else scene units.
-    seconds : float
-        Time spent on the job (0 for skipped files).
-    outputs, inputs : tuple of str
-        Every file the job wrote (the output first, then side files such as a
-        sidecar or a ``.bin``) and every file it read (the input, then a
-        skeleton or sidecar); ``--resume`` checks them all.
-    """
-
-    src: str
-    dst: str
-    status: str
-    error: str | None = None
-    frames: int | None = None
-    keys: int | None = None
-    mean_error: float | None = None
-    max_error: float | None = None
-    error_unit: str | None = None
-    seconds: float = 0.0
-    outputs: tuple[str, ...] = ()
-    inputs: tuple[str, ...] = ()
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    def as_dict(self) -> dict[str, Any]:
-        """Plain JSON types (tuples as lists), for reports and the resume record."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in
-                ((k, getattr(self, k)) for k in self.__dataclass_fields__)}
 
 
 def _one_line(exc: BaseException) -> str:
