@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress.errors import FormatError
+from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import INTERPOLATIONS
 
 __all__ = ["FORMAT", "VERSION", "Sidecar", "sidecar_path", "dumps", "load"]
@@ -88,24 +89,11 @@ def dumps(
         "frame_time": frame_time,
         "interpolation": interpolation,
         "method": method,
-        "params": _jsonable(params),
-        "stats": _jsonable(stats),
+        "params": json_value(params),
+        "stats": json_value(stats),
     }
     body = json.dumps(head, indent=2, allow_nan=False)
     return body[:-2] + ',\n  "keys": ' + json.dumps([int(k) for k in keys]) + "\n}\n"
-
-
-def _jsonable(value: Any) -> Any:
-    """Stats as plain JSON: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _line_of(text: str, key: str) -> int | None:
