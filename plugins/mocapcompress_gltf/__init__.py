@@ -1,7 +1,7 @@
 """glTF 2.0 (.glb/.gltf) writer and reader for mocapcompress (hook implementations only).
 
-The work is in :mod:`._write` (writer), :mod:`._read` (reader), :mod:`._mesh`
-(figure mesh), :mod:`._units` (metres per scene unit). pygltflib is imported
+The work is in :mod:`._write` (writer; the figure's geometry is :mod:`mocapcompress.figure`),
+:mod:`._read` (reader), :mod:`._units` (metres per scene unit). pygltflib is imported
 only when a glTF file is actually written or read.
 """
 

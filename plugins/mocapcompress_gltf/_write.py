@@ -32,10 +32,11 @@ from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress import rotations as rot
+from mocapcompress.figure import BoneStyle, bone_figure, octahedron, skeleton_extent
 from mocapcompress.errors import MissingDependencyError, MocapError, UnsupportedFeatureError
+from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import Clip, KeyframedClip
 
-from ._mesh import figure_mesh
 from ._units import resolve_unit_scale
 
 __all__ = ["write", "encode", "GENERATOR"]
@@ -52,23 +53,6 @@ def _pygltflib() -> Any:
     except ImportError:  # pragma: no cover - depends on the environment
         raise MissingDependencyError("pygltflib", "gltf", "glTF output") from None
     return pygltflib
-
-
-def _jsonable(value: Any) -> Any:
-    """``value`` with numpy scalars/arrays turned into plain JSON types (non-finite floats as None)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return _jsonable(value.item())
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if value is None or isinstance(value, (bool, int, str)):
-        return value
-    return str(value)
 
 
 def _short(values: NDArray[np.float32]) -> list[float]:
@@ -162,8 +146,14 @@ def _add_channels(blob: _Blob, anim: Any, times: int, path: str, values: NDArray
 def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, rmat: NDArray[np.float64], pos: NDArray[np.float64]) -> int:
     """The figure mesh in the bind pose; returns the mesh index."""
     lib = blob.lib
-    extent = float(np.max(pos.max(axis=0) - pos.min(axis=0))) if len(pos) > 1 else 0.0
-    verts, owners, tris = figure_mesh(kclip.skeleton.parents, pos, min_length=max(extent * 5e-3, 1e-6))
+    parents = kclip.skeleton.parents
+    min_length = max(skeleton_extent(pos) * 5e-3, 1e-6)
+    figure = bone_figure(parents, pos, BoneStyle.SLIM, min_length)
+    if not len(figure):
+        # glTF accessors cannot be empty: a skeleton with no bone long enough gets a marker at its first root.
+        root = int(np.nonzero(parents < 0)[0][0])
+        figure = octahedron(pos[root], max(min_length, 0.05), root, BoneStyle.SLIM)
+    verts, owners, tris = figure.points.astype(np.float32), figure.joints, figure.triangles
     V = len(verts)
     jtype, jdt = (_UBYTE, np.uint8) if kclip.num_joints <= 256 else (_USHORT, np.uint16)
     joints = np.zeros((V, 4), jdt)
@@ -198,7 +188,7 @@ def _extras(kclip: KeyframedClip, scale: float, how: str, fmt_extra: dict[str, A
         "source_unit": meta.get("unit"),
     }
     out.update(fmt_extra)
-    return _jsonable(out)
+    return json_value(out)
 
 
 #: Largest magnitude written (metres or scale factors): float32 holds 3.4e38, JSON min/max must stay finite.

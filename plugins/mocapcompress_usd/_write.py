@@ -26,10 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress.errors import MocapError, OptionError, UnsupportedFeatureError
+from mocapcompress.figure import BoneStyle, bone_figure, skeleton_extent
 from mocapcompress.model import KeyframedClip
 
 from ._common import pxr_modules, trs_to_matrices
-from ._mesh import figure_mesh
 
 __all__ = ["write_usd", "joint_paths", "DEFAULT_METERS_PER_UNIT"]
 
@@ -195,10 +195,13 @@ def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip
 
 def _add_figure(px: dict[str, Any], st: Any, root: Any, skel: Any, positions: NDArray[np.float64], parents: NDArray[np.int64]) -> None:
     UsdGeom, UsdSkel, Vt, Gf = px["UsdGeom"], px["UsdSkel"], px["Vt"], px["Gf"]
-    built = figure_mesh(positions, parents)
-    if built is None:
+    # Only bones between distinct positions: strictly longer than a millionth of the skeleton's
+    # extent, so the shortest drawn is the next float up.
+    shortest = 1e-6 * max(skeleton_extent(positions), 1e-12)
+    figure = bone_figure(parents, positions, BoneStyle.WIDE, float(np.nextafter(shortest, np.inf)))
+    if not len(figure):  # a single joint, or all at one point: no figure
         return
-    points, tris, joints = built
+    points, tris, joints = figure.points, figure.triangles, figure.joints.astype(np.int32)
     mesh = UsdGeom.Mesh.Define(st, root.GetPath().AppendChild("Figure"))
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(tris), 3, np.int32)))
