@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 import mocapcompress as mc
-from mocapcompress.host import manager as plugins
 from mocapcompress.cli import main
 from mocapcompress.errors import PluginError
+from mocapcompress.host import manager as plugins
 from mocapcompress.host.registry import get_registry
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,7 +89,7 @@ def test_plugins_command_lists_failures(site: Path, capsys: pytest.CaptureFixtur
     assert main(["plugins"]) == 0
     out = capsys.readouterr().out
     assert "broken" in out and "FAILED" in out and "no_such_module_xyz" in out
-    assert "mocapcompress.compression.methods.builtin" in out
+    assert get_registry().compressors["saliency"].plugin in out  # the host's compressors are listed too
 
 
 def test_disable_env_blocks_plugin(site: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -202,12 +202,230 @@ def test_formats_lists_the_providing_plugin(capsys: pytest.CaptureFixture[str]) 
     rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
     assert "mocapcompress-bvh" in rows["bvh"] and ".bvh" in rows["bvh"]
     assert "mocapcompress-gltf" in rows["gltf"] and ".glb" in rows["gltf"]
-    assert "mocapcompress.compression.methods.builtin" in rows["saliency"]
+    assert get_registry().compressors["saliency"].plugin in rows["saliency"]
 
 
 def test_plugins_lists_versions_and_hooks(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["plugins"]) == 0
     rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
-    for name, hooks in (("mocapcompress-bvh", "mocap_readers, mocap_writers"), ("mocapcompress-asfamc", "mocap_readers"),
-                        ("mocapcompress.compression.methods.builtin", "mocap_compressors")):
+    compressors = get_registry().compressors["saliency"].plugin
+    for name, hooks in (("mocapcompress-bvh", "mocap_readers, mocap_writers"),
+                        ("mocapcompress-asfamc", "mocap_readers"), (compressors, "mocap_compressors")):
         assert f"mocapcompress {mc.__version__}" in rows[name] and rows[name].rstrip().endswith(hooks), rows[name]
+
+
+# ----------------------------------------------------------------------------------------------
+# A misspelt hook: pm.check_pending() after loading
+
+
+MISSPELT_HOOK = """
+    from mocapcompress import Reader, Writer, hookimpl
+
+    def _write(path, kclip, *, stage):
+        stage(path).write_text("x")
+
+    @hookimpl
+    def mocap_reader():  # misspelt: the hook is mocap_readers
+        return []
+
+    @hookimpl
+    def mocap_writers():
+        return [Writer(name="typo", extensions=(".typo",), write=_write)]
+"""
+
+
+def test_plugin_with_a_misspelt_hook_fails_like_an_import_failure(
+    site: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    make_distribution(site, "typo-dist", "typo_mod", MISSPELT_HOOK, ep_name="typo")
+    make_distribution(site, "fine", "fine_mod", WRITER_PLUGIN.format(name="fine", ext="fine"))
+    [failure] = plugins.plugin_failures()
+    assert (failure.name, failure.value) == ("typo", "typo_mod")
+    # names the entry point and the distribution, and what was meant
+    assert failure.error.startswith("PluginError: plugin typo (typo-dist 1.0) implements unknown hook 'mocap_reader'")
+    assert "did you mean 'mocap_readers'?" in failure.error
+    reg = get_registry()
+    assert "typo" not in reg.writers  # the whole plugin is out, its correct hook too
+    assert "typo" not in {info.name for info in plugins.plugin_infos()}
+    assert "fine" in reg.writers and "bvh" in reg.readers and "saliency" in reg.compressors
+    assert main(["plugins"]) == 0
+    assert "typo                         FAILED (typo_mod): PluginError: plugin typo" in capsys.readouterr().out
+
+
+def test_asking_for_a_format_a_broken_plugin_would_give_says_so(site: Path) -> None:
+    make_distribution(site, "typo-dist", "typo_mod", MISSPELT_HOOK, ep_name="typo")
+    with pytest.raises(mc.UnknownFormatError, match=r"'typo'.*plugin 'typo' failed to load or raised"):
+        get_registry().writer_for(None, "typo")
+
+
+def test_reset_gives_a_new_manager_and_registry(site: Path) -> None:
+    before = get_registry()
+    assert get_registry() is before  # built once per manager
+    make_distribution(site, "late", "late_mod", WRITER_PLUGIN.format(name="late", ext="late"))
+    assert "late" not in get_registry().writers  # installed after loading: not seen until reset
+    plugins.reset()
+    assert get_registry() is not before and "late" in get_registry().writers
+
+
+# ----------------------------------------------------------------------------------------------
+# A bug inside a plugin's reader, writer or compressor is reported against the plugin
+
+
+BUGGY_PLUGIN = """
+    from mocapcompress import Compressor, FormatError, Reader, Writer, hookimpl
+
+    def _read(path, *, mode):
+        if mode == "format":
+            raise FormatError("bad header", path, 1, 1)
+        if mode == "os":
+            raise PermissionError(13, "Permission denied", str(path))
+        if mode == "none":
+            return None
+        raise ValueError("could not broadcast (3,) into (4,)")
+
+    def _write(path, kclip, *, stage):
+        stage(path).write_text("partial")
+        return 1 / 0
+
+    def _select(clip, *, mode):
+        if mode == "value":
+            raise ValueError("mode must be sane")
+        return {}["missing"]
+
+    @hookimpl
+    def mocap_readers():
+        return [Reader(name="buggy", extensions=(".buggy",), read=_read,
+                       options={"mode": __import__("mocapcompress").Option(str, "bug", "")})]
+
+    @hookimpl
+    def mocap_writers():
+        return [Writer(name="buggy", extensions=(".buggy",), write=_write)]
+
+    @hookimpl
+    def mocap_compressors():
+        return [Compressor(name="buggy", select=_select,
+                           options={"mode": __import__("mocapcompress").Option(str, "bug", "")})]
+"""
+
+
+@pytest.fixture
+def buggy(site: Path, tmp_path: Path) -> Path:
+    """The buggy plugin installed as distribution ``buggy-dist`` 1.0, entry point ``buggy``; a file it reads."""
+    make_distribution(site, "buggy-dist", "buggy_mod", BUGGY_PLUGIN, ep_name="buggy")
+    path = tmp_path / "in.buggy"
+    path.write_text("anything")
+    return path
+
+
+def test_a_reader_bug_is_a_plugin_error_naming_plugin_and_version(buggy: Path) -> None:
+    with pytest.raises(PluginError) as info:
+        mc.read(buggy)
+    assert str(info.value) == "plugin buggy (buggy-dist 1.0): ValueError: could not broadcast (3,) into (4,)"
+    assert isinstance(info.value.__cause__, ValueError)  # chained: --traceback shows where it happened
+    assert get_registry().readers["buggy"].label == "buggy (buggy-dist 1.0)"
+
+
+def test_errors_a_reader_raises_on_purpose_are_not_blamed_on_the_plugin(buggy: Path) -> None:
+    with pytest.raises(mc.FormatError) as info:
+        mc.read(buggy, mode="format")
+    assert str(info.value) == f"{buggy}:1:1: bad header" and not isinstance(info.value, PluginError)
+    with pytest.raises(mc.MocapError) as oserr:
+        mc.read(buggy, mode="os")
+    assert str(oserr.value) == f"{buggy}: Permission denied" and not isinstance(oserr.value, PluginError)
+
+
+def test_a_reader_returning_no_clip_is_a_plugin_error(buggy: Path) -> None:
+    with pytest.raises(PluginError, match=r"^plugin buggy \(buggy-dist 1.0\): reader 'buggy' returned NoneType, "
+                                          r"not Clip or KeyframedClip$"):
+        mc.read(buggy, mode="none")
+
+
+def test_a_writer_bug_is_a_plugin_error_and_leaves_no_file(buggy: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out.buggy"
+    with pytest.raises(PluginError, match=r"^plugin buggy \(buggy-dist 1.0\): ZeroDivisionError: division by zero$"):
+        mc.write(out, _clip())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.buggy", "site"]
+
+
+def test_cli_prints_a_plugin_bug_in_one_line_and_the_traceback_on_request(
+    buggy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["info", str(buggy)]) == 1
+    err = capsys.readouterr().err
+    assert err == ("mocapcompress: error: plugin buggy (buggy-dist 1.0): "
+                   "ValueError: could not broadcast (3,) into (4,)\n")
+    assert main(["info", "--traceback", str(buggy)]) == 1
+    err = capsys.readouterr().err
+    assert "buggy_mod.py" in err and 'raise ValueError("could not broadcast' in err  # the plugin's own frame
+    assert "The above exception was the direct cause" in err
+
+
+def test_a_compressor_bug_is_a_plugin_error_but_a_rejected_option_stays_an_option_error(buggy: Path) -> None:
+    clip = _clip()
+    with pytest.raises(PluginError, match=r"^plugin buggy \(buggy-dist 1.0\): KeyError: 'missing'$"):
+        mc.compress(clip, "buggy")
+    with pytest.raises(mc.OptionError, match="compressor 'buggy': mode must be sane"):
+        mc.compress(clip, "buggy", mode="value")
+
+
+def test_a_bug_in_a_built_in_plugin_names_it_with_the_host_version(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import mocapcompress_bvh
+
+    def broken_read(path, **options):
+        raise IndexError("index 3 is out of bounds")
+
+    monkeypatch.setattr(mocapcompress_bvh, "read_bvh", broken_read)
+    plugins.reset()  # the hook hands out read_bvh when the registry is built
+    with pytest.raises(PluginError) as info:
+        mc.read(ROOT / "fixtures" / "walk.bvh")
+    assert str(info.value) == f"plugin mocapcompress-bvh {mc.__version__}: IndexError: index 3 is out of bounds"
+
+
+# ----------------------------------------------------------------------------------------------
+# --to takes a writer name or one of its extensions
+
+
+@pytest.mark.parametrize("given", ["gltf", "glb", ".glb", "GLB", ".GLTF"])
+def test_writer_for_takes_a_name_or_an_extension(given: str) -> None:
+    provided = get_registry().writer_for("ignored.bvh", given)
+    assert provided.item.name == "gltf" and provided.plugin == "mocapcompress-gltf"
+
+
+def test_writer_for_an_extension_two_writers_claim_names_both(site: Path) -> None:
+    make_distribution(site, "one", "one_mod", WRITER_PLUGIN.format(name="one", ext="both"))
+    make_distribution(site, "two", "two_mod", WRITER_PLUGIN.format(name="two", ext="both"))
+    with pytest.raises(mc.UnknownFormatError) as info:
+        get_registry().writer_for(None, "BOTH")
+    assert str(info.value) == ("extension .both is claimed by 'one' (plugin 'one') and 'two' (plugin 'two'); "
+                               "choose one by its writer name with --to")
+    assert get_registry().writer_for(None, "two").item.name == "two"  # a name still picks one
+    # and a writer name wins over another writer's extension: --to bvh stays the BVH writer
+    make_distribution(site, "shadow", "shadow_mod", WRITER_PLUGIN.format(name="shadowbvh", ext="bvh"))
+    plugins.reset()
+    assert get_registry().writer_for(None, "bvh").item.name == "bvh"
+
+
+def test_writer_for_an_unknown_name_lists_names_and_extensions() -> None:
+    with pytest.raises(mc.UnknownFormatError, match=r"no writer named or with the extension 'nope' \(writers: .*bvh"
+                                                     r".*extensions: .*\.glb"):
+        get_registry().writer_for("x.bvh", "nope")
+
+
+def test_batch_output_extension_follows_to() -> None:
+    from mocapcompress.batching.plan import writer_for_batch
+
+    assert writer_for_batch("gltf") == ("gltf", ".glb")  # a writer name: its first extension
+    assert writer_for_batch("GLTF") == ("gltf", ".gltf")  # not a name: the extension itself
+    assert writer_for_batch(".glb") == ("gltf", ".glb")
+    assert writer_for_batch("bvh") == ("bvh", ".bvh")
+    with pytest.raises(mc.UnknownFormatError, match="no writer named or with the extension 'nope'"):
+        writer_for_batch("nope")
+
+
+def test_convert_to_glb_by_extension(tmp_path: Path) -> None:
+    pytest.importorskip("pygltflib")
+    out = tmp_path / "walk.out"  # an extension no writer claims: only --to can choose
+    assert main(["convert", str(ROOT / "fixtures" / "walk.bvh"), str(out), "--to", "glb"]) == 0
+    assert out.read_bytes()[:4] == b"glTF"  # binary glTF, not the .gltf text form

@@ -118,15 +118,19 @@ def expand_sources(sources: Sequence[str | os.PathLike[str]], extensions: Sequen
 
 
 def writer_for_batch(to: str) -> tuple[str, str]:
-    """(writer name, output extension) for a writer name or one of its extensions."""
-    reg = get_registry()
-    if to in reg.writers:
-        return to, reg.writers[to].item.extensions[0]
-    ext = "." + to.lstrip(".").lower()
-    for name, provided in reg.writers.items():
-        if ext in (e.lower() for e in provided.item.extensions):
-            return name, ext
-    raise UnknownFormatError(f"no writer named or with the extension {to!r} (writers: {', '.join(reg.writers) or 'none'})")
+    """(writer name, output extension) for ``--to``: a writer name or one of its extensions.
+
+    A writer name gives the writer's first extension (``gltf`` -> ``.glb``), an
+    extension gives itself (``gltf`` writer, ``.gltf``); resolution, and its
+    errors, are :meth:`~mocapcompress.host.registry.Registry.writer_for`'s.
+    """
+    writer = get_registry().writer_for(None, to).item
+    wanted = "." + to.strip().lstrip(".").lower()
+    named = [] if to == writer.name else [e for e in writer.extensions if e.lower() == wanted]
+    choices = named or list(writer.extensions)
+    if not choices:
+        raise UnknownFormatError(f"writer {writer.name!r} declares no extension, so a batch cannot name its outputs")
+    return writer.name, choices[0]
 
 
 def _split_read_options(path: Path, read_options: Mapping[str, Any]) -> dict[str, Any]:
