@@ -5,6 +5,9 @@ Conventions (stated once, relied on everywhere):
 - Arrays are structure-of-arrays, float64, indexed ``[frame, joint, component]``.
 - Quaternions are scalar-last ``xyzw`` unit quaternions, continuous in time
   (no sign flip between neighbouring frames). Writers convert to float32.
+  :class:`Clip` and :class:`KeyframedClip` hold them to one rule,
+  :func:`check_rotations`: finite, norm within :data:`UNIT_TOLERANCE` of 1,
+  kept as given.
 - ``rotations`` and ``translations`` are *local*: joint ``j`` sits at
   ``translations[f, j]`` in its parent's frame, rotated by ``rotations[f, j]``.
   For a joint without position channels the translation is its rest offset.
@@ -32,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mocapcompress import rotations as rot
 
-__all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS", "hermite_basis"]
+__all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS", "UNIT_TOLERANCE", "check_rotations", "hermite_basis"]
 
 INTERPOLATIONS = ("linear", "cubic")
 
@@ -59,6 +62,56 @@ def _frozen(a: ArrayLike, dtype: Any, shape: tuple[int | None, ...], what: str) 
     view = arr.view()
     view.flags.writeable = False
     return view
+
+
+#: Largest ``| |q| - 1 |`` a stored rotation may have. Float32 storage of a unit quaternion
+#: is off by ~1e-7; anything beyond this is not a rotation yet, and normalising it silently
+#: would hide a reader's (or a caller's) mistake.
+UNIT_TOLERANCE = 1e-6
+
+
+def check_rotations(r: NDArray[np.float64], names: tuple[str, ...], index: str = "frame") -> NDArray[np.float64]:
+    """The one rule for the quaternions of a :class:`Clip` and a :class:`KeyframedClip`.
+
+    Every ``r[i, j]`` must be finite and of unit norm within
+    :data:`UNIT_TOLERANCE`; values are kept exactly as given (no
+    renormalisation, so what a file stores round-trips bit for bit).
+
+    Parameters
+    ----------
+    r : ndarray, shape (N, J, 4)
+        Frames (or keys) by joints.
+    names : tuple of str, shape (J,)
+        Joint names, for messages.
+    index : str
+        What the first axis counts, for messages: ``"frame"`` or ``"key"``.
+
+    Returns
+    -------
+    ndarray, shape (N, J)
+        The squared norms (one pass, no full-size temporaries: readers of long
+        clips pay for this check).
+
+    Raises
+    ------
+    ValueError
+        Naming the first offending frame (or key) and joint.
+    """
+    squared = np.einsum("fjc,fjc->fj", r, r)
+    if not np.isfinite(squared.sum()):  # a sum is finite only if every term is
+        bad = ~np.isfinite(r)
+        if bad.any():
+            i, j = np.argwhere(bad)[0][:2]
+            raise ValueError(f"rotations has a non-finite value at {index} {i}, joint {names[j]!r}")
+    # |norm - 1| <= tol  <=>  |norm^2 - 1| <= tol * (2 + tol), without a square root per element
+    off = ~(np.abs(squared - 1.0) <= UNIT_TOLERANCE * (2.0 + UNIT_TOLERANCE))
+    if off.any():
+        i, j = np.argwhere(off)[0]
+        raise ValueError(
+            f"rotations[{i}, {j}] is not a unit quaternion (norm {np.sqrt(squared[i, j]):.9g}, {index} {i}, "
+            f"joint {names[j]!r}); normalize it first"
+        )
+    return squared
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,21 +222,14 @@ class Clip:
             raise ValueError("a clip needs at least one frame")
         t = _frozen(self.translations, np.float64, (F, J, 3), "translations")
         s = None if self.scales is None else _frozen(self.scales, np.float64, (F, J, 3), "scales")
-        # One pass each and no full-size temporaries (readers of long clips pay for these checks):
-        # squared norms catch non-finite rotations too; a sum is finite only if every term is.
-        squared = np.einsum("fjc,fjc->fj", r, r)
-        for what, arr in (("rotations", r), ("translations", t), ("scales", s)):
-            if arr is not None and not np.isfinite(squared.sum() if arr is r else arr.sum()):
+        check_rotations(r, self.skeleton.names, "frame")
+        # One pass each and no full-size temporaries: a sum is finite only if every term is.
+        for what, arr in (("translations", t), ("scales", s)):
+            if arr is not None and not np.isfinite(arr.sum()):
                 bad = ~np.isfinite(arr)
                 if bad.any():
                     f, j = np.argwhere(bad)[0][:2]
                     raise ValueError(f"{what} has a non-finite value at frame {f}, joint {self.skeleton.names[j]!r}")
-        off = ~(np.abs(squared - 1.0) <= 2e-6)  # |norm - 1| <= 1e-6
-        if off.any():
-            f, j = np.argwhere(off)[0]
-            raise ValueError(
-                f"rotations[{f}, {j}] is not a unit quaternion (norm {np.sqrt(squared[f, j]):.6g}); normalize it first"
-            )
         dots = np.einsum("fjc,fjc->fj", r[1:], r[:-1])
         if np.any(dots < 0.0):
             r = _frozen(rot.make_continuous(r, axis=0), np.float64, (F, J, 4), "rotations")
@@ -283,6 +329,10 @@ class KeyframedClip:
             raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
         fps = _check_fps(self.fps)
         given = _frozen(self.rotations, np.float64, (K, J, 4), "rotations")
+        # The same rule as Clip's: a sparse file is refused (or accepted) exactly as its dense
+        # reconstruction would be, so `info` and `convert` agree on every file. Translations and
+        # scales may still hold NaN here: writers refuse those with their own message.
+        check_rotations(given, self.skeleton.names, "key")
         cubic = self.interpolation == "cubic"
         # Linear keys are made continuous in sign (slerp takes the short arc either way). Cubic
         # keys are kept exactly as given: glTF CUBICSPLINE interpolates the stored components, so

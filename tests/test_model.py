@@ -92,3 +92,67 @@ def test_keyframed_clip_with_scales_lerps_them() -> None:
     scales[1] *= 3.0
     k = KeyframedClip(clip.skeleton, clip.fps, 3, [0, 2], clip.rotations[[0, 2]], clip.translations[[0, 2]], scales)
     assert np.allclose(k.sample().scales[1], 2.0)
+
+
+# One rule for quaternions. Before it, a KeyframedClip took any rotation (a key of norm 1.00001,
+# even NaN) while a Clip refused anything farther than 1e-6 from unit norm: the same poses were
+# a valid sparse clip and an invalid dense one.
+
+
+def _clip_and_keys(scale: float, frames: int = 4) -> tuple[Clip | Exception, KeyframedClip | Exception]:
+    """A Clip and a KeyframedClip of the same poses, rotation [1, 1] scaled by ``scale``; or the error each raised."""
+    sk = make_skeleton()
+    r = np.tile(rot.normalize([0.1, 0.2, 0.3, 0.9]), (frames, sk.num_joints, 1))
+    r[1, 1] *= scale
+    t = np.zeros((frames, sk.num_joints, 3))
+    out: list[Clip | KeyframedClip | Exception] = []
+    for build in (lambda: Clip(sk, 30, r, t), lambda: KeyframedClip(sk, 30, frames, np.arange(frames), r, t)):
+        try:
+            out.append(build())
+        except ValueError as exc:
+            out.append(exc)
+    return out[0], out[1]  # type: ignore[return-value]
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "cubic"])
+def test_a_key_slightly_off_unit_norm_is_refused_like_a_frame(interpolation: str) -> None:
+    dense, sparse = _clip_and_keys(1 + 1e-5)
+    assert isinstance(dense, ValueError) and isinstance(sparse, ValueError)
+    assert "rotations[1, 1] is not a unit quaternion (norm 1.00001" in str(dense)
+    assert "rotations[1, 1] is not a unit quaternion (norm 1.00001" in str(sparse)
+    assert "frame 1" in str(dense) and "key 1" in str(sparse)
+    sk = make_skeleton()
+    r = np.tile(rot.IDENTITY, (2, sk.num_joints, 1))
+    r[1, 0] *= 1 + 1e-5
+    with pytest.raises(ValueError, match="not a unit quaternion"):
+        KeyframedClip(sk, 30, 5, [0, 4], r, np.zeros((2, sk.num_joints, 3)), interpolation=interpolation)
+
+
+def test_within_the_tolerance_both_accept_and_keep_the_values_exactly() -> None:
+    dense, sparse = _clip_and_keys(1 + 5e-7)  # float32 storage is off by ~1e-7: accepted, not renormalised
+    assert isinstance(dense, Clip) and isinstance(sparse, KeyframedClip)
+    assert np.linalg.norm(dense.rotations[1, 1]) == np.linalg.norm(sparse.rotations[1, 1]) != 1.0
+    assert np.array_equal(dense.rotations, sparse.rotations)
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_a_non_finite_rotation_is_refused_by_both(value: float) -> None:
+    sk = make_skeleton()
+    r = np.tile(rot.IDENTITY, (3, sk.num_joints, 1))
+    r[2, 1, 0] = value
+    t = np.zeros((3, sk.num_joints, 3))
+    name = sk.names[1]
+    with pytest.raises(ValueError, match=f"rotations has a non-finite value at frame 2, joint {name!r}"):
+        Clip(sk, 30, r, t)
+    with pytest.raises(ValueError, match=f"rotations has a non-finite value at key 2, joint {name!r}"):
+        KeyframedClip(sk, 30, 3, [0, 1, 2], r, t)
+
+
+def test_a_sparse_clip_and_its_dense_playback_agree_on_validity() -> None:
+    """Whatever KeyframedClip accepts, sample() turns into a Clip that is accepted too."""
+    clip = make_clip(frames=12)
+    r = np.array(clip.rotations[[0, 5, 11]])
+    r[1] *= 1 + 9e-7  # just inside the tolerance
+    k = KeyframedClip(clip.skeleton, clip.fps, 12, [0, 5, 11], r, clip.translations[[0, 5, 11]])
+    dense = k.sample()
+    assert np.allclose(np.linalg.norm(dense.rotations, axis=-1), 1.0, atol=1e-12)
