@@ -6,12 +6,40 @@ Quick use::
     clip = mc.read("walk.bvh")
     kclip, stats = mc.compress(clip)
     mc.write("walk.glb", kclip)
+
+What a plugin may import
+------------------------
+``__all__`` is the public surface, the one a format or compressor plugin
+builds on and that keeps working across minor versions:
+
+- from ``mocapcompress`` itself: the descriptors :class:`Reader`,
+  :class:`Writer`, :class:`Compressor`, :class:`Option` and the marker
+  ``hookimpl``; the data model :class:`Clip`, :class:`KeyframedClip`,
+  :class:`Skeleton`; the errors (:class:`MocapError` and its subclasses, of
+  which a reader raises :class:`FormatError`); and the Python API
+  (:func:`read`, :func:`write`, :func:`compress`, :func:`convert`,
+  :func:`batch`, :func:`to_keyframed`, :class:`CompressionStats`).
+- these modules, whole: :mod:`mocapcompress.model` (also ``FPS_RANGE``,
+  ``INTERPOLATIONS``, ``UNIT_TOLERANCE``, ``check_rotations``),
+  :mod:`mocapcompress.rotations` (quaternions, scalar-last ``xyzw``),
+  :mod:`mocapcompress.euler` (quaternions back to continuous Euler angles),
+  :mod:`mocapcompress.kinematics` (world positions), :mod:`mocapcompress.units`
+  (scene units and their guesses) and :mod:`mocapcompress.errors`.
+- for a plugin's tests, :mod:`mocapcompress.testing` (``make_clip`` and the
+  other helpers this project's own tests use).
+
+Everything else (``host``, ``compression``, ``batching``, ``cli``, ``plot``,
+``conversion``, ``metrics``, ``atomic``) is the host's own layering and may
+change in any release; import the names above from ``mocapcompress`` instead.
 """
 
 from __future__ import annotations
 
-from mocapcompress.conversion import compress, convert, read, to_keyframed, write
+from importlib import metadata as _metadata
+
+from mocapcompress import errors, euler, kinematics, model, rotations, units
 from mocapcompress.batching.run import batch
+from mocapcompress.conversion import compress, convert, read, to_keyframed, write
 from mocapcompress.errors import (
     FormatError,
     MissingDependencyError,
@@ -26,28 +54,43 @@ from mocapcompress.metrics import CompressionStats
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
 
 __all__ = [
-    "Clip",
-    "CompressionStats",
+    # descriptors a plugin returns from its hooks, and the marker for them
     "Compressor",
-    "FormatError",
+    "Option",
+    "Reader",
+    "Writer",
+    "hookimpl",
+    # the data model
+    "Clip",
     "KeyframedClip",
+    "Skeleton",
+    # errors
+    "FormatError",
     "MissingDependencyError",
     "MocapError",
-    "Option",
     "OptionError",
     "PluginError",
-    "Reader",
-    "Skeleton",
     "UnknownFormatError",
     "UnsupportedFeatureError",
-    "Writer",
+    # the public modules
+    "errors",
+    "euler",
+    "kinematics",
+    "model",
+    "rotations",
+    "units",
+    # the Python API
+    "CompressionStats",
     "batch",
     "compress",
     "convert",
-    "hookimpl",
     "read",
     "to_keyframed",
     "write",
 ]
 
-__version__ = "0.1.0"
+# The version lives in pyproject.toml only; an installed distribution reports it.
+try:
+    __version__ = _metadata.version("mocapcompress")
+except _metadata.PackageNotFoundError:  # a source tree on sys.path, never installed
+    __version__ = "0+unknown"
