@@ -9,6 +9,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import mocapcompress as mc
@@ -156,6 +157,15 @@ def test_example_plugin_installs_through_packaging(tmp_path: Path) -> None:
     doc = json.loads(poses.read_text())
     assert doc["num_frames"] == 180 and doc["keys"][0]["frame"] == 0 and doc["keys"][-1]["frame"] == 179
     assert poses.read_text().startswith('{\n  "format"')  # indent=2 reached the plugin
+
+    # the plugin's reader, and its name and version as the host lists them
+    info = subprocess.run([sys.executable, "-m", "mocapcompress", "info", str(poses)], env=env, capture_output=True,
+                          text=True, check=True).stdout
+    assert "frames    180" in info and "keys      " in info
+    listing = subprocess.run([sys.executable, "-m", "mocapcompress", "plugins"], env=env, capture_output=True,
+                             text=True, check=True).stdout
+    row = next(line for line in listing.splitlines() if line.startswith("mocapcompress-jsonpose "))
+    assert "mocapcompress-jsonpose 0.1.0" in row and row.rstrip().endswith("mocap_readers, mocap_writers")
 
 
 def make_clip_joints() -> int:
@@ -429,3 +439,73 @@ def test_convert_to_glb_by_extension(tmp_path: Path) -> None:
     out = tmp_path / "walk.out"  # an extension no writer claims: only --to can choose
     assert main(["convert", str(ROOT / "fixtures" / "walk.bvh"), str(out), "--to", "glb"]) == 0
     assert out.read_bytes()[:4] == b"glTF"  # binary glTF, not the .gltf text form
+
+
+# ----------------------------------------------------------------------------------------------
+# The example plugin's reader and writer, in process
+
+
+EXAMPLE = ROOT / "examples" / "mocapcompress-jsonpose"
+
+
+@pytest.fixture
+def jsonpose(site: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """examples/mocapcompress-jsonpose importable from its source, found through an entry point as if installed."""
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    info = site / "mocapcompress_jsonpose-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: mocapcompress-jsonpose\nVersion: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[mocapcompress]\nmocapcompress-jsonpose = mocapcompress_jsonpose\n")
+
+
+def test_example_round_trip_sparse_and_dense(jsonpose: None, tmp_path: Path) -> None:
+    from mocapcompress.testing import make_clip
+
+    clip = make_clip(frames=12)
+    sparse = clip.keyframed([0, 5, 11])
+    mc.write(tmp_path / "s.poses.json", sparse)
+    back = mc.read(tmp_path / "s.poses.json")
+    assert isinstance(back, mc.KeyframedClip) and back.keys.tolist() == [0, 5, 11] and back.num_frames == 12
+    assert np.array_equal(back.rotations, sparse.rotations)  # full precision: exactly what was written
+    assert np.array_equal(back.translations, sparse.translations)
+    assert back.skeleton.names == clip.skeleton.names and np.array_equal(back.skeleton.is_end, clip.skeleton.is_end)
+    assert np.array_equal(back.skeleton.offsets, clip.skeleton.offsets) and back.metadata["unit"] == 0.01
+
+    mc.write(tmp_path / "d.poses.json", clip)  # every frame a key: read back as a dense Clip
+    dense = mc.read(tmp_path / "d.poses.json")
+    assert isinstance(dense, mc.Clip) and np.array_equal(dense.rotations, clip.rotations)
+    # found by content too, under a name whose extension no reader claims
+    (tmp_path / "renamed.txt").write_bytes((tmp_path / "d.poses.json").read_bytes())
+    assert isinstance(mc.read(tmp_path / "renamed.txt"), mc.Clip)
+
+
+def test_example_reports_bad_input_as_format_errors_not_as_its_own_bugs(jsonpose: None, tmp_path: Path) -> None:
+    from mocapcompress.testing import make_clip
+
+    bad = tmp_path / "bad.poses.json"
+    bad.write_text('{"format": "mocapcompress-jsonpose",\n "version": 1,,}')
+    with pytest.raises(mc.FormatError, match=r"bad.poses.json:2:15: not JSON"):
+        mc.read(bad)
+    good = tmp_path / "good.poses.json"
+    mc.write(good, make_clip(frames=4).keyframed([0, 3]))
+    doc = json.loads(good.read_text())
+    del doc["offsets"]
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(mc.FormatError) as info:
+        mc.read(bad)
+    assert str(info.value) == f"{bad}: missing field 'offsets'" and not isinstance(info.value, PluginError)
+    doc = json.loads(good.read_text())
+    doc["keys"][1]["rotations"][0] = [0.0, 0.0, 0.0, 2.0]
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(mc.FormatError, match="not a unit quaternion"):
+        mc.read(bad)
+
+
+def test_example_refuses_cubic_keys(jsonpose: None, tmp_path: Path) -> None:
+    from mocapcompress.testing import make_clip
+
+    k = make_clip(frames=10).keyframed([0, 9])
+    cubic = mc.KeyframedClip(k.skeleton, k.fps, 10, k.keys, k.rotations, k.translations, interpolation="cubic")
+    with pytest.raises(mc.UnsupportedFeatureError, match="linear keys only"):
+        mc.write(tmp_path / "c.poses.json", cubic)
+    assert not (tmp_path / "c.poses.json").exists()
