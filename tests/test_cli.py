@@ -89,8 +89,12 @@ def test_convert_report_writes_html_with_embedded_images(tmp_path: Path) -> None
 
 def test_convert_report_with_bad_extension_fails_before_any_output(tmp_path: Path, capsys) -> None:
     out = tmp_path / "w.bvh"
-    assert main(["convert", str(WALK), str(out), "--report", str(tmp_path / "r.docx")]) == 1
-    assert "r.docx" in capsys.readouterr().err
+    report = tmp_path / "r.docx"
+    # A usage error now (exit 2), found by the parser: nothing is read, written or drawn.
+    assert main(["convert", str(WALK), str(out), "--report", str(report)]) == 2
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        f"mocapcompress: error: argument --report: '{report}': the extension picks the report's kind; "
+        f"use one of .html, .htm, .png, .svg, .pdf")
     assert not out.exists()
 
 

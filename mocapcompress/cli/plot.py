@@ -10,19 +10,31 @@ bad size) propagates to the caller, like every other subcommand.
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
-from mocapcompress.cli.common import traceback_flag
+from mocapcompress.cli.common import (
+    add_compression_arguments,
+    add_format_options,
+    add_input_arguments,
+    detail,
+    global_flags,
+    reader_options,
+    tell_read,
+)
 from mocapcompress.errors import OptionError
-from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.host.options import parse_option_pairs, resolve_options
+
+if TYPE_CHECKING:
+    from mocapcompress.model import Clip, KeyframedClip
 
 __all__ = ["add_parser", "run"]
 
 _EPILOG = """\
-The picture format follows the extension of -o: .png (default), .svg or .pdf.
-Without -o the picture is written to ./<FILE stem>_<kind>.png. See docs/plots.md.
+The picture format follows the extension of --output/-O: .png (default), .svg
+or .pdf. Without it the picture is written to ./<FILE stem>_<kind>.png.
+-o KEY=VALUE is a reader option, as in every subcommand. See docs/plots.md.
 """
 
 _SIZES = {"saliency": (1200, 700), "error": (1200, 600), "poses": (1200, 800)}
@@ -45,6 +57,13 @@ def _frame_range(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(f"{text!r} must look like START:END (frame numbers)") from None
 
 
+def _reader_pair(text: str) -> str:
+    """A ``-o`` value: KEY=VALUE; a path is refused with the flag it was meant for (``-o`` was the picture)."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"{text!r} is not KEY=VALUE: use --output/-O for the picture file")
+    return text
+
+
 def _window_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=_frame_range, metavar="START:END",
                    help="show only frames START..END (inclusive); the computation still uses the whole clip")
@@ -53,83 +72,80 @@ def _window_argument(p: argparse.ArgumentParser) -> None:
 def _common(p: argparse.ArgumentParser, kind: str) -> None:
     w, h = _SIZES[kind]
     p.add_argument("input", type=Path, metavar="FILE", help="motion file (any format a reader handles)")
-    p.add_argument("-o", "--output", type=Path, metavar="OUT",
+    p.add_argument("-O", "--output", type=Path, metavar="PICTURE",
                    help=f"picture to write (.png, .svg, .pdf; default ./<FILE stem>_{kind}.png)")
     p.add_argument("--width", type=_positive_int, default=w, help=f"width in pixels (default {w})")
     p.add_argument("--height", type=_positive_int, default=h, help=f"height in pixels (default {h})")
     p.add_argument("--dpi", type=float, default=100.0, help="dots per inch: text size relative to the picture "
                    "(default 100; SVG/PDF sizes are width/dpi inches)")
     r = p.add_argument_group("reading")
-    r.add_argument("--from", dest="from_format", metavar="NAME", help="reader name (default: by extension/content)")
-    r.add_argument("--read-option", action="append", default=[], metavar="KEY=VALUE", help="reader option (repeatable)")
-    r.add_argument("--skeleton", type=Path, help="skeleton file for formats that keep it apart (ASF for AMC)")
-    r.add_argument("--fps", type=float, help="frame rate for formats that do not store one (AMC)")
+    add_input_arguments(r, title=None, read_option_help="reader option (repeatable)")
+    add_format_options(r, "it goes to the reader (plot writes no motion file)", type=_reader_pair)
 
 
 def _saliency_arguments(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("saliency")
-    g.add_argument("--sigma", type=float, help="saliency scale in seconds")
-    g.add_argument("--min-gap", type=float, dest="min_gap", help="minimum seconds between keys")
-    g.add_argument("--compress-option", action="append", metavar="KEY=VALUE", default=[],
-                   help="any other saliency option (repeatable), e.g. smooth_extrema=false")
+    add_compression_arguments(p, only=("sigma", "min_gap", "compress_option"), title="saliency",
+                              helps={"compress_option": "any other saliency option (repeatable), "
+                                                        "e.g. smooth_extrema=false"})
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``plot`` and its ``saliency``/``error``/``poses`` subcommands; returns the ``plot`` parser."""
     plot = subparsers.add_parser(
-        "plot", help="pictures of what the compression did (needs the 'plot' extra)",
+        "plot", parents=[global_flags()], help="pictures of what the compression did (needs the 'plot' extra)",
         description="Draw the saliency of a curve, the error of several methods, or the key poses.",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = plot.add_subparsers(dest="plot_command", required=True, metavar="KIND")
+    kind = {"parents": [global_flags()], "epilog": _EPILOG, "formatter_class": argparse.RawDescriptionHelpFormatter}
 
-    p = sub.add_parser("saliency", parents=[traceback_flag()], help="a motion curve, its saliency, the mean threshold, clusters and keys",
-                       epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser("saliency", help="a motion curve, its saliency, the mean threshold, clusters and keys", **kind)
     _common(p, "saliency")
     p.add_argument("--joint", metavar="NAME", help="joint name (default: the joint whose curves nominate most keys)")
     p.add_argument("--channel", metavar="CHANNEL",
                    help="Xrotation, Yrotation, Zrotation or, on the root, X/Y/Zposition "
                         "(default: the joint's most salient curve)")
-    p.add_argument("--ratio", type=float, help="show the keys of an exact budget, max(2, round(R * frames)) "
-                   "(default: the method's own keys)")
+    add_compression_arguments(p, only=("ratio",), title=None,
+                              helps={"ratio": "show the keys of an exact budget, max(2, round(R * frames)) "
+                                              "(default: the method's own keys)"})
     _window_argument(p)
     _saliency_arguments(p)
 
-    p = sub.add_parser("error", parents=[traceback_flag()], help="world joint error over time per method, at one key budget",
-                       epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser("error", help="world joint error over time per method, at one key budget", **kind)
     _common(p, "error")
     p.add_argument("--methods", default="saliency,uniform,curve-simplify,decimate", metavar="A,B,...",
                    help="compressors, comma separated (default: saliency,uniform,curve-simplify,decimate)")
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--ratio", type=float, help="key budget as a fraction of the frames "
-                        "(default: as many keys as the first method keeps on its own)")
+    add_compression_arguments(budget, only=("ratio",), title=None,
+                              helps={"ratio": "key budget as a fraction of the frames "
+                                              "(default: as many keys as the first method keeps on its own)"})
     budget.add_argument("--num-keys", type=_positive_int, dest="num_keys", help="key budget as a count")
     p.add_argument("--unit", choices=("cm", "%", "units"),
                    help="error unit (default: cm when the file's unit is known, else %% of body height)")
     _window_argument(p)
 
-    p = sub.add_parser("poses", parents=[traceback_flag()], help="contact sheet of the key poses as stick figures (front and side)",
-                       epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser("poses", help="contact sheet of the key poses as stick figures (front and side)", **kind)
     _common(p, "poses")
     p.add_argument("--max-poses", type=_positive_int, default=12, dest="max_poses", metavar="N",
                    help="at most N poses, evenly spread over the keys, first and last included (default 12)")
-    p.add_argument("--method", help="compressor for a dense FILE (default: saliency); "
-                   "a sparse FILE shows its own keys unless --method or --ratio is given")
-    p.add_argument("--ratio", type=float, help="key budget as a fraction of the frames")
+    add_compression_arguments(p, only=("method", "ratio"), title=None, helps={
+        "method": "compressor for a dense FILE (default: saliency); "
+                  "a sparse FILE shows its own keys unless --method or --ratio is given",
+        "ratio": "key budget as a fraction of the frames"})
     p.add_argument("--up-axis", choices=("Y", "Z"), dest="up_axis", help="up axis (default: the file's, else Y)")
     _saliency_arguments(p)
     return plot
 
 
-def _read(args: argparse.Namespace) -> Clip | KeyframedClip:
+def _read(args: argparse.Namespace, err: TextIO) -> Clip | KeyframedClip:
+    """The clip of ``args.input``: ``-o`` pairs, ``--read-option`` and the shortcuts all go to the reader."""
     from mocapcompress import conversion
 
-    opts: dict[str, Any] = parse_option_pairs(args.read_option)
-    if args.skeleton is not None:
-        opts["skeleton"] = str(args.skeleton)
-    if args.fps is not None:
-        opts["fps"] = args.fps
-    return conversion.read(args.input, args.from_format, **opts)
+    opts = reader_options(args)
+    start = time.perf_counter()
+    clip = conversion.read(args.input, args.from_format, **opts)
+    tell_read(args, err, args.input, time.perf_counter() - start)
+    return clip
 
 
 def _saliency_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -153,15 +169,17 @@ def _output(args: argparse.Namespace) -> Path:
 
 
 def _dense(clip: Clip | KeyframedClip) -> Clip:
+    from mocapcompress.model import KeyframedClip
+
     return clip.sample() if isinstance(clip, KeyframedClip) else clip
 
 
-def _cmd_saliency(args: argparse.Namespace, out: TextIO) -> int:
+def _cmd_saliency(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     from mocapcompress.compression.pipeline import compress
     from mocapcompress.plot.data import most_informative_joint
     from mocapcompress.plot.saliency import plot_saliency
 
-    clip = _dense(_read(args))
+    clip = _dense(_read(args, err))
     opts = _saliency_options(args)
     keys = None
     if args.ratio is not None:
@@ -174,13 +192,13 @@ def _cmd_saliency(args: argparse.Namespace, out: TextIO) -> int:
     return 0
 
 
-def _cmd_error(args: argparse.Namespace, out: TextIO) -> int:
+def _cmd_error(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     from mocapcompress.plot.error import plot_error
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if not methods:
         raise OptionError("--methods needs at least one compressor name")
-    path, data = plot_error(_read(args), _output(args), methods, ratio=args.ratio, num_keys=args.num_keys,
+    path, data = plot_error(_read(args, err), _output(args), methods, ratio=args.ratio, num_keys=args.num_keys,
                             unit=args.unit, window=args.frames, width=args.width, height=args.height, dpi=args.dpi)
     suffix = "%" if data.unit == "%" else f" {data.unit}"
     summary = ", ".join(f"{m.method} max {m.max_error.max():.3g}{suffix}" for m in data.methods)
@@ -188,11 +206,12 @@ def _cmd_error(args: argparse.Namespace, out: TextIO) -> int:
     return 0
 
 
-def _cmd_poses(args: argparse.Namespace, out: TextIO) -> int:
+def _cmd_poses(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     from mocapcompress.compression.pipeline import compress
+    from mocapcompress.model import KeyframedClip
     from mocapcompress.plot.poses import plot_poses
 
-    clip = _read(args)
+    clip = _read(args, err)
     opts = _saliency_options(args) if (args.method or "saliency") == "saliency" else {}
     if args.method is None and args.ratio is None and isinstance(clip, KeyframedClip):
         kclip = clip
@@ -212,4 +231,7 @@ _KINDS = {"saliency": _cmd_saliency, "error": _cmd_error, "poses": _cmd_poses}
 
 def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Run a parsed ``plot`` command; the written path and a one-line summary go to ``out``."""
-    return _KINDS[args.plot_command](args, out)
+    start = time.perf_counter()
+    code = _KINDS[args.plot_command](args, out, err)
+    detail(args, err, f"plot {args.plot_command} done in {time.perf_counter() - start:.3f} s (reading included)")
+    return code

@@ -1,0 +1,72 @@
+"""``mocapcompress info FILE``: frames, fps, duration, unit, the skeleton tree and its channel layout."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TextIO
+
+from mocapcompress.cli.common import add_format_options, add_input_arguments, global_flags, reader_options, tell_read
+
+if TYPE_CHECKING:
+    from mocapcompress.model import Clip, KeyframedClip
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``info`` on an ``argparse`` subparsers object and return its parser."""
+    p = subparsers.add_parser("info", parents=[global_flags()], help="describe a motion file",
+                              description="Describe a motion file: frames, fps, keys, unit and the skeleton.")
+    p.add_argument("input", type=Path, metavar="FILE")
+    add_input_arguments(p)
+    add_format_options(p, "it goes to the reader")
+    return p
+
+
+def _tree_lines(clip: Clip | KeyframedClip) -> list[str]:
+    sk = clip.skeleton
+    depth = sk.depths()
+    layouts = {k: v for k, v in clip.metadata.items() if k.endswith(":channels") and len(v) == sk.num_joints}
+    lines = []
+    for j, name in enumerate(sk.names):
+        label = "End Site" if sk.is_end[j] else name
+        note = ""
+        for layout in layouts.values():
+            if layout[j]:
+                note = "  [" + " ".join(layout[j]) + "]"
+        lines.append("  " * (depth[j] + 1) + label + note)
+    return lines
+
+
+def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    """Run a parsed ``info`` command; the description goes to ``out``."""
+    from mocapcompress import conversion
+    from mocapcompress.model import KeyframedClip
+    from mocapcompress.units import guess_unit, known_unit
+
+    start = time.perf_counter()
+    clip = conversion.read(args.input, args.from_format, **reader_options(args))
+    tell_read(args, err, args.input, time.perf_counter() - start)
+    frames = clip.num_frames
+    duration = (frames - 1) / clip.fps
+    joints = int((~clip.skeleton.is_end).sum())
+    ends = clip.skeleton.num_joints - joints
+    print(f"file      {args.input}", file=out)
+    print(f"frames    {frames} at {clip.fps:.6g} fps ({duration:.3f} s)", file=out)
+    if isinstance(clip, KeyframedClip):
+        print(f"keys      {clip.num_keys} ({100 * clip.num_keys / frames:.2f}% of frames)", file=out)
+    print(f"joints    {joints} joints, {ends} end sites", file=out)
+    unit = known_unit(clip)
+    if unit is not None:
+        source = clip.metadata.get("unit:source", "from the file")
+        print(f"unit      {unit:g} m per unit ({source})", file=out)
+    else:
+        guess, how = guess_unit(clip)
+        print(f"unit      not stored; writers that need metres assume {guess:g} m per unit ({how})", file=out)
+    print("skeleton", file=out)
+    for line in _tree_lines(clip):
+        print(line, file=out)
+    return 0
+
