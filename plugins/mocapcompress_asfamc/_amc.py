@@ -55,7 +55,9 @@ def _column(raw: str, token: str, after: int = 0) -> int:
     return at + 1 if at >= 0 else 1
 
 
-def parse_amc(path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ...]], skeleton: str = "the skeleton") -> Amc:
+def parse_amc(
+    path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ...]], skeleton: str = "the skeleton"
+) -> Amc:
     """Parse the AMC file at ``path`` for a skeleton with ``channels``.
 
     Parameters
@@ -117,7 +119,9 @@ def parse_amc(path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ..
         if len(parts) == 1 and head.isascii() and head.isdigit():  # not '²' (str.isdigit accepts it)
             number = int(head)
             if frame_numbers and number != frame_numbers[-1] + 1:
-                raise FormatError(f"frame {number} follows frame {frame_numbers[-1]}; frames must be consecutive", path, no)
+                raise FormatError(
+                    f"frame {number} follows frame {frame_numbers[-1]}; frames must be consecutive", path, no
+                )
             close_frame()
             frame_numbers.append(number)
             frame_lines.append(no)
@@ -157,7 +161,9 @@ def parse_amc(path: str | os.PathLike[str], channels: Mapping[str, tuple[str, ..
     return Amc(path, np.array(frame_numbers, np.int64), values, degrees, fully)
 
 
-def _raise_bad_number(path: str, lines: list[str], name: str, tokens: list[str], where: list[int], n: int, finite: bool) -> None:
+def _raise_bad_number(
+    path: str, lines: list[str], name: str, tokens: list[str], where: list[int], n: int, finite: bool
+) -> None:
     """Find the first bad value of bone ``name`` and raise with its line and column (slow path)."""
     for i, text in enumerate(tokens):
         try:

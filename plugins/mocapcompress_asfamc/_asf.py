@@ -234,7 +234,8 @@ class _Parser:
                     raise self.error("'end' without 'begin'", line)
                 bone = self._bone(begin, block)
                 if bone.name in self.bones:
-                    raise self.error(f"bone {bone.name!r} is defined twice (first at line {self.bones[bone.name].line})", begin)
+                    first = self.bones[bone.name].line
+                    raise self.error(f"bone {bone.name!r} is defined twice (first at line {first})", begin)
                 self.bones[bone.name] = bone
                 block = None
             elif block is None:
@@ -279,7 +280,8 @@ class _Parser:
             raise self.error(f"bone {name!r} has length but a zero direction", fields["direction"][0])
         direction = direction / norm if norm > 0 else direction
         line, axis_tokens = fields["axis"]
-        if len(axis_tokens) != 4 or not _AXIS_ORDER.match(axis_tokens[3].upper()) or set(axis_tokens[3].upper()) != set("XYZ"):
+        if (len(axis_tokens) != 4 or not _AXIS_ORDER.match(axis_tokens[3].upper())
+                or set(axis_tokens[3].upper()) != set("XYZ")):
             raise self.error(f"bone {name!r} axis must be three angles and an order such as XYZ", line)
         axis = _floats(axis_tokens[:3], 3, f"bone {name!r} axis", self.path, line)
         dof: tuple[str, ...] = ()
@@ -338,7 +340,9 @@ class _Parser:
                 children.setdefault(parent, []).append(kid)
         for name, bone in self.bones.items():
             if name not in parents:
-                raise self.error(f"bone {name!r} (defined at line {bone.line}) is not attached to the hierarchy", self.hierarchy_line)
+                raise self.error(
+                    f"bone {name!r} (defined at line {bone.line}) is not attached to the hierarchy", self.hierarchy_line
+                )
         for name in self.bones:
             # Walk up to the root; a walk that revisits a bone is a cycle.
             seen, up = {name}, parents[name]

@@ -108,7 +108,7 @@ def layout(asf: Asf) -> Layout:
 
     rot_order = "".join(t[1] for t in root.order if t.startswith("R"))[::-1]
     add("root", "root", -1, root.position, False, root.order, _complete(rot_order), root_axis)
-    taken = {b for b in asf.bones} | {"root"}
+    taken = set(asf.bones) | {"root"}
 
     def visit(bone_name: str, parent: int, offset: NDArray[np.float64]) -> None:
         bone = asf.bones[bone_name]
@@ -127,7 +127,7 @@ def layout(asf: Asf) -> Layout:
 
     for kid in asf.children.get("root", []):
         visit(kid, 0, np.zeros(3))
-    skeleton = Skeleton(names, np.array(parents), np.array(offsets), is_end=np.array(is_end))
+    skeleton = Skeleton(tuple(names), np.array(parents), np.array(offsets), is_end=np.array(is_end))
     return Layout(skeleton, tuple(bones), tuple(channels), tuple(orders), np.array(axes))
 
 

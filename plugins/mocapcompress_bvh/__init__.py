@@ -27,7 +27,9 @@ def mocap_readers() -> list[Reader]:
             options={
                 "lenient": Option(bool, False, "accept a 'Frames:' count that disagrees with the data (warns)"),
                 "keys": Option(str, "", "sidecar path (default: NAME.keys.json beside the file, if present)"),
-                "sparse": Option(bool, True, "use the sidecar to rebuild the sparse clip; false reads the poses as stored"),
+                "sparse": Option(
+                    bool, True, "use the sidecar to rebuild the sparse clip; false reads the poses as stored"
+                ),
             },
             description="Biovision Hierarchy; sparse with a NAME.keys.json sidecar",
         )

@@ -131,6 +131,12 @@ class _Parser:
             raise self.src.error(f"{what} {show(tok)} is beyond +-{MAX_VALUE:g}", off)
         return value
 
+    def offset(self, context: str) -> tuple[float, float, float]:
+        """The three numbers after an OFFSET keyword."""
+        x = self.number("OFFSET value", context)
+        y = self.number("OFFSET value", context)
+        return x, y, self.number("OFFSET value", context)
+
     # -- grammar --------------------------------------------------------------
     def parse(self) -> Hierarchy:
         if not self.tokens:
@@ -163,7 +169,9 @@ class _Parser:
             if tok == b"{":
                 break
             if words and tok in NAME_STOPS:
-                raise self.src.error(f"expected '{{' after {keyword} {decode_name(b' '.join(words))}, found {show(tok)}", off)
+                raise self.src.error(
+                    f"expected '{{' after {keyword} {decode_name(b' '.join(words))}, found {show(tok)}", off
+                )
             if not words:
                 if tok in NAME_STOPS and tok != b"MOTION":
                     raise self.src.error(f"expected a joint name after {keyword}, found {show(tok)}", off)
@@ -191,7 +199,7 @@ class _Parser:
             if word == b"OFFSET":
                 if have_offset:
                     raise self.src.error(f"second OFFSET {context}", off)
-                self.h.offsets[j] = tuple(self.number("OFFSET value", context) for _ in range(3))
+                self.h.offsets[j] = self.offset(context)
                 have_offset = True
             elif word == b"CHANNELS":
                 if have_channels:
@@ -204,7 +212,9 @@ class _Parser:
                 self.end_site(j, off)
             elif word == b"MOTION":
                 line, _ = self.src.where(name_off)
-                raise self.src.error(f"unbalanced braces: joint {name!r} (line {line}) is not closed before MOTION", off)
+                raise self.src.error(
+                    f"unbalanced braces: joint {name!r} (line {line}) is not closed before MOTION", off
+                )
             elif canonical_channel(tok.decode("latin-1")) is not None and have_channels:
                 raise self.src.error(
                     f"CHANNELS {context} declares {len(self.h.channels[j])} channels but lists more names", off
@@ -236,7 +246,8 @@ class _Parser:
                 )
             if name is None:
                 raise self.src.error(
-                    f"CHANNELS {context} declares {count} channels but lists {i}: {show(tok)} is not a channel name", toff
+                    f"CHANNELS {context} declares {count} channels but lists {i}: {show(tok)} is not a channel name",
+                    toff,
                 )
             if name in names:
                 raise self.src.error(f"channel {name} is listed twice {context}", toff)
@@ -255,7 +266,7 @@ class _Parser:
         tok, toff = self.next(context)
         if tok.upper() != b"OFFSET":
             raise self.src.error(f"expected OFFSET {context}, found {show(tok)}", toff)
-        self.h.offsets[j] = tuple(self.number("OFFSET value", context) for _ in range(3))
+        self.h.offsets[j] = self.offset(context)
         tok, toff = self.next(context)
         if tok != b"}":
             raise self.src.error(f"expected '}}' closing End Site, found {show(tok)}", toff)
@@ -282,7 +293,7 @@ def _looks_numeric(tok: bytes) -> bool:
 
 def name_end_sites(h: Hierarchy) -> None:
     """Name end sites ``<parent>_end`` (``<parent>_end2``, ... when taken), in place."""
-    taken = {n for n, e in zip(h.names, h.is_end) if not e}
+    taken = {n for n, e in zip(h.names, h.is_end, strict=True) if not e}
     for j, end in enumerate(h.is_end):
         if not end:
             continue

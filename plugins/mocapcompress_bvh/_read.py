@@ -181,7 +181,7 @@ def _build_clip(h: Hierarchy, values: NDArray[np.float64], fps: float, frame_tim
     J = len(h.names)
     F = values.shape[0]
     offsets = h.offsets_array()
-    skeleton = Skeleton(h.names, np.array(h.parents), offsets, is_end=np.array(h.is_end))
+    skeleton = Skeleton(tuple(h.names), np.array(h.parents), offsets, is_end=np.array(h.is_end))
     rotations = np.empty((F, J, 4))
     translations = np.empty((F, J, 3))
     translations[:] = offsets

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,13 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
+from mocapcompress.atomic import OutputStage
 from mocapcompress.errors import UnsupportedFeatureError
+from mocapcompress.euler import continuous_euler
 from mocapcompress.model import KeyframedClip, Skeleton
 
 from . import _sidecar
-from mocapcompress.euler import continuous_euler
-from ._hierarchy import CHANNEL_NAMES
-from ._hierarchy import NAME_STOPS
+from ._hierarchy import CHANNEL_NAMES, NAME_STOPS
 from ._read import rotation_order
 
 __all__ = ["write_bvh", "channel_layout", "DEFAULT_ROOT", "DEFAULT_JOINT"]
@@ -238,7 +238,7 @@ def bvh_chunks(kclip: KeyframedClip, rotations: NDArray[np.float64], translation
         yield (row * part.shape[0]) % tuple(part.ravel()) if values.size else "\n" * part.shape[0]
 
 
-def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Callable[[Path], Path],
+def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: OutputStage,
               dense: bool = False) -> None:
     """Write ``kclip`` to ``path`` (and its sidecar when sparse) through ``stage``."""
     path = Path(path)

@@ -12,7 +12,7 @@ import binascii
 import json
 import struct
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 from urllib.parse import unquote
 
 import numpy as np
@@ -180,7 +180,7 @@ class Asset:
             out = self._apply_sparse(acc.sparse, out, dtype, ncomp, where)
         result = out.astype(np.float64)
         if acc.normalized and dtype.kind in "iu":
-            info = np.iinfo(dtype)
+            info = np.iinfo(cast("np.dtype[np.integer[Any]]", dtype))  # the kind check is the narrowing
             result = np.maximum(result / info.max, -1.0)
         return result
 
@@ -191,7 +191,9 @@ class Asset:
             raise self.error(f"{where} refers to bufferView {view_index}, but there are {len(views)}")
         view = views[view_index]
         if not 0 <= view.buffer < len(self.buffers):
-            raise self.error(f"bufferViews[{view_index}] refers to buffer {view.buffer}, but there are {len(self.buffers)}")
+            raise self.error(
+                f"bufferViews[{view_index}] refers to buffer {view.buffer}, but there are {len(self.buffers)}"
+            )
         data = self.buffers[view.buffer]
         v_off, v_len = int(view.byteOffset or 0), int(view.byteLength)
         if v_off + v_len > len(data):

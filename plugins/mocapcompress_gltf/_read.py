@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 from typing import Any
@@ -121,7 +122,9 @@ def _channels(asset: Asset, anim_index: int) -> dict[int, dict[str, Channel]]:
             values = outputs[1::3] if interp == "CUBICSPLINE" else outputs
             short = np.linalg.norm(values, axis=-1) < _MIN_QUAT_NORM
             if np.any(short):
-                raise asset.error(f"{where}: rotation output has a zero-length quaternion at key {int(np.argmax(short))}")
+                raise asset.error(
+                    f"{where}: rotation output has a zero-length quaternion at key {int(np.argmax(short))}"
+                )
         out.setdefault(node, {})[path] = (inputs, outputs, interp)
     if not out:
         raise UnsupportedFeatureError(f"animations[{anim_index}] animates no node translation, rotation or scale",
@@ -140,7 +143,9 @@ def _static_trs(node: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], ND
     if t.shape != (3,) or r.shape != (4,) or s.shape != (3,) or not np.linalg.norm(r) > 0 or not (
         np.all(np.isfinite(t)) and np.all(np.isfinite(r)) and np.all(np.isfinite(s))
     ):
-        raise FormatError(f"node {node.name!r}: translation/rotation/scale must be 3/4/3 finite numbers, rotation non-zero")
+        raise FormatError(
+            f"node {node.name!r}: translation/rotation/scale must be 3/4/3 finite numbers, rotation non-zero"
+        )
     return t, rot.normalize(r), s
 
 
@@ -149,7 +154,7 @@ def _node_trs(asset: Asset, n: int, chans: dict[int, dict[str, Channel]], times:
     """Local translation (N, 3), rotation (N, 4), scale (N, 3) of node ``n`` at ``times``."""
     static = _static_trs(asset.gltf.nodes[n])
     out = []
-    for path, value in zip(("translation", "rotation", "scale"), static):
+    for path, value in zip(("translation", "rotation", "scale"), static, strict=True):
         ch = chans.get(n, {}).get(path)
         if ch is None:
             out.append(np.broadcast_to(value, (times.size, value.size)).copy())
@@ -215,12 +220,12 @@ def _topological(joints: list[int], chains: dict[int, list[int]]) -> list[int]:
     return sorted(joints, key=lambda n: chains[n])
 
 
-def _unique_names(asset: Asset, joints: list[int]) -> list[str]:
+def _unique_names(asset: Asset, joints: list[int]) -> tuple[str, ...]:
     raw = [asset.gltf.nodes[n].name or f"node{n}" for n in joints]
     seen: dict[str, int] = {}
     for name in raw:
         seen[name] = seen.get(name, 0) + 1
-    return [name if seen[name] == 1 else f"{name}_{n}" for name, n in zip(raw, joints)]
+    return tuple(name if seen[name] == 1 else f"{name}_{n}" for name, n in zip(raw, joints, strict=True))
 
 
 def read(path: str | Path, *, skin: str = "", animation: str = "", fps: float = 0.0,
@@ -268,7 +273,9 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool) -> Cl
     t_end = max(float(ch[0][-1]) for node in chans.values() for ch in node.values())
     last = t_end * rate
     if not last < _MAX_FRAMES:
-        raise asset.error(f"animations[{anim_i}] lasts {t_end:g} s: at {rate:g} fps that is more than {_MAX_FRAMES} frames")
+        raise asset.error(
+            f"animations[{anim_i}] lasts {t_end:g} s: at {rate:g} fps that is more than {_MAX_FRAMES} frames"
+        )
     F = (int(math.floor(last)) if _off_grid(last) else int(round(last))) + 1
     # Sparse-exact files are evaluated at their keys only; others at every frame.
     keys = _grid_keys(asset, chans, local_chain, rate, F) if sparse else None
@@ -294,13 +301,10 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool) -> Cl
             if len(chain) == 1:
                 t, r, s = _node_trs(asset, chain[0], use, tt)
             else:
-                m = None
                 for n in chain:
-                    key = (n, animated)
-                    if key not in cache:
-                        cache[key] = (_matrix(*_node_trs(asset, n, use, tt)),)
-                    m = cache[key][0] if m is None else m @ cache[key][0]
-                t, r, s = _decompose(m)
+                    if (n, animated) not in cache:
+                        cache[n, animated] = (_matrix(*_node_trs(asset, n, use, tt)),)
+                t, r, s = _decompose(functools.reduce(np.matmul, [cache[n, animated][0] for n in chain]))
             if animated:
                 translations[:, j], rotations[:, j], scales[:, j] = t, r, s
             else:

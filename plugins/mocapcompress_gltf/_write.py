@@ -20,8 +20,8 @@ Layout of what is written (see ``docs/formats/gltf.md``):
 from __future__ import annotations
 
 import base64
+import functools
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -32,8 +32,8 @@ from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress import rotations as rot
-from mocapcompress.figure import BoneStyle, bone_figure, octahedron, skeleton_extent
 from mocapcompress.errors import MissingDependencyError, MocapError, UnsupportedFeatureError
+from mocapcompress.figure import BoneStyle, bone_figure, octahedron, skeleton_extent
 from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import Clip, KeyframedClip
 
@@ -281,10 +281,13 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     cubic = kclip.interpolation == "cubic"
     rt32 = tt32 = st32 = None
     if cubic:
+        # KeyframedClip gives a cubic clip every tangent (the scale ones exactly when it has scales).
+        r_tan, t_tan, s_tan = kclip.rotation_tangents, kclip.translation_tangents, kclip.scale_tangents
+        assert r_tan is not None and t_tan is not None and (s_tan is not None or sc32 is None)
         # Same scaling as the values: unit for rotations (keys are unit), metres for translations.
-        rt32 = (kclip.rotation_tangents / np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)).astype(np.float32)
-        tt32 = (kclip.translation_tangents * scale).astype(np.float32)
-        st32 = None if sc32 is None else kclip.scale_tangents.astype(np.float32)
+        rt32 = (r_tan / np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)).astype(np.float32)
+        tt32 = (t_tan * scale).astype(np.float32)
+        st32 = None if s_tan is None else s_tan.astype(np.float32)
 
     def animated(values: NDArray[np.float32], tangents: NDArray[np.float32] | None) -> list[int]:
         moving = _varies(values)
@@ -332,8 +335,16 @@ def _serialise(gltf: Any, data: bytes, suffix: str, embed: bool, bin_name: str) 
     return text.encode("utf-8"), side
 
 
-def encode(kclip: KeyframedClip, suffix: str = ".glb", *, unit_scale: float | None = None, mesh: bool = True,
-           embed: bool = False, size_ratio: bool = True, bin_name: str = "clip.bin") -> tuple[bytes, bytes | None, dict[str, Any]]:
+def encode(
+    kclip: KeyframedClip,
+    suffix: str = ".glb",
+    *,
+    unit_scale: float | None = None,
+    mesh: bool = True,
+    embed: bool = False,
+    size_ratio: bool = True,
+    bin_name: str = "clip.bin",
+) -> tuple[bytes, bytes | None, dict[str, Any]]:
     """Encode ``kclip`` in memory.
 
     With ``size_ratio``, ``asset.extras["mocapcompress:size"]`` records the
@@ -349,10 +360,10 @@ def encode(kclip: KeyframedClip, suffix: str = ".glb", *, unit_scale: float | No
         See :func:`build`; with ``bytes``, ``dense_bytes`` and ``size_ratio`` when measured.
     """
     _check_finite(kclip)
-    opts = dict(unit_scale=unit_scale, mesh=mesh)
+    build_clip = functools.partial(build, kclip, unit_scale=unit_scale, mesh=mesh)
     extra: dict[str, Any] = {}
     if size_ratio:
-        g, d, info = build(kclip, **opts)
+        g, d, info = build_clip()
         main, side = _serialise(g, d, suffix, embed, bin_name)
         dense_bytes = _dense_estimate(kclip, info, len(main) + (len(side) if side is not None else 0), embed)
         # The record changes the file's own size: iterate to the fixed point (a few bytes move).
@@ -360,7 +371,7 @@ def encode(kclip: KeyframedClip, suffix: str = ".glb", *, unit_scale: float | No
         for _ in range(_MAX_SIZE_ITERATIONS):
             extra = {"mocapcompress:size": {"bytes": size, "dense_bytes": dense_bytes,
                                             "ratio": dense_bytes / size if size else None}}
-            g, d, info = build(kclip, **opts, extra=extra)
+            g, d, info = build_clip(extra=extra)
             main, side = _serialise(g, d, suffix, embed, bin_name)
             new = len(main) + (len(side) if side is not None else 0)
             if new == size:
@@ -368,7 +379,7 @@ def encode(kclip: KeyframedClip, suffix: str = ".glb", *, unit_scale: float | No
             size = new
         info.update(bytes=size, dense_bytes=dense_bytes, size_ratio=dense_bytes / size)
         return main, side, info
-    g, d, info = build(kclip, **opts)
+    g, d, info = build_clip()
     main, side = _serialise(g, d, suffix, embed, bin_name)
     info["bytes"] = len(main) + (len(side) if side is not None else 0)
     return main, side, info

@@ -31,7 +31,7 @@ def _write_file(path: str | os.PathLike[str], kclip: Any, *, stage: Any, **optio
 
 def _sniff(head: bytes) -> bool:
     """usda text, usdc crate, or a zip whose first entry is a USD layer (usdz)."""
-    if head.startswith(b"#usda ") or head.startswith(b"PXR-USDC"):
+    if head.startswith((b"#usda ", b"PXR-USDC")):
         return True
     if head.startswith(b"PK\x03\x04") and len(head) >= 30:
         name_len = int.from_bytes(head[26:28], "little")

@@ -28,7 +28,8 @@ def pxr_modules() -> dict[str, ModuleType]:
         from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
     except ImportError:
         raise MissingDependencyError("usd-core", "usd", "USD input/output") from None
-    return {"Gf": Gf, "Sdf": Sdf, "Tf": Tf, "Usd": Usd, "UsdGeom": UsdGeom, "UsdSkel": UsdSkel, "UsdUtils": UsdUtils, "Vt": Vt}
+    return {"Gf": Gf, "Sdf": Sdf, "Tf": Tf, "Usd": Usd, "UsdGeom": UsdGeom, "UsdSkel": UsdSkel,
+            "UsdUtils": UsdUtils, "Vt": Vt}
 
 
 def trs_to_matrices(

@@ -171,7 +171,7 @@ def _open_error(text: str, path: str | os.PathLike[str]) -> FormatError:
         return FormatError(f"not a readable USD file: {message}", path, int(where.group(1)), int(where.group(2)))
     prop = re.search(r"</[^>]*\.([\w:]+)>", text)
     line = _line_of_property(path, prop.group(1)) if prop else None
-    if line is not None:  # the parser names the property, not the line: find where it is authored
+    if prop and line is not None:  # the parser names the property, not the line: find where it is authored
         message = re.search(r": '([^\n]+?)(?: at '[^\n]*)? in </", text)
         other = re.search(r"@[^@\n]*@</[^>]*> ([^\n']+)", text)  # '@layer@</Prim.prop> is not a relationship'
         detail = message.group(1).strip() if message else other.group(1).strip() if other else "parse error"
@@ -221,14 +221,20 @@ def _problem(px: dict[str, Any], skel: Any, query: Any) -> str | None:
     if not any(j in joints for j in anim.GetJointOrder()):
         return f"{anim_where} drives none of the joints of {where}{only_shapes}"
     sk_anim = px["UsdSkel"].Animation(anim.GetPrim())
-    missing = [n for n, a in (("translations", sk_anim.GetTranslationsAttr()), ("rotations", sk_anim.GetRotationsAttr()),
-                              ("scales", sk_anim.GetScalesAttr())) if not a.HasValue()]
+    attrs = (
+        ("translations", sk_anim.GetTranslationsAttr()),
+        ("rotations", sk_anim.GetRotationsAttr()),
+        ("scales", sk_anim.GetScalesAttr()),
+    )
+    missing = [n for n, a in attrs if not a.HasValue()]
     if missing:
         return f"{anim_where} has no {' or '.join(missing)}; UsdSkel needs all three to compute joint transforms"
     return None
 
 
-def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str], skel: Any, query: Any) -> Clip | KeyframedClip:
+def _read_skeleton(
+    px: dict[str, Any], stage: Any, path: str | os.PathLike[str], skel: Any, query: Any
+) -> Clip | KeyframedClip:
     Usd = px["Usd"]
     anim = query.GetAnimQuery()
     joint_paths = [str(j) for j in query.GetJointOrder()]
@@ -238,15 +244,17 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
             raise FormatError(f"Skeleton <{skel.GetPath()}>: joint {j!r} is listed twice" if j
                               else f"Skeleton <{skel.GetPath()}>: a joint path is empty", path)
         seen.add(j)
-    J = len(joint_paths)
     parents = np.asarray(query.GetTopology().GetParentIndices(), np.int64)
 
     fps = float(stage.GetFramesPerSecond())
     tcps = float(stage.GetTimeCodesPerSecond())
     for name, rate in (("framesPerSecond", fps), ("timeCodesPerSecond", tcps)):
         if not RATE_RANGE[0] <= rate <= RATE_RANGE[1]:  # also False for NaN
-            raise FormatError(f"the stage's {name} is {rate:g}; it must lie within {RATE_RANGE[0]:g}..{RATE_RANGE[1]:g}",
-                              path, _line_of_property(path, name))
+            raise FormatError(
+                f"the stage's {name} is {rate:g}; it must lie within {RATE_RANGE[0]:g}..{RATE_RANGE[1]:g}",
+                path,
+                _line_of_property(path, name),
+            )
     samples = np.asarray(anim.GetJointTransformTimeSamples(), np.float64)
     if not np.all(np.isfinite(samples)):
         raise FormatError(f"SkelAnimation <{anim.GetPrim().GetPath()}> has a non-finite time sample", path)
@@ -269,8 +277,8 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
         tr, ro, sc = anim.ComputeJointLocalTransformComponents(code)
         if not (len(tr) == len(ro) == len(sc) == len(source)):
             raise FormatError(
-                f"SkelAnimation <{anim.GetPrim().GetPath()}> at time {code}: {len(tr)} translations, {len(ro)} rotations, "
-                f"{len(sc)} scales for {len(source)} joints",
+                f"SkelAnimation <{anim.GetPrim().GetPath()}> at time {code}: {len(tr)} translations, "
+                f"{len(ro)} rotations, {len(sc)} scales for {len(source)} joints",
                 path,
             )
         t_anim[i], r_anim[i], s_anim[i] = np.asarray(tr), np.asarray(ro), np.asarray(sc, np.float64)
@@ -283,8 +291,7 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
     translations[:, mapped[keep]] = t_anim[:, keep]
     rotations[:, mapped[keep]] = rot.normalize(r_anim[:, keep])  # authored quats need not be unit
     scales[:, mapped[keep]] = s_anim[:, keep]
-    if np.all(np.abs(scales - 1.0) <= 1e-7):
-        scales = None
+    kept_scales = None if np.all(np.abs(scales - 1.0) <= 1e-7) else scales
 
     skeleton = Skeleton(
         _joint_names(skel, joint_paths),
@@ -307,8 +314,10 @@ def _read_skeleton(px: dict[str, Any], stage: Any, path: str | os.PathLike[str],
         "usd:resampled": dense,
     }
     if dense:
-        return Clip(skeleton, fps, rotations, translations, scales, metadata)
-    return KeyframedClip(skeleton, fps, int(keys[-1]) + 1, keys, rotations, translations, scales, metadata=metadata)
+        return Clip(skeleton, fps, rotations, translations, kept_scales, metadata)
+    return KeyframedClip(
+        skeleton, fps, int(keys[-1]) + 1, keys, rotations, translations, kept_scales, metadata=metadata
+    )
 
 
 def _check_pose_values(path: str | os.PathLike[str], anim: Any, source: list[str], times: list[float | None],
@@ -325,7 +334,9 @@ def _check_pose_values(path: str | os.PathLike[str], anim: Any, source: list[str
             raise FormatError(f"{where}: {kind} of joint {source[j]!r} at time code {times[i]}", path)
 
 
-def _timeline(samples: NDArray[np.float64], fps: float, tcps: float) -> tuple[list[float | None], NDArray[np.int64], bool]:
+def _timeline(
+    samples: NDArray[np.float64], fps: float, tcps: float
+) -> tuple[list[float | None], NDArray[np.int64], bool]:
     """Times to evaluate, key frame indices, and whether the result is a dense resampling.
 
     Frame 0 is the first time sample; a time code ``t`` is frame
@@ -386,7 +397,8 @@ def _rest_pose(
         t = np.zeros((J, 3))
         r = np.tile(rot.IDENTITY, (J, 1))
         s = np.ones((J, 3))
-        t[mapped[keep]], r[mapped[keep]], s[mapped[keep]] = t_anim[0, keep], rot.normalize(r_anim[0, keep]), s_anim[0, keep]
+        at = mapped[keep]
+        t[at], r[at], s[at] = t_anim[0, keep], rot.normalize(r_anim[0, keep]), s_anim[0, keep]
         return t, r, s
     if not np.all(np.isfinite(local)):
         raise FormatError(f"Skeleton <{skel.GetPath()}>: the rest or bind transforms hold non-finite values", path)
@@ -398,30 +410,32 @@ def _rest_pose(
         raise FormatError(f"Skeleton <{skel.GetPath()}>: a rest or bind transform is degenerate", path)
     if shear > SHEAR_TOLERANCE:
         raise UnsupportedFeatureError(
-            f"Skeleton <{skel.GetPath()}>: a rest transform has shear ({shear:.3g}); only translate/rotate/scale is supported",
+            f"Skeleton <{skel.GetPath()}>: a rest transform has shear ({shear:.3g}); "
+            "only translate/rotate/scale is supported",
             path,
         )
     return t, r, s
 
 
-def _joint_names(skel: Any, joint_paths: list[str]) -> list[str]:
+def _joint_names(skel: Any, joint_paths: list[str]) -> tuple[str, ...]:
     """``jointNames`` when authored and unique, else the last path element, else the full joint path."""
     authored = skel.GetJointNamesAttr().Get()
-    if authored is not None and len(authored) == len(joint_paths) and len(set(authored)) == len(authored) and all(authored):
-        return [str(n) for n in authored]
+    if (authored is not None and len(authored) == len(joint_paths) and len(set(authored)) == len(authored)
+            and all(authored)):
+        return tuple(str(n) for n in authored)
     leaves = [p.rsplit("/", 1)[-1] for p in joint_paths]
     if len(set(leaves)) == len(leaves):
-        return leaves
+        return tuple(leaves)
     counts: dict[str, int] = {}
     for n in leaves:
         counts[n] = counts.get(n, 0) + 1
-    return [leaf if counts[leaf] == 1 else p for leaf, p in zip(leaves, joint_paths)]
+    return tuple(leaf if counts[leaf] == 1 else p for leaf, p in zip(leaves, joint_paths, strict=True))
 
 
 def _end_flags(skel: Any, joint_paths: list[str]) -> NDArray[np.bool_]:
     """End-site flags this project's writer keeps in the Skeleton's customData."""
     data = skel.GetPrim().GetCustomDataByKey("mocapcompress:endSites")
-    ends = set(str(p) for p in data) if data else set()
+    ends = {str(p) for p in data} if data else set()
     return np.array([p in ends for p in joint_paths], bool)
 
 

@@ -19,8 +19,9 @@ from __future__ import annotations
 import os
 import tempfile
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -111,7 +112,7 @@ def joint_paths(px: dict[str, Any], names: tuple[str, ...], parents: NDArray[np.
     """UsdSkel joint paths (``Hips/Spine/Neck``) from names made valid identifiers, unique per joint."""
     paths: list[str] = []
     used: set[str] = set()
-    for j, (name, p) in enumerate(zip(names, parents)):
+    for j, (name, p) in enumerate(zip(names, parents, strict=True)):
         leaf = _identifier(px, name)
         full = leaf if p < 0 else f"{paths[p]}/{leaf}"
         if full in used:  # two names that became the same identifier
@@ -160,7 +161,7 @@ def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: st
     skel.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(world_rest))
     if np.any(sk.is_end):
         # End sites stay joints; this keeps the flag for a round trip through this project.
-        ends = [p for p, e in zip(paths, sk.is_end) if e]
+        ends = [p for p, e in zip(paths, sk.is_end, strict=True) if e]
         skel.GetPrim().SetCustomDataByKey("mocapcompress:endSites", Vt.TokenArray(ends))
 
     anim.CreateJointsAttr(tokens)
@@ -193,7 +194,9 @@ def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip
                 layer.SetTimeSample(s_path, float(k), Vt.Vec3hArray.FromNumpy(scales[i]))
 
 
-def _add_figure(px: dict[str, Any], st: Any, root: Any, skel: Any, positions: NDArray[np.float64], parents: NDArray[np.int64]) -> None:
+def _add_figure(
+    px: dict[str, Any], st: Any, root: Any, skel: Any, positions: NDArray[np.float64], parents: NDArray[np.int64]
+) -> None:
     UsdGeom, UsdSkel, Vt, Gf = px["UsdGeom"], px["UsdSkel"], px["Vt"], px["Gf"]
     # Only bones between distinct positions: strictly longer than a millionth of the skeleton's
     # extent, so the shortest drawn is the next float up.
