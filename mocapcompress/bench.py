@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from mocapcompress.compression.pipeline import select
 from mocapcompress.compression.budget import budget_count
+from mocapcompress.compression.pipeline import select
 from mocapcompress.errors import OptionError
 from mocapcompress.metrics import measure
 from mocapcompress.model import Clip, KeyframedClip
@@ -164,7 +164,7 @@ def format_table(rows: Sequence[BenchRow]) -> str:
     left = {0, 1, 10}
     lines = []
     for row in (head, *body):
-        cells = [c.ljust(w) if i in left else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))]
+        cells = [c.ljust(w) if i in left else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True))]
         lines.append("  ".join(cells).rstrip())
     return "\n".join(lines)
 

@@ -27,7 +27,8 @@ def _as_euler(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
     with warnings.catch_warnings():
         # At gimbal lock scipy warns and sets the third angle to zero; handled below.
         warnings.simplefilter("ignore", UserWarning)
-        return Rotation.from_quat(q).as_euler(order)
+        # scipy-stubs types the order as a Literal of scipy's 24; ours is parsed from BVH channels, scipy checks it.
+        return Rotation.from_quat(q).as_euler(order)  # type: ignore[call-overload]
 
 
 def _wrap(a: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -9,7 +9,7 @@ floats that strict JSON (``allow_nan=False``) has no spelling for.
 from __future__ import annotations
 
 import math
-from typing import Any, TypeAlias
+from typing import Any, TypeAlias, overload
 
 import numpy as np
 
@@ -17,6 +17,12 @@ __all__ = ["JSONValue", "json_value"]
 
 #: What :func:`json.dumps` writes as it is.
 JSONValue: TypeAlias = dict[str, "JSONValue"] | list["JSONValue"] | str | int | float | bool | None
+
+
+@overload
+def json_value(value: dict[Any, Any]) -> dict[str, JSONValue]: ...
+@overload
+def json_value(value: Any) -> JSONValue: ...
 
 
 def json_value(value: Any) -> JSONValue:

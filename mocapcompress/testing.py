@@ -36,7 +36,7 @@ def make_skeleton(chain: int = 3, branches: int = 2) -> Skeleton:
             offsets.append([0.3 + 0.1 * b, 1.0 + 0.2 * c, -0.2 * (b + 1) + 0.05 * c])
             is_end.append(end)
             parent = len(names) - 1
-    return Skeleton(names, np.array(parents), np.array(offsets), is_end=np.array(is_end))
+    return Skeleton(tuple(names), np.array(parents), np.array(offsets), is_end=np.array(is_end))
 
 
 def make_clip(frames: int = 60, fps: float = 30.0, seed: int = 0, skeleton: Skeleton | None = None) -> Clip:

@@ -154,25 +154,29 @@ def summarize(results: list[BatchResult]) -> dict[str, Any]:
     in cm over the clips whose unit is known and in scene units over the others.
     """
     measured = [r for r in results if r.status in ("ok", "skipped") and r.keys is not None]
+    # (frames, keys) and (mean, max, src) of the measured results: run_job sets them all together.
+    counts = [(r.frames, r.keys) for r in measured if r.frames is not None and r.keys is not None]
     summary: dict[str, Any] = {
         "files": len(results),
         "ok": sum(r.status == "ok" for r in results),
         "skipped": sum(r.status == "skipped" for r in results),
         "failed": sum(r.status == "failed" for r in results),
-        "frames_in": sum(r.frames for r in measured),
-        "keys_out": sum(r.keys for r in measured),
-        "mean_ratio": statistics.fmean(r.keys / r.frames for r in measured) if measured else None,
-        "failures": [{"src": r.src, "error": r.error, "line": failure_line(r)} for r in results if r.status == "failed"],
+        "frames_in": sum(frames for frames, _ in counts),
+        "keys_out": sum(keys for _, keys in counts),
+        "mean_ratio": statistics.fmean(keys / frames for frames, keys in counts) if counts else None,
+        "failures": [{"src": r.src, "error": r.error, "line": failure_line(r)}
+                     for r in results if r.status == "failed"],
     }
     for unit in ("cm", "units"):
-        group = [r for r in measured if r.error_unit == unit]
+        group = [(r.mean_error, r.max_error, r.src) for r in measured
+                 if r.error_unit == unit and r.mean_error is not None and r.max_error is not None]
         if group:
-            worst = max(group, key=lambda r: r.max_error)
+            worst = max(group, key=lambda g: g[1])
             summary[f"error_{unit}"] = {
                 "clips": len(group),
-                "mean": statistics.fmean(r.mean_error for r in group),
-                "max": worst.max_error,
-                "max_src": worst.src,
+                "mean": statistics.fmean(mean for mean, _, _ in group),
+                "max": worst[1],
+                "max_src": worst[2],
             }
     return summary
 

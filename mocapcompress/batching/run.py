@@ -174,7 +174,7 @@ def _run_dask(jobs: Sequence[Job], address: str, workers: int | None) -> Generat
     try:
         # pure=False: the same job twice (after a change on disk) must run again.
         futures = client.map(run_job, list(jobs), pure=False)
-        by_key = {f.key: job for f, job in zip(futures, jobs)}
+        by_key = {f.key: job for f, job in zip(futures, jobs, strict=True)}
         try:
             for fut in distributed.as_completed(futures):
                 try:
@@ -315,9 +315,10 @@ def _recorded_result(fields: dict[str, Any] | None) -> BatchResult | None:
     """The result a record line kept, or None when there is none or it does not fit."""
     if not isinstance(fields, dict):
         return None
+    known: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
+                             for k, v in fields.items() if k in BatchResult.__dataclass_fields__}
     try:
-        return BatchResult(**{k: tuple(v) if isinstance(v, list) else v
-                              for k, v in fields.items() if k in BatchResult.__dataclass_fields__})
+        return BatchResult(**known)
     except TypeError:  # written by another version, missing fields
         return None
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from mocapcompress.atomic import OutputStage
 from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
@@ -40,7 +40,8 @@ def check_size(width: int, height: int, dpi: float) -> None:
         raise OptionError(f"dpi must be within 10..1200, got {dpi}")
 
 
-def new_figure(width: int, height: int, dpi: float, layout: str | None = "constrained") -> Any:
+def new_figure(width: int, height: int, dpi: float,
+               layout: Literal["constrained", "compressed", "tight"] | None = "constrained") -> Any:
     """A figure of ``width`` x ``height`` pixels at ``dpi`` (for SVG: that size in points x 72 / dpi)."""
     require_matplotlib()
     from matplotlib.figure import Figure

@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import kinematics
-from mocapcompress.compression.pipeline import compress
 from mocapcompress.compression.curves import motion_curves
 from mocapcompress.compression.methods.saliency import DEFAULTS, curve_saliency, saliency_analysis
+from mocapcompress.compression.pipeline import compress
 from mocapcompress.errors import OptionError
 from mocapcompress.metrics import CompressionStats, joint_errors
 from mocapcompress.model import Clip, KeyframedClip
@@ -126,14 +126,14 @@ def curve_channels(clip: Clip | KeyframedClip, joint: str, **options: Any) -> li
     opts = _saliency_options(options)
     j = _joint_index(clip, joint)
     mc = motion_curves(clip, opts["euler_order"], opts["root_translation"])
-    return [_label_channel(lab) for lab, owner in zip(mc.labels, mc.joints) if owner == j]
+    return [_label_channel(lab) for lab, owner in zip(mc.labels, mc.joints, strict=True) if owner == j]
 
 
 def _joint_index(clip: Clip, joint: str) -> int:
     try:
         return clip.skeleton.index(joint)
     except (KeyError, ValueError):
-        names = ", ".join(n for n, e in zip(clip.skeleton.names, clip.skeleton.is_end) if not e)
+        names = ", ".join(n for n, e in zip(clip.skeleton.names, clip.skeleton.is_end, strict=True) if not e)
         raise OptionError(f"no joint {joint!r}; joints: {names}") from None
 
 

@@ -36,7 +36,7 @@ def _view(ax: Any, pts: Any, parents: Any, axes: tuple[int, int], centre: float,
     h, v = axes
     child = np.flatnonzero(parents >= 0)
     segs = np.stack([pts[parents[child]][:, [h, v]], pts[child][:, [h, v]]], axis=1)
-    ax.add_collection(LineCollection(segs, colors=_BONE, linewidths=1.6, capstyle="round"))
+    ax.add_collection(LineCollection(list(segs), colors=_BONE, linewidths=1.6, capstyle="round"))
     ax.plot(pts[:, h], pts[:, v], "o", color=_JOINT, ms=1.8)
     ax.axhline(floor, color=_FLOOR, lw=0.8)
     ax.set_xlim(centre - half, centre + half)

@@ -35,7 +35,11 @@ __all__ = ["write_report", "report_data"]
 
 
 def report_data(
-    clip: Clip | KeyframedClip, kclip: KeyframedClip, stats: CompressionStats, joint: str | None = None, unit: str | None = None
+    clip: Clip | KeyframedClip,
+    kclip: KeyframedClip,
+    stats: CompressionStats,
+    joint: str | None = None,
+    unit: str | None = None,
 ) -> tuple[SaliencyData, ErrorData]:
     """What the report draws: the saliency of ``joint`` with ``kclip``'s keys, and ``kclip``'s error.
 
