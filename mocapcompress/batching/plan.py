@@ -24,7 +24,7 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TextIO
 
 from mocapcompress.errors import MocapError, OptionError, UnknownFormatError
 from mocapcompress.host.registry import get_registry
@@ -81,7 +81,7 @@ def _walk(folder: Path, extensions: Sequence[str]) -> list[Path]:
 
 def _glob_root(pattern: str) -> Path:
     parts = Path(pattern).parts
-    fixed = [p for p in parts[: next(i for i, p in enumerate(parts) if _MAGIC.search(p))]]
+    fixed = list(parts[: next(i for i, p in enumerate(parts) if _MAGIC.search(p))])
     return Path(*fixed) if fixed else Path(".")
 
 
@@ -167,10 +167,12 @@ def plan_jobs(
     known = {k for p in reg.readers.values() for k in p.item.options}
     unknown = sorted(set(read_options) - known)
     if unknown:
-        raise OptionError(f"unknown read option {', '.join(unknown)} (readers declare: {', '.join(sorted(known)) or 'none'})")
+        raise OptionError(f"unknown read option {', '.join(unknown)} "
+                          f"(readers declare: {', '.join(sorted(known)) or 'none'})")
     pairs = expand_sources(sources, extensions)
     if not pairs:
-        raise MocapError(f"no input files in {', '.join(map(os.fspath, sources))} (extensions: {' '.join(extensions)})")
+        raise MocapError(f"no input files in {', '.join(os.fspath(s) for s in sources)} "
+                         f"(extensions: {' '.join(extensions)})")
     out_resolved = out.resolve()
     jobs: list[Job] = []
     early: list[BatchResult] = []
@@ -262,7 +264,7 @@ class Manifest:
         inputs = result.inputs or (result.src,)
         files = {path: [os.stat(path).st_mtime_ns, os.stat(path).st_size] for path in (*outputs, *inputs)}
         s, d = files[result.src] if result.src in files else files[inputs[0]], files[outputs[0]]
-        entry = {
+        entry: dict[str, Any] = {
             "dst": self._rel(result.dst), "src": result.src, "settings": key,
             "src_mtime_ns": s[0], "src_size": s[1], "dst_mtime_ns": d[0], "dst_size": d[1],
             "files": files, "inputs": list(inputs),
@@ -282,18 +284,18 @@ class OutputLock:
 
     def __init__(self, out: Path) -> None:
         self.path = out / LOCK_NAME
-        self._fh = None
+        self._fh: TextIO | None = None
 
     def __enter__(self) -> OutputLock:
         try:
             import fcntl
         except ImportError:  # Windows: no advisory locks; documented
             return self
-        self._fh = open(self.path, "a")
+        self._fh = fh = open(self.path, "a")  # held until __exit__
         try:
-            fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            self._fh.close()
+            fh.close()
             raise MocapError(f"{self.path.parent}: another batch is writing into this folder") from None
         return self
 
