@@ -111,7 +111,9 @@ def test_traceback_flag_may_follow_the_subcommand(tmp_path: Path, capsys: pytest
     assert "Traceback" in capsys.readouterr().err
 
 
-def test_a_bug_still_gets_one_line_and_exit_1(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_bug_still_gets_one_line_and_exit_1(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     from mocapcompress import conversion
 
     def broken(*args, **kwargs):

@@ -11,15 +11,14 @@ import pytest
 
 pytest.importorskip("matplotlib", reason="the 'plot' extra is part of the test environment")
 
-from mocapcompress import conversion
-from mocapcompress.cli import main
-from mocapcompress.compression.pipeline import compress
-from mocapcompress.compression.methods.saliency import saliency_analysis
-from mocapcompress.plot.data import saliency_data
-from mocapcompress.testing import make_clip
 from test_plot_images import assert_png, assert_svg
 
-
+from mocapcompress import conversion
+from mocapcompress.cli import main
+from mocapcompress.compression.methods.saliency import saliency_analysis
+from mocapcompress.compression.pipeline import compress
+from mocapcompress.plot.data import saliency_data
+from mocapcompress.testing import make_clip
 
 
 def main_plot(argv, out=None, err=None) -> int:
@@ -204,6 +203,6 @@ def test_real_cmu_walk(tmp_path: Path, shared_data: Path) -> None:
         assert code == 0, f"{kind}: {err}"
         size = {"saliency": (1200, 700), "error": (1200, 600), "poses": (1200, 800)}[kind]
         assert_png(target, *size, min_ink=0.005 if kind == "poses" else 0.02)
-    joint = next(n for n, e in zip(clip.skeleton.names, clip.skeleton.is_end) if not e)
+    joint = next(n for n, e in zip(clip.skeleton.names, clip.skeleton.is_end, strict=True) if not e)
     d = saliency_data(clip, joint)
     assert np.isin(d.picks, saliency_analysis(clip).candidates).all()
