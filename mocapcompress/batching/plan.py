@@ -22,17 +22,15 @@ import json
 import os
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import Any, TextIO
 
+from mocapcompress.batching.jobs import BatchResult, Job
 from mocapcompress.errors import MocapError, OptionError, UnknownFormatError
 from mocapcompress.host.registry import get_registry
 
-if TYPE_CHECKING:
-    from mocapcompress.batching.run import BatchResult
-
-__all__ = ["Job", "plan_jobs", "writer_for_batch", "settings_key", "Manifest", "OutputLock", "sweep_partials", "MANIFEST_NAME"]
+__all__ = ["plan_jobs", "writer_for_batch", "settings_key", "Manifest", "OutputLock", "sweep_partials", "MANIFEST_NAME"]
 
 MANIFEST_NAME = ".mocapcompress-batch.jsonl"
 LOCK_NAME = ".mocapcompress-batch.lock"
@@ -42,19 +40,6 @@ SIDECAR_SUFFIXES = (".keys.json",)
 # a commit keeps of the files it replaces (left behind only if it was killed mid-commit).
 _PARTIAL = re.compile(r"^\..+\.[a-z0-9_]{8}\.(part|old)(\.[^.]+)?$")
 _MAGIC = re.compile(r"[*?\[]")
-
-
-@dataclass(frozen=True)
-class Job:
-    """One conversion, as plain data that pickles to a pool process or a Dask worker."""
-
-    src: str
-    dst: str
-    to: str
-    method: str | None = None
-    read_options: Mapping[str, Any] = field(default_factory=dict)
-    write_options: Mapping[str, Any] = field(default_factory=dict)
-    compress_options: Mapping[str, Any] = field(default_factory=dict)
 
 
 def _match_extension(name: str, extensions: Sequence[str]) -> str | None:
@@ -159,8 +144,6 @@ def plan_jobs(
         For a source that names nothing, an unknown writer, a read option no
         reader declares, or no input at all.
     """
-    from mocapcompress.batching.run import BatchResult
-
     reg = get_registry()
     writer, out_ext = writer_for_batch(to)
     extensions = sorted({e.lower() for p in reg.readers.values() for e in p.item.extensions})

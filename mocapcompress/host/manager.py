@@ -54,8 +54,9 @@ __all__ = [
 
 DISABLE_ENV = "MOCAPCOMPRESS_DISABLE_PLUGINS"
 
-# The host's own compressors are registered directly, like pytest's built-ins.
-_INTERNAL_PLUGINS = ("mocapcompress.compression.methods.builtin",)
+# Plugins registered directly rather than through an entry point. None today: the built-in
+# compressors register by entry point like the built-in formats (pyproject.toml).
+_INTERNAL_PLUGINS: tuple[str, ...] = ()
 
 #: The hooks this host specifies, for refusing and correcting misspelt ones.
 HOOK_NAMES = tuple(sorted(n for n in vars(hookspecs) if n.startswith("mocap_")))
