@@ -104,7 +104,7 @@ def test_evenly_spaced():
 
 def test_uniform_interval_in_seconds():
     clip = make_clip(frames=121, fps=120)
-    kclip, _ = mc.compress(clip, "uniform", interval=0.25)
+    kclip, _ = mc.compress(clip, "uniform", interval=0.25, error_cap="off", steps=False)
     assert kclip.keys.tolist() == [0, 30, 60, 90, 120]
 
 
@@ -139,7 +139,7 @@ def test_decimate_error_rule_stops_at_epsilon():
     clip = make_clip(frames=120, fps=30, seed=12)
     P = kinematics.world_positions(clip)
     height = kinematics.body_height(clip)
-    keys = mc.compress(clip, "decimate", epsilon=1.0)[0].keys
+    keys = mc.compress(clip, "decimate", epsilon=1.0, error_cap="off", steps=False)[0].keys
     worst = max(chord_error(P, a, b)[0] for a, b in zip(keys[:-1], keys[1:]))
     assert worst <= 0.01 * height
 
@@ -152,8 +152,8 @@ def test_methods_without_num_keys_are_trimmed_or_filled():
 
 def test_saliency_ratio_below_its_own_count_keeps_the_most_important():
     clip = make_clip(frames=600, fps=120, seed=5)
-    own = mc.compress(clip)[0].keys
-    fewer = mc.compress(clip, num_keys=own.size - 3)[0].keys
+    own = mc.compress(clip, error_cap="off", steps=False)[0].keys
+    fewer = mc.compress(clip, num_keys=own.size - 3, steps=False)[0].keys
     assert set(fewer.tolist()) < set(own.tolist())
 
 

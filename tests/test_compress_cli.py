@@ -36,7 +36,8 @@ def test_convert_prints_stats_on_stderr(two_clips, tmp_path, capsys):
 
 def test_convert_passes_saliency_options(two_clips, tmp_path, capsys):
     out = tmp_path / "out.bvh"
-    assert main(["convert", str(two_clips[0]), str(out), "--sigma", "0.02", "--min-gap", "0.5", "--stats"]) == 0
+    assert main(["convert", str(two_clips[0]), str(out), "--sigma", "0.02", "--min-gap", "0.5", "--stats",
+                 "--compress-option", "error_cap=off"]) == 0
     err = capsys.readouterr().err
     keys = int(err.split("keys")[1].split("of")[0])
     assert keys <= 240 / (0.5 * 120) + 2  # at most one key per min-gap, plus the ends

@@ -134,7 +134,10 @@ def test_saliency_is_the_default_method():
     assert stats.method == "saliency"
     assert kclip.metadata["compress:method"] == "saliency"
     assert kclip.metadata["compress:params"]["sigma"] == pytest.approx(0.05)
-    assert kclip.keys.tolist() == saliency_keys(clip).tolist()
+    # the method's own keys, plus what the host adds by default (steps, the error cap)
+    assert set(saliency_keys(clip).tolist()) <= set(kclip.keys.tolist())
+    own, _ = mc.compress(clip, error_cap="off", steps=False)
+    assert own.keys.tolist() == saliency_keys(clip).tolist()
 
 
 # --- motion curves ---------------------------------------------------------------

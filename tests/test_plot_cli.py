@@ -190,7 +190,7 @@ def test_tiny_bvh_fixtures(tmp_path: Path, fixtures_dir: Path, name: str) -> Non
         code, out, err = run(kind, str(path), "-O", str(target), "--width", "400", "--height", "300")
         assert code == 0, f"{kind}: {err}"
         assert_png(target, 400, 300, min_ink=0.005)
-    np.testing.assert_array_equal(compress(clip)[0].keys, [0, clip.num_frames - 1])
+    np.testing.assert_array_equal(compress(clip, error_cap="off")[0].keys, [0, clip.num_frames - 1])
 
 
 @pytest.mark.realdata

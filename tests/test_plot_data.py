@@ -64,7 +64,7 @@ def test_saliency_curve_threshold_and_keys_match_the_method(clip, joint, channel
     np.testing.assert_allclose(d.saliency, S)
     assert d.threshold == pytest.approx(S.mean())
     np.testing.assert_array_equal(d.keys, saliency_analysis(clip).keys)
-    np.testing.assert_array_equal(d.keys, compress(clip)[0].keys)
+    np.testing.assert_array_equal(d.keys, compress(clip, error_cap="off", steps=False)[0].keys)
     # The clusters cover exactly the frames above the mean, as maximal runs.
     covered = np.zeros(clip.num_frames, bool)
     for a, b in d.runs:

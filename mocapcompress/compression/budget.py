@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress import rotations as rot
+from mocapcompress.compression.discontinuities import step_keys
 from mocapcompress.compression.methods.decimate import decimate_positions
 from mocapcompress.compression.settings import budget_count
 from mocapcompress.compression.stage import Work
@@ -148,6 +149,14 @@ def fill_to_count(reference: Reference, keys: NDArray[np.int64], count: int) -> 
 def select_under_budget(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
     """First stage: the compressor's keys under the budget the settings give (``keys`` is ignored).
 
+    With ``steps=true`` (the default) both sides of every step in the source
+    (:mod:`~mocapcompress.compression.discontinuities`) are keys too, and a key budget counts
+    them (a quarter of the budget at most, the largest steps first).
+    Without a budget, the ``error_cap`` (default 15% of body height) is a loose tolerance
+    that adds keys only where the method's own keys leave a joint that far off. A key-count
+    budget is spread: no gap between keys is longer than twice the average gap or the longest
+    gap of the compressor's own keys, whichever is longer.
+
     Returns
     -------
     ndarray of int, shape (K,)
@@ -162,42 +171,74 @@ def select_under_budget(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64
     clip, settings = work.clip, work.settings
     F = clip.num_frames
     count = settings.key_count(F)
-    if settings.tolerance is not None:
-        bound = work.bound
-        assert bound is not None
-        chosen = refine_to_tolerance(work.reference, work.own_keys, bound)
-    elif count is None:
-        chosen = work.own_keys
-    else:
-        chosen = _keys_for_count(work, count)
-    if chosen.ndim != 1 or chosen.size == 0 or chosen[0] != 0 or chosen[-1] != F - 1 or np.any(np.diff(chosen) <= 0):
+    steps = np.zeros(0, np.int64)
+    if settings.steps and F > 4:  # a jump needs neighbouring frame steps to stand out from
+        # A budget spends at most a quarter of its keys on steps, on the largest ones.
+        steps = step_keys(work.reference, most=None if count is None else (count - 2) // 4)
+    if count is not None:
+        return _checked(work, _keys_for_count(work, count, steps))
+    base = np.union1d(_checked(work, work.own_keys), steps)
+    bound = work.bound if settings.tolerance is not None else work.error_cap
+    return _checked(work, base if bound is None else refine_to_tolerance(work.reference, base, bound))
+
+
+def _checked(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    F = work.clip.num_frames
+    if keys.ndim != 1 or keys.size == 0 or keys[0] != 0 or keys[-1] != F - 1 or np.any(np.diff(keys) <= 0):
         raise OptionError(
-            f"compressor {settings.method!r} returned keys that are not strictly increasing from 0 to {F - 1}")
-    return chosen
+            f"compressor {work.settings.method!r} returned keys that are not strictly increasing from 0 to {F - 1}")
+    return keys
 
 
-def _keys_for_count(work: Work, count: int) -> NDArray[np.int64]:
-    """Exactly ``count`` keys: the compressor's own count, its top ranks, or its keys topped up or thinned."""
+def _keys_for_count(work: Work, count: int, steps: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Exactly ``count`` keys: ``steps``, then the compressor's own count, its top ranks, or its keys topped
+    up or thinned; no gap left wider than the spread rule allows."""
     clip, comp = work.clip, work.compressor
     F = clip.num_frames
+    rest = count - steps.size
+    rank: NDArray[np.float64] | None = None
+    own_gap = 0
     if "num_keys" in comp.options:
-        keys = work.method_keys(num_keys=count)
-        if keys.size == count:
-            return keys
+        keys = np.union1d(work.method_keys(num_keys=rest), steps)
     elif comp.rank is not None:
         rank = np.asarray(comp.rank(clip, **work.settings.method_options), dtype=np.float64)
         if rank.shape != (F,):
             raise OptionError(f"compressor {comp.name!r}: rank must have shape ({F},), got {rank.shape}")
         rank = rank.copy()
         rank[[0, F - 1]] = np.inf
+        own_gap = int(np.diff(np.flatnonzero(rank > -np.inf)).max(initial=0))  # gaps of the method's own keys
+        rank[steps] = np.inf  # chosen already
         finite = np.flatnonzero(rank > -np.inf)
         # Highest rank first; ties go to the earlier frame.
-        best = finite[np.lexsort((finite, -rank[finite]))][:count]
-        keys = np.sort(best)
+        keys = np.sort(finite[np.lexsort((finite, -rank[finite]))][:count])
     else:
-        keys = work.own_keys
+        keys = np.union1d(_checked(work, work.own_keys), steps)
+        own_gap = int(np.diff(keys).max(initial=0))
+    keep = np.union1d(steps, [0, F - 1])
+    limit = max(own_gap, 2.0 * (F - 1) / max(1, count - 1))
+    for _ in range(16):  # each round protects a key in every gap that is too wide; a few rounds suffice
+        keys = _to_count(work, keys, count, keep, rank)
+        wide = np.flatnonzero(np.diff(keys) > limit)
+        if wide.size == 0 or keep.size + wide.size > count:
+            break
+        _, worst = _Segments(work.reference).evaluate(keys[wide], keys[wide + 1])
+        keep = np.union1d(keep, worst)
+        keys = np.union1d(keys, worst)
+    return keys
+
+
+def _to_count(work: Work, keys: NDArray[np.int64], count: int, keep: NDArray[np.int64],
+              rank: NDArray[np.float64] | None) -> NDArray[np.int64]:
+    """``keys`` thinned (lowest rank first, else by decimation) or topped up (worst error first) to ``count``,
+    never dropping ``keep``."""
     if keys.size > count:
-        keys = decimate_positions(work.reference.positions, start=keys, num_keys=count)
+        if rank is None:
+            keys = decimate_positions(work.reference.positions, start=keys, num_keys=count, keep=keep)
+        else:
+            priority = rank[keys].copy()
+            priority[np.isin(keys, keep)] = np.inf
+            order = np.lexsort((keys, -priority))  # highest first, earlier frame on ties
+            keys = np.sort(keys[order[:count]])
     if keys.size < count:
         keys = fill_to_count(work.reference, keys, count)
     return keys

@@ -30,7 +30,7 @@ DEFAULT_METHOD = "saliency"
 BUDGET_OPTIONS = ("ratio", "num_keys", "tolerance")
 #: The host's post-selection options (``docs/beyond.md``), for every compressor, with their defaults.
 STAGE_OPTIONS: dict[str, Any] = {"fit": False, "refine": False, "interpolation": "linear", "contacts": False,
-                                 "slide_tolerance": "0.5%"}
+                                 "slide_tolerance": "0.5%", "steps": True, "error_cap": "15%"}
 
 _TOL = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(mm|cm|m|%|units?)?\s*$")
 _METRES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
@@ -96,6 +96,13 @@ class Tolerance:
         return self.number
 
 
+def _cap(value: Any) -> Tolerance | None:
+    """``error_cap``: a tolerance, or off."""
+    if isinstance(value, str) and value.strip().lower() in ("off", "none", "false", "no"):
+        return None
+    return Tolerance.parse(value, "error_cap")
+
+
 def budget_count(ratio: float, num_frames: int) -> int:
     """Keys for a ratio: ``max(2, round(ratio * F))``, never more than F."""
     if not 0.0 < ratio <= 1.0:
@@ -131,6 +138,11 @@ class CompressionSettings:
     contacts : bool
         Add keys so planted feet slide at most ``slide_tolerance``.
     slide_tolerance : Tolerance
+    steps : bool
+        Key both sides of every step in the source (a T-pose first frame, a one-frame flip).
+    error_cap : Tolerance or None
+        Without a budget: keys are added wherever a joint would be further off than this
+        (``off``/``none`` for the method's keys alone).
     """
 
     method: str = DEFAULT_METHOD
@@ -145,6 +157,9 @@ class CompressionSettings:
     contacts: bool = False
     slide_tolerance: Tolerance = field(default_factory=lambda: Tolerance.parse(STAGE_OPTIONS["slide_tolerance"],
                                                                                "slide_tolerance"))
+    steps: bool = True
+    error_cap: Tolerance | None = field(default_factory=lambda: Tolerance.parse(STAGE_OPTIONS["error_cap"],
+                                                                                "error_cap"))
 
     @classmethod
     def from_options(cls, method: str | None = None, options: Mapping[str, Any] | None = None,
@@ -214,6 +229,8 @@ class CompressionSettings:
             contacts=parse_bool(stage.get("contacts", False), "contacts"),
             slide_tolerance=Tolerance.parse(stage.get("slide_tolerance", STAGE_OPTIONS["slide_tolerance"]),
                                             "slide_tolerance"),
+            steps=parse_bool(stage.get("steps", True), "steps"),
+            error_cap=_cap(stage.get("error_cap", STAGE_OPTIONS["error_cap"])),
         )
 
     @property
@@ -251,6 +268,7 @@ class CompressionSettings:
         if not stages:
             return out
         stage = {"fit": self.fit, "refine": self.refine, "interpolation": self.interpolation,
-                 "contacts": self.contacts, "slide_tolerance": self.slide_tolerance.given}
+                 "contacts": self.contacts, "slide_tolerance": self.slide_tolerance.given, "steps": self.steps,
+                 "error_cap": "off" if self.error_cap is None else self.error_cap.given}
         out.update({k: v for k, v in stage.items() if v != STAGE_OPTIONS[k]})
         return out

@@ -94,6 +94,12 @@ class Work:
         tol = self.settings.tolerance
         return None if tol is None else tol.scene_units(self.reference)
 
+    @cached_property
+    def error_cap(self) -> float | None:
+        """The ``error_cap`` in scene units, or None when it is off."""
+        cap = self.settings.error_cap
+        return None if cap is None else cap.scene_units(self.reference)
+
 
 #: A pipeline stage: ``stage(work, keys) -> keys``.
 Stage = Callable[[Work, NDArray[np.int64]], NDArray[np.int64]]

@@ -28,6 +28,7 @@ def decimate_positions(
     start: NDArray[np.int64] | None = None,
     num_keys: int = 0,
     max_error: float = np.inf,
+    keep: NDArray[np.int64] | None = None,
 ) -> NDArray[np.int64]:
     """Decimate a pose curve.
 
@@ -41,6 +42,8 @@ def decimate_positions(
         Stop when this many keys are left (0: no count limit).
     max_error : float
         Stop before a drop would cost more than this (scene units).
+    keep : ndarray of int, optional
+        Frames never dropped (among ``start``).
 
     Returns
     -------
@@ -67,7 +70,10 @@ def decimate_positions(
         for k in klist[1:-1]:
             cost0[k] = chord_error(P, prev[k], nxt[k])[0]
     version = [0] * F
-    heap = [(float(cost0[k]), k, 0) for k in klist[1:-1]]
+    kept = np.zeros(F, bool)
+    if keep is not None:
+        kept[np.asarray(keep, np.int64)] = True
+    heap = [(float(cost0[k]), k, 0) for k in klist[1:-1] if not kept[k]]
     heapq.heapify(heap)
     alive = len(klist)
     removed = np.zeros(F, bool)
@@ -82,10 +88,10 @@ def decimate_positions(
         nxt[p], prev[n] = n, p
         removed[k] = True
         alive -= 1
-        if p != first:
+        if p != first and not kept[p]:
             version[p] += 1
             heapq.heappush(heap, (chord_error(P, prev[p], n)[0], p, version[p]))
-        if n != last:
+        if n != last and not kept[n]:
             version[n] += 1
             heapq.heappush(heap, (chord_error(P, p, nxt[n])[0], n, version[n]))
     return keys[~removed[keys]]

@@ -1,0 +1,103 @@
+"""Steps in the source: frames where the motion jumps, keyed on both sides so they play as steps.
+
+Real captures have discontinuities: a T-pose first frame before the take, a joint
+whose rotation flips by 170-180 degrees from one frame to the next, a root that
+jumps. Between two distant keys such a step is interpolated into a slow spin or
+slide across the whole segment, the worst error a compression makes (a metre or
+more on CMU clips). Keying the two frames either side of the step makes playback
+reproduce it exactly, for two keys.
+
+A step is found where the original's world joint positions (the
+:class:`~mocapcompress.metrics.Reference`, end sites included, so it sees what the
+error metric sees) move, between frames ``f`` and ``f + 1``, by
+
+- more than ``step_ratio`` times as far as in the neighbouring frame steps of the
+  same joint (``f - 1 -> f`` and ``f + 1 -> f + 2``): a jump, not fast motion, and
+- more than ``step_floor`` of body height (8%): a flip that moves a joint less
+  (a thumb) costs less error than the two keys it would take;
+
+or faster than ``speed_limit`` body heights per second, faster than any body part
+moves (a hand at 10 m/s is about 6 heights per second): the lead-in of a take
+that blends from a T-pose over a few frames (DAZ exports of CMU clips) is such a
+run of impossible steps, with no still neighbour to compare with.
+
+All tests are per joint and vectorised over all frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mocapcompress.metrics import Reference
+
+__all__ = ["step_frames", "step_keys", "STEP_RATIO", "STEP_FLOOR", "SPEED_LIMIT"]
+
+#: A frame step this many times larger than both neighbouring steps of the same joint is a jump.
+STEP_RATIO = 4.0
+#: ... and larger than this fraction of body height.
+STEP_FLOOR = 0.08
+#: Body heights per second no joint of a real body reaches between two frames.
+SPEED_LIMIT = 10.0
+
+
+def step_frames(reference: Reference, ratio: float = STEP_RATIO, floor: float = STEP_FLOOR,
+                speed_limit: float = SPEED_LIMIT) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Frames ``f`` where the motion jumps between ``f`` and ``f + 1``, and how far.
+
+    Parameters
+    ----------
+    reference : Reference
+        The original and its world positions.
+    ratio : float
+        How many times the neighbouring steps a jump is.
+    floor : float
+        Smallest jump, as a fraction of body height.
+    speed_limit : float
+        Body heights per second beyond which any frame step is a jump.
+
+    Returns
+    -------
+    frames : ndarray of int, shape (S,)
+        Increasing.
+    size : ndarray, shape (S,)
+        The largest joint move of each step, scene units.
+    """
+    P = reference.positions
+    if P.shape[0] < 3:
+        return np.zeros(0, np.int64), np.zeros(0)
+    step = np.linalg.norm(P[1:] - P[:-1], axis=-1)  # (F-1, J): each joint's move per frame
+    before = np.empty_like(step)
+    after = np.empty_like(step)
+    before[1:], after[:-1] = step[:-1], step[1:]
+    before[0], after[-1] = after[0], before[-1]  # at the ends, the one neighbour there is
+    around = np.maximum(before, after)
+    height = reference.body_height
+    tiny = 1e-6 * height  # a still neighbourhood: any clear move out of it is a jump
+    jump = (step > ratio * np.maximum(around, tiny)) & (step > floor * height)
+    jump |= step > speed_limit * height / reference.clip.fps
+    frames = np.flatnonzero(jump.any(axis=1)).astype(np.int64)
+    return frames, step[frames].max(axis=1)
+
+
+def step_keys(reference: Reference, most: int | None = None, ratio: float = STEP_RATIO,
+              floor: float = STEP_FLOOR, speed_limit: float = SPEED_LIMIT) -> NDArray[np.int64]:
+    """Both sides of every step, shape (K,), increasing and unique.
+
+    A single step ``f`` gives keys ``f`` and ``f + 1``; a run of consecutive steps
+    ``f0 .. f1`` (a blend out of a T-pose over a few frames) gives its two ends,
+    ``f0`` and ``f1 + 1``, between which playback interpolates as the source blends.
+    ``most`` keeps only the largest runs whose keys fit in that many.
+    """
+    f, size = step_frames(reference, ratio, floor, speed_limit)
+    if f.size == 0:
+        return f
+    run = np.cumsum(np.r_[True, np.diff(f) > 1]) - 1
+    starts = f[np.r_[True, np.diff(f) > 1]]
+    ends = f[np.r_[np.diff(f) > 1, True]] + 1
+    if most is not None and 2 * starts.size > most:
+        biggest = np.zeros(starts.size)
+        np.maximum.at(biggest, run, size)
+        keep = np.sort(np.argsort(-biggest, kind="stable")[: max(0, most) // 2])
+        starts, ends = starts[keep], ends[keep]
+    return np.union1d(starts, ends)
