@@ -12,12 +12,12 @@ import sys
 import tracemalloc
 from pathlib import Path
 
+from _common import best  # benchmarks/_common.py: scripts run from this folder
+
 import mocapcompress as mc
 from mocapcompress_asfamc._amc import parse_amc
 from mocapcompress_asfamc._asf import parse_asf
 from mocapcompress_asfamc._convert import to_clip
-
-from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "asfamc"
 

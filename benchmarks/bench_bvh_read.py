@@ -17,11 +17,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from _common import best, cmu_clips  # benchmarks/_common.py: scripts run from this folder
 
 from mocapcompress import conversion
 from mocapcompress.testing import make_clip, make_skeleton
-
-from _common import best, cmu_clips  # benchmarks/_common.py: scripts run from this folder
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"

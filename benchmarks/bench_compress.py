@@ -20,11 +20,10 @@ import math
 import time
 
 import numpy as np
+from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 from mocapcompress.compression.pipeline import select
 from mocapcompress.testing import make_clip, make_skeleton
-
-from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 
 def best_cpu(fn, repeat: int) -> float:

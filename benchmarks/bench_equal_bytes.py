@@ -18,10 +18,9 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from _common import cmu_clips  # benchmarks/_common.py: scripts run from this folder
 
 import mocapcompress as mc
-
-from _common import cmu_clips  # benchmarks/_common.py: scripts run from this folder
 
 
 def glb_size(kclip: mc.KeyframedClip, folder: Path) -> int:

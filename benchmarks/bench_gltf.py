@@ -16,11 +16,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 import mocapcompress as mc
 from mocapcompress.testing import make_clip, make_skeleton
-
-from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"
 CLIPS = ("05_06.bvh", "01_01.bvh", "01_03.bvh", "16_11.bvh", "02_01_daz.bvh")

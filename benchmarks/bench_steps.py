@@ -16,10 +16,9 @@ from __future__ import annotations
 import csv
 
 import numpy as np
+from _common import SHARED  # benchmarks/_common.py: scripts run from this folder
 
 import mocapcompress as mc
-
-from _common import SHARED  # benchmarks/_common.py: scripts run from this folder
 
 PLAIN = {"steps": False, "error_cap": "off"}
 

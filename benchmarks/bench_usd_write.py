@@ -15,11 +15,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 import mocapcompress as mc
 from mocapcompress.testing import make_clip, make_skeleton
-
-from _common import best  # benchmarks/_common.py: scripts run from this folder
 
 FRAMES = 10_000
 

@@ -8,15 +8,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from mocapcompress.atomic import OutputStage
 from mocapcompress.compression.pipeline import compress, settings_of
 from mocapcompress.compression.settings import CompressionSettings
-from mocapcompress.atomic import OutputStage
 from mocapcompress.errors import MocapError
 from mocapcompress.host.hookspecs import Reader
-from mocapcompress.metrics import CompressionStats, measure
-from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.host.options import resolve_options
 from mocapcompress.host.registry import get_registry
+from mocapcompress.metrics import CompressionStats, measure
+from mocapcompress.model import Clip, KeyframedClip
 
 __all__ = ["read", "write", "convert", "Conversion", "compress", "to_keyframed"]
 

@@ -236,7 +236,7 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
     pct = lambda x: 100.0 * x / height  # noqa: E731
     rotating = ~clip.skeleton.is_end
     angle = report.angle[:, rotating] if rotating.any() else np.zeros((clip.num_frames, 1))
-    names = [n for n, r in zip(clip.skeleton.names, rotating) if r] or [""]
+    names = [n for n, r in zip(clip.skeleton.names, rotating, strict=True) if r] or [""]
     aj = int(np.argmax(angle.max(axis=0)))
     return CompressionStats(
         method=method,

@@ -56,7 +56,7 @@ def _check_fps(fps: float) -> float:
 def _frozen(a: ArrayLike, dtype: Any, shape: tuple[int | None, ...], what: str) -> NDArray[Any]:
     """Return a read-only array of ``dtype``, checking it against ``shape`` (None = any)."""
     arr = np.asarray(a, dtype=dtype)
-    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
+    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape, strict=True)):
         want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
         raise ValueError(f"{what} must have shape {want}, got {arr.shape}")
     view = arr.view()
@@ -425,12 +425,17 @@ class KeyframedClip:
             # tan[1] is the out-tangent of the segment's first key, tan[0] the in-tangent of its last.
             return w[0] * v[i0] + w[1] * dw * tan[1][i0] + w[2] * v[i1] + w[3] * dw * tan[0][i1]
 
+        # __post_init__ requires rotation and translation tangents (and scale ones with scales) for cubic keys.
+        assert self.rotation_tangents is not None and self.translation_tangents is not None
         q = curve(self.rotations, self.rotation_tangents)
         norm = np.linalg.norm(q, axis=-1, keepdims=True)
         # A spline through zero has no direction: fall back to the segment's first key there.
         q = np.where(norm > 1e-12, q / np.where(norm > 1e-12, norm, 1.0), self.rotations[i0])
         translations = curve(self.translations, self.translation_tangents)
-        scales = None if self.scales is None else curve(self.scales, self.scale_tangents)
+        scales = None
+        if self.scales is not None:
+            assert self.scale_tangents is not None
+            scales = curve(self.scales, self.scale_tangents)
         return Clip(self.skeleton, self.fps, q, translations, scales, dict(self.metadata))
 
 

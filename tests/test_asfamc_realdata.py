@@ -11,8 +11,8 @@ import pytest
 
 import mocapcompress as mc
 from mocapcompress import conversion, kinematics
-from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.host.registry import get_registry
+from mocapcompress.model import Clip, KeyframedClip
 
 pytestmark = pytest.mark.realdata
 

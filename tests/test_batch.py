@@ -19,12 +19,11 @@ import numpy as np
 import pytest
 
 import mocapcompress as mc
-from mocapcompress.batching.run import batch
 from mocapcompress.batching.plan import MANIFEST_NAME
+from mocapcompress.batching.run import batch
 from mocapcompress.cli import main
 from mocapcompress.kinematics import world_positions
 from mocapcompress.model import KeyframedClip
-
 
 
 def main_batch(argv, out=None, err=None) -> int:

@@ -17,10 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from mocapcompress.batching.run import BatchResult, batch
 from mocapcompress.batching.plan import LOCK_NAME, MANIFEST_NAME, OutputLock
-from mocapcompress.cli import main
-from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
 from mocapcompress.batching.progress import (
     LogProgress,
     TerminalProgress,
@@ -28,6 +25,9 @@ from mocapcompress.batching.progress import (
     make_progress,
     summarize,
 )
+from mocapcompress.batching.run import BatchResult, batch
+from mocapcompress.cli import main
+from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
 
 
 def main_batch(argv, out=None, err=None) -> int:

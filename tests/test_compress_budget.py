@@ -10,13 +10,12 @@ import pytest
 import mocapcompress as mc
 from mocapcompress import kinematics
 from mocapcompress.compression.budget import budget_count, fill_to_count, refine_to_tolerance
-from mocapcompress.compression.settings import Tolerance
-from mocapcompress.metrics import Reference
 from mocapcompress.compression.methods.curve_simplify import simplify_positions
 from mocapcompress.compression.methods.decimate import decimate_positions
-from mocapcompress.compression.posecurve import chord_error
 from mocapcompress.compression.methods.uniform import evenly_spaced
-from mocapcompress.metrics import error_report
+from mocapcompress.compression.posecurve import chord_error
+from mocapcompress.compression.settings import Tolerance
+from mocapcompress.metrics import Reference, error_report
 from mocapcompress.testing import make_clip
 
 

@@ -8,8 +8,8 @@ import pytest
 from mocapcompress import conversion
 from mocapcompress.compression.contacts import enforce_contacts
 from mocapcompress.contacts import detect_contacts, foot_joints, foot_slide
-from mocapcompress.metrics import Reference, reconstruction_positions
 from mocapcompress.kinematics import world_positions
+from mocapcompress.metrics import Reference, reconstruction_positions
 from mocapcompress.model import Clip, Skeleton
 from mocapcompress.rotations import IDENTITY
 

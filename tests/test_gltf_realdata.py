@@ -15,8 +15,8 @@ from mocapcompress.model import KeyframedClip
 pytestmark = pytest.mark.realdata
 pygltflib = pytest.importorskip("pygltflib")
 
-from mocapcompress_gltf import resolve_unit_scale  # noqa: E402
 from mocapcompress_gltf import asset_extras as summary  # noqa: E402
+from mocapcompress_gltf import resolve_unit_scale  # noqa: E402
 
 
 def _bvh_files() -> list[str]:

@@ -157,9 +157,6 @@ def _picture_flag(argv: list[str]) -> int:
     return next(i for i, a in enumerate(argv) if a in ("-O", "--output"))
 
 
-@pytest.mark.xfail(any("-o docs/images/" in " ".join(c) for c in _documented_commands()),
-                   reason="docs/plots.md still writes the picture with -o; plot takes it as -O/--output now",
-                   strict=True)
 def test_readme_pictures_come_from_the_documented_commands(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Each documented command runs and redraws the committed picture (else: regenerate them)."""
     import matplotlib.image as mpimg

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from mocapcompress import conversion, kinematics
-from mocapcompress.compression.pipeline import compress
 from mocapcompress.compression.budget import budget_count
 from mocapcompress.compression.curves import motion_curves
 from mocapcompress.compression.methods.saliency import DEFAULTS, curve_saliency, saliency_analysis
+from mocapcompress.compression.pipeline import compress
 from mocapcompress.errors import OptionError
 from mocapcompress.metrics import joint_errors
 from mocapcompress.plot.data import (

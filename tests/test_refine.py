@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from mocapcompress import conversion
-from mocapcompress.compression.pipeline import select
 from mocapcompress.compression.cubic import fit_cubic
+from mocapcompress.compression.pipeline import select
 from mocapcompress.compression.refine import refine_keys
-from mocapcompress.metrics import Reference, reconstruction_errors
 from mocapcompress.kinematics import world_positions
+from mocapcompress.metrics import Reference, reconstruction_errors
 from mocapcompress.model import Clip
 from mocapcompress.testing import make_clip
 

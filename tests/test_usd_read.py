@@ -12,7 +12,6 @@ pytest.importorskip("pxr", reason="usd-core is an optional dependency (mocapcomp
 import mocapcompress as mc
 from mocapcompress import kinematics
 from mocapcompress.errors import FormatError, UnsupportedFeatureError
-
 from mocapcompress_usd._check import usdskel_positions
 
 # Every file in ../shared/data/usd/ and what the reader does with it (and why).

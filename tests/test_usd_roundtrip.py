@@ -13,7 +13,6 @@ import mocapcompress as mc
 from mocapcompress import kinematics
 from mocapcompress.errors import UnsupportedFeatureError
 from mocapcompress.testing import world_error
-
 from mocapcompress_usd._check import usdskel_positions, validation_errors
 
 # Shared BVH files of different shapes: CMU 31 joints, 30 fps, DAZ 43 joints, Blender 71 joints, CRLF + tabs.

@@ -20,7 +20,6 @@ from mocapcompress.atomic import OutputStage
 from mocapcompress.errors import OptionError
 from mocapcompress.model import Skeleton
 from mocapcompress.testing import make_clip, make_skeleton
-
 from mocapcompress_usd import _sniff
 from mocapcompress_usd._check import usdskel_positions, validation_errors
 from mocapcompress_usd._write import write_usd

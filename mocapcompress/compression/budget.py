@@ -27,7 +27,6 @@ from mocapcompress.compression.settings import budget_count
 from mocapcompress.compression.stage import Work
 from mocapcompress.errors import OptionError
 from mocapcompress.metrics import Reference, position_errors
-from mocapcompress.model import Clip
 
 __all__ = ["select_under_budget", "budget_count", "refine_to_tolerance", "fill_to_count"]
 
@@ -64,12 +63,12 @@ class _Segments:
         # Interpolate and run forward kinematics a few thousand frames at a time (cache-sized).
         for s0 in range(0, frames.size, _CHUNK):
             s1 = min(frames.size, s0 + _CHUNK)
-            l, h, tt = lo[s0:s1], hi[s0:s1], t[s0:s1]
-            rots = rot.slerp(c.rotations[l], c.rotations[h], tt[:, None])
-            tr = c.translations[l] + (c.translations[h] - c.translations[l]) * tt[:, None, None]
+            k0, k1, tt = lo[s0:s1], hi[s0:s1], t[s0:s1]
+            rots = rot.slerp(c.rotations[k0], c.rotations[k1], tt[:, None])
+            tr = c.translations[k0] + (c.translations[k1] - c.translations[k0]) * tt[:, None, None]
             sc = None
             if c.scales is not None:
-                sc = c.scales[l] + (c.scales[h] - c.scales[l]) * tt[:, None, None]
+                sc = c.scales[k0] + (c.scales[k1] - c.scales[k0]) * tt[:, None, None]
             recon = kinematics.pose_positions(c.skeleton, rots, tr, sc, chunk=None)
             e[s0:s1] = position_errors(recon, self.truth[frames[s0:s1]]).max(axis=1)
         seg_max = np.maximum.reduceat(e, offsets)

@@ -27,8 +27,8 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
-from mocapcompress.model import Clip, KeyframedClip, hermite_basis
 from mocapcompress.compression.fit import segment_positions, solve_normal
+from mocapcompress.model import Clip, KeyframedClip, hermite_basis
 
 __all__ = ["hermite_design", "fit_cubic"]
 
@@ -60,13 +60,14 @@ def _solve(A: sp.csr_matrix, Y: NDArray[np.float64], K: int, fixed: NDArray[np.f
         ridge = np.r_[np.zeros(K), np.full(2 * K, _RIDGE)]
         # Unknowns in time order (v_i, b_i, a_i per key) make the normal matrix banded.
         return solve_normal(A, Y, ridge, order=np.stack([k, K + k, 2 * K + k], axis=1).ravel())
-    A = sp.csc_matrix(A)
-    Av, At = A[:, :K], A[:, K:]
+    columns = sp.csc_matrix(A)  # column slices of CSC are cheap
+    Av, At = columns[:, :K], columns[:, K:]
     tan = solve_normal(At, Y - Av @ fixed, _RIDGE, order=np.stack([k, K + k], axis=1).ravel())
     return np.concatenate([fixed, tan])
 
 
-def _tangents(u: NDArray[np.float64], keys: NDArray[np.int64], fps: float, shape: tuple[int, ...]) -> NDArray[np.float64]:
+def _tangents(u: NDArray[np.float64], keys: NDArray[np.int64], fps: float,
+              shape: tuple[int, ...]) -> NDArray[np.float64]:
     """``[in, out]`` tangents per second ``(2, K, *shape)`` from the solved unknowns ``(3K, C)``."""
     K = keys.size
     out = np.zeros((2, K) + shape)
@@ -101,7 +102,9 @@ def fit_cubic(clip: Clip, keys: NDArray[np.int64], fit_values: bool = True, **me
     keys = np.asarray(keys, np.int64)
     F, J, K = clip.num_frames, clip.num_joints, keys.size
     A = hermite_design(keys, F)
-    fixed = (lambda a: None if fit_values else a[keys].reshape(K, -1))
+
+    def fixed(a: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        return None if fit_values else a[keys].reshape(K, -1)
 
     def fit(values: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         C = values.shape[-1]

@@ -221,7 +221,8 @@ def curve_blocks(
             keep = _animated(values, _ANGLE_EPS)
             if keep.any():
                 names = [f"{sk.names[j]}.{a}rot" for j in js for a in order]
-                yield MotionCurves(values[keep], np.repeat(js, 3)[keep], tuple(n for n, k in zip(names, keep) if k))
+                yield MotionCurves(values[keep], np.repeat(js, 3)[keep],
+                                   tuple(n for n, k in zip(names, keep, strict=True) if k))
     if root_translation:
         roots = np.nonzero(sk.parents < 0)[0]
         values = np.ascontiguousarray(clip.translations[:, roots].reshape(F, -1).T)
@@ -229,7 +230,8 @@ def curve_blocks(
         keep = _animated(values, _TRANSLATION_EPS * scale)
         if keep.any():
             names = [f"{sk.names[j]}.{a}pos" for j in roots for a in "XYZ"]
-            yield MotionCurves(values[keep], np.repeat(roots, 3)[keep], tuple(n for n, k in zip(names, keep) if k))
+            yield MotionCurves(values[keep], np.repeat(roots, 3)[keep],
+                               tuple(n for n, k in zip(names, keep, strict=True) if k))
 
 
 def motion_curves(

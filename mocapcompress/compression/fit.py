@@ -39,7 +39,8 @@ __all__ = ["segment_positions", "linear_basis", "solve_normal", "fit_linear", "q
 _GN_STEPS = 3  # Gauss-Newton steps on the rotations; the third changes errors by < 1e-4 of the first
 
 
-def segment_positions(keys: NDArray[np.int64], frames: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+def segment_positions(keys: NDArray[np.int64],
+                      frames: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Segment index ``i`` (keys ``i, i+1``) and local parameter ``t`` in [0, 1] of every frame, as ``sample()``."""
     K = keys.size
     if K == 1:
@@ -185,7 +186,7 @@ def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **me
     tr[:, still_t] = clip.translations[0, still_t]
     still_r = np.all(clip.rotations == clip.rotations[:1], axis=(0, 2))
     q[:, still_r] = clip.rotations[0, still_r]
-    if sc is not None:
+    if sc is not None and clip.scales is not None:
         still_s = np.all(clip.scales == clip.scales[:1], axis=(0, 2))
         sc[:, still_s] = clip.scales[0, still_s]
     return KeyframedClip(clip.skeleton, clip.fps, F, keys, q, tr, sc, "linear", {**clip.metadata, **metadata})

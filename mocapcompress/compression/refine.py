@@ -152,7 +152,8 @@ def refine_keys(
     return keys
 
 
-def _match_count(trial: NDArray[np.int64], count: int, cost: NDArray[np.float64], old: NDArray[np.int64]) -> NDArray[np.int64]:
+def _match_count(trial: NDArray[np.int64], count: int, cost: NDArray[np.float64],
+                 old: NDArray[np.int64]) -> NDArray[np.int64]:
     """Trim or pad ``trial`` to ``count`` keys (rare: only when sets overlap)."""
     if trial.size > count:
         interior = trial[1:-1]

@@ -56,9 +56,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
 
-from mocapcompress.model import Clip, Skeleton
 from mocapcompress.compression.curves import euler_curves, joint_orders
 from mocapcompress.compression.methods.saliency import DEFAULTS, check_scales
+from mocapcompress.model import Clip, Skeleton
 
 __all__ = ["StreamSelector", "compress_stream", "local_saliency_keys", "latency_frames"]
 

@@ -16,10 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import kinematics
-from mocapcompress.model import Clip
 from mocapcompress.compression.methods.common import COUNT_OPTION, EPSILON_OPTION
 from mocapcompress.compression.posecurve import chord_error, pose_curve
 from mocapcompress.host.hookspecs import Compressor, hookimpl
+from mocapcompress.model import Clip
 
 __all__ = ["simplify_keys", "simplify_positions"]
 

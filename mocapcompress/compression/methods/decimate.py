@@ -60,7 +60,7 @@ def decimate_positions(
     prev = [-1] * F
     nxt = [-1] * F
     klist = keys.tolist()
-    for a, b in zip(klist[:-1], klist[1:]):
+    for a, b in zip(klist[:-1], klist[1:], strict=True):
         nxt[a] = b
         prev[b] = a
     if start is None:

@@ -25,23 +25,33 @@ rounds of windowed maxima for step 6. No Python loop runs over frames.
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
-from mocapcompress.model import Clip
 from mocapcompress.compression.curves import DEFAULT_ORDER, curve_blocks
 from mocapcompress.host.hookspecs import Compressor, Option, hookimpl
+from mocapcompress.model import Clip
 
 __all__ = [
     "SaliencyResult", "saliency_analysis", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS", "OPTIONS",
 ]
 
+class SaliencyDefaults(TypedDict):
+    """The method's parameters (typed, so defaults taken from here keep their types)."""
+
+    sigma: float
+    min_gap: float
+    root_translation: bool
+    euler_order: str
+    smooth_extrema: bool
+
+
 # Calibrated on the CMU clips of ../shared/data/bvh (docs/algorithm.md, "Calibration").
-DEFAULTS = {"sigma": 0.05, "min_gap": 0.175, "root_translation": True, "euler_order": DEFAULT_ORDER,
+DEFAULTS: SaliencyDefaults = {"sigma": 0.05, "min_gap": 0.175, "root_translation": True, "euler_order": DEFAULT_ORDER,
             "smooth_extrema": True}
 
 

@@ -1,5 +1,5 @@
-"""``saliency-local``: saliency with local thresholds, the keys :func:`~mocapcompress.compression.stream.compress_stream`
-selects with bounded latency, here over a whole clip."""
+"""``saliency-local``: saliency with local thresholds, the keys that
+:func:`~mocapcompress.compression.stream.compress_stream` selects with bounded latency, over a whole clip."""
 
 from __future__ import annotations
 
