@@ -18,6 +18,7 @@ import re
 import time
 from pathlib import Path
 
+import mocapcompress as mc
 from mocapcompress import conversion
 
 CMU = re.compile(r"^\d+_\d+")
@@ -49,7 +50,7 @@ def main() -> None:
         row = {"clip": path.name, "frames": clip.num_frames}
         for label, method, opts in VARIANTS:
             t0 = time.perf_counter()
-            kclip, stats = conversion.compress(clip, method, ratio=args.ratio, **opts)
+            kclip, stats = mc.compress(clip, method, ratio=args.ratio, **opts)
             row[label] = {"mean_cm": stats.mean_error_cm, "max_cm": stats.max_error_cm, "keys": kclip.num_keys,
                           "ms": 1000 * (time.perf_counter() - t0), "max_foot_slide_cm": stats.max_foot_slide_cm}
         row["keys"] = row["paper"]["keys"]

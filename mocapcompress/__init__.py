@@ -18,13 +18,16 @@ builds on and that keeps working across minor versions:
   :class:`Skeleton`; the errors (:class:`MocapError` and its subclasses, of
   which a reader raises :class:`FormatError`); and the Python API
   (:func:`read`, :func:`write`, :func:`compress`, :func:`convert`,
-  :func:`batch`, :func:`to_keyframed`, :class:`CompressionStats`).
+  :func:`batch`, :func:`to_keyframed`, :class:`CompressionSettings`,
+  :class:`CompressionStats`, :class:`Conversion`).
 - these modules, whole: :mod:`mocapcompress.model` (also ``FPS_RANGE``,
   ``INTERPOLATIONS``, ``UNIT_TOLERANCE``, ``check_rotations``),
   :mod:`mocapcompress.rotations` (quaternions, scalar-last ``xyzw``),
   :mod:`mocapcompress.euler` (quaternions back to continuous Euler angles),
   :mod:`mocapcompress.kinematics` (world positions), :mod:`mocapcompress.units`
-  (scene units and their guesses) and :mod:`mocapcompress.errors`.
+  (scene units and their guesses), :mod:`mocapcompress.errors`,
+  :mod:`mocapcompress.figure` (the stick-figure mesh writers may show) and
+  :mod:`mocapcompress.jsonvalue` (metadata as plain JSON).
 - for a plugin's tests, :mod:`mocapcompress.testing` (``make_clip`` and the
   other helpers this project's own tests use).
 
@@ -37,9 +40,11 @@ from __future__ import annotations
 
 from importlib import metadata as _metadata
 
-from mocapcompress import errors, euler, kinematics, model, rotations, units
+from mocapcompress import errors, euler, figure, jsonvalue, kinematics, model, rotations, units
 from mocapcompress.batching.run import batch
-from mocapcompress.conversion import compress, convert, read, to_keyframed, write
+from mocapcompress.compression.pipeline import compress
+from mocapcompress.compression.settings import CompressionSettings
+from mocapcompress.conversion import Conversion, convert, read, to_keyframed, write
 from mocapcompress.errors import (
     FormatError,
     MissingDependencyError,
@@ -75,12 +80,16 @@ __all__ = [
     # the public modules
     "errors",
     "euler",
+    "figure",
+    "jsonvalue",
     "kinematics",
     "model",
     "rotations",
     "units",
     # the Python API
+    "CompressionSettings",
     "CompressionStats",
+    "Conversion",
     "batch",
     "compress",
     "convert",

@@ -1,4 +1,4 @@
-"""The Python API: :func:`read`, :func:`write`, :func:`convert`, :func:`compress`."""
+"""Files meet the pipeline: :func:`read`, :func:`write`, :func:`convert`."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from mocapcompress.host.registry import get_registry
 from mocapcompress.metrics import CompressionStats, measure
 from mocapcompress.model import Clip, KeyframedClip
 
-__all__ = ["read", "write", "convert", "Conversion", "compress", "to_keyframed"]
+__all__ = ["read", "write", "convert", "Conversion", "to_keyframed"]
 
 PathLike = str | os.PathLike[str]
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import mocapcompress as mc
 from mocapcompress import conversion, kinematics
 from mocapcompress.cli import main
 from mocapcompress.metrics import CompressionStats, measure
@@ -34,7 +35,7 @@ CMU = _cmu_clips()
 
 def compressed(clip: Clip) -> tuple[KeyframedClip, CompressionStats]:
     """The compression stage's output with its stats attached, as ``convert`` passes it to writers."""
-    kclip, stats = conversion.compress(clip)
+    kclip, stats = mc.compress(clip)
     return replace(kclip, metadata={**kclip.metadata, "compress:stats": stats.as_dict()}), stats
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocapcompress import conversion
+import mocapcompress as mc
 from mocapcompress.compression.contacts import enforce_contacts
 from mocapcompress.contacts import detect_contacts, foot_joints, foot_slide
 from mocapcompress.kinematics import world_positions
@@ -73,9 +73,9 @@ def test_enforce_contacts_bounds_the_slide() -> None:
 
 def test_stats_report_foot_slide_and_option_reaches_compress() -> None:
     clip = _stepping()
-    _, plain = conversion.compress(clip, "uniform", num_keys=5)
+    _, plain = mc.compress(clip, "uniform", num_keys=5)
     assert plain.foot_contacts > 0 and plain.max_foot_slide > 0.01
-    kc, held = conversion.compress(clip, "uniform", num_keys=5, contacts="true", slide_tolerance="1cm")
+    kc, held = mc.compress(clip, "uniform", num_keys=5, contacts="true", slide_tolerance="1cm")
     assert held.max_foot_slide <= 0.01 + 1e-12 and kc.num_keys > 5
     assert held.max_foot_slide_cm == held.max_foot_slide * 100
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import mocapcompress as mc
 from mocapcompress import conversion
 from mocapcompress import rotations as rot
 from mocapcompress.compression.cubic import fit_cubic, hermite_design
@@ -107,9 +108,9 @@ def test_cubic_beats_linear_and_keeps_unit_keys() -> None:
 
 def test_compress_interpolation_cubic() -> None:
     clip = make_clip(frames=200, fps=60)
-    kc, stats = conversion.compress(clip, ratio=0.05, interpolation="cubic", fit="true")
+    kc, stats = mc.compress(clip, ratio=0.05, interpolation="cubic", fit="true")
     assert kc.interpolation == "cubic" and kc.metadata["compress:params"]["interpolation"] == "cubic"
-    _, plain = conversion.compress(clip, ratio=0.05)
+    _, plain = mc.compress(clip, ratio=0.05)
     assert stats.mean_error < plain.mean_error
 
 
@@ -166,8 +167,8 @@ def test_bvh_densifies_cubic(tmp_path: Path) -> None:
 @pytest.mark.parametrize("opts", [{"fit": True}, {"interpolation": "cubic"}, {"fit": True, "interpolation": "cubic"}])
 def test_tolerance_holds_for_fitted_playback(opts: dict) -> None:
     clip = make_clip(frames=300, fps=60)
-    plain, s0 = conversion.compress(clip, tolerance="0.5%")
-    kc, s1 = conversion.compress(clip, tolerance="0.5%", **opts)
+    plain, s0 = mc.compress(clip, tolerance="0.5%")
+    kc, s1 = mc.compress(clip, tolerance="0.5%", **opts)
     assert s1.max_error_pct <= 0.5 and s0.max_error_pct <= 0.5
     assert kc.num_keys <= plain.num_keys
     if opts.get("interpolation") == "cubic":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocapcompress import conversion
+import mocapcompress as mc
 from mocapcompress import rotations as rot
 from mocapcompress.compression.fit import fit_linear, linear_basis, quat_exp, quat_log
 from mocapcompress.metrics import measure
@@ -95,8 +95,8 @@ def test_still_channels_stay_exact_and_scales_fit() -> None:
 
 def test_compress_option_fit_is_recorded_and_helps() -> None:
     clip = make_clip(frames=200, fps=60)
-    plain, s0 = conversion.compress(clip, ratio=0.05)
-    fitted, s1 = conversion.compress(clip, ratio=0.05, fit="true")
+    plain, s0 = mc.compress(clip, ratio=0.05)
+    fitted, s1 = mc.compress(clip, ratio=0.05, fit="true")
     np.testing.assert_array_equal(plain.keys, fitted.keys)
     assert fitted.metadata["compress:params"]["fit"] is True
     assert s1.mean_error < s0.mean_error
@@ -106,6 +106,6 @@ def test_bad_flag_is_an_option_error() -> None:
     from mocapcompress.errors import OptionError
 
     with pytest.raises(OptionError, match="fit=.maybe. must be true or false"):
-        conversion.compress(make_clip(frames=20), ratio=0.2, fit="maybe")
+        mc.compress(make_clip(frames=20), ratio=0.2, fit="maybe")
     with pytest.raises(OptionError, match="interpolation"):
-        conversion.compress(make_clip(frames=20), ratio=0.2, interpolation="bezier")
+        mc.compress(make_clip(frames=20), ratio=0.2, interpolation="bezier")

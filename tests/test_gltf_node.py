@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import mocapcompress as mc
 from mocapcompress import conversion, kinematics
 from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
@@ -127,7 +128,7 @@ def cmu_outputs(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[Path, Ke
     tmp = tmp_path_factory.mktemp("cmu_gltf")
     out = []
     for src in bvh:
-        kclip, _ = conversion.compress(conversion.read(src))
+        kclip, _ = mc.compress(conversion.read(src))
         kclip = kclip.__class__(**{**kclip.__dict__, "metadata": {**kclip.metadata, "source": src.name}})
         glb, gltf = tmp / f"{src.stem}.glb", tmp / f"{src.stem}.gltf"
         conversion.write(glb, kclip)
@@ -231,7 +232,7 @@ def test_cubic_cmu_clips_validate_and_play_like_sample(node: str, shared_data: P
 
     files, jobs, kclips = [], [], []
     for name in ("05_06.bvh", "02_01_daz.bvh", "16_11.bvh"):
-        kclip, _ = conversion.compress(conversion.read(shared_data / "bvh" / name), ratio=0.04, fit=True, refine=True,
+        kclip, _ = mc.compress(conversion.read(shared_data / "bvh" / name), ratio=0.04, fit=True, refine=True,
                                 interpolation="cubic")
         assert kclip.interpolation == "cubic"
         f = tmp_path / f"{Path(name).stem}.glb"

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import mocapcompress as mc
 from mocapcompress import conversion, kinematics
 from mocapcompress.model import KeyframedClip
 
@@ -26,7 +27,7 @@ def _bvh_files() -> list[str]:
 
 @pytest.mark.parametrize("name", _bvh_files())
 def test_bvh_to_gltf_reads_back_the_compressed_reconstruction(shared_data: Path, tmp_path: Path, name: str) -> None:
-    kclip, _ = conversion.compress(conversion.read(shared_data / "bvh" / name))
+    kclip, _ = mc.compress(conversion.read(shared_data / "bvh" / name))
     out = tmp_path / (Path(name).stem + ".glb")
     conversion.write(out, kclip)
     back = conversion.read(out)

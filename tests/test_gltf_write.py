@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import mocapcompress as mc
 from mocapcompress import conversion, kinematics
 from mocapcompress import rotations as rot
 from mocapcompress.errors import MissingDependencyError, MocapError, OptionError
@@ -208,7 +209,7 @@ def test_glb_container_is_aligned(tmp_path: Path, kclip: KeyframedClip) -> None:
 
 def test_extras_carry_source_method_and_stats(tmp_path: Path) -> None:
     clip = make_clip(frames=50).with_metadata(source="walk.bvh")
-    kclip, _ = conversion.compress(clip, "uniform")
+    kclip, _ = mc.compress(clip, "uniform")
     kclip = dataclasses.replace(kclip, metadata={**kclip.metadata, "compress:stats": {"max_error": 0.5}})
     out = tmp_path / "x.glb"
     conversion.write(out, kclip)
@@ -326,7 +327,7 @@ def test_every_frame_size_estimate_matches_the_real_file(tmp_path: Path, suffix:
 
     clip = make_clip(frames=300)
     embed = options.get("embed", False)
-    kclip, _ = conversion.compress(clip, "uniform", ratio=0.05, fit=True, interpolation=options.get("interpolation", "linear"))
+    kclip, _ = mc.compress(clip, "uniform", ratio=0.05, fit=True, interpolation=options.get("interpolation", "linear"))
     out = tmp_path / f"s{suffix}"
     conversion.write(out, kclip, embed=embed) if suffix == ".gltf" else conversion.write(out, kclip)
     estimate = asset_extras(out)["mocapcompress:size"]["dense_bytes"]

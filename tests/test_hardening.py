@@ -16,10 +16,9 @@ import numpy as np
 import pytest
 
 import mocapcompress as mc
-from mocapcompress import conversion
 from mocapcompress.errors import FormatError, MocapError, UnsupportedFeatureError
 from mocapcompress.host.registry import get_registry
-from mocapcompress.model import Clip, KeyframedClip, Skeleton
+from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.testing import make_clip
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import mocapcompress as mc
 from mocapcompress import conversion
 from mocapcompress.compression.cubic import fit_cubic
 from mocapcompress.compression.pipeline import select
 from mocapcompress.compression.refine import refine_keys
-from mocapcompress.kinematics import world_positions
 from mocapcompress.metrics import Reference, reconstruction_errors
 from mocapcompress.model import Clip
 from mocapcompress.testing import make_clip
@@ -60,8 +60,8 @@ def test_tiny_key_sets_are_returned_as_is() -> None:
 @pytest.mark.realdata
 def test_compress_option_refine_on_a_walk(shared_data) -> None:
     clip = conversion.read(shared_data / "bvh" / "02_01.bvh")
-    plain, s0 = conversion.compress(clip, ratio=0.04, fit=True)
-    moved, s1 = conversion.compress(clip, ratio=0.04, fit=True, refine="yes")
+    plain, s0 = mc.compress(clip, ratio=0.04, fit=True)
+    moved, s1 = mc.compress(clip, ratio=0.04, fit=True, refine="yes")
     assert moved.num_keys == plain.num_keys and s1.mean_error <= s0.mean_error
     assert s1.max_error <= s0.max_error + 1e-12
     assert moved.metadata["compress:params"]["refine"] is True

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import mocapcompress as mc
 from mocapcompress import conversion
 from mocapcompress.compression.stream import (
     StreamSelector,
@@ -103,5 +104,5 @@ def test_stream_equals_offline_on_a_cmu_clip(shared_data) -> None:
 
 def test_registered_as_a_compressor() -> None:
     clip = make_clip(frames=300, fps=60)
-    kclip, _ = conversion.compress(clip, "saliency-local", error_cap="off", steps=False)
+    kclip, _ = mc.compress(clip, "saliency-local", error_cap="off", steps=False)
     np.testing.assert_array_equal(kclip.keys, local_saliency_keys(clip))
