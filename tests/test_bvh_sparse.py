@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 from dataclasses import replace
@@ -10,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from realdata import cmu_clips  # tests/realdata.py
 
 import mocapcompress as mc
 from mocapcompress import conversion, kinematics
@@ -21,16 +21,7 @@ from mocapcompress.testing import assert_poses_close, make_clip
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
-def _cmu_clips() -> list[Path]:
-    """Shared BVH files that are CMU motion (by the MANIFEST's licence column)."""
-    if not (SHARED / "MANIFEST.tsv").is_file():
-        return []
-    with open(SHARED / "MANIFEST.tsv", newline="") as fh:
-        rows = [r for r in csv.reader(fh, delimiter="\t") if r and r[0].startswith("bvh/")]
-    return sorted(SHARED / r[0] for r in rows if "CMU Graphics Lab" in r[-1])
-
-
-CMU = _cmu_clips()
+CMU = [SHARED / p for p in cmu_clips((".bvh",))]
 
 
 def compressed(clip: Clip) -> tuple[KeyframedClip, CompressionStats]:

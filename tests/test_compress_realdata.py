@@ -2,32 +2,16 @@
 
 from __future__ import annotations
 
-import csv
-from pathlib import Path
-
 import numpy as np
 import pytest
+from realdata import cmu_clips  # tests/realdata.py
 
 import mocapcompress as mc
 from mocapcompress.compression.methods.saliency import saliency_keys
 
 pytestmark = pytest.mark.realdata
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-
-
-def _cmu_clips() -> list[str]:
-    """BVH rows of the manifest whose provenance is the CMU Graphics Lab database."""
-    manifest = SHARED / "MANIFEST.tsv"
-    if not manifest.is_file():
-        return []
-    with open(manifest, newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh, delimiter="\t"))
-    return sorted(r["local_path"] for r in rows
-                  if r["local_path"].startswith("bvh/") and r["license_note"].startswith("CMU Graphics Lab"))
-
-
-CMU = _cmu_clips()
+CMU = cmu_clips((".bvh",))
 
 
 def test_the_manifest_lists_the_cmu_clips():

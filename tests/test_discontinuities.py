@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import csv
-from pathlib import Path
-
 import numpy as np
 import pytest
+from realdata import cmu_clips  # tests/realdata.py
 
 import mocapcompress as mc
 from mocapcompress import rotations as rot
@@ -14,8 +12,6 @@ from mocapcompress.compression.discontinuities import step_frames, step_keys
 from mocapcompress.compression.methods.saliency import saliency_keys
 from mocapcompress.metrics import Reference
 from mocapcompress.testing import make_clip
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
 def _smooth(frames: int = 600) -> mc.Clip:
@@ -98,16 +94,6 @@ def test_a_budget_leaves_no_gap_wider_than_the_method_or_twice_the_average():
     assert np.diff(kclip.keys).max() <= max(np.diff(own).max(), 2 * (clip.num_frames - 1) / (count - 1))
 
 
-def _cmu_clips() -> list[str]:
-    manifest = SHARED / "MANIFEST.tsv"
-    if not manifest.is_file():
-        return []
-    with open(manifest, newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh, delimiter="\t"))
-    return sorted(r["local_path"] for r in rows
-                  if r["license_note"].startswith("CMU") and r["local_path"].endswith((".bvh", ".amc")))
-
-
 @pytest.mark.realdata
 def test_the_flips_of_05_06_are_found(shared_data):
     frames, _ = step_frames(Reference(mc.read(shared_data / "bvh" / "05_06.bvh")))
@@ -123,7 +109,7 @@ def test_a_two_percent_budget_covers_all_of_05_06(shared_data):
 
 
 @pytest.mark.realdata
-@pytest.mark.parametrize("name", _cmu_clips())
+@pytest.mark.parametrize("name", cmu_clips())
 def test_no_joint_is_a_quarter_of_body_height_off_at_the_defaults(shared_data, name):
     clip = mc.read(shared_data / name)
     kclip, stats = mc.compress(clip)

@@ -113,6 +113,11 @@ def test_no_import_circles():
     assert circles == []
 
 
+def test_the_registry_depends_on_the_plugin_manager_not_back():
+    assert "mocapcompress.host.manager" in GRAPH["mocapcompress.host.registry"]
+    assert "mocapcompress.host.registry" not in GRAPH["mocapcompress.host.manager"]
+
+
 def test_the_checker_sees_lazy_and_relative_imports(tmp_path):
     # The test above is only as good as the import finder: check it on a module written for it.
     src = tmp_path / "probe.py"

@@ -20,8 +20,9 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parents[1]
-SHARED = ROOT.parent / "shared" / "data"
+sys.path.insert(0, str(HERE.parent))  # tests/realdata.py, also when run as a script
+from realdata import SHARED, cmu_clips  # noqa: E402
+
 LIST = HERE / "outputs.tsv"
 
 #: The two settings of the acceptance: the defaults, and tolerance with fitted values and contacts.
@@ -30,17 +31,6 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "tol-fit-contacts": {"tolerance": "0.5%", "fit": "true", "contacts": "true"},
 }
 SUFFIXES = (".glb", ".usdc", ".bvh")
-
-
-def cmu_clips() -> list[str]:
-    """Shared CMU motion files (BVH and AMC), by the manifest's licence column."""
-    manifest = SHARED / "MANIFEST.tsv"
-    if not manifest.is_file():
-        return []
-    with open(manifest, newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh, delimiter="\t"))
-    return sorted(r["local_path"] for r in rows if r["license_note"].startswith("CMU")
-                  and r["local_path"].endswith((".bvh", ".amc")))
 
 
 def usd_version() -> str:
