@@ -69,7 +69,9 @@ def _assert_plays_like_sample(played: dict, kclip: KeyframedClip, scale: float, 
     sign = np.where(np.sum(r * ref.rotations, axis=-1, keepdims=True) < 0, -1.0, 1.0)
     dr = np.abs(r * sign - ref.rotations).max()
     dt = np.abs(t - ref.translations * scale).max()
-    assert dr <= 1e-5 and dt <= 1e-5, f"{where}: three.js differs from sample() by {dr:.3g} (rot), {dt:.3g} m"
+    # Key times are float32 in the file: a frame time lands up to ~1e-7 s beside its key, which on a
+    # one-frame step segment (keys f and f + 1, a 170-degree flip) moves the rotation by ~1e-5.
+    assert dr <= 1e-4 and dt <= 1e-5, f"{where}: three.js differs from sample() by {dr:.3g} (rot), {dt:.3g} m"
 
 
 def _synthetic() -> list[tuple[str, KeyframedClip]]:
