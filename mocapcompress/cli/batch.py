@@ -30,7 +30,6 @@ from mocapcompress.cli.common import (
     route_options,
     writer_name,
 )
-from mocapcompress.host.options import parse_option_pairs
 
 if TYPE_CHECKING:
     from mocapcompress.batching.run import BatchResult, Job
@@ -83,6 +82,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def _route_options(args: argparse.Namespace, writer: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """(read options, write options): ``-o`` pairs go to whichever declares them, as for ``convert``."""
+    from mocapcompress.host.options import parse_option_pairs
     from mocapcompress.host.registry import get_registry
 
     pairs = parse_option_pairs(args.option)

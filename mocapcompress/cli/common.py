@@ -6,7 +6,9 @@ Each flag several subcommands take is declared here, once: the global flags
 compression group. The subcommand modules only add what is their own.
 
 This module stays light (no numpy user, no plugin loading at import) so that
-``mocapcompress --help`` is quick; the registry is imported where it is used.
+``mocapcompress --help`` is quick: at import the CLI modules load only the
+standard library and :mod:`mocapcompress.errors`; ``host`` (pluggy), the
+registry and the rest are imported in the functions that use them.
 """
 
 from __future__ import annotations
@@ -18,11 +20,12 @@ import warnings
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, NoReturn, TextIO
+from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 from mocapcompress.errors import OptionError, UnknownFormatError
-from mocapcompress.host.hookspecs import Writer
-from mocapcompress.host.options import parse_option_pairs
+
+if TYPE_CHECKING:
+    from mocapcompress.host.hookspecs import Writer
 
 __all__ = [
     "PROG",
@@ -359,6 +362,8 @@ def add_compression_arguments(
 
 def compress_options(args: argparse.Namespace) -> dict[str, Any]:
     """The compressor options the parsed arguments ask for (only those given)."""
+    from mocapcompress.host.options import parse_option_pairs
+
     opts: dict[str, Any] = parse_option_pairs(getattr(args, "compress_option", None))
     for key in _COMPRESSION_FLAGS:
         value = getattr(args, key, None)
@@ -369,6 +374,8 @@ def compress_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def reader_shortcuts(args: argparse.Namespace) -> dict[str, Any]:
     """``--read-option`` pairs plus ``--skeleton`` and ``--fps`` as reader options."""
+    from mocapcompress.host.options import parse_option_pairs
+
     opts: dict[str, Any] = parse_option_pairs(getattr(args, "read_option", None))
     if getattr(args, "skeleton", None) is not None:
         opts["skeleton"] = str(args.skeleton.absolute())
@@ -384,6 +391,8 @@ def reader_options(args: argparse.Namespace) -> dict[str, Any]:
     share them with, and the reader checks the keys against its own options,
     so a typo is still its one-line error.
     """
+    from mocapcompress.host.options import parse_option_pairs
+
     return {**reader_shortcuts(args), **parse_option_pairs(getattr(args, "option", None))}
 
 

@@ -24,7 +24,6 @@ from mocapcompress.cli.common import (
     tell_read,
     writer_name,
 )
-from mocapcompress.host.options import parse_option_pairs
 
 if TYPE_CHECKING:
     from mocapcompress.conversion import Conversion
@@ -62,6 +61,7 @@ def format_stats(stats: CompressionStats) -> str:
 def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Run a parsed ``convert`` command; ``--stats`` and ``-v`` detail go to ``err``."""
     from mocapcompress import conversion
+    from mocapcompress.host.options import parse_option_pairs
     from mocapcompress.host.registry import get_registry
 
     pairs = parse_option_pairs(args.option)  # malformed pairs fail before any file is opened

@@ -24,7 +24,6 @@ from mocapcompress.cli.common import (
     tell_read,
 )
 from mocapcompress.errors import OptionError
-from mocapcompress.host.options import parse_option_pairs, resolve_options
 
 if TYPE_CHECKING:
     from mocapcompress.model import Clip, KeyframedClip
@@ -150,6 +149,7 @@ def _read(args: argparse.Namespace, err: TextIO) -> Clip | KeyframedClip:
 
 def _saliency_options(args: argparse.Namespace) -> dict[str, Any]:
     """The saliency options given on the command line, typed by the compressor's own schema."""
+    from mocapcompress.host.options import parse_option_pairs, resolve_options
     from mocapcompress.host.registry import get_registry
 
     given: dict[str, Any] = parse_option_pairs(args.compress_option)

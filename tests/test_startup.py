@@ -1,0 +1,76 @@
+"""Start-up cost: ``import mocapcompress`` and the CLI's argument parsing stay free of heavy imports.
+
+Each check runs in a fresh interpreter, since this test process has long since
+imported numpy and the plugins.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import mocapcompress as mc
+
+ROOT = Path(__file__).resolve().parents[1]
+#: What must not be loaded before a command needs it: the array stack, the plugins and their format libraries.
+HEAVY = ("numpy", "scipy", "pxr", "pygltflib", "pluggy", "matplotlib", "mocapcompress_bvh", "mocapcompress_gltf",
+         "mocapcompress_usd", "mocapcompress_asfamc")
+
+
+def _loaded_after(code: str) -> list[str]:
+    """The heavy top-level packages in ``sys.modules`` after running ``code`` in a fresh interpreter."""
+    script = code + (
+        "\nimport sys\n"
+        f"print(' '.join(sorted({{m.partition('.')[0] for m in sys.modules}} & set({HEAVY!r}))))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.split()
+
+
+def test_import_loads_nothing_heavy() -> None:
+    assert _loaded_after("import mocapcompress") == []
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["--version"], ["convert", "--help"], ["batch", "--help"],
+                                  ["plot", "saliency", "--help"], ["info", "--help"]])
+def test_cli_parsing_and_help_load_nothing_heavy(argv: list[str]) -> None:
+    code = f"import io\nfrom mocapcompress.cli import main\nassert main({argv!r}, io.StringIO(), io.StringIO()) == 0"
+    assert _loaded_after(code) == []
+
+
+def test_the_console_script_path_loads_nothing_heavy_for_help() -> None:
+    # ``python -m mocapcompress`` runs the same main() the console script does; -X importtime lists every import.
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "mocapcompress", "--help"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0 and "usage: mocapcompress" in done.stdout
+    imported = {line.rsplit("|", 1)[-1].strip().partition(".")[0] for line in done.stderr.splitlines()
+                if line.startswith("import time:")}
+    assert imported and not imported & set(HEAVY), sorted(imported & set(HEAVY))
+
+
+def test_a_public_name_imports_its_module_on_first_use() -> None:
+    model = _loaded_after("from mocapcompress import Clip\nassert Clip.__module__ == 'mocapcompress.model'")
+    assert "numpy" in model and "pluggy" not in model  # the data model, not the plugin machinery
+    assert _loaded_after("import mocapcompress as mc\nassert mc.hookimpl.project_name == 'mocapcompress'") == [
+        "pluggy"]
+
+
+def test_every_public_name_resolves_and_is_listed() -> None:
+    names = dir(mc)
+    for name in mc.__all__:
+        assert name in names
+        assert getattr(mc, name) is not None
+    assert "__version__" in names
+    assert mc.Clip is __import__("mocapcompress.model", fromlist=["Clip"]).Clip
+    assert mc.read is __import__("mocapcompress.conversion", fromlist=["read"]).read
+
+
+def test_an_unknown_name_is_an_attribute_error() -> None:
+    with pytest.raises(AttributeError, match="no attribute 'nonexistent'"):
+        _ = mc.nonexistent  # type: ignore[attr-defined]
+    with pytest.raises(ImportError):
+        exec("from mocapcompress import nonexistent", {})
