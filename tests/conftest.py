@@ -28,6 +28,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 # What the Node-based checks say when they skip because Node or its packages are missing.
 NODE_MISSING = ("Node.js is not installed", "tests/js/node_modules")
+# What the browser checks (tests/test_viewer*.py) say when they skip because chromium is missing.
+BROWSER_MISSING = ("chromium is not installed",)
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -35,12 +37,18 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
     """With MOCAPCOMPRESS_REQUIRE_NODE=1 (CI), a Node-based check may not skip for want of Node."""
     outcome = yield
     report = outcome.get_result()
-    if not (report.skipped and "node" in item.keywords and os.environ.get("MOCAPCOMPRESS_REQUIRE_NODE") == "1"):
+    if not report.skipped:
         return
     reason = str(report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr)
-    if any(marker in reason for marker in NODE_MISSING):
-        report.outcome = "failed"
-        report.longrepr = f"Node-based check skipped in CI, where it must run: {reason}"
+    if "node" in item.keywords and os.environ.get("MOCAPCOMPRESS_REQUIRE_NODE") == "1":
+        if any(marker in reason for marker in NODE_MISSING):
+            report.outcome = "failed"
+            report.longrepr = f"Node-based check skipped in CI, where it must run: {reason}"
+    # With MOCAPCOMPRESS_REQUIRE_BROWSER=1 (CI), a browser check may not skip for want of chromium.
+    if "browser" in item.keywords and os.environ.get("MOCAPCOMPRESS_REQUIRE_BROWSER") == "1":
+        if any(marker in reason for marker in BROWSER_MISSING):
+            report.outcome = "failed"
+            report.longrepr = f"browser check skipped in CI, where it must run: {reason}"
 
 
 @pytest.fixture

@@ -21,7 +21,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("compression",),  # settings, pipeline, stages, methods
     ("plot",),  # the data behind each picture, and its drawing
     ("conversion",),  # read / write / convert
-    ("batching", "bench", "testing"),  # many files; comparisons; helpers for plugin authors
+    ("batching", "bench", "testing", "viewer"),  # many files; comparisons; plugin authors' helpers; the web page
     ("cli",),  # the command line
     ("", "__main__"),  # the package itself: its public surface
 ]

@@ -30,6 +30,7 @@ import mocapcompress.cli.formats as formats
 import mocapcompress.cli.info as info
 import mocapcompress.cli.plot as plot
 import mocapcompress.cli.plugins as plugins
+import mocapcompress.cli.view as view
 from mocapcompress.cli.common import (
     PROG,
     Parser,
@@ -52,6 +53,7 @@ SUBCOMMANDS: dict[str, ModuleType] = {
     "plugins": plugins,
     "batch": batch,
     "plot": plot,
+    "view": view,
 }
 
 
