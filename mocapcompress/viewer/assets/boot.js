@@ -36,5 +36,9 @@
     main.textContent = 'import { main } from "mocapcompress/viewer"; main();';
     document.body.append(main);
   };
-  addEventListener("DOMContentLoaded", () => start().catch((e) => note(`boot: ${e.message || e}`)));
+  addEventListener("DOMContentLoaded", () => start().catch((e) => {
+    note(`boot: ${e.message || e}`);
+    // The viewer module never ran: the self-check still says so, for a headless reader.
+    document.getElementById("selftest").textContent = JSON.stringify({ ok: false, clips: [], console_errors: errors });
+  }));
 })();

@@ -396,6 +396,11 @@ export async function main() {
   } catch (e) {
     window.mcErrors.push(`viewer: ${(e && e.stack) || e}`);
   }
-  result.ok = result.clips.length === DATA.clips.length && result.clips.every((c) => c.ok) && window.mcErrors.length === 0;
-  writeSelfTest(result);
+  const finish = () => {
+    result.ok = result.clips.length === DATA.clips.length && result.clips.every((c) => c.ok) && window.mcErrors.length === 0;
+    writeSelfTest(result);
+  };
+  finish();
+  // Again after some frames were drawn, so an error of the render loop shows in the self-check too.
+  setTimeout(finish, 1000);
 }
