@@ -48,7 +48,8 @@ extrapolated.
 ``--clips N`` runs the first N clips (default all 27); ``--head`` measures
 the committed HEAD (a ``git archive`` put first on PYTHONPATH) instead of the
 working tree, which other engineers may be half-way through editing;
-``--results`` appends the tables to benchmarks/RESULTS.md.
+``--results`` writes the tables into benchmarks/RESULTS.md (this script's
+section, replaced in place on a re-run).
 """
 
 from __future__ import annotations
@@ -116,6 +117,7 @@ class Row:
 
     label: str
     bytes: int | None = None
+    json_bytes: int | None = None  # the JSON chunk, part of ``bytes``
     mean: float = float("nan")
     worst_frame: float = float("nan")
     max: float = float("nan")
@@ -137,6 +139,12 @@ def glb_json(path: Path) -> dict[str, Any]:
     data = path.read_bytes()
     (length,) = struct.unpack_from("<I", data, 12)
     return json.loads(data[20:20 + length])
+
+
+def _json_length(path: Path) -> int:
+    """Length of a .glb's JSON chunk."""
+    with open(path, "rb") as fh:
+        return int(struct.unpack("<I", fh.read(16)[12:16])[0])
 
 
 def gltfpack(src: Path, dst: Path, rate: int, cc: bool) -> None:
@@ -232,6 +240,7 @@ def finish(p: Prepared) -> list[Row]:
             continue
         f = next(measured)
         row.bytes = f.stat().st_size
+        row.json_bytes = _json_length(f)
         pos = np.fromfile(str(f) + ".f32", np.float32).reshape(p.truth.shape).astype(np.float64)
         row.mean, row.worst_frame, row.max, row.max2 = errors_cm(pos, p.truth, p.height_m, p.fps)
         row.folded = len(reports[str(f)]["missing"])
@@ -257,12 +266,13 @@ def fmt(x: float | None, digits: int = 2) -> str:
 def clip_table(name: str, fps: float, rows: list[Row]) -> str:
     """Markdown table of one clip."""
     lines = [f"**{name}** ({fps:.0f} fps)", "",
-             "| file | bytes | mean cm | worst frame cm | max cm | max cm after 0.5 s | ratio mean | ratio max |"
-             " ratio max after 0.5 s | note |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| file | bytes | of which JSON | mean cm | worst frame cm | max cm | max cm after 0.5 s | ratio mean |"
+             " ratio max | ratio max after 0.5 s | note |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         note = r.note + (f"; {r.folded} joints via an ancestor" if r.folded else "")
-        lines.append(f"| {r.label} | {r.bytes or ''} | {fmt(r.mean, 3)} | {fmt(r.worst_frame, 3)} | {fmt(r.max)} | "
+        lines.append(f"| {r.label} | {r.bytes or ''} | {r.json_bytes or ''} | {fmt(r.mean, 3)} | "
+                     f"{fmt(r.worst_frame, 3)} | {fmt(r.max)} | "
                      f"{fmt(r.max2)} | {fmt(r.ratio_mean)} | {fmt(r.ratio_max)} | {fmt(r.ratio_max2)} | {note} |")
     return "\n".join(lines)
 
@@ -314,7 +324,7 @@ def targets(results: dict[str, list[Row]]) -> list[str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", type=int, default=0, help="first N clips only (default: all)")
-    ap.add_argument("--results", action="store_true", help="append the tables to benchmarks/RESULTS.md")
+    ap.add_argument("--results", action="store_true", help="write the tables into benchmarks/RESULTS.md")
     ap.add_argument("--json", type=Path, help="also write every row as JSON")
     ap.add_argument("--head", action="store_true", help="measure the committed HEAD, not the working tree")
     args = ap.parse_args()
@@ -362,8 +372,19 @@ def main() -> None:
                 "otherwise (12-bit rotations). Writer options it lacks are noted. See the script's "
                 "docstring for the method.\n\n")
         text = head + summary + "\n\n" + "\n".join(goal) + "\n\nPer clip:\n\n" + "\n\n".join(tables) + "\n"
-        old = RESULTS.read_text(encoding="utf-8")
-        RESULTS.write_text(old.rstrip("\n") + "\n\n" + text, encoding="utf-8")
+        _put_section(text)
+
+
+def _put_section(text: str) -> None:
+    """Replace this script's section of RESULTS.md in place (others' sections untouched), or append it."""
+    old = RESULTS.read_text(encoding="utf-8")  # re-read now: other engineers append their own sections
+    start = old.find(SECTION)
+    if start < 0:
+        new = old.rstrip("\n") + "\n\n" + text
+    else:
+        end = old.find("\n## ", start + len(SECTION))
+        new = old[:start] + text + ("" if end < 0 else "\n" + old[end + 1:])
+    RESULTS.write_text(new, encoding="utf-8")
 
 
 SNAPSHOT = "MOCAP_RD_SNAPSHOT"  # set in the re-run on a HEAD snapshot: what is measured
