@@ -212,3 +212,16 @@ def test_real_clip_page_is_small_and_passes(name, tmp_path):
     # Under 5 MB for 3,000 frames: the fixed part (three.js, about 0.6 MB) plus a per-frame cost.
     assert page.stat().st_size < 5e6 * max(1.0, frames / 3000)
     assert_passes(selftest(page, tmp_path, budget_ms=15000), clips)
+
+
+def test_every_animation_of_a_gltf_gets_a_clip(tmp_path):
+    doc = json.loads((FIXTURES / "gltf_two_joints.gltf").read_text())
+    second = json.loads(json.dumps(doc["animations"][0]))
+    second["name"] = "bend again"
+    doc["animations"].append(second)
+    path = tmp_path / "two_animations.gltf"
+    path.write_text(json.dumps(doc))
+    clips = prepare(path, ratio=0.2)
+    assert [c.name for c in clips] == ["bend", "bend again"]
+    # one chosen with -o animation=...: only that one
+    assert [c.name for c in prepare(path, read_options={"animation": "1"}, ratio=0.2)] == ["bend again"]

@@ -23,6 +23,7 @@ import html
 import json
 import struct
 import tempfile
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -245,10 +246,40 @@ def _clips_of(result: Clip | KeyframedClip | Sequence[Clip | KeyframedClip]) -> 
     return list(result)
 
 
+#: At most this many animations of one file go into a page (each carries its own glb and positions).
+MAX_ANIMATIONS = 16
+
+
+def _read_animations(path: Path, from_format: str | None,
+                     options: dict[str, Any]) -> list[Clip | KeyframedClip]:
+    """Every animation of ``path``: what the reader returns, and the others where it can be asked for them.
+
+    A reader returns one clip today; one that declares an ``animation`` option
+    (the glTF reader: name or index) is asked for index 0, 1, ... until it says
+    there is no such animation, unless the caller chose one.
+    """
+    declared = get_registry().reader_for(path, from_format).item.options
+    if "animation" not in declared or "animation" in options:
+        return _clips_of(read(path, from_format, **options))
+    clips = _clips_of(read(path, from_format, **options, animation="0"))
+    if len(clips) != 1:  # a reader returning several itself: take them as they are
+        return clips
+    for i in range(1, MAX_ANIMATIONS):
+        try:
+            clips.append(read(path, from_format, **options, animation=str(i)))
+        except MocapError as exc:
+            if "no animation" not in str(exc):  # a broken one: say so, show the others
+                warnings.warn(f"{path}: animation {i} left out of the page: {exc}", stacklevel=2)
+            break
+    return clips
+
+
 def _clip_name(clip: Clip | KeyframedClip, fallback: str, i: int, n: int) -> str:
-    name = clip.metadata.get("animation") or clip.metadata.get("name")
-    if isinstance(name, str) and name:
-        return name
+    """The selector's label: the animation's name where the reader kept one (``gltf:animation``)."""
+    for key in ("animation", "gltf:animation", "usd:animation", "name"):
+        name = clip.metadata.get(key)
+        if isinstance(name, str) and name:
+            return name
     return fallback if n == 1 else f"{fallback} #{i + 1}"
 
 
@@ -278,10 +309,11 @@ def prepare(
     Returns
     -------
     list of ViewerClip
-        One per animation the reader returned.
+        One per animation of ``original`` (see :func:`_read_animations`; at
+        most :data:`MAX_ANIMATIONS`), each compressed on its own.
     """
     original = Path(original)
-    originals = _clips_of(read(original, from_format, **(read_options or {})))
+    originals = _read_animations(original, from_format, dict(read_options or {}))
     compressions: list[Clip | KeyframedClip] | None = None
     if compressed is not None:
         compressions = _clips_of(read(Path(compressed)))
