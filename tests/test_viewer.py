@@ -22,13 +22,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from realdata import SHARED, cmu_clips  # tests/realdata.py
 
 import mocapcompress as mc
 from mocapcompress.cli import main
 from mocapcompress.testing import make_clip
 from mocapcompress.viewer import build_page, prepare, prepare_clip, three_version, write_page
 from mocapcompress.viewer.page import ViewerClip
-from tests.realdata import SHARED, cmu_clips
 
 ASSETS = Path(mc.__file__).parent / "viewer" / "assets"
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
