@@ -237,8 +237,9 @@ class Viewer {
 
   loopRange() {
     const last = this.clip.frames - 1;
-    let a = Math.min(Math.max(parseInt($("loopA").value, 10) || 0, 0), last);
-    let b = Math.min(Math.max(parseInt($("loopB").value, 10) || last, 0), last);
+    const read = (id, fallback) => { const v = parseInt($(id).value, 10); return Number.isFinite(v) ? v : fallback; };
+    let a = Math.min(Math.max(read("loopA", 0), 0), last);
+    let b = Math.min(Math.max(read("loopB", last), 0), last);
     if (b < a) [a, b] = [b, a];
     return $("loop").checked ? [a, b] : [0, last];
   }
