@@ -225,3 +225,17 @@ def test_every_animation_of_a_gltf_gets_a_clip(tmp_path):
     assert [c.name for c in clips] == ["bend", "bend again"]
     # one chosen with -o animation=...: only that one
     assert [c.name for c in prepare(path, read_options={"animation": "1"}, ratio=0.2)] == ["bend again"]
+
+
+@pytest.mark.browser
+def test_a_network_access_fails_the_selfcheck(tmp_path):
+    """The guard is real: a page that tries the network gets a blocked fetch in its self-check."""
+    clip = make_clip(frames=20)
+    kclip, _ = mc.compress(clip, ratio=0.2)
+    text = build_page([prepare_clip(clip, kclip, "x")])
+    page = tmp_path / "leaky.html"
+    leak = '<script>fetch("https://example.com/x.js").catch(() => {});</script>'
+    page.write_text(text.replace("</body>", leak + "</body>"))
+    result = selftest(page, tmp_path)
+    assert not result["ok"]
+    assert any("blocked https://example.com/x.js" in e for e in result["console_errors"]), result["console_errors"]

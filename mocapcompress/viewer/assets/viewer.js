@@ -309,24 +309,37 @@ class Viewer {
     g.fillStyle = "#e8c65a";
     for (const k of clip.keys) g.fillRect(Math.floor(x(k, tl.width)), 3, 1, tl.height - 6);
     g = st.getContext("2d");
-    g.fillStyle = "#1d1f24";
-    g.fillRect(0, 0, st.width, st.height);
-    const top = clip.maxError > 0 ? clip.maxError : 1, colour = new THREE.Color();
-    // One bar per pixel column: the largest error of the frames it covers.
-    for (let px = 0; px < st.width; px++) {
-      const f0 = Math.floor((px / st.width) * F), f1 = Math.max(f0 + 1, Math.floor(((px + 1) / st.width) * F));
-      let m = 0;
-      for (let f = f0; f < f1 && f < F; f++) m = Math.max(m, clip.frameError[f]);
-      errorColour(m / top, colour);
-      g.fillStyle = `#${colour.getHexString()}`;
-      const hgt = Math.max(1, (m / top) * (st.height - 2));
-      g.fillRect(px, st.height - hgt, 1, hgt);
-    }
+    g.drawImage(this.errorStrip(st.width, st.height), 0, 0);
     const f = this.frame();
     for (const [canvas, ctx] of [[tl, tl.getContext("2d")], [st, g]]) {
       ctx.fillStyle = "#ffffff";
       ctx.fillRect(Math.floor(x(f, canvas.width)) - 1, 0, 2, canvas.height);
     }
+  }
+
+  // The error strip, drawn once per clip and size (every frame only the playhead moves).
+  errorStrip(width, height) {
+    const clip = this.clip, F = clip.frames, key = [clip, width, height];
+    if (this.stripKey && this.stripKey.every((v, i) => v === key[i])) return this.stripCanvas;
+    const canvas = (this.stripCanvas = this.stripCanvas || document.createElement("canvas"));
+    canvas.width = width;
+    canvas.height = height;
+    this.stripKey = key;
+    const g = canvas.getContext("2d");
+    g.fillStyle = "#1d1f24";
+    g.fillRect(0, 0, width, height);
+    const top = clip.maxError > 0 ? clip.maxError : 1, colour = new THREE.Color();
+    // One bar per pixel column: the largest error of the frames it covers.
+    for (let px = 0; px < width; px++) {
+      const f0 = Math.floor((px / width) * F), f1 = Math.max(f0 + 1, Math.floor(((px + 1) / width) * F));
+      let m = 0;
+      for (let f = f0; f < f1 && f < F; f++) m = Math.max(m, clip.frameError[f]);
+      errorColour(m / top, colour);
+      g.fillStyle = `#${colour.getHexString()}`;
+      const hgt = Math.max(1, (m / top) * (height - 2));
+      g.fillRect(px, height - hgt, 1, hgt);
+    }
+    return canvas;
   }
 
   bindUi() {
