@@ -186,6 +186,10 @@ class Viewer {
     const grid = new THREE.GridHelper(cells * step, cells, 0x59606c, 0x363b44);
     grid.position.set(centre.x, box.min.y, centre.z);
     this.root.add(grid);
+    // The compressed figure's own floor, shown when it stands aside.
+    this.compressedGrid = grid.clone();
+    this.compressedGrid.visible = false;
+    this.compressed.add(this.compressedGrid);
     this.scene.add(this.root);
     this.buffer = new Float64Array(3 * J);
     const posesPerKey = new Set(clip.keys);
@@ -208,15 +212,19 @@ class Viewer {
   }
 
   setSide(side) {
-    const offset = side ? Math.max(this.box.getSize(new THREE.Vector3()).x * 0.5 + this.clip.bodyHeight * 0.6, this.clip.bodyHeight * 0.8) : 0;
-    this.compressed.position.set(offset, 0, 0);
+    // Beside the original across the motion's narrower horizontal side, so a long walk stays apart.
+    const size = this.box.getSize(new THREE.Vector3()), h = this.clip.bodyHeight;
+    const alongX = size.x <= size.z;
+    const offset = side ? Math.max((alongX ? size.x : size.z) + h * 0.3, h * 0.8) : 0;
+    this.compressed.position.set(alongX ? offset : 0, 0, alongX ? 0 : offset);
+    this.compressedGrid.visible = side;
     this.compressed.updateMatrixWorld(true);
     if (this.box) this.fit();
   }
 
   fit() {
     const box = this.box.clone();
-    if (this.compressed.position.x) box.union(this.box.clone().translate(this.compressed.position));
+    if (this.compressed.position.lengthSq()) box.union(this.box.clone().translate(this.compressed.position));
     const centre = box.getCenter(new THREE.Vector3());
     const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, this.clip.bodyHeight * 0.6);
     const fov = THREE.MathUtils.degToRad(this.camera.fov);
