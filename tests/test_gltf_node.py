@@ -74,6 +74,14 @@ def _assert_plays_like_sample(played: dict, kclip: KeyframedClip, scale: float, 
     assert dr <= 1e-4 and dt <= 1e-5, f"{where}: three.js differs from sample() by {dr:.3g} (rot), {dt:.3g} m"
 
 
+def _assert_world_like(played: dict, expect: np.ndarray, height: float, bound: float, where: str) -> None:
+    """three.js world joint positions (metres) equal ``expect`` (F, J, 3) within ``bound`` x body height."""
+    w = np.asarray(played["world"])
+    assert w.shape == expect.shape, where
+    err = np.linalg.norm(w - expect, axis=-1).max()
+    assert err <= bound * height, f"{where}: three.js world positions differ by {err:.3g} m ({err / height:.3g} h)"
+
+
 def _synthetic() -> list[tuple[str, KeyframedClip]]:
     """Edge cases: scales, several roots, one frame, no mesh is an option below."""
     clip = make_clip(frames=90)
@@ -93,7 +101,9 @@ def _synthetic() -> list[tuple[str, KeyframedClip]]:
 def test_validator_on_synthetic_clips(node: str, tmp_path: Path) -> None:
     files = []
     for name, kclip in _synthetic():
-        for suffix, opts in ((".glb", {}), (".gltf", {}), ("_embed.gltf", {"embed": True}), ("_nomesh.glb", {"mesh": False})):
+        for suffix, opts in ((".glb", {}), (".gltf", {}), ("_embed.gltf", {"embed": True}), ("_nomesh.glb", {"mesh": False}),
+                             ("_float.glb", {"quantize": False}), ("_meshopt.glb", {"meshopt": True}),
+                             ("_meshopt.gltf", {"meshopt": True})):
             f = tmp_path / f"{name}{suffix}"
             conversion.write(f, kclip, **opts)
             files.append(f)
@@ -106,19 +116,29 @@ def test_validator_on_synthetic_clips(node: str, tmp_path: Path) -> None:
         _clean(rep)
         # Without the mesh nothing references the skin (kept for the joint list): one UNUSED_OBJECT info.
         expected = [("UNUSED_OBJECT", "/skins/0")] if "_nomesh" in rep["file"] else []
+        if "_meshopt" in rep["file"]:
+            # The validator does not know EXT_meshopt_compression, so it cannot see buffer 0 (the compressed
+            # data) used: two infos, no warning.
+            expected = [("UNSUPPORTED_EXTENSION", "/extensionsUsed/0"), ("UNUSED_OBJECT", "/buffers/0")]
         assert [(m["code"], m["pointer"]) for m in rep["messages"]] == expected, rep["file"]
 
 
-def test_three_plays_synthetic_clips(node: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize("options", [{"channel_tolerance": 0}, {"channel_tolerance": 0, "quantize": False},
+                                     {"channel_tolerance": 0, "meshopt": True}], ids=["quantized", "float", "meshopt"])
+def test_three_plays_synthetic_clips(node: str, tmp_path: Path, options: dict) -> None:
     cases = [(n, k) for n, k in _synthetic() if n != "one_frame"]
     jobs = []
     for name, kclip in cases:
         f = tmp_path / f"{name}.glb"
-        conversion.write(f, kclip)
+        conversion.write(f, kclip, **options)
         jobs.append((f, np.arange(kclip.num_frames) / kclip.fps))
     for (name, kclip), played in zip(cases, _three(node, tmp_path, jobs)):
         scale = kclip.metadata["unit"]
+        # Normalized shorts put each quaternion component within 1.5e-5 of the float: rotations within 1e-4.
         _assert_plays_like_sample(played, kclip, scale, name)
+        expect = kinematics.world_positions(kclip.sample()) * scale
+        height = kinematics.body_height(kclip.sample()) * scale
+        _assert_world_like(played, expect, height, 1e-4 if options.get("quantize", True) else 1e-5, name)
 
 
 @pytest.fixture(scope="module")
@@ -135,28 +155,55 @@ def cmu_outputs(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[Path, Ke
         glb, gltf = tmp / f"{src.stem}.glb", tmp / f"{src.stem}.gltf"
         conversion.write(glb, kclip)
         conversion.write(gltf, kclip)
+        # every pose key in every channel (three.js = sample()), quantized; float32; meshopt
+        conversion.write(tmp / f"{src.stem}_keys.glb", kclip, channel_tolerance=0)
+        conversion.write(tmp / f"{src.stem}_float.glb", kclip, quantize=False)
+        conversion.write(tmp / f"{src.stem}_meshopt.glb", kclip, meshopt=True, channel_tolerance=0)
         from mocapcompress_gltf import resolve_unit_scale
 
         out.append((glb, kclip, resolve_unit_scale(kclip)[0]))
     return out
 
 
+_VARIANTS = ("", "_keys", "_float", "_meshopt")
+
+
 @pytest.mark.realdata
 def test_validator_on_every_cmu_clip(node: str, cmu_outputs: list) -> None:
-    files = [p for glb, _, _ in cmu_outputs for p in (glb, glb.with_suffix(".gltf"))]
+    files = [p for glb, _, _ in cmu_outputs
+             for p in (glb.with_suffix(".gltf"), *(glb.with_name(glb.stem + v + ".glb") for v in _VARIANTS))]
     reports = _validate(node, files)
     assert [r["file"] for r in reports] == [str(f) for f in files]
     for rep in reports:
         _clean(rep)
-    assert sum(r["infos"] for r in reports) == 0, [r["messages"] for r in reports if r["infos"]][:2]
+    plain = [r for r in reports if "_meshopt" not in r["file"]]
+    assert sum(r["infos"] for r in plain) == 0, [r["messages"] for r in plain if r["infos"]][:2]
+    for rep in reports:
+        if "_meshopt" in rep["file"]:
+            assert {m["code"] for m in rep["messages"]} == {"UNSUPPORTED_EXTENSION", "UNUSED_OBJECT"}, rep["file"]
 
 
 @pytest.mark.realdata
 def test_three_plays_every_cmu_clip_like_sample(node: str, cmu_outputs: list, tmp_path: Path) -> None:
-    jobs = [(glb, np.arange(k.num_frames) / k.fps) for glb, k, _ in cmu_outputs]
-    for (glb, kclip, scale), played in zip(cmu_outputs, _three(node, tmp_path, jobs)):
-        assert played["names"] == list(kclip.skeleton.names), glb.name
-        _assert_plays_like_sample(played, kclip, scale, glb.name)
+    """Every pose key kept (quantized, and meshopt): three.js = sample() within 1e-4 of body height (world
+    positions); the default file (per-channel keys) plays in three.js as this reader reads it."""
+    jobs = []
+    for glb, k, _ in cmu_outputs:
+        for v in ("_keys", "_meshopt", ""):
+            jobs.append((glb.with_name(glb.stem + v + ".glb"), np.arange(k.num_frames) / k.fps))
+    played_all = iter(_three(node, tmp_path, jobs))
+    for glb, kclip, scale in cmu_outputs:
+        expect = kinematics.world_positions(kclip.sample()) * scale
+        height = kinematics.body_height(kclip.sample()) * scale
+        for v in ("_keys", "_meshopt"):
+            played = next(played_all)
+            assert played["names"] == list(kclip.skeleton.names), glb.name
+            _assert_plays_like_sample(played, kclip, scale, glb.name + v)
+            _assert_world_like(played, expect, height, 1e-4, glb.name + v)
+        played = next(played_all)
+        back = conversion.read(glb)
+        _assert_world_like(played, kinematics.world_positions(back.sample()), height, 1e-5, glb.name)
+        _assert_world_like(played, expect, height, 2e-2, glb.name)  # channel_tolerance 0.1% per channel
 
 
 @pytest.mark.realdata

@@ -34,7 +34,7 @@ def _metres(clip: Clip | KeyframedClip, scale: float) -> np.ndarray:
 @pytest.mark.parametrize("name, options", [("a.glb", {}), ("a.gltf", {}), ("a.gltf", {"embed": True})])
 def test_round_trip_restores_keys_exactly(tmp_path: Path, kclip: KeyframedClip, name: str, options: dict) -> None:
     out = tmp_path / name
-    conversion.write(out, kclip, **options)
+    conversion.write(out, kclip, quantize=False, channel_tolerance=0, **options)
     back = conversion.read(out)
     assert isinstance(back, KeyframedClip)
     assert back.skeleton.names == kclip.skeleton.names
@@ -50,7 +50,7 @@ def test_round_trip_restores_keys_exactly(tmp_path: Path, kclip: KeyframedClip, 
 
 def test_dense_and_fps_options(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "a.glb"
-    conversion.write(out, kclip)
+    conversion.write(out, kclip, quantize=False, channel_tolerance=0)
     dense = conversion.read(out, sparse=False)
     assert isinstance(dense, Clip) and dense.num_frames == 60 and dense.fps == 30.0
     np.testing.assert_allclose(_metres(dense, 1.0), _metres(kclip, 0.01), atol=1e-7)
@@ -137,7 +137,7 @@ def test_infer_fps() -> None:
 
 def test_ancestor_transforms_fold_into_the_root(tmp_path: Path, kclip: KeyframedClip) -> None:
     out = tmp_path / "p.gltf"
-    conversion.write(out, kclip, embed=True)
+    conversion.write(out, kclip, embed=True, quantize=False, channel_tolerance=0)
     q = rot.from_euler([90.0, 0.0, 0.0], "XYZ")  # Z-up to Y-up style parent, plus an offset
 
     def change(doc: dict) -> None:
@@ -284,9 +284,10 @@ def test_non_finite_key_values(good_gltf: Path) -> None:
 
 
 def test_compressed_buffer_views_are_refused(good_gltf: Path) -> None:
-    _edit(good_gltf, lambda d: d.update(extensionsUsed=["EXT_meshopt_compression"],
-                                        extensionsRequired=["EXT_meshopt_compression"]))
-    with pytest.raises(UnsupportedFeatureError, match="required extension EXT_meshopt_compression"):
+    # EXT_meshopt_compression is decoded (tests/test_gltf_encoding.py); the KHR successor is not.
+    _edit(good_gltf, lambda d: d.update(extensionsUsed=["KHR_meshopt_compression"],
+                                        extensionsRequired=["KHR_meshopt_compression"]))
+    with pytest.raises(UnsupportedFeatureError, match="required extension KHR_meshopt_compression"):
         conversion.read(good_gltf)
 
 
@@ -327,7 +328,7 @@ def _sparse_clips(draw) -> KeyframedClip:
 @given(kclip=_sparse_clips(), suffix=st.sampled_from([".glb", ".gltf"]))
 def test_round_trip_property(tmp_path: Path, kclip: KeyframedClip, suffix: str) -> None:
     out = tmp_path / f"p{suffix}"
-    conversion.write(out, kclip, size_ratio=False)
+    conversion.write(out, kclip, size_ratio=False, quantize=False, channel_tolerance=0)
     back = conversion.read(out)
     assert isinstance(back, KeyframedClip)
     assert back.skeleton.names == kclip.skeleton.names and back.num_frames == kclip.num_frames

@@ -44,9 +44,12 @@ def _acc(doc: dict, blob: bytes, i: int) -> np.ndarray:
     a = doc["accessors"][i]
     v = doc["bufferViews"][a["bufferView"]]
     n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[a["type"]]
-    dt = {5126: "<f4", 5121: "u1", 5123: "<u2"}[a["componentType"]]
+    dt = {5126: "<f4", 5121: "u1", 5122: "<i2", 5123: "<u2"}[a["componentType"]]
     off = v.get("byteOffset", 0) + a.get("byteOffset", 0)
-    return np.frombuffer(blob, dt, count=a["count"] * n, offset=off).reshape(a["count"], n)
+    out = np.frombuffer(blob, dt, count=a["count"] * n, offset=off).reshape(a["count"], n)
+    if a.get("normalized") and a["componentType"] == 5122:
+        return np.maximum(out / 32767.0, -1.0)  # glTF 2.0: normalized signed short
+    return out
 
 
 @pytest.fixture
@@ -87,9 +90,10 @@ def test_nodes_skin_and_bind_pose(tmp_path: Path, kclip: KeyframedClip) -> None:
     assert a["min"] == pos.min(axis=0).tolist() and a["max"] == pos.max(axis=0).tolist()
 
 
-def test_one_shared_time_accessor_and_linear_channels(tmp_path: Path, kclip: KeyframedClip) -> None:
+@pytest.mark.parametrize("quantize", [True, False])
+def test_one_shared_time_accessor_and_linear_channels(tmp_path: Path, kclip: KeyframedClip, quantize: bool) -> None:
     out = tmp_path / "walk.glb"
-    conversion.write(out, kclip)
+    conversion.write(out, kclip, channel_tolerance=0, quantize=quantize)
     doc, blob = _doc(out)
     (anim,) = doc["animations"]
     inputs = {s["input"] for s in anim["samplers"]}
@@ -106,7 +110,10 @@ def test_one_shared_time_accessor_and_linear_channels(tmp_path: Path, kclip: Key
         by_path.setdefault(ch["target"]["path"], []).append(ch["target"]["node"])
         q = _acc(doc, blob, anim["samplers"][ch["sampler"]]["output"])
         if ch["target"]["path"] == "rotation":
-            np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1, atol=1e-6)
+            acc = doc["accessors"][anim["samplers"][ch["sampler"]]["output"]]
+            # normalized shorts by default (8 bytes a key), float32 with quantize=false
+            assert (acc["componentType"], acc.get("normalized", False)) == ((5122, True) if quantize else (5126, False))
+            np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1, atol=1e-4 if quantize else 1e-6)
             assert np.all(np.sum(q[1:] * q[:-1], axis=1) >= 0), "sign flip between keys"
     sk = kclip.skeleton
     # Every joint with motion is animated; end sites (constant) are not; only the root translates.
@@ -228,7 +235,7 @@ def test_size_ratio_recorded(tmp_path: Path) -> None:
     size = _doc(out)[0]["asset"]["extras"]["mocapcompress:size"]
     assert size["bytes"] == out.stat().st_size
     dense = tmp_path / "dense.glb"
-    conversion.write(dense, kclip.sample().keyframed(np.arange(240)), size_ratio=False)
+    conversion.write(dense, kclip.sample().keyframed(np.arange(240)), size_ratio=False, channel_tolerance=0)
     # estimated from the buffer layout: exact but for the JSON digits of counts and offsets
     assert abs(size["dense_bytes"] - dense.stat().st_size) < 100
     assert size["ratio"] == pytest.approx(dense.stat().st_size / out.stat().st_size, rel=5e-3)
@@ -332,7 +339,8 @@ def test_every_frame_size_estimate_matches_the_real_file(tmp_path: Path, suffix:
     conversion.write(out, kclip, embed=embed) if suffix == ".gltf" else conversion.write(out, kclip)
     estimate = asset_extras(out)["mocapcompress:size"]["dense_bytes"]
     dense = tmp_path / f"d{suffix}"
-    conversion.write(dense, kclip.sample(), size_ratio=False, **({"embed": embed} if suffix == ".gltf" else {}))
+    conversion.write(dense, kclip.sample(), size_ratio=False, channel_tolerance=0,
+                     **({"embed": embed} if suffix == ".gltf" else {}))
     real = sum(p.stat().st_size for p in tmp_path.iterdir() if p.name.startswith("d"))
     assert abs(estimate - real) <= max(100, 0.002 * real), (estimate, real)
 

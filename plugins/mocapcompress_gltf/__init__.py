@@ -20,6 +20,15 @@ WRITER_OPTIONS = {
     "size_ratio": Option(
         bool, True, "record in asset.extras the file size against the same clip with every frame a key"
     ),
+    "quantize": Option(bool, True, "LINEAR rotations as normalized shorts (8 bytes a key); false: float32"),
+    "channel_tolerance": Option(
+        float, 1e-3, "per-channel key removal: largest joint displacement a dropped key may cause, as a fraction "
+        "of body height (0 keeps every key in every animated channel)"
+    ),
+    "meshopt": Option(
+        bool, False, "compress the buffers with EXT_meshopt_compression (a required extension: players need its "
+        "decoder)"
+    ),
 }
 
 READER_OPTIONS = {

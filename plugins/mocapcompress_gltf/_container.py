@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import importlib
 import json
 import struct
 from pathlib import Path
@@ -26,6 +27,8 @@ _GLB_MAGIC = b"glTF"
 _CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
 _DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 _BUFFER_EXTENSIONS = {"EXT_meshopt_compression", "KHR_meshopt_compression"}
+_MESHOPT = "EXT_meshopt_compression"
+_MAX_DECODED = 1 << 31  # bytes one compressed buffer view may decode to
 _MAX_IMPLICIT = 1 << 24  # elements of an accessor that has no bufferView (the spec's zero-filled accessor)
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
@@ -152,6 +155,8 @@ class Asset:
         self.doc = doc
         self.gltf = gltf
         self.buffers = buffers
+        #: EXT_meshopt_compression views, decoded: their data instead of their buffer's bytes.
+        self.decoded: dict[int, bytes] = {}
 
     def error(self, message: str) -> FormatError:
         return FormatError(message, self.path)
@@ -190,12 +195,15 @@ class Asset:
         if not 0 <= view_index < len(views):
             raise self.error(f"{where} refers to bufferView {view_index}, but there are {len(views)}")
         view = views[view_index]
-        if not 0 <= view.buffer < len(self.buffers):
+        if view_index in self.decoded:
+            data, v_off, v_len = self.decoded[view_index], 0, len(self.decoded[view_index])
+        elif not 0 <= view.buffer < len(self.buffers):
             raise self.error(
                 f"bufferViews[{view_index}] refers to buffer {view.buffer}, but there are {len(self.buffers)}"
             )
-        data = self.buffers[view.buffer]
-        v_off, v_len = int(view.byteOffset or 0), int(view.byteLength)
+        else:
+            data = self.buffers[view.buffer]
+            v_off, v_len = int(view.byteOffset or 0), int(view.byteLength)
         if v_off + v_len > len(data):
             raise self.error(
                 f"bufferViews[{view_index}] spans bytes {v_off}..{v_off + v_len} of buffer {view.buffer}, "
@@ -232,6 +240,9 @@ def _resolve_buffers(doc: dict[str, Any], bin_chunk: bytes | None, path: Path) -
     out: list[bytes] = []
     for i, buf in enumerate(doc.get("buffers", [])):
         uri = buf.get("uri")
+        if uri is None and ((buf.get("extensions") or {}).get(_MESHOPT) or {}).get("fallback") is True:
+            out.append(b"")  # no data: only compressed views (decoded on load) point into it
+            continue
         if uri is None:
             if i != 0 or bin_chunk is None:
                 raise FormatError(f"buffers[{i}] has no uri and there is no GLB binary chunk for it", path)
@@ -273,7 +284,8 @@ def load(path: Path) -> Asset:
     if not version.startswith("2."):
         raise UnsupportedFeatureError(f"asset.version is {version or 'missing'!r}; only glTF 2.0 is read", path)
     # Extensions that change how buffer views are stored would make every accessor read garbage.
-    packed = sorted(set(doc.get("extensionsRequired", [])) & _BUFFER_EXTENSIONS)
+    # EXT_meshopt_compression is decoded (meshopt); the others are refused when required.
+    packed = sorted((set(doc.get("extensionsRequired", [])) & _BUFFER_EXTENSIONS) - {_MESHOPT})
     if packed:
         raise UnsupportedFeatureError(f"required extension {', '.join(packed)} (compressed buffer views) is not read",
                                       path)
@@ -281,4 +293,54 @@ def load(path: Path) -> Asset:
         gltf = pygltflib.GLTF2.from_json(json.dumps(doc))
     except Exception as exc:  # pygltflib's decoder raises assorted types on malformed objects
         raise FormatError(f"malformed glTF document ({type(exc).__name__}: {exc})", path) from None
-    return Asset(path, doc, gltf, _resolve_buffers(doc, bin_chunk, path))
+    buffers = _resolve_buffers(doc, bin_chunk, path)
+    asset = Asset(path, doc, gltf, buffers)
+    if _MESHOPT in doc.get("extensionsUsed", []):
+        asset.decoded = _decode_meshopt(doc, buffers, path, _MESHOPT in doc.get("extensionsRequired", []))
+    return asset
+
+
+_MODES = ("ATTRIBUTES", "TRIANGLES", "INDICES")
+_FILTERS = ("NONE", "OCTAHEDRAL", "QUATERNION", "EXPONENTIAL")
+
+
+def _decode_meshopt(doc: dict[str, Any], buffers: list[bytes], path: Path, required: bool) -> dict[int, bytes]:
+    """The data of every ``EXT_meshopt_compression`` buffer view, decoded (meshopt's decoder), by view index.
+
+    Without the meshopt package a file that only *uses* the extension reads its fallback data;
+    one that requires it raises MissingDependencyError.
+    """
+    try:
+        # no type information in the package: imported by name, used as Any
+        meshopt: Any = importlib.import_module("meshopt")
+    except ImportError:  # pragma: no cover - depends on the environment
+        if required:
+            raise MissingDependencyError("meshopt", "gltf", "EXT_meshopt_compression input") from None
+        return {}
+    out: dict[int, bytes] = {}
+    for i, view in enumerate(doc.get("bufferViews", [])):
+        ext = (view.get("extensions") or {}).get(_MESHOPT)
+        if ext is None:
+            continue
+        where = f"bufferViews[{i}].extensions.{_MESHOPT}"
+        if not isinstance(ext, dict):
+            raise FormatError(f"{where} must be a JSON object", path)
+        _check_object(ext, {"buffer": (_I, True), "byteOffset": (_I, False), "byteLength": (_I, True),
+                            "byteStride": (_I, True), "count": (_I, True), "mode": (_S, True),
+                            "filter": (_S, False)}, where, path)
+        mode, filt = ext["mode"], ext.get("filter", "NONE")
+        if mode not in _MODES or filt not in _FILTERS:
+            raise FormatError(f"{where}: unknown mode {mode!r} or filter {filt!r}", path)
+        b, off, n = ext["buffer"], int(ext.get("byteOffset", 0)), ext["byteLength"]
+        if not 0 <= b < len(buffers) or off + n > len(buffers[b]):
+            raise FormatError(f"{where}: bytes {off}..{off + n} of buffer {b} are not there", path)
+        count, stride = ext["count"], ext["byteStride"]
+        if count * stride != view.get("byteLength") or count * stride > _MAX_DECODED:
+            raise FormatError(f"{where}: count x byteStride ({count} x {stride}) is not the view's byteLength", path)
+        try:
+            rows = meshopt.decode_gltf_buffer(buffers[b][off:off + n], count, stride, mode,
+                                              None if filt == "NONE" else filt)
+        except (ValueError, RuntimeError) as exc:
+            raise FormatError(f"{where}: cannot decode ({exc})", path) from None
+        out[i] = np.ascontiguousarray(rows).tobytes()
+    return out

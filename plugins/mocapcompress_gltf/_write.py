@@ -1,4 +1,4 @@
-"""glTF 2.0 writer: a skinned figure and one sparse LINEAR animation of the key poses.
+"""glTF 2.0 writer: a skinned figure and one sparse animation of the key poses.
 
 Layout of what is written (see ``docs/formats/gltf.md``):
 
@@ -10,19 +10,26 @@ Layout of what is written (see ``docs/formats/gltf.md``):
   (glTF ignores a skinned mesh node's own transform).
 - the skin: every joint, inverse bind matrices of the skeleton's rest pose
   (``offsets`` and ``rest_rotations``), which is also the pose the mesh is built in.
-- one animation: one shared key-time accessor (``keys / fps`` seconds, from 0),
-  a rotation channel for every joint whose rotation changes between keys,
-  translation and scale channels where those change; LINEAR samplers, or
-  CUBICSPLINE for a ``"cubic"`` clip: per key in-tangent, value, out-tangent,
-  tangents per second (glTF multiplies them by the key interval itself).
+- one animation: a rotation channel for every joint whose rotation changes
+  between keys, translation and scale channels where those change; LINEAR
+  samplers with rotations as normalized shorts (``quantize``), each track
+  keeping only the pose keys it needs (``channel_tolerance``, :func:`channel_keys`),
+  tracks with equal key sets sharing a key-time accessor (``keys / fps``
+  seconds, from 0); or CUBICSPLINE for a ``"cubic"`` clip (float, every pose
+  key): per key in-tangent, value, out-tangent, tangents per second (glTF
+  multiplies them by the key interval itself).
+- one buffer view per kind of data; with ``meshopt`` each compressed with
+  ``EXT_meshopt_compression`` (the fallback-less, required form).
 """
 
 from __future__ import annotations
 
 import base64
 import functools
+import importlib
 import json
 import os
+import struct
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
@@ -32,7 +39,7 @@ from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress import rotations as rot
-from mocapcompress.errors import MissingDependencyError, MocapError, UnsupportedFeatureError
+from mocapcompress.errors import MissingDependencyError, MocapError, OptionError, UnsupportedFeatureError
 from mocapcompress.figure import BoneStyle, bone_figure, octahedron, skeleton_extent
 from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import Clip, KeyframedClip
@@ -42,9 +49,19 @@ from ._units import resolve_unit_scale
 __all__ = ["write", "encode", "GENERATOR"]
 
 GENERATOR = "mocapcompress gltf writer"
-_FLOAT, _UBYTE, _USHORT, _UINT = 5126, 5121, 5123, 5125
+_FLOAT, _UBYTE, _SHORT, _USHORT, _UINT = 5126, 5121, 5122, 5123, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 _MAX_SIZE_ITERATIONS = 4
+_MESHOPT = "EXT_meshopt_compression"
+_CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
+#: Default ``channel_tolerance``: displacement a dropped per-channel key may cause, as a fraction of body height.
+CHANNEL_TOLERANCE = 1e-3
+#: Shortest lever arm a rotation error is charged for (fraction of body height): a joint with no descendant
+#: (an end site) still keeps a sane orientation.
+_MIN_REACH = 0.05
+_MAX_ROUNDS = 256
+#: JSON bytes of one more key-time accessor (with its min/max), against which dropped keys are weighed.
+_TIME_ACCESSOR_JSON = 100
 
 
 def _pygltflib() -> Any:
@@ -55,39 +72,137 @@ def _pygltflib() -> Any:
     return pygltflib
 
 
+def _meshopt() -> Any:
+    try:
+        # no type information in the package: imported by name, used as Any
+        meshopt: Any = importlib.import_module("meshopt")
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise MissingDependencyError("meshopt", "gltf", "EXT_meshopt_compression") from None
+    return meshopt
+
+
 def _short(values: NDArray[np.float32]) -> list[float]:
     """float32 values as the shortest decimals that read back as the same float32 (smaller JSON)."""
     return [float(np.format_float_positional(v, unique=True, trim="-")) for v in values]
 
 
-class _Blob:
-    """The binary buffer, built view by view with 4-byte alignment (glTF accessor alignment)."""
+#: Buffer views, one per kind of data (fewer JSON objects than one per accessor): target, meshopt mode, filter.
+_KINDS: dict[str, tuple[int | None, str, str]] = {
+    "ibm": (None, "ATTRIBUTES", "NONE"),
+    "position": (_ARRAY_BUFFER, "ATTRIBUTES", "NONE"),
+    "joints": (_ARRAY_BUFFER, "ATTRIBUTES", "NONE"),
+    "weights": (_ARRAY_BUFFER, "ATTRIBUTES", "NONE"),
+    "indices": (_ELEMENT_ARRAY_BUFFER, "TRIANGLES", "NONE"),
+    "time": (None, "ATTRIBUTES", "NONE"),
+    # QUATERNION needs 8-byte rows: normalized shorts (float rotations get no filter)
+    "rotation": (None, "ATTRIBUTES", "QUATERNION"),
+    "translation": (None, "ATTRIBUTES", "NONE"),
+    "scale": (None, "ATTRIBUTES", "NONE"),
+}
 
-    def __init__(self, gltf: Any, pygltflib: Any) -> None:
-        self.data = bytearray()
+
+class _Blob:
+    """The binary buffer: one buffer view per data kind, each 4-byte aligned, accessors at offsets in it.
+
+    With ``meshopt`` every view is stored compressed (``EXT_meshopt_compression``) in buffer 0 and
+    points into a fallback buffer 1 without data, the extension's fallback-less required form.
+    With ``dry`` only sizes are kept (the every-frame size estimate).
+    """
+
+    def __init__(self, gltf: Any, pygltflib: Any, *, meshopt: bool = False, dry: bool = False) -> None:
         self.gltf = gltf
         self.lib = pygltflib
+        self.meshopt = meshopt
+        self.dry = dry
+        self.parts: dict[str, list[NDArray[Any]]] = {}
+        self.lengths: dict[str, int] = {}
+        self.strides: dict[str, int] = {}
+        self.index: dict[str, int] = {}
 
-    def view(self, array: NDArray[Any], target: int | None = None) -> int:
-        raw = np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<"), copy=False).tobytes()
-        self.data.extend(b"\0" * (-len(self.data) % 4))
-        self.gltf.bufferViews.append(
-            self.lib.BufferView(buffer=0, byteOffset=len(self.data), byteLength=len(raw), target=target)
-        )
-        self.data.extend(raw)
-        return len(self.gltf.bufferViews) - 1
+    def add(self, kind: str, array: NDArray[Any] | tuple[int, int]) -> tuple[int, int]:
+        """Append rows to ``kind``'s view: ``array`` (n, ...) or, dry, ``(rows, row_bytes)``; (view, byteOffset)."""
+        if kind not in self.index:
+            self.gltf.bufferViews.append(self.lib.BufferView(buffer=0))
+            self.index[kind] = len(self.gltf.bufferViews) - 1
+            self.parts[kind], self.lengths[kind] = [], 0
+        if isinstance(array, tuple):
+            rows, row = array
+        else:
+            array = np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<"), copy=False)
+            rows, row = len(array), array.nbytes // max(len(array), 1)
+            if not self.dry:
+                self.parts[kind].append(array)
+        offset = self.lengths[kind]
+        self.lengths[kind] += rows * row
+        self.strides[kind] = row
+        return self.index[kind], offset
 
-    def accessor(self, view: int, offset: int, ctype: int, count: int, kind: str, **extra: Any) -> int:
+    def accessor(self, kind: str, array: NDArray[Any] | tuple[int, int], ctype: int, count: int, type_: str,
+                 **extra: Any) -> int:
+        view, offset = self.add(kind, array)
         # None leaves a default out of the JSON (pygltflib drops None): byteOffset 0, normalized false.
         extra.setdefault("normalized", None)
         self.gltf.accessors.append(
-            self.lib.Accessor(bufferView=view, byteOffset=offset or None, componentType=ctype, count=count, type=kind,
-                              **extra)
+            self.lib.Accessor(bufferView=view, byteOffset=offset or None, componentType=ctype, count=count,
+                              type=type_, **extra)
         )
         return len(self.gltf.accessors) - 1
 
-    def padded(self) -> bytes:
-        return bytes(self.data) + b"\0" * (-len(self.data) % 4)
+    def finish(self) -> bytes:
+        """Lay the views out in the buffer(s); the GLB/``.bin`` data, padded to 4 bytes (empty when dry).
+
+        ``self.length`` is the buffer's byteLength (also when dry), ``self.fallback_length`` the
+        fallback buffer's with meshopt.
+        """
+        data = bytearray()
+        pos = fallback = 0
+        mo = _meshopt() if self.meshopt else None
+        for kind, v in self.index.items():
+            view = self.gltf.bufferViews[v]
+            target, mode, filt = _KINDS[kind]
+            length, stride = self.lengths[kind], self.strides[kind]
+            view.target = target
+            raw = b"".join(a.tobytes() for a in self.parts[kind])
+            if mo is None:
+                pos += -pos % 4
+                view.byteOffset, view.byteLength = pos or None, length
+                pos += length
+                if not self.dry:
+                    data.extend(b"\0" * (pos - length - len(data)))
+                    data.extend(raw)
+                continue
+            count = length // stride
+            rows = np.frombuffer(raw, np.uint8).reshape(count, stride)
+            if mode == "TRIANGLES":
+                packed = mo.encode_gltf_buffer(rows.view(np.uint16 if stride == 2 else np.uint32).ravel(), mode)
+            else:
+                packed = mo.encode_gltf_buffer(rows, mode)
+            if filt == "QUATERNION" and stride != 8:
+                filt = "NONE"  # float rotations (quantize=false): the filter needs 8-byte rows
+            data.extend(b"\0" * (-len(data) % 4))
+            ext: dict[str, Any] = {"buffer": 0, "byteOffset": len(data), "byteLength": len(packed),
+                                   "byteStride": stride, "count": count, "mode": mode}
+            if filt != "NONE":
+                ext["filter"] = filt
+            if not ext["byteOffset"]:
+                del ext["byteOffset"]
+            data.extend(packed)
+            fallback += -fallback % 4
+            view.buffer, view.byteOffset, view.byteLength = 1, fallback or None, length
+            view.extensions = {_MESHOPT: ext}
+            fallback += length
+        if mo is not None:
+            pos = len(data)
+        pos += -pos % 4
+        data.extend(b"\0" * (-len(data) % 4))
+        self.length, self.fallback_length = pos, fallback
+        return bytes(data)
+
+    def filtered(self, kind: str, values: NDArray[np.float64]) -> NDArray[Any]:
+        """Rotation rows as stored: the meshopt QUATERNION filter's 8-byte encoding of unit quaternions (n, 4)."""
+        mo = _meshopt()
+        rows = mo.encode_filter_quat(np.asarray(values, np.float32).reshape(-1, 4), 8, 16)
+        return np.ascontiguousarray(rows).view(np.int16).reshape(-1, 4)
 
 
 def _rest_world(kclip: KeyframedClip, scale: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -114,30 +229,150 @@ def _varies(values: NDArray[np.float32]) -> NDArray[np.bool_]:
     return np.any(values != values[:1], axis=(0, 2))
 
 
-def _add_channels(blob: _Blob, anim: Any, times: int, path: str, values: NDArray[np.float32], joints: list[int],
-                  tangents: NDArray[np.float32] | None = None) -> None:
-    """One sampler per joint in ``joints``, all outputs in one buffer view (joint-major).
+def quantize_rotations(q: NDArray[np.float64]) -> NDArray[np.int16]:
+    """Unit quaternions ``(..., 4)`` as normalized shorts (glTF: ``c = round(f * 32767)``)."""
+    return np.round(np.clip(q, -1.0, 1.0) * 32767.0).astype(np.int16)
 
-    With ``tangents`` ``(2, K, J, C)`` (in, out) the samplers are CUBICSPLINE
-    and each key's output is in-tangent, value, out-tangent (3K elements).
+
+def dequantize(q: NDArray[np.int16]) -> NDArray[np.float64]:
+    """glTF's decoding of normalized shorts: ``max(c / 32767, -1)``."""
+    return np.maximum(q / 32767.0, -1.0)
+
+
+def reach(kclip: KeyframedClip, scale: float) -> NDArray[np.float64]:
+    """Per joint, the distance (metres) from its origin to its farthest descendant in the rest pose, shape (J,)."""
+    _, pos = _rest_world(kclip, scale)
+    parents = kclip.skeleton.parents
+    out = np.zeros(len(parents))
+    # Children follow parents: walk up from each joint, charging every ancestor with its distance.
+    for j in range(len(parents)):
+        a = int(parents[j])
+        while a >= 0:
+            out[a] = max(out[a], float(np.linalg.norm(pos[j] - pos[a])))
+            a = int(parents[a])
+    return out
+
+
+def _interp(frames: NDArray[np.float64], values: NDArray[np.float64], lo: NDArray[np.int64],
+            hi: NDArray[np.int64], rotation: bool) -> NDArray[np.float64]:
+    """Per (key, joint): ``values`` interpolated between keys ``lo`` and ``hi`` (K, J) at each key's frame."""
+    K, J = lo.shape
+    cols = np.arange(J)[None, :]
+    a, b = values[lo, cols], values[hi, cols]
+    span = frames[hi] - frames[lo]
+    u = np.clip((frames[:, None] - frames[lo]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    if rotation:
+        return rot.slerp(a, b, u)
+    return a + (b - a) * u[..., None]
+
+
+def _error(ref: NDArray[np.float64], got: NDArray[np.float64], rotation: bool) -> NDArray[np.float64]:
+    """Rotation: ``sin(theta/2)`` of the angle between; else the distance; shape ``ref.shape[:-1]``."""
+    if rotation:
+        dot = np.abs(np.sum(ref * got, axis=-1))
+        return np.sqrt(np.maximum(0.0, 1.0 - np.minimum(dot, 1.0) ** 2))
+    return np.linalg.norm(ref - got, axis=-1)
+
+
+def thin(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
+         budget: NDArray[np.float64], rotation: bool) -> NDArray[np.bool_]:
+    """Greedy per-joint key removal: which keys each joint's track keeps.
+
+    A key goes when interpolating the track's kept neighbours (slerp or lerp of the ``stored``
+    values) stays within ``budget`` of ``ref`` at every key between them; each round removes the
+    keys whose removal costs least among their kept neighbours (never two neighbours at once), so
+    a round is a few vectorised passes over (K, J) and rounds stop when nothing more can go.
+
+    Parameters
+    ----------
+    frames : ndarray, shape (K,)
+        Key frames, increasing.
+    ref, stored : ndarray, shape (K, J, C)
+        Exact values and the values as the file stores them (quantized).
+    budget : ndarray, shape (J,)
+        Largest error per joint, in the unit of :func:`_error`; 0 keeps every key.
+    rotation : bool
+
+    Returns
+    -------
+    kept : ndarray of bool, shape (K, J)
+        True at the first and last key of every track.
     """
-    if not joints:
-        return
-    K, _, C = values.shape
-    if tangents is None:
-        per_key = values[:, joints]  # (K, n, C)
-        interp, count = "LINEAR", K
-    else:
-        per_key = np.stack([tangents[0][:, joints], values[:, joints], tangents[1][:, joints]], axis=1)
-        per_key = per_key.reshape(3 * K, len(joints), C)  # (3K, n, C): a0 v0 b0 a1 v1 b1 ...
-        interp, count = "CUBICSPLINE", 3 * K
-    data = np.ascontiguousarray(np.swapaxes(per_key, 0, 1))  # (n, count, C)
-    view = blob.view(data)
-    kind = {3: "VEC3", 4: "VEC4"}[C]
+    K, J = ref.shape[:2]
+    kept = np.ones((K, J), bool)
+    if K <= 2 or not np.any(budget > 0):
+        return kept
+    idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
+    cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
+    for _ in range(_MAX_ROUNDS):
+        at_or_before = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
+        at_or_after = np.minimum.accumulate(np.where(kept, idx, K)[::-1], axis=0)[::-1]
+        prev = np.vstack([np.full((1, J), -1), at_or_before[:-1]])  # kept key strictly before
+        nxt = np.vstack([at_or_after[1:], np.full((1, J), K)])  # kept key strictly after
+        cost = np.zeros((K, J))
+        # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
+        a, b = at_or_before, at_or_after
+        lo_a, hi_b = prev[a, cols], nxt[b, cols]
+        lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
+        # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
+        b_for_a = np.where(kept, nxt, b)
+        e_a = _error(ref, _interp(frames, stored, np.maximum(lo_a, 0), np.minimum(b_for_a, K - 1), rotation),
+                     rotation)
+        np.maximum.at(cost, (a[lo_a_ok & (b_for_a < K)], cols[lo_a_ok & (b_for_a < K)]),
+                      e_a[lo_a_ok & (b_for_a < K)])
+        # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
+        drop = ~kept & hi_b_ok
+        e_b = _error(ref, _interp(frames, stored, a, np.minimum(hi_b, K - 1), rotation), rotation)
+        np.maximum.at(cost, (b[drop], cols[drop]), e_b[drop])
+        interior = kept & (prev >= 0) & (nxt < K)
+        ok = interior & (cost <= budget[None, :])
+        if not ok.any():
+            break
+        # Remove local minima of the cost among kept neighbours: ties go to the earlier key.
+        p, n = np.maximum(prev, 0), np.minimum(nxt, K - 1)
+        cp, cn = cost[p, cols], cost[n, cols]
+        okp, okn = ok[p, cols] & (prev >= 0), ok[n, cols] & (nxt < K)
+        remove = ok & ~(okp & (cp <= cost)) & ~(okn & (cn < cost))
+        kept &= ~remove
+    return kept
+
+
+def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, stored: NDArray[Any],
+                  joints: list[int], kept: NDArray[np.bool_] | None, ctype: int, frames: NDArray[np.float64],
+                  fps: float, tangents: NDArray[np.float32] | None = None, dry: int = 0) -> None:
+    """One sampler per joint in ``joints``, outputs in ``path``'s buffer view (joint-major).
+
+    ``kept`` (K, J) says which keys each track keeps (None: all); tracks with the same key set
+    share one time accessor (``times``, by the key set's bytes). With ``tangents`` ``(2, K, J, C)``
+    (in, out) the samplers are CUBICSPLINE and each key's output is in-tangent, value, out-tangent.
+    With ``dry`` (the every-frame estimate) every track has ``dry`` keys and no data is kept.
+    """
     lib = blob.lib
-    for i, j in enumerate(joints):
-        out = blob.accessor(view, i * count * C * 4, _FLOAT, count, kind)
-        anim.samplers.append(lib.AnimationSampler(input=times, output=out, interpolation=interp))
+    C = stored.shape[-1]
+    type_ = {3: "VEC3", 4: "VEC4"}[C]
+    normalized = True if ctype != _FLOAT else None
+    for j in joints:
+        if dry:
+            mask_key, count = b"dry", dry
+            t_rows: Any = (dry, 4)
+            out_rows: Any = (dry, C * stored.itemsize)
+            t_lo, t_hi = 0.0, float(np.float32((dry - 1) / fps))
+        else:
+            sel = np.arange(len(frames)) if kept is None else np.nonzero(kept[:, j])[0]
+            mask_key = sel.tobytes()
+            t_rows = (frames[sel] / fps).astype(np.float32)
+            t_lo, t_hi = float(t_rows[0]), float(t_rows[-1])
+            if tangents is None:
+                out_rows, count = stored[sel, j], len(sel)
+            else:
+                per_key = np.stack([tangents[0][sel, j], stored[sel, j], tangents[1][sel, j]], axis=1)
+                out_rows, count = per_key.reshape(3 * len(sel), C), 3 * len(sel)
+        if mask_key not in times:
+            n = dry or len(t_rows)
+            times[mask_key] = blob.accessor("time", t_rows, _FLOAT, n, "SCALAR", min=[t_lo], max=[t_hi])
+        out = blob.accessor(path, out_rows, ctype, count, type_, normalized=normalized)
+        interp = None if tangents is None else "CUBICSPLINE"  # LINEAR is the default: left out
+        anim.samplers.append(lib.AnimationSampler(input=times[mask_key], output=out, interpolation=interp))
         anim.channels.append(
             lib.AnimationChannel(sampler=len(anim.samplers) - 1, target=lib.AnimationChannelTarget(node=j, path=path))
         )
@@ -160,14 +395,14 @@ def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, rmat: NDArray[np.flo
     joints[:, 0] = owners
     weights = np.zeros((V, 4), np.uint8)
     weights[:, 0] = 255  # normalized: exactly 1.0
-    itype, idt = (_UBYTE, np.uint8) if V <= 255 else ((_USHORT, np.uint16) if V <= 65535 else (_UINT, np.uint32))
-    pv = blob.view(verts, _ARRAY_BUFFER)
-    p_acc = blob.accessor(
-        pv, 0, _FLOAT, V, "VEC3", min=[float(x) for x in verts.min(axis=0)], max=[float(x) for x in verts.max(axis=0)]
-    )
-    j_acc = blob.accessor(blob.view(joints, _ARRAY_BUFFER), 0, jtype, V, "VEC4")
-    w_acc = blob.accessor(blob.view(weights, _ARRAY_BUFFER), 0, _UBYTE, V, "VEC4", normalized=True)
-    i_acc = blob.accessor(blob.view(tris.astype(idt).ravel(), _ELEMENT_ARRAY_BUFFER), 0, itype, tris.size, "SCALAR")
+    # meshopt's TRIANGLES mode stores 2- or 4-byte indices only
+    small = V <= 255 and not blob.meshopt
+    itype, idt = (_UBYTE, np.uint8) if small else ((_USHORT, np.uint16) if V <= 65535 else (_UINT, np.uint32))
+    p_acc = blob.accessor("position", verts, _FLOAT, V, "VEC3", min=[float(x) for x in verts.min(axis=0)],
+                          max=[float(x) for x in verts.max(axis=0)])
+    j_acc = blob.accessor("joints", joints, jtype, V, "VEC4")
+    w_acc = blob.accessor("weights", weights, _UBYTE, V, "VEC4", normalized=True)
+    i_acc = blob.accessor("indices", tris.astype(idt).ravel(), itype, tris.size, "SCALAR")
     attrs = lib.Attributes(POSITION=p_acc, JOINTS_0=j_acc, WEIGHTS_0=w_acc)
     gltf.meshes.append(lib.Mesh(name="figure", primitives=[lib.Primitive(attributes=attrs, indices=i_acc, mode=4)]))
     return len(gltf.meshes) - 1
@@ -209,32 +444,158 @@ def _check_finite(kclip: KeyframedClip, scale: float = 1.0) -> None:
             raise MocapError(f"cannot write glTF: {what} has {kind} at {at}joint {name!r}")
 
 
-def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool = True,
+def _continuous(q: NDArray[np.float64], kept: NDArray[np.bool_] | None) -> NDArray[np.float64]:
+    """Quaternions (K, J, 4) with each track's kept keys in one hemisphere from key to key (signs flipped)."""
+    if kept is None:
+        return q
+    out = q.copy()
+    for j in range(q.shape[1]):
+        sel = np.nonzero(kept[:, j])[0]
+        if len(sel) > 1:
+            qs = q[sel, j]
+            flips = np.sum(qs[1:] * qs[:-1], axis=-1) < 0
+            sign = np.concatenate([[1.0], np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)])
+            out[sel, j] = qs * sign[:, None]
+    return out
+
+
+def _track_error(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
+                 kept: NDArray[np.bool_], rotation: bool) -> NDArray[np.float64]:
+    """Per joint, the largest :func:`_error` at any key of interpolating only the ``kept`` (K, J) keys, shape (J,)."""
+    K, J = kept.shape
+    idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
+    a = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
+    b = np.minimum.accumulate(np.where(kept, idx, K)[::-1], axis=0)[::-1]
+    err = _error(ref, _interp(frames, stored, a, b, rotation), rotation)
+    return err.max(axis=0)
+
+
+def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[int]],
+                    elem_bytes: dict[str, int]) -> None:
+    """Merge tracks' key sets (in place, by union) while that makes the file smaller.
+
+    Each distinct key set costs a time accessor (~100 bytes of JSON and 4 bytes a key), each
+    track ``elem_bytes`` per key of its set: greedily merge the two sets whose union saves most.
+    """
+    members: list[list[tuple[str, int]]] = []
+    masks: list[NDArray[np.bool_]] = []
+    for path, k in kept.items():
+        for j in joints[path]:
+            for i, m in enumerate(masks):
+                if np.array_equal(m, k[:, j]):
+                    members[i].append((path, j))
+                    break
+            else:
+                masks.append(k[:, j].copy())
+                members.append([(path, j)])
+    if len(masks) < 2:
+        return
+    M = np.array(masks)
+    row = np.array([sum(elem_bytes[p] for p, _ in g) for g in members], np.float64)
+    alive = np.ones(len(masks), bool)
+
+    def cost(n: NDArray[Any], r: NDArray[Any]) -> NDArray[Any]:
+        return n * (r + 4) + _TIME_ACCESSOR_JSON
+
+    while alive.sum() > 1:
+        n = M.sum(axis=1)
+        union = (M[:, None, :] | M[None, :, :]).sum(axis=2)
+        delta = cost(union, row[:, None] + row[None, :]) - cost(n, row)[:, None] - cost(n, row)[None, :]
+        pair = alive[:, None] & alive[None, :] & ~np.eye(len(M), dtype=bool)
+        delta = np.where(pair, delta, np.inf)
+        a, b = (int(x) for x in np.unravel_index(int(np.argmin(delta)), delta.shape))
+        if not delta[a, b] < 0:
+            break
+        M[a] |= M[b]
+        row[a] += row[b]
+        members[a] += members[b]
+        alive[b], M[b], row[b] = False, False, 0.0
+    for g in np.nonzero(alive)[0]:
+        for path, j in members[int(g)]:
+            kept[path][:, j] = M[g]
+
+
+def channel_keys(kclip: KeyframedClip, scale: float, tolerance: float, values: dict[str, NDArray[np.float64]],
+                 stored: dict[str, NDArray[np.float64]], joints: dict[str, list[int]],
+                 elem_bytes: dict[str, int]) -> dict[str, NDArray[np.bool_]]:
+    """Per path, which keys each joint's track keeps (K, J) within ``tolerance`` x body height of displacement.
+
+    A rotation error theta of joint j moves its descendants by at most ``2 reach_j sin(theta / 2)``
+    (``reach_j``: farthest descendant in the rest pose, at least 5% of body height); a translation
+    error by its length; a scale error ``ds`` by ``|ds| reach_j``. Every pose key stays in some
+    track (so the keys read back are the pose keys): a key no track kept goes back into the first
+    animated one.
+    """
+    K, J = kclip.num_keys, kclip.num_joints
+    frames = kclip.keys.astype(np.float64)
+    height = kinematics.body_height(Clip(kclip.skeleton, kclip.fps, kclip.rotations[:1],
+                                         kclip.translations[:1])) * scale
+    tol = tolerance * height
+    lever = np.maximum(reach(kclip, scale), _MIN_REACH * height)
+    budgets = {"rotation": tol / (2 * lever), "translation": np.full(J, tol), "scale": tol / lever}
+    out: dict[str, NDArray[np.bool_]] = {}
+    for path, ref in values.items():
+        only = np.zeros(J, bool)
+        only[joints[path]] = True
+        out[path] = thin(frames, ref, stored[path], np.where(only, budgets[path], 0.0), path == "rotation")
+    _share_key_sets(out, joints, elem_bytes)
+    # Sharing put keys back into tracks; a track whose error rose past its budget keeps every key.
+    for path, kept in out.items():
+        over = _track_error(frames, values[path], stored[path], kept, path == "rotation") > budgets[path] * (1 + 1e-9)
+        kept[:, over] = True
+    used = np.zeros(K, bool)
+    for path, kept in out.items():
+        used |= kept[:, joints[path]].any(axis=1)
+    first = next((p for p in ("rotation", "translation", "scale") if p in out and joints[p]), None)
+    if first is not None and not used.all():
+        out[first][~used, joints[first][0]] = True
+    return out
+
+
+def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool = True, quantize: bool = True,
+          channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False, dry: bool = False,
           extra: dict[str, Any] | None = None) -> tuple[Any, bytes, dict[str, Any]]:
     """The glTF document and its binary buffer for ``kclip``.
+
+    Parameters
+    ----------
+    quantize : bool
+        LINEAR rotations as normalized shorts (8 bytes a key) instead of float32.
+    channel_tolerance : float
+        Per-channel key removal bound (fraction of body height, see :func:`channel_keys`); 0 keeps
+        every pose key in every animated track.
+    meshopt : bool
+        Every buffer view compressed with ``EXT_meshopt_compression`` (a required extension).
+    dry : bool
+        The same file with every frame a key in every animated track, sizes only (no data): the
+        buffer is zeros. For the every-frame size estimate.
 
     Returns
     -------
     gltf : pygltflib.GLTF2
-        With one buffer whose ``uri`` is unset (the caller sets it or writes a GLB).
+        With one buffer whose ``uri`` is unset (the caller sets it or writes a GLB), plus the
+        fallback buffer with ``meshopt``.
     blob : bytes
         The buffer, padded to 4 bytes.
     info : dict
-        ``metres_per_unit``, ``unit_from`` and the channel counts.
+        ``metres_per_unit``, ``unit_from``, the channel counts and ``channel_keys`` (keys over all tracks).
     """
     if kclip.interpolation not in ("linear", "cubic"):
         raise UnsupportedFeatureError(
             f"the glTF writer writes LINEAR or CUBICSPLINE keys; got {kclip.interpolation!r} interpolation")
+    if not (channel_tolerance >= 0 and np.isfinite(channel_tolerance)):
+        raise OptionError(f"writer 'gltf': option channel_tolerance={channel_tolerance!r} must be a number >= 0")
     cubic = kclip.interpolation == "cubic"
     if cubic and kclip.num_keys < 2:
         kclip = kclip.sample().keyframed([0])  # CUBICSPLINE needs two keys: one pose is LINEAR
+        cubic = False
     lib = _pygltflib()
     sk = kclip.skeleton
     J = sk.num_joints
     scale, how = resolve_unit_scale(kclip, unit_scale)
     _check_finite(kclip, scale)
     gltf = lib.GLTF2(asset=lib.Asset(version="2.0", generator=GENERATOR))
-    blob = _Blob(gltf, lib)
+    blob = _Blob(gltf, lib, meshopt=meshopt and not dry, dry=dry)
 
     rq = kclip.rotations / np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)
     rq32 = rq.astype(np.float32)
@@ -259,8 +620,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     common_root = scene_nodes[0]
 
     rmat, pos = _rest_world(kclip, scale)
-    ibm_view = blob.view(_inverse_bind_matrices(rmat, pos))
-    ibm = blob.accessor(ibm_view, 0, _FLOAT, J, "MAT4")
+    ibm = blob.accessor("ibm", _inverse_bind_matrices(rmat, pos), _FLOAT, J, "MAT4")
     gltf.skins.append(lib.Skin(name="skeleton", joints=list(range(J)), inverseBindMatrices=ibm, skeleton=common_root))
     if mesh:
         m = _add_mesh(blob, gltf, kclip, rmat, pos)
@@ -274,11 +634,8 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
         raise UnsupportedFeatureError(
             f"the clip is too long for float32 key times at {kclip.fps:g} fps: two keys get the same time"
         )
-    t_view = blob.view(times)
-    t_acc = blob.accessor(t_view, 0, _FLOAT, len(times), "SCALAR", min=[float(times[0])], max=[float(times[-1])])
     name = Path(str(kclip.metadata.get("source", "clip"))).stem or "clip"
     anim = lib.Animation(name=name)
-    cubic = kclip.interpolation == "cubic"
     rt32 = tt32 = st32 = None
     if cubic:
         # KeyframedClip gives a cubic clip every tangent (the scale ones exactly when it has scales).
@@ -295,36 +652,72 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
             moving |= np.any(tangents != 0, axis=(0, 1, 3))
         return [int(j) for j in np.nonzero(moving)[0]]
 
-    rot_joints = animated(rq32, rt32)
-    tr_joints = animated(tr32, tt32)
-    sc_joints = [] if sc32 is None else animated(sc32, st32)
-    if not (rot_joints or tr_joints or sc_joints):
-        rot_joints = [roots[0]]  # an animation needs a channel: the (constant) root rotation keeps the duration
-    _add_channels(blob, anim, t_acc, "rotation", rq32, rot_joints, rt32)
-    _add_channels(blob, anim, t_acc, "translation", tr32, tr_joints, tt32)
+    joints = {"rotation": animated(rq32, rt32), "translation": animated(tr32, tt32)}
     if sc32 is not None:
-        _add_channels(blob, anim, t_acc, "scale", sc32, sc_joints, st32)
+        joints["scale"] = animated(sc32, st32)
+    if not any(joints.values()):
+        joints["rotation"] = [roots[0]]  # an animation needs a channel: the (constant) root rotation keeps the duration
+
+    # Stored values: quantized rotations for LINEAR (CUBICSPLINE tangents are not unit quaternions: float).
+    quant = quantize and not cubic
+    rot_stored = dequantize(quantize_rotations(rq)) if quant else rq32.astype(np.float64)
+    values = {"rotation": rq, "translation": tr32.astype(np.float64)}
+    stored = {"rotation": rot_stored, "translation": values["translation"]}
+    if sc32 is not None:
+        values["scale"] = stored["scale"] = sc32.astype(np.float64)
+    kept: dict[str, NDArray[np.bool_] | None] = dict.fromkeys(values)
+    if not cubic and channel_tolerance > 0 and not dry:
+        elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
+        kept.update(channel_keys(kclip, scale, channel_tolerance, values, stored, joints, elem))
+    if dry:
+        # The every-frame file is the LINEAR reconstruction: no tangents, quantized as asked.
+        quant, rt32, tt32, st32 = quantize, None, None, None
+    frames = kclip.keys.astype(np.float64)
+    time_acc: dict[bytes, int] = {}
+    dense = kclip.num_frames if dry else 0
+    rq_c = _continuous(rq, kept["rotation"])
+    rot_out: NDArray[Any] = quantize_rotations(rq_c) if quant else rq_c.astype(np.float32)
+    if quant and blob.meshopt:
+        rot_out = blob.filtered("rotation", rq_c).reshape(rq_c.shape)  # what the QUATERNION filter stores
+    _add_channels(blob, anim, time_acc, "rotation", rot_out, joints["rotation"], kept["rotation"],
+                  _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, dense)
+    _add_channels(blob, anim, time_acc, "translation", tr32, joints["translation"], kept["translation"], _FLOAT,
+                  frames, kclip.fps, tt32, dense)
+    if sc32 is not None:
+        _add_channels(blob, anim, time_acc, "scale", sc32, joints["scale"], kept["scale"], _FLOAT, frames,
+                      kclip.fps, st32, dense)
     gltf.animations.append(anim)
 
+    track_keys = sum(int(k[:, joints[p]].sum()) if k is not None else len(joints[p]) * kclip.num_keys
+                     for p, k in kept.items())
     info = {
         "metres_per_unit": scale,
         "unit_from": how,
-        "rotation_channels": len(rot_joints),
-        "translation_channels": len(tr_joints),
-        "scale_channels": len(sc_joints),
+        "rotation_channels": len(joints["rotation"]),
+        "translation_channels": len(joints["translation"]),
+        "scale_channels": len(joints.get("scale", [])),
+        "channel_keys": track_keys,
     }
     gltf.asset.extras = _extras(kclip, scale, how, extra or {})
-    data = blob.padded()
-    gltf.buffers.append(lib.Buffer(byteLength=len(data)))
+    data = blob.finish()
+    gltf.buffers.append(lib.Buffer(byteLength=blob.length))
+    if blob.meshopt:
+        gltf.buffers.append(lib.Buffer(byteLength=blob.fallback_length, extensions={_MESHOPT: {"fallback": True}}))
+        gltf.extensionsUsed = [_MESHOPT]
+        gltf.extensionsRequired = [_MESHOPT]
     return gltf, data, info
 
 
 def _serialise(gltf: Any, data: bytes, suffix: str, embed: bool, bin_name: str) -> tuple[bytes, bytes | None]:
     """Bytes of the main file and of the side ``.bin`` (None when there is none)."""
     if suffix == ".glb":
+        # Packed here, not by pygltflib, which drops every buffer but the first (meshopt's fallback buffer).
         gltf.buffers[0].uri = None
-        gltf.set_binary_blob(data)
-        return b"".join(gltf.save_to_bytes()), None
+        text = gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+        text += b" " * (-len(text) % 4)  # the JSON chunk is padded with spaces, BIN with zeros (already)
+        total = 12 + 8 + len(text) + 8 + len(data)
+        head = struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<II", len(text), _CHUNK_JSON)
+        return head + text + struct.pack("<II", len(data), _CHUNK_BIN) + data, None
     if embed:
         gltf.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(data).decode("ascii")
         side = None
@@ -343,13 +736,17 @@ def encode(
     mesh: bool = True,
     embed: bool = False,
     size_ratio: bool = True,
+    quantize: bool = True,
+    channel_tolerance: float = CHANNEL_TOLERANCE,
+    meshopt: bool = False,
     bin_name: str = "clip.bin",
 ) -> tuple[bytes, bytes | None, dict[str, Any]]:
     """Encode ``kclip`` in memory.
 
     With ``size_ratio``, ``asset.extras["mocapcompress:size"]`` records the
     total bytes written (main file plus side buffer), the bytes the same writer
-    writes for the reconstruction with every frame a key, and their ratio.
+    writes for the reconstruction with every frame a key (see :func:`_dense_estimate`),
+    and their ratio.
 
     Returns
     -------
@@ -360,12 +757,11 @@ def encode(
         See :func:`build`; with ``bytes``, ``dense_bytes`` and ``size_ratio`` when measured.
     """
     _check_finite(kclip)
-    build_clip = functools.partial(build, kclip, unit_scale=unit_scale, mesh=mesh)
+    build_clip = functools.partial(build, kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize,
+                                   channel_tolerance=channel_tolerance, meshopt=meshopt)
     extra: dict[str, Any] = {}
     if size_ratio:
-        g, d, info = build_clip()
-        main, side = _serialise(g, d, suffix, embed, bin_name)
-        dense_bytes = _dense_estimate(kclip, info, len(main) + (len(side) if side is not None else 0), embed)
+        dense_bytes = _dense_estimate(kclip, unit_scale, mesh, quantize, suffix, embed, bin_name)
         # The record changes the file's own size: iterate to the fixed point (a few bytes move).
         size = 0
         for _ in range(_MAX_SIZE_ITERATIONS):
@@ -385,36 +781,42 @@ def encode(
     return main, side, info
 
 
-def _dense_estimate(kclip: KeyframedClip, info: dict[str, Any], size: int, embed: bool) -> int:
-    """Bytes this writer would write for ``kclip.sample()`` with every frame a key.
+def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, quantize: bool, suffix: str,
+                    embed: bool, bin_name: str) -> int:
+    """Bytes this writer writes for ``kclip.sample()`` with every frame a key in every animated track.
 
-    Computed from the buffer layout instead of writing that file (which cost
-    3.8x the clip's arrays in memory on a million frames): the dense file
-    animates the same channels (a channel constant over the keys is constant
-    in their reconstruction; tangents count as change), each with ``F`` LINEAR
-    samples where this file has ``K`` (``3 K`` for CUBICSPLINE), and its time
-    accessor has ``F`` entries. The JSON differs only in the digits of counts
-    and offsets (tens of bytes), which the estimate leaves out.
+    The same options but no per-channel key removal and no meshopt (whose size is only known by
+    encoding). Laid out without data (:func:`build` ``dry``), so it costs no memory per frame (writing
+    that file cost 3.8x the clip's arrays on a million frames): the dense file animates the same
+    channels (a channel constant over the keys is constant in their reconstruction; tangents count
+    as change), LINEAR, one time accessor of ``F`` entries. Only ``asset.extras`` differs (the
+    record itself: tens of bytes).
     """
-    F, K = kclip.num_frames, kclip.num_keys
-    per_sample = 16 * info["rotation_channels"] + 12 * (info["translation_channels"] + info["scale_channels"])
-    per_key = 3 * per_sample if kclip.interpolation == "cubic" and K >= 2 else per_sample
-    extra = 4 * (F - K) + F * per_sample - K * per_key
-    if embed:
-        extra = extra * 4 // 3  # base64 in the JSON
-    return size + extra
+    g, _, _ = build(kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize, channel_tolerance=0.0, dry=True,
+                    extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}})
+    n = g.buffers[0].byteLength
+    if suffix == ".glb":
+        # header 12, two chunk headers 8 each, the JSON padded to 4, the buffer (already padded)
+        text = g.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+        return 28 + len(text) + (-len(text) % 4) + n
+    g.buffers[0].uri = ("data:application/octet-stream;base64," + "A" * (4 * ((n + 2) // 3))) if embed else \
+        quote(bin_name)
+    text = g.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+    return len(text) + (0 if embed else n)
 
 
 def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, unit_scale: float | None = None,
-          mesh: bool = True, embed: bool = False, size_ratio: bool = True) -> None:
+          mesh: bool = True, embed: bool = False, size_ratio: bool = True, quantize: bool = True,
+          channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False) -> None:
     """Write ``kclip`` as ``.glb`` (binary, one file) or ``.gltf`` (JSON, with ``NAME.bin`` or embedded)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".glb", ".gltf"):
         suffix = ".glb"  # an explicit --to gltf with another extension: binary, the single-file form
     bin_path = path.with_suffix(".bin")
-    main, side, _ = encode(kclip, suffix, unit_scale=unit_scale, mesh=mesh, embed=embed,
-                           size_ratio=size_ratio, bin_name=bin_path.name)
+    main, side, _ = encode(kclip, suffix, unit_scale=unit_scale, mesh=mesh, embed=embed, size_ratio=size_ratio,
+                           quantize=quantize, channel_tolerance=channel_tolerance, meshopt=meshopt,
+                           bin_name=bin_path.name)
     if side is not None:
         stage(bin_path).write_bytes(side)
     stage(path).write_bytes(main)

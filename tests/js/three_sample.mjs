@@ -9,6 +9,8 @@
 import { readFile, writeFile } from "node:fs/promises";
 import * as THREE from "three";
 import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
+// EXT_meshopt_compression files (the writer's meshopt=true) need the decoder three.js ships.
+import { MeshoptDecoder } from "three/examples/jsm/libs/meshopt_decoder.module.js";
 
 // three's FileLoader (used for data: URIs in .gltf files) reports progress with the browser-only
 // ProgressEvent; Node lacks it.
@@ -22,7 +24,7 @@ globalThis.ProgressEvent ??= class ProgressEvent extends Event {
 async function sample(file, times) {
   const bytes = await readFile(file);
   const buffer = bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength);
-  const gltf = await new Promise((resolve, reject) => new GLTFLoader().parse(buffer, "", resolve, reject));
+  const gltf = await new Promise((resolve, reject) => new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parse(buffer, "", resolve, reject));
   const jointNodes = gltf.parser.json.skins[0].joints;
   const objects = await Promise.all(jointNodes.map((n) => gltf.parser.getDependency("node", n)));
 

@@ -1,0 +1,281 @@
+"""The glTF writer's encodings (quantized rotations, per-channel keys, EXT_meshopt_compression) and the reader's
+decoding of every accessor form the specification allows (normalized integers, byteStride, sparse, no bufferView)."""
+
+from __future__ import annotations
+
+import base64
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocapcompress import conversion, kinematics
+from mocapcompress import rotations as rot
+from mocapcompress.errors import OptionError
+from mocapcompress.model import KeyframedClip
+from mocapcompress.testing import make_clip
+
+pytest.importorskip("pygltflib")
+
+from mocapcompress_gltf._container import load  # noqa: E402
+
+
+def _doc(path: Path) -> dict:
+    raw = path.read_bytes()
+    if raw[:4] == b"glTF":
+        n = int.from_bytes(raw[12:16], "little")
+        return json.loads(raw[20 : 20 + n])
+    return json.loads(raw)
+
+
+def _world(clip, scale: float = 1.0) -> np.ndarray:
+    dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
+    return kinematics.world_positions(dense) * scale
+
+
+@pytest.fixture
+def dense() -> KeyframedClip:
+    """Every frame a key: what per-channel key removal has most to do on."""
+    clip = make_clip(frames=120)
+    return clip.keyframed(np.arange(clip.num_frames))
+
+
+@pytest.fixture
+def sparse() -> KeyframedClip:
+    return make_clip(frames=60).keyframed([0, 5, 13, 14, 30, 44, 59])
+
+
+def _height(kclip: KeyframedClip) -> float:
+    return kinematics.body_height(kclip.sample()) * kclip.metadata["unit"]
+
+
+def test_rotations_are_normalized_shorts_and_play_like_sample(tmp_path: Path, sparse: KeyframedClip) -> None:
+    out = tmp_path / "q.glb"
+    conversion.write(out, sparse, channel_tolerance=0)
+    doc = _doc(out)
+    anim = doc["animations"][0]
+    for ch in anim["channels"]:
+        acc = doc["accessors"][anim["samplers"][ch["sampler"]]["output"]]
+        if ch["target"]["path"] == "rotation":
+            assert acc["componentType"] == 5122 and acc["normalized"] is True
+        else:
+            assert acc["componentType"] == 5126 and "normalized" not in acc
+    back = conversion.read(out)
+    assert isinstance(back, KeyframedClip)
+    np.testing.assert_array_equal(back.keys, sparse.keys)
+    err = np.linalg.norm(_world(back) - _world(sparse, 0.01), axis=-1).max()
+    assert err <= 1e-4 * _height(sparse)
+    # 8 bytes a rotation key instead of 16
+    plain = tmp_path / "f.glb"
+    conversion.write(plain, sparse, channel_tolerance=0, quantize=False)
+    assert out.stat().st_size < plain.stat().st_size
+
+
+def test_quantized_tracks_stay_in_one_hemisphere(tmp_path: Path) -> None:
+    clip = make_clip(frames=50)
+    q = clip.rotations.copy()
+    q[:, 1] = rot.from_euler(np.linspace(0, 350, 50)[:, None] * [0, 0, 1], "XYZ")  # a whole turn about z
+    kclip = clip.__class__(clip.skeleton, clip.fps, rot.make_continuous(q, axis=0), clip.translations,
+                           metadata=clip.metadata).keyframed(sorted({*range(0, 50, 7), 49}))
+    out = tmp_path / "h.gltf"
+    conversion.write(out, kclip, embed=True)
+    asset = load(out)
+    anim = asset.gltf.animations[0]
+    for ch in anim.channels:
+        if ch.target.path == "rotation":
+            v = asset.accessor(anim.samplers[ch.sampler].output, "test")
+            assert np.all(np.sum(v[1:] * v[:-1], axis=1) >= 0), ch.target.node
+
+
+def test_per_channel_keys_within_tolerance(tmp_path: Path, dense: KeyframedClip) -> None:
+    out, full = tmp_path / "c.glb", tmp_path / "full.glb"
+    tol = 1e-2
+    conversion.write(out, dense, channel_tolerance=tol)
+    conversion.write(full, dense, channel_tolerance=0)
+    doc = _doc(out)
+    anim = doc["animations"][0]
+    counts = [doc["accessors"][s["input"]]["count"] for s in anim["samplers"]]
+    inputs = {s["input"] for s in anim["samplers"]}
+    assert min(counts) < dense.num_keys and 1 < len(inputs) < len(anim["samplers"])  # thinned, sets shared
+    assert len({s["input"] for s in _doc(full)["animations"][0]["samplers"]}) == 1
+    assert out.stat().st_size < full.stat().st_size
+    back = conversion.read(out)
+    assert isinstance(back, KeyframedClip)
+    np.testing.assert_array_equal(back.keys, dense.keys)  # the pose keys are the union over the channels
+    err = np.linalg.norm(_world(back) - _world(dense, 0.01), axis=-1)
+    # each channel moves its descendants by at most tol x height; errors add up along a chain
+    depth = 1 + max(_depth(dense.skeleton.parents, j) for j in range(dense.num_joints))
+    assert err.max() <= tol * _height(dense) * depth
+    assert err.mean() <= tol * _height(dense)
+
+
+def _depth(parents: np.ndarray, j: int) -> int:
+    n = 0
+    while parents[j] >= 0:
+        j, n = int(parents[j]), n + 1
+    return n
+
+
+def test_channel_tolerance_must_not_be_negative(tmp_path: Path, sparse: KeyframedClip) -> None:
+    with pytest.raises(OptionError, match="channel_tolerance"):
+        conversion.write(tmp_path / "n.glb", sparse, channel_tolerance=-1)
+
+
+def test_cubic_stays_float(tmp_path: Path) -> None:
+    from mocapcompress.compression.cubic import fit_cubic
+
+    clip = make_clip(frames=90)
+    kclip = fit_cubic(clip, np.array([0, 10, 40, 89]))
+    out = tmp_path / "c.glb"
+    conversion.write(out, kclip)
+    doc = _doc(out)
+    assert {doc["accessors"][s["output"]]["componentType"] for s in doc["animations"][0]["samplers"]} == {5126}
+
+
+# --- EXT_meshopt_compression ---------------------------------------------------------------------------------
+
+needs_meshopt = pytest.mark.skipif(importlib.util.find_spec("meshopt") is None,
+                                   reason="the meshopt package (in the gltf extra) is not installed")
+
+
+@needs_meshopt
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_meshopt_layout_and_round_trip(tmp_path: Path, dense: KeyframedClip, suffix: str) -> None:
+    out, plain = tmp_path / f"m{suffix}", tmp_path / "p.glb"
+    conversion.write(out, dense, meshopt=True)
+    conversion.write(plain, dense)
+    doc = _doc(out)
+    assert doc["extensionsUsed"] == doc["extensionsRequired"] == ["EXT_meshopt_compression"]
+    main, fallback = doc["buffers"]
+    assert "uri" not in fallback and fallback["extensions"] == {"EXT_meshopt_compression": {"fallback": True}}
+    assert ("uri" in main) == (suffix == ".gltf")
+    filters = {}
+    for v in doc["bufferViews"]:
+        ext = v["extensions"]["EXT_meshopt_compression"]
+        assert v["buffer"] == 1 and ext["buffer"] == 0
+        assert ext["byteStride"] * ext["count"] == v["byteLength"] and ext["byteLength"] < v["byteLength"] + 64
+        assert "byteStride" not in v
+        filters[ext.get("filter", "NONE")] = ext["mode"]
+    assert filters == {"NONE": "TRIANGLES", "QUATERNION": "ATTRIBUTES"} or "QUATERNION" in filters
+    assert out.stat().st_size < plain.stat().st_size
+    back, ref = conversion.read(out), conversion.read(plain)
+    assert isinstance(back, KeyframedClip)
+    np.testing.assert_array_equal(back.keys, ref.keys)
+    err = np.linalg.norm(_world(back) - _world(dense, 0.01), axis=-1).max()
+    assert err <= 2e-3 * _height(dense)
+
+
+@needs_meshopt
+def test_meshopt_float_rotations_have_no_filter(tmp_path: Path, sparse: KeyframedClip) -> None:
+    out = tmp_path / "f.glb"
+    conversion.write(out, sparse, meshopt=True, quantize=False, channel_tolerance=0)
+    doc = _doc(out)
+    assert all("filter" not in v["extensions"]["EXT_meshopt_compression"] for v in doc["bufferViews"])
+    back = conversion.read(out)
+    np.testing.assert_allclose(back.rotations, sparse.rotations, atol=1e-6)
+
+
+@needs_meshopt
+def test_convert_meshopt_glb_to_bvh(tmp_path: Path, sparse: KeyframedClip) -> None:
+    out = tmp_path / "m.glb"
+    conversion.write(out, sparse, meshopt=True)
+    conversion.convert(out, tmp_path / "m.bvh")
+    assert (tmp_path / "m.bvh").stat().st_size > 0
+
+
+# --- accessor forms the reader decodes --------------------------------------------------------------------
+
+
+def _with_accessors(tmp_path: Path, sparse: KeyframedClip, data: bytes, accessors: list[dict],
+                    views: list[dict]) -> tuple[Path, int, int]:
+    """A written .gltf (embedded) with ``data`` appended to its buffer, ``views`` (byteOffset relative to
+    ``data``) and ``accessors`` (bufferView relative to ``views``) added; their first indices."""
+    out = tmp_path / "a.gltf"
+    conversion.write(out, sparse, embed=True, quantize=False, channel_tolerance=0)
+    doc = json.loads(out.read_text())
+    blob = base64.b64decode(doc["buffers"][0]["uri"].partition(",")[2])
+    base = len(blob) + (-len(blob) % 4)
+    blob = blob + b"\0" * (base - len(blob)) + data
+    doc["buffers"][0] = {"byteLength": len(blob),
+                         "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}
+    v0, a0 = len(doc["bufferViews"]), len(doc["accessors"])
+    for v in views:
+        doc["bufferViews"].append({**v, "buffer": 0, "byteOffset": base + v.get("byteOffset", 0)})
+    for a in accessors:
+        a = dict(a)
+        if "bufferView" in a:
+            a["bufferView"] += v0
+        for part in ("indices", "values"):
+            if "sparse" in a:
+                a["sparse"] = {**a["sparse"], part: {**a["sparse"][part],
+                                                     "bufferView": a["sparse"][part]["bufferView"] + v0}}
+        doc["accessors"].append(a)
+    out.write_text(json.dumps(doc))
+    return out, v0, a0
+
+
+@pytest.mark.parametrize("ctype, dtype, scale", [(5120, np.int8, 127), (5121, np.uint8, 255),
+                                                 (5122, np.int16, 32767), (5123, np.uint16, 65535)])
+def test_normalized_integers_decode_by_the_spec(tmp_path: Path, sparse: KeyframedClip, ctype: int, dtype,
+                                                scale: int) -> None:
+    info = np.iinfo(dtype)
+    raw = np.array([[info.min, 0, info.max, 1], [info.max, info.max // 2, 0, 0]], dtype)
+    out, _, a0 = _with_accessors(tmp_path, sparse, raw.tobytes() + b"\0" * (-raw.nbytes % 4),
+                                 [{"bufferView": 0, "componentType": ctype, "normalized": True, "count": 2,
+                                   "type": "VEC4"}], [{"byteLength": raw.nbytes}])
+    got = load(out).accessor(a0, "test")
+    # glTF 2.0 3.11: unsigned f = c / (2^n - 1); signed f = max(c / (2^(n-1) - 1), -1)
+    np.testing.assert_allclose(got, np.maximum(raw / scale, -1.0), rtol=0, atol=0)
+
+
+def test_normalized_byte_rotation_output_plays(tmp_path: Path, sparse: KeyframedClip) -> None:
+    """A rotation sampler whose output is normalized signed bytes (allowed for rotations) reads as its decoded keys."""
+    out = tmp_path / "b.gltf"
+    conversion.write(out, sparse, embed=True, quantize=False, channel_tolerance=0)
+    doc = json.loads(out.read_text())
+    anim = doc["animations"][0]
+    ch = next(c for c in anim["channels"] if c["target"]["path"] == "rotation")
+    acc = doc["accessors"][anim["samplers"][ch["sampler"]]["output"]]
+    q = load(out).accessor(anim["samplers"][ch["sampler"]]["output"], "test")
+    c = np.round(q * 127).astype(np.int8)
+    out2, _, a0 = _with_accessors(tmp_path, sparse, c.tobytes() + b"\0" * (-c.nbytes % 4),
+                                  [{"bufferView": 0, "componentType": 5120, "normalized": True,
+                                    "count": acc["count"], "type": "VEC4"}], [{"byteLength": c.nbytes}])
+    doc = json.loads(out2.read_text())
+    doc["animations"][0]["samplers"][ch["sampler"]]["output"] = a0
+    out2.write_text(json.dumps(doc))
+    back = conversion.read(out2)
+    j = ch["target"]["node"]
+    expect = rot.normalize(np.maximum(c / 127.0, -1.0))
+    sign = np.where(np.sum(back.rotations[:, j] * expect, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    np.testing.assert_allclose(back.rotations[:, j] * sign, expect, atol=1e-12)
+
+
+def test_strided_sparse_and_implicit_accessors(tmp_path: Path, sparse: KeyframedClip) -> None:
+    vals = np.arange(12, dtype=np.float32).reshape(4, 3)
+    strided = np.zeros((4, 4), np.float32)
+    strided[:, :3] = vals  # VEC3 elements 16 bytes apart
+    idx = np.array([1, 3], np.uint16)
+    sub = np.array([[-1, -2, -3], [-4, -5, -6]], np.float32)
+    data = strided.tobytes() + idx.tobytes() + sub.tobytes()
+    views = [{"byteLength": 64, "byteStride": 16}, {"byteOffset": 64, "byteLength": 4},
+             {"byteOffset": 68, "byteLength": 24}]
+    sp = {"count": 2, "indices": {"bufferView": 1, "componentType": 5123}, "values": {"bufferView": 2}}
+    accessors = [
+        {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
+        {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "sparse": sp},
+        {"componentType": 5126, "count": 4, "type": "VEC3"},  # no bufferView: zeros
+        {"componentType": 5126, "count": 4, "type": "VEC3", "sparse": sp},  # zeros, then the substitutions
+    ]
+    out, _, a0 = _with_accessors(tmp_path, sparse, data, accessors, views)
+    asset = load(out)
+    np.testing.assert_array_equal(asset.accessor(a0, "t"), vals)
+    expect = vals.copy()
+    expect[[1, 3]] = sub
+    np.testing.assert_array_equal(asset.accessor(a0 + 1, "t"), expect)
+    np.testing.assert_array_equal(asset.accessor(a0 + 2, "t"), np.zeros((4, 3)))
+    zeros = np.zeros((4, 3))
+    zeros[[1, 3]] = sub
+    np.testing.assert_array_equal(asset.accessor(a0 + 3, "t"), zeros)
