@@ -91,6 +91,14 @@ def to_keyframed(clip: Clip | KeyframedClip) -> KeyframedClip:
     return clip.keyframed(np.arange(clip.num_frames))
 
 
+def _exists(path: Path) -> bool:
+    """``path.exists()``, False for a name the OS refuses (too long for the file system)."""
+    try:
+        return path.exists()
+    except (OSError, ValueError):
+        return False
+
+
 class _GuardedStage(OutputStage):
     """An :class:`OutputStage` that refuses to replace or remove an input file (also through links)."""
 
@@ -100,7 +108,7 @@ class _GuardedStage(OutputStage):
 
     def _refuse_inputs(self, target: Path) -> None:
         for src in self._inputs:
-            same = os.path.samefile(target, src) if target.exists() and src.exists() else (
+            same = os.path.samefile(target, src) if _exists(target) and _exists(src) else (
                 target.absolute() == src.absolute()
             )
             if same:
@@ -115,9 +123,21 @@ class _GuardedStage(OutputStage):
         super().remove(final)
 
 
-def _input_files(src: Path, reader: Reader) -> tuple[Path, ...]:
-    """The input and the side files its reader says it may read beside it."""
-    side = reader.side_files(src) if reader.side_files is not None else ()
+def _input_files(src: Path, reader: Reader, options: dict[str, Any] | None = None) -> tuple[Path, ...]:
+    """The input, the side files its reader says it may read beside it, and every file an option names.
+
+    Any text option whose value names an existing file (``skeleton=sk/skel.asf``,
+    ``keys=walk.keys.json``) counts as an input: the reader may open it, so no
+    output or side file may replace it.
+    """
+    side = list(reader.side_files(src)) if reader.side_files is not None else []
+    for value in (options or {}).values():
+        if isinstance(value, (str, os.PathLike)) and os.fspath(value):
+            try:
+                if Path(value).is_file():
+                    side.append(Path(value))
+            except (OSError, ValueError):  # a name the OS refuses (NUL, too long) is no file
+                continue
     return (src, *map(Path, side))
 
 
@@ -151,8 +171,10 @@ def _write(path: Path, clip: Clip | KeyframedClip, format: str | None, inputs: t
         written = stage.targets
         stage.commit(last=path)  # side files first: the main file never appears without them
     except OSError as exc:
+        # Name the output the user asked for, never the temporary file standing in for it.
+        where = (stage.final_of(exc.filename) if exc.filename else None) or path
         stage.discard()
-        raise MocapError(f"{exc.filename or path}: {exc.strerror or exc}") from exc
+        raise MocapError(f"{where}: {exc.strerror or exc}") from exc
     except BaseException:
         stage.discard()
         raise
@@ -210,7 +232,7 @@ def convert(
     else:
         kclip, stats = compress(clip, settings)
         kclip = _with_stats(kclip, stats, src)
-    inputs = _input_files(src, reader)
+    inputs = _input_files(src, reader, dict(read_options or {}))
     outputs = _write(dst, kclip, to_format, inputs, dict(write_options or {}))
     if report is not None:
         from mocapcompress.plot.report import write_report

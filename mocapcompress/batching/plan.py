@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
+from mocapcompress.atomic import is_partial_name, writer_alive
 from mocapcompress.batching.jobs import BatchResult, Job
 from mocapcompress.errors import MocapError, OptionError, UnknownFormatError
 from mocapcompress.host.registry import get_registry
@@ -35,8 +36,9 @@ MANIFEST_NAME = ".mocapcompress-batch.jsonl"
 LOCK_NAME = ".mocapcompress-batch.lock"
 SKELETON_EXTENSIONS = (".asf",)
 SIDECAR_SUFFIXES = (".keys.json",)
-# OutputStage's temporary names: ".{stem}.{8 random chars}.part{suffix}", and the ".old" links
-# a commit keeps of the files it replaces (left behind only if it was killed mid-commit).
+# OutputStage's temporary names of earlier versions: ".{stem}.{8 random chars}.part{suffix}", and the
+# ".old" links a commit keeps of the files it replaces (left behind only if it was killed mid-commit).
+# Current names (mocapcompress.atomic.temp_name) carry the writer's pid: swept only once it is gone.
 _PARTIAL = re.compile(r"^\..+\.[a-z0-9_]{8}\.(part|old)(\.[^.]+)?$")
 _MAGIC = re.compile(r"[*?\[]")
 
@@ -293,7 +295,8 @@ def sweep_partials(out: Path, dsts: Sequence[str]) -> list[Path]:
         if not folder.is_dir() or not (folder == out or out in folder.parents):
             continue
         for entry in os.scandir(folder):
-            if entry.is_file() and _PARTIAL.match(entry.name):
+            ours = _PARTIAL.match(entry.name) or (is_partial_name(entry.name) and not writer_alive(entry.name))
+            if entry.is_file() and ours:
                 os.unlink(entry.path)
                 removed.append(Path(entry.path))
     return removed

@@ -89,6 +89,17 @@ class Hierarchy:
         return np.array(self.offsets, dtype=np.float64).reshape(-1, 3)
 
 
+@dataclass
+class _OpenJoint:
+    """A joint whose block is being parsed: what has been seen inside it so far."""
+
+    j: int
+    name: str
+    name_off: int
+    have_offset: bool = False
+    have_channels: bool = False
+
+
 class _Parser:
     def __init__(self, src: Source, end: int) -> None:
         self.src = src
@@ -183,31 +194,34 @@ class _Parser:
         return decode_name(b" ".join(words)), first
 
     def joint(self, parent: int, keyword: str) -> None:
-        name, name_off = self.joint_name(keyword)
-        if name in self.seen:
-            line, _ = self.src.where(self.h.name_offsets[self.seen[name]])
-            raise self.src.error(f"duplicate joint name {name!r} (first defined on line {line})", name_off)
-        j = self._add(name, parent, False, name_off)
-        self.seen[name] = j
-        context = f"in joint {name!r}"
-        have_offset = have_channels = False
-        while True:
+        """A ROOT or JOINT block and everything nested in it.
+
+        Iterative (an explicit stack of open joints), so a hierarchy nested
+        thousands of joints deep is parsed like any other, not a RecursionError.
+        """
+        stack = [self._open_joint(parent, keyword)]
+        while stack:
+            frame = stack[-1]
+            j, name, name_off = frame.j, frame.name, frame.name_off
+            context = f"in joint {name!r}"
             tok, off = self.next(context)
             word = tok.upper()
             if word == b"}":
-                break
-            if word == b"OFFSET":
-                if have_offset:
+                if not frame.have_offset:
+                    raise self.src.error(f"joint {name!r} has no OFFSET", name_off)
+                stack.pop()
+            elif word == b"OFFSET":
+                if frame.have_offset:
                     raise self.src.error(f"second OFFSET {context}", off)
                 self.h.offsets[j] = self.offset(context)
-                have_offset = True
+                frame.have_offset = True
             elif word == b"CHANNELS":
-                if have_channels:
+                if frame.have_channels:
                     raise self.src.error(f"second CHANNELS {context}", off)
                 self.channels(j, context)
-                have_channels = True
+                frame.have_channels = True
             elif word == b"JOINT":
-                self.joint(j, "JOINT")
+                stack.append(self._open_joint(j, "JOINT"))
             elif word == b"END":
                 self.end_site(j, off)
             elif word == b"MOTION":
@@ -215,7 +229,7 @@ class _Parser:
                 raise self.src.error(
                     f"unbalanced braces: joint {name!r} (line {line}) is not closed before MOTION", off
                 )
-            elif canonical_channel(tok.decode("latin-1")) is not None and have_channels:
+            elif canonical_channel(tok.decode("latin-1")) is not None and frame.have_channels:
                 raise self.src.error(
                     f"CHANNELS {context} declares {len(self.h.channels[j])} channels but lists more names", off
                 )
@@ -225,8 +239,15 @@ class _Parser:
                 raise self.src.error(
                     f"unknown keyword {show(tok)} {context} (expected OFFSET, CHANNELS, JOINT, End Site or '}}')", off
                 )
-        if not have_offset:
-            raise self.src.error(f"joint {name!r} has no OFFSET", name_off)
+
+    def _open_joint(self, parent: int, keyword: str) -> _OpenJoint:
+        name, name_off = self.joint_name(keyword)
+        if name in self.seen:
+            line, _ = self.src.where(self.h.name_offsets[self.seen[name]])
+            raise self.src.error(f"duplicate joint name {name!r} (first defined on line {line})", name_off)
+        j = self._add(name, parent, False, name_off)
+        self.seen[name] = j
+        return _OpenJoint(j, name, name_off)
 
     def channels(self, j: int, context: str) -> None:
         tok, off = self.next(context)

@@ -13,6 +13,7 @@ Conventions (see ``docs/formats/bvh.md``):
 
 from __future__ import annotations
 
+import hashlib
 import re
 from collections import defaultdict
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
+from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
 
@@ -76,6 +78,7 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     Clip, or KeyframedClip when a sidecar gives the key frames.
     """
     data = Path(path).read_bytes()
+    digest = hashlib.sha256(data).hexdigest()  # a sidecar names the BVH it was written with
     # A BOM is blanked rather than cut so reported columns stay byte columns of the file.
     if data.startswith(_BOM):
         data = b"   " + data[3:]
@@ -85,16 +88,23 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     h = parse_hierarchy(src, end)
     labels = [f"{h.names[j]} {c}" for j in range(len(h.names)) for c in h.channels[j]]
     motion = parse_motion(src, end, h.num_channels, labels, lenient=lenient)
+    too_large = timeline_too_large(motion.values.shape[0], len(h.names))
+    if too_large is not None:
+        raise FormatError(too_large, path)
     clip = _build_clip(h, motion.values, 1.0 / motion.frame_time, motion.frame_time_text)
 
     side = Path(keys) if keys else _sidecar.sidecar_path(path)
     if not sparse:
         return clip
-    if not side.is_file():
+    try:
+        present = side.is_file()
+    except OSError:  # a name the file system cannot hold (a 250-byte BVH name + .keys.json) is no sidecar
+        present = False
+    if not present:
         if keys:
             raise FormatError("sidecar not found (reader option keys=...)", side)
         return clip
-    sc = _sidecar.load(side, clip.num_frames, motion.frame_time)
+    sc = _sidecar.load(side, clip.num_frames, motion.frame_time, digest, clip.num_joints)
     meta = {**clip.metadata, "bvh:sidecar": str(side)}
     if sc.method is not None:
         meta["compress:method"] = sc.method

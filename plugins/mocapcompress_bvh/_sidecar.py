@@ -15,8 +15,15 @@ restores the original timing::
       "method": "saliency",
       "params": {"sigma": 0.05, ...},
       "stats": {...},
+      "bvh_sha256": "9f2c...",
       "keys": [0, 12, 31, ..., 342]
     }
+
+``bvh_sha256`` is the SHA-256 of the BVH file written with it. The writer renames
+the sidecar into place first and the BVH last, so a kill between the two renames
+pairs a new sidecar with an old BVH (or an old sidecar with a new dense BVH);
+the reader compares the digest and refuses such a pair instead of mixing them.
+Sidecars without the field (written before it) are read as before.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from typing import Any, TypeGuard
 import numpy as np
 from numpy.typing import NDArray
 
+from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError
 from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import INTERPOLATIONS
@@ -78,6 +86,7 @@ def dumps(
     method: str | None,
     stats: dict[str, Any] | None,
     params: dict[str, Any] | None = None,
+    bvh_sha256: str | None = None,
 ) -> str:
     """The sidecar text: fields one per line, the key list on one line at the end."""
     head = {
@@ -92,6 +101,8 @@ def dumps(
         "params": json_value(params),
         "stats": json_value(stats),
     }
+    if bvh_sha256 is not None:
+        head["bvh_sha256"] = bvh_sha256
     body = json.dumps(head, indent=2, allow_nan=False)
     return body[:-2] + ',\n  "keys": ' + json.dumps([int(k) for k in keys]) + "\n}\n"
 
@@ -101,7 +112,8 @@ def _line_of(text: str, key: str) -> int | None:
     return None if at < 0 else text.count("\n", 0, at) + 1
 
 
-def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
+def load(path: Path, bvh_frames: int, frame_time: float, bvh_sha256: str | None = None,
+         joints: int = 1) -> Sidecar:
     """Read and check the sidecar ``path`` against its BVH.
 
     Parameters
@@ -111,6 +123,10 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
         K, the number of frames in the BVH (one per key).
     frame_time : float
         The BVH's Frame Time in seconds.
+    bvh_sha256 : str, optional
+        Digest of the BVH's bytes, compared with the sidecar's ``bvh_sha256`` when it has one.
+    joints : int
+        Joints of the skeleton, to bound the timeline by the memory a conversion can use.
 
     Raises
     ------
@@ -131,6 +147,10 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise FormatError(f"invalid JSON in the sidecar: {exc.msg}", path, exc.lineno, exc.colno) from None
+    except (ValueError, RecursionError) as exc:  # an integer of 4,300+ digits; arrays nested beyond the stack
+        line, column = _long_number(text)
+        what = "a number too long to read" if isinstance(exc, ValueError) else "JSON nested too deeply"
+        raise FormatError(f"invalid JSON in the sidecar: {what}", path, line, column) from None
 
     def fail(message: str, key: str) -> FormatError:
         # A missing field is reported at line 1, where the object starts.
@@ -141,9 +161,21 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
     version = doc.get("version")
     if version != VERSION:
         raise fail(f"unsupported sidecar version {version!r} (this reader knows version {VERSION})", "version")
+    # Before any field is compared with the BVH: a mismatch there would hide the real cause.
+    digest = doc.get("bvh_sha256")
+    if digest is not None and not isinstance(digest, str):
+        raise fail(f"\"bvh_sha256\" must be a hex string, found {digest!r}", "bvh_sha256")
+    if digest is not None and bvh_sha256 is not None and digest.lower() != bvh_sha256:
+        raise fail("the sidecar was written with another BVH (its bvh_sha256 does not match the file): an "
+                   "interrupted write or an edited file; delete the sidecar or read with sparse=false", "bvh_sha256")
     F = doc.get("source_frames")
     if not _is_int(F) or not 1 <= F <= MAX_FRAMES:
-        raise fail(f"\"source_frames\" must be a whole number from 1 to {MAX_FRAMES}, found {F!r}", "source_frames")
+        shown = F if not _is_int(F) or abs(F) < 10**30 else f"a {len(str(abs(F)))}-digit number"
+        raise fail(f"\"source_frames\" must be a whole number from 1 to {MAX_FRAMES}, found {shown!r}",
+                   "source_frames")
+    too_large = timeline_too_large(F, joints)
+    if too_large is not None:
+        raise fail(f"\"source_frames\": {too_large}", "source_frames")
     fps = doc.get("fps")
     if not _is_number(fps) or not math.isfinite(fps) or fps <= 0:
         raise fail(f"\"fps\" must be a positive number, found {fps!r}", "fps")
@@ -184,6 +216,16 @@ def load(path: Path, bvh_frames: int, frame_time: float) -> Sidecar:
         stats=stats if isinstance(stats, dict) else None,
         params=params if isinstance(params, dict) else None,
     )
+
+
+def _long_number(text: str) -> tuple[int, int]:
+    """Line and column of the first run of 4,000+ digits (where json gave up), else 1, 1."""
+    import re
+
+    m = re.search(r"\d{4000,}", text)
+    if m is None:
+        return 1, 1
+    return text.count("\n", 0, m.start()) + 1, m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
 
 
 def _is_int(value: object) -> TypeGuard[int]:

@@ -24,13 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
-from mocapcompress.atomic import OutputStage
+from mocapcompress.atomic import DigestWriter, OutputStage
 from mocapcompress.errors import UnsupportedFeatureError
 from mocapcompress.euler import continuous_euler
 from mocapcompress.model import KeyframedClip, Skeleton
 
 from . import _sidecar
-from ._hierarchy import CHANNEL_NAMES, NAME_STOPS
+from ._hierarchy import CHANNEL_NAMES, MAX_VALUE, NAME_STOPS
 from ._read import rotation_order
 
 __all__ = ["write_bvh", "channel_layout", "DEFAULT_ROOT", "DEFAULT_JOINT"]
@@ -38,6 +38,10 @@ __all__ = ["write_bvh", "channel_layout", "DEFAULT_ROOT", "DEFAULT_JOINT"]
 DEFAULT_ROOT = ("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")
 DEFAULT_JOINT = ("Zrotation", "Yrotation", "Xrotation")
 ANGLE_FORMAT = "%.6f"  # 5e-7 degrees: far below 1e-6 of body height over any chain
+#: Scales within this of 1 (any axis, any key) are written as no scale: BVH has no scale channel, and
+#: exporters leave float noise (a glTF skin's 1.00002). The one tolerance of the BVH writer; larger
+#: scales are refused (docs/hardening.md).
+SCALE_TOLERANCE = 1e-4
 
 
 def _rest_scale(sk: Skeleton) -> float:
@@ -87,7 +91,7 @@ def channel_layout(
     for j in range(sk.num_joints):
         if given:
             ch = tuple(meta[j])
-        elif sk.is_end[j] and not has_children[j]:
+        elif sk.is_end[j] and not has_children[j] and sk.parents[j] >= 0:
             ch = ()
         else:
             ch = DEFAULT_ROOT if sk.parents[j] < 0 or moves[j].any() else DEFAULT_JOINT
@@ -98,7 +102,8 @@ def channel_layout(
             ch = ch + DEFAULT_JOINT
         ch = _complete_rotation(ch, rotations[:, j])
         layout.append(ch)
-        end_site.append(bool(sk.is_end[j] and not has_children[j] and not ch))
+        # A root is never an End Site: BVH has End Site blocks only inside a joint.
+        end_site.append(bool(sk.is_end[j] and not has_children[j] and not ch and sk.parents[j] >= 0))
     return layout, end_site
 
 
@@ -147,22 +152,23 @@ def _hierarchy(sk: Skeleton, layout: Sequence[tuple[str, ...]], end_site: Sequen
         children[int(p)].append(j)
     lines = ["HIERARCHY"]
     order: list[int] = []
-
-    def emit(j: int, depth: int) -> None:
+    # Depth-first with an explicit stack (a closing brace is an entry too): no recursion limit on depth.
+    stack: list[tuple[int, int, bool]] = [(root, 0, False) for root in reversed(children[-1])]
+    while stack:
+        j, depth, closing = stack.pop()
         ind = "\t" * depth
+        if closing:
+            lines.append(f"{ind}}}")
+            continue
         offset = " ".join(_number(v) for v in sk.offsets[j])
         if end_site[j]:
             lines.extend([f"{ind}End Site", f"{ind}{{", f"{ind}\tOFFSET {offset}", f"{ind}}}"])
-            return
+            continue
         lines.extend([f"{ind}{'ROOT' if sk.parents[j] < 0 else 'JOINT'} {sk.names[j]}", f"{ind}{{",
                       f"{ind}\tOFFSET {offset}", f"{ind}\tCHANNELS {len(layout[j])} {' '.join(layout[j])}".rstrip()])
         order.append(j)
-        for c in children[j]:
-            emit(c, depth + 1)
-        lines.append(f"{ind}}}")
-
-    for root in children[-1]:
-        emit(root, 0)
+        stack.append((j, depth, True))
+        stack.extend((c, depth + 1, False) for c in reversed(children[j]))
     return "\n".join(lines) + "\n", order
 
 
@@ -200,6 +206,25 @@ def _motion_values(
     return values, is_pos
 
 
+def _check_range(path: Path, sk: Skeleton, values: NDArray[np.float64], is_pos: Sequence[bool],
+                 layout: Sequence[tuple[str, ...]], order: Sequence[int]) -> None:
+    """Refuse, before writing, what the BVH reader would refuse: a number beyond +-MAX_VALUE or non-finite."""
+    bad = ~(np.abs(sk.offsets) <= MAX_VALUE)
+    if bad.any():
+        j, a = (int(v) for v in np.argwhere(bad)[0])
+        raise UnsupportedFeatureError(
+            f"joint {sk.names[j]!r} has offset {sk.offsets[j, a]:g}; the BVH reader refuses numbers beyond "
+            f"+-{MAX_VALUE:g}", path)
+    bad = ~(np.abs(values) <= MAX_VALUE)
+    if bad.any():
+        f, c = (int(v) for v in np.argwhere(bad)[0])
+        labels = [(j, ch) for j in order for ch in layout[j]]
+        j, ch = labels[c]
+        raise UnsupportedFeatureError(
+            f"joint {sk.names[j]!r} {ch} is {values[f, c]:g} at frame {f}; the BVH reader refuses numbers beyond "
+            f"+-{MAX_VALUE:g}", path)
+
+
 def _frame_time(kclip: KeyframedClip) -> str:
     """The source's Frame Time text when it matches ``fps``, else the shortest exact decimal."""
     text = kclip.metadata.get("bvh:frame_time")
@@ -228,6 +253,7 @@ def bvh_chunks(kclip: KeyframedClip, rotations: NDArray[np.float64], translation
     _check_names(path, sk, end_site)
     header, order = _hierarchy(sk, layout, end_site)
     values, is_pos = _motion_values(rotations, translations, layout, order)
+    _check_range(path, sk, values, is_pos, layout, order)
     # Enough decimals for positions that rounding stays below ~1e-9 of the body's size.
     decimals = int(np.clip(np.ceil(8.5 - np.log10(_rest_scale(sk))), 6, 12))
     row = " ".join(f"%.{decimals}f" if p else ANGLE_FORMAT for p in is_pos) + "\n"
@@ -238,13 +264,21 @@ def bvh_chunks(kclip: KeyframedClip, rotations: NDArray[np.float64], translation
         yield (row * part.shape[0]) % tuple(part.ravel()) if values.size else "\n" * part.shape[0]
 
 
+def _exists(path: Path) -> bool:
+    """``path.exists()``, False for a name the file system cannot hold (a 250-byte BVH's sidecar)."""
+    try:
+        return path.exists()
+    except OSError:
+        return False
+
+
 def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: OutputStage,
               dense: bool = False) -> None:
     """Write ``kclip`` to ``path`` (and its sidecar when sparse) through ``stage``."""
     path = Path(path)
     if kclip.scales is not None:
         dev = np.abs(kclip.scales - 1.0)
-        if dev.max() > 1e-9:
+        if not dev.max() <= SCALE_TOLERANCE:
             k, j = np.unravel_index(int(np.argmax(dev.max(axis=-1))), dev.shape[:2])
             raise UnsupportedFeatureError(
                 f"BVH has no scale channels: joint {kclip.skeleton.names[j]!r} has scale "
@@ -259,7 +293,8 @@ def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Outp
         clip = kclip.sample()
         rotations, translations = clip.rotations, clip.translations
     with open(stage(path), "w", encoding="utf-8", newline="\n") as fh:
-        fh.writelines(bvh_chunks(kclip, rotations, translations, path))
+        out = DigestWriter(fh)
+        out.writelines(bvh_chunks(kclip, rotations, translations, path))
     side = _sidecar.sidecar_path(path)
     if sparse:
         stats = kclip.metadata.get("compress:stats")
@@ -271,6 +306,7 @@ def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Outp
             method=method if isinstance(method, str) else None,
             stats=stats if isinstance(stats, dict) else None,
             params=params if isinstance(params, dict) else None,
+            bvh_sha256=out.hexdigest,
         ), encoding="utf-8", newline="\n")
-    elif side.exists():
+    elif _exists(side):
         stage.remove(side)  # a sidecar from an earlier sparse write would misread this dense file
