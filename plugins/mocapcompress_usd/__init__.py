@@ -52,6 +52,11 @@ def mocap_readers() -> list[Reader]:
                 "skeleton": Option(
                     str, "", "prim path of the Skeleton to read (default: the first readable one in traversal order)"
                 ),
+                "allow_external": Option(
+                    bool, False, "follow sublayers, references and payloads outside the model's folder (regular "
+                    "files only)"
+                ),
+                "root_only": Option(bool, False, "compose the root layer alone: no sublayer, reference or payload"),
             },
             description="USD skeletal animation (UsdSkel), via usd-core",
         )

@@ -12,7 +12,9 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import stat
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -21,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
+from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError, UnsupportedFeatureError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
 
@@ -40,8 +43,14 @@ MAX_RESAMPLED = 10**6
 MIN_QUAT_NORM = 1e-6
 
 
-def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | KeyframedClip:
+def read_usd(path: str | os.PathLike[str], skeleton: str = "", allow_external: bool = False,
+             root_only: bool = False) -> Clip | KeyframedClip:
     """Read the animation of one Skeleton.
+
+    Sublayers, references, payloads and value clips are followed only to
+    regular files inside the model's folder (the folder of ``path``, and
+    below): usd-core itself would open any path, a FIFO (hanging the read) or
+    a device included. Every layer is checked before the stage is composed.
 
     Parameters
     ----------
@@ -51,6 +60,11 @@ def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | Keyfram
         Prim path of the Skeleton to read; empty (default) reads the first
         Skeleton, in stage traversal order, that has joints and a bound
         SkelAnimation driving them.
+    allow_external : bool
+        Also follow layers outside the model's folder (still regular files only).
+    root_only : bool
+        Compose the root layer alone: its sublayers, references, payloads and
+        value clips are not opened at all.
 
     Returns
     -------
@@ -60,8 +74,9 @@ def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | Keyfram
         dense Clip sampled through UsdSkel at ``framesPerSecond``.
     """
     px = pxr_modules()
+    policy = _Policy(Path(path).absolute().parent, allow_external, root_only)
     if Path(path).suffix.lower() in USD_SUFFIXES:
-        return _guarded(px, path, path, skeleton)
+        return _diagnosed(px, path, lambda: _guarded(px, path, path, skeleton, policy))
     # Found by content sniffing: usd-core picks the file format by extension, so read a copy named for it.
     with open(path, "rb") as f:
         head = f.read(8)
@@ -70,17 +85,143 @@ def read_usd(path: str | os.PathLike[str], skeleton: str = "") -> Clip | Keyfram
         copy = Path(tmp) / (Path(path).stem + suffix)
         shutil.copyfile(path, copy)
         try:
-            return _guarded(px, path, copy, skeleton)
+            return _diagnosed(px, path, lambda: _guarded(px, path, copy, skeleton, policy))
         except FormatError as exc:  # name the file the user gave, not the copy
             raise type(exc)(exc.message.replace(str(copy), str(path)), path, exc.line, exc.column) from None
 
 
-def _guarded(px: dict[str, Any], path: str | os.PathLike[str], real: str | os.PathLike[str], skeleton: str
-             ) -> Clip | KeyframedClip:
+class _Policy:
+    """Which layers a read may open: regular files, inside ``folder`` unless ``allow_external``."""
+
+    def __init__(self, folder: Path, allow_external: bool, root_only: bool) -> None:
+        self.folder = Path(os.path.realpath(folder))
+        self.allow_external = allow_external
+        self.root_only = root_only
+
+
+def _diagnosed(px: dict[str, Any], path: str | os.PathLike[str], read: Any) -> Clip | KeyframedClip:
+    """Run ``read`` with usd-core's diagnostics captured (they would print lines of their own on stderr).
+
+    A failed read carries the first diagnostic in its one-line message when it has none of its own;
+    a successful one turns them into one warning (shown with ``-v``, silenced by ``-q``).
+    """
+    delegate = px["UsdUtils"].CoalescingDiagnosticDelegate()
+    try:
+        clip = read()
+    finally:
+        notes = _notes(delegate)
+        del delegate
+    if notes:
+        warnings.warn(f"{path}: usd-core: {'; '.join(notes[:3])}"
+                      + (f" (and {len(notes) - 3} more)" if len(notes) > 3 else ""), UserWarning, stacklevel=3)
+    return clip
+
+
+def _notes(delegate: Any) -> list[str]:
+    """The captured diagnostics, one line each, without usd-core's internal namespaces."""
+    out = []
+    for d in delegate.TakeUncoalescedDiagnostics():
+        text = re.sub(r"pxrInternal_v\w+?__pxrReserved__::", "", str(d.commentary)).replace("\n", " ").strip()
+        if text and text not in out:
+            out.append(text)
+    return out
+
+
+def _check_layers(px: dict[str, Any], path: str | os.PathLike[str], real: str | os.PathLike[str],
+                  policy: _Policy) -> list[Any]:
+    """Open every layer the stage would compose, refusing non-regular files and (by default) outside ones.
+
+    Returns the opened layers: held while the stage is open, so usd-core composes these very
+    layers (found in its registry) instead of resolving the paths again.
+    """
+    Sdf, UsdUtils = px["Sdf"], px["UsdUtils"]
+    root = Sdf.Layer.FindOrOpen(os.fspath(real))
+    if root is None:
+        raise FormatError("not a readable USD file", path)
+    held, queue, seen = [root], [root], {root.identifier}
+    package = os.path.realpath(os.fspath(real))
+    while queue:
+        layer = queue.pop()
+        try:
+            sub, refs, payloads = UsdUtils.ExtractExternalReferences(layer.identifier)
+        except px["Tf"].ErrorException:
+            sub, refs, payloads = [], [], []
+        assets = [*layer.subLayerPaths, *layer.GetCompositionAssetDependencies(), *sub, *refs, *payloads]
+        for asset in dict.fromkeys(str(a) for a in assets if str(a)):
+            absolute = layer.ComputeAbsolutePath(asset) if not asset.startswith("/") else asset
+            outer = absolute.split("[", 1)[0]
+            if "[" in absolute and os.path.realpath(outer) == package:
+                continue  # a layer inside the usdz being read: checked with the archive
+            if not _is_layer(px, outer):
+                continue  # a texture or other asset: composition never opens it
+            _refuse(path, asset, outer, policy)
+            if not os.path.exists(outer) or absolute in seen:
+                continue  # a missing one usd-core reports itself (a captured diagnostic)
+            seen.add(absolute)
+            opened = Sdf.Layer.FindOrOpen(absolute)
+            if opened is not None:
+                held.append(opened)
+                queue.append(opened)
+    return held
+
+
+def _is_layer(px: dict[str, Any], asset: str) -> bool:
+    """Whether usd-core would open ``asset`` as a layer (it picks the file format by the extension)."""
+    ext = Path(asset).suffix.lstrip(".").lower()
+    return bool(ext) and px["Sdf"].FileFormat.FindByExtension(ext) is not None
+
+
+def _refuse(path: str | os.PathLike[str], asset: str, absolute: str, policy: _Policy) -> None:
+    """Raise when ``absolute`` (the asset ``asset`` of a layer) is not a file the read may open."""
+    try:
+        st = os.stat(absolute)
+    except (OSError, ValueError):
+        st = None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a folder" if stat.S_ISDIR(st.st_mode)
+                else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "a socket"
+                if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        raise FormatError(f"refusing to open the layer @{asset}@: {absolute} is {kind}, not a regular file", path)
+    real = Path(os.path.realpath(absolute))
+    if not policy.allow_external and policy.folder != real and policy.folder not in real.parents:
+        raise FormatError(f"refusing to open the layer @{asset}@: {absolute} is outside the model's folder "
+                          f"{policy.folder} (reader option allow_external=true follows it)", path)
+
+
+def _root_only(px: dict[str, Any], path: str | os.PathLike[str], real: str | os.PathLike[str]) -> Any:
+    """An in-memory copy of the root layer without sublayers, references, payloads or value clips."""
+    Sdf = px["Sdf"]
+    root = Sdf.Layer.FindOrOpen(os.fspath(real))
+    if root is None:
+        raise FormatError("not a readable USD file", path)
+    copy = Sdf.Layer.CreateAnonymous(".usda")
+    copy.TransferContent(root)
+    copy.subLayerPaths.clear()
+
+    def strip(spec_path: Any) -> None:
+        spec = copy.GetObjectAtPath(spec_path)
+        if isinstance(spec, Sdf.PrimSpec):
+            spec.referenceList.ClearEdits()
+            spec.payloadList.ClearEdits()
+            if "clips" in spec.ListInfoKeys():
+                spec.ClearInfo("clips")
+
+    copy.Traverse(Sdf.Path.absoluteRootPath, strip)
+    return copy
+
+
+def _guarded(px: dict[str, Any], path: str | os.PathLike[str], real: str | os.PathLike[str], skeleton: str,
+             policy: _Policy) -> Clip | KeyframedClip:
     """Open ``real`` and read it; usd-core reads binary (crate) values lazily, so a corrupt value
     raises during traversal, well after the stage opened."""
     try:
-        return _read_stage(px, path, _open(px, real), skeleton)
+        _check_text(real)
+        if policy.root_only:
+            held = [_root_only(px, path, real)]
+        else:
+            held = _check_layers(px, path, real, policy)
+        stage = _open(px, path, held[0])
+        return _read_stage(px, path, stage, skeleton)
     except px["Tf"].ErrorException as exc:
         raise _open_error(_error_text(exc), path) from None
 
@@ -109,12 +250,9 @@ def _read_stage(px: dict[str, Any], path: str | os.PathLike[str], stage: Any, sk
     raise UnsupportedFeatureError("no Skeleton has joint animation to read: " + "; ".join(problems), path)
 
 
-def _open(px: dict[str, Any], path: str | os.PathLike[str]) -> Any:
-    _check_text(path)
-    try:
-        stage = px["Usd"].Stage.Open(os.fspath(path))
-    except px["Tf"].ErrorException as exc:
-        raise _open_error(_error_text(exc), path) from None
+def _open(px: dict[str, Any], path: str | os.PathLike[str], layer: Any) -> Any:
+    """The stage composed on the (already checked) root ``layer``."""
+    stage = px["Usd"].Stage.Open(layer)
     if stage is None:
         raise FormatError("not a readable USD file", path)
     return stage
@@ -216,6 +354,10 @@ def _problem(px: dict[str, Any], skel: Any, query: Any) -> str | None:
     if len(query.GetJointOrder()) == 0:
         return f"{where} has no joints{only_shapes}" if shapes else f"{where} has no joints"
     if not anim:
+        prim = skel.GetPrim()
+        if prim.HasRelationship("skel:animationSource") and not prim.HasAPI(px["UsdSkel"].BindingAPI):
+            return (f"{where} authors skel:animationSource but does not apply SkelBindingAPI, so UsdSkel "
+                    "ignores the binding (add apiSchemas = [\"SkelBindingAPI\"] to the Skeleton)")
         return f"{where} has no SkelAnimation bound through skel:animationSource"
     joints = set(query.GetJointOrder())
     if not any(j in joints for j in anim.GetJointOrder()):
@@ -262,6 +404,11 @@ def _read_skeleton(
     if dense and len(times) > MAX_RESAMPLED:
         raise FormatError(f"SkelAnimation <{anim.GetPrim().GetPath()}>: its off-grid time samples would resample to "
                           f"{len(times)} frames (at most {MAX_RESAMPLED})", path)
+    # A 24 KB file with a last time sample at 1e12 claims a 10^12-frame timeline: refuse it before sampling.
+    frames = len(times) if dense else int(keys[-1]) + 1
+    too_large = timeline_too_large(frames, len(joint_paths))
+    if too_large is not None:
+        raise FormatError(f"SkelAnimation <{anim.GetPrim().GetPath()}>: {too_large}", path)
 
     # Per-time-code pxr calls are unavoidable; everything after them is vectorised.
     source = [str(a) for a in anim.GetJointOrder()]

@@ -79,18 +79,77 @@ def write_usd(
         )
     axis = (up_axis or str(kclip.metadata.get("usd:upAxis", "Y"))).upper()
     if axis not in ("Y", "Z"):
-        raise OptionError(f"writer 'usd': option up_axis={up_axis!r} must be Y or Z")
+        if up_axis:
+            raise OptionError(f"writer 'usd': option up_axis={up_axis!r} must be Y or Z")
+        source = kclip.metadata.get("source") or "the input"
+        raise UnsupportedFeatureError(
+            f"the clip's up axis {kclip.metadata.get('usd:upAxis')!r} (from {source}) is not one USD allows "
+            "(Y or Z); pass -o up_axis=Y or -o up_axis=Z to declare one", path)
     mpu = float(meters_per_unit) or float(kclip.metadata.get("unit") or DEFAULT_METERS_PER_UNIT)
     if not np.isfinite(mpu) or mpu <= 0:
         raise OptionError(f"writer 'usd': option meters_per_unit={meters_per_unit!r} must be positive")
+    _check_values(path, kclip)
     usd_stage = build_stage(px, kclip, path.stem, axis, mpu, mesh)
     suffix = path.suffix.lower()
     if suffix == ".usdz":
         _write_usdz(px, usd_stage, path, stage)
     else:
         out = stage(path)
-        if not usd_stage.GetRootLayer().Export(str(out)):
-            raise MocapError(f"{path}: usd-core could not write the layer")
+        _export(px, usd_stage, out, path, "write the layer")
+
+
+def _export(px: dict[str, Any], usd_stage: Any, out: Path, path: Path, what: str) -> None:
+    """Export the root layer to ``out``, usd-core's diagnostics (a full disk: six lines of C++ messages on
+    stderr) captured into one MocapError naming the final ``path``."""
+    delegate = px["UsdUtils"].CoalescingDiagnosticDelegate()
+    try:
+        ok = usd_stage.GetRootLayer().Export(str(out))
+        error = ""
+    except px["Tf"].ErrorException as exc:
+        ok, error = False, str(exc)
+    notes = [str(d.commentary) for d in delegate.TakeUncoalescedDiagnostics()]
+    del delegate
+    if not ok:
+        raise MocapError(f"{path}: usd-core could not {what}{_reason(error, notes, out, path)}")
+
+
+def _reason(error: str, notes: list[str], out: Path, path: Path) -> str:
+    """The most telling diagnostic, on one line, naming the output rather than its temporary."""
+    import re
+
+    texts = [t for t in [error, *notes] if t.strip()]
+    if not texts:
+        return ""
+    text = " ".join(texts).replace(str(out), str(path))
+    text = re.sub(r"pxrInternal_v\w+?__pxrReserved__::", "", text)
+    m = re.search(r"(No space left on device|File too large|Disk quota exceeded|Permission denied|"
+                  r"Read-only file system)", text)
+    if m:
+        return f": {m.group(1)}"
+    first = re.sub(r"\s+", " ", texts[0].replace(str(out), str(path))).strip()
+    return f": {first[:300]}"
+
+
+def _check_values(path: Path, kclip: KeyframedClip) -> None:
+    """Refuse, before writing, what the USD reader refuses: values that are not finite in the file's types.
+
+    Translations and rotations are written as float32 and scales as half (float16), so 1e300 (or a
+    scale of 1e5) would become infinity in the file.
+    """
+    arrays = [("translation", kclip.translations, np.float32), ("rotation", kclip.rotations, np.float32),
+              ("rest offset", kclip.skeleton.offsets[None], np.float64)]
+    if kclip.scales is not None:
+        arrays.append(("scale", kclip.scales, np.float16))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for what, values, dtype in arrays:
+            bad = ~np.isfinite(values.astype(dtype))
+            if bad.any():
+                k, j = (int(v) for v in np.argwhere(bad)[0][:2])
+                where = "" if what == "rest offset" else f" at key frame {kclip.keys[k]}"
+                kind = "float32" if dtype == np.float32 else "half" if dtype == np.float16 else "float64"
+                raise UnsupportedFeatureError(
+                    f"the {what} of joint {kclip.skeleton.names[j]!r}{where} is not finite as a USD {kind} "
+                    f"({values[k, j].tolist()}); the USD reader would refuse the file", path)
 
 
 def _write_usdz(px: dict[str, Any], usd_stage: Any, path: Path, stage: Callable[..., Path]) -> None:
@@ -98,10 +157,16 @@ def _write_usdz(px: dict[str, Any], usd_stage: Any, path: Path, stage: Callable[
     out = stage(path)
     with tempfile.TemporaryDirectory(prefix="mocapcompress-usdz-") as tmp:
         inner = Path(tmp) / (_identifier(px, path.stem) + ".usdc")
-        if not usd_stage.GetRootLayer().Export(str(inner)):
-            raise MocapError(f"{path}: usd-core could not write the layer")
-        if not px["UsdUtils"].CreateNewUsdzPackage(px["Sdf"].AssetPath(str(inner)), str(out)):
-            raise MocapError(f"{path}: usd-core could not create the usdz package")
+        _export(px, usd_stage, inner, path, "write the layer")
+        delegate = px["UsdUtils"].CoalescingDiagnosticDelegate()
+        try:
+            ok, error = px["UsdUtils"].CreateNewUsdzPackage(px["Sdf"].AssetPath(str(inner)), str(out)), ""
+        except px["Tf"].ErrorException as exc:
+            ok, error = False, str(exc)
+        notes = [str(d.commentary) for d in delegate.TakeUncoalescedDiagnostics()]
+        del delegate
+        if not ok:
+            raise MocapError(f"{path}: usd-core could not create the usdz package{_reason(error, notes, out, path)}")
 
 
 def _identifier(px: dict[str, Any], text: str) -> str:
