@@ -164,7 +164,7 @@ def test_quiet_and_verbose_together_is_a_usage_error() -> None:
 @pytest.mark.parametrize("argv, line", [
     (["conver", "a", "b"], "unknown command 'conver' (did you mean 'convert'?)"),
     (["bacth", "x"], "unknown command 'bacth' (did you mean 'batch'?)"),
-    (["sideways"], "unknown command 'sideways' (choose from convert, info, bench, formats, plugins, batch, plot)"),
+    (["sideways"], "unknown command 'sideways' (choose from convert, info, bench, formats, plugins, batch, plot, view)"),
     (["convert", "a.bvh", "b.glb", "--tolerence", "1%"], "unknown option '--tolerence' (did you mean '--tolerance'?)"),
     (["convert", "a.bvh", "b.glb", "--tolerence=1%"], "unknown option '--tolerence' (did you mean '--tolerance'?)"),
     (["--verbsoe", "formats"], "unknown option '--verbsoe' (did you mean '--verbose'?)"),
