@@ -3,8 +3,11 @@
 For every 120 fps CMU clip (``cmu_clips()``; 16_01_30fps.bvh is the one
 30 fps clip of the set and is kept, marked) this writes
 
-- our every-frame .glb (``method="none"``), the input of gltfpack and a check
-  of the sampler (its error must be float32 noise);
+- our every-frame .glb (``method="none"``, and ``quantize=false
+  channel_tolerance=0`` where the writer has them, so it is lossless up to
+  float32: the writer's defaults would quantise rotations and drop per-channel
+  keys before gltfpack sees them), the input of gltfpack and a check of the
+  sampler (its error must be float32 noise);
 - **gltfpack's curve**: that file through gltfpack 1.3 with ``-kn -af N`` for
   N in 5, 10, 15, 30 Hz, each without and with ``-cc`` (meshopt compression,
   higher ratio). ``-kn`` keeps the joint names so an engine can bind the
@@ -88,6 +91,8 @@ SECTION = "## Rate-distortion against gltfpack (`benchmarks/bench_rate_distortio
 RATES = (2, 5, 10, 15, 30, 60)
 GLTFPACK_FLAGS = ("-kn",)
 BODY_CM = 170.0
+#: gltfpack's input: every frame, float32 rotations, every key of every channel (the options the writer has).
+EVERY_OPTIONS: dict[str, Any] = {"quantize": False, "channel_tolerance": 0.0}
 #: The second max leaves out the start: a T-pose first frame is a step resampling smears over 1 / rate seconds.
 SKIP_S = 0.5
 
@@ -201,7 +206,8 @@ def prepare(path: Path, folder: Path, have: set[str]) -> Prepared:
     clip = mc.read(path)
     assert isinstance(clip, mc.Clip)
     every = folder / "every.glb"
-    mc.convert(path, every, method="none")
+    lossless = {k: v for k, v in EVERY_OPTIONS.items() if k in have}
+    mc.convert(path, every, method="none", write_options=lossless)
     scale = float(glb_json(every)["asset"]["extras"]["mocapcompress:clip"]["metres_per_unit"])
     truth = mc.kinematics.world_positions(clip) * scale
     height_m = mc.kinematics.body_height(clip) * scale
