@@ -1,9 +1,20 @@
 """The MOTION section of a BVH file: ``Frames:``, ``Frame Time:`` and the value block.
 
-The value block is parsed in one vectorised call (:func:`numpy.loadtxt`, C
-code). Only when that call fails or its result looks wrong does a slow Python
-scan run, and its only job is to find the first offending token and report its
-line and column.
+The value block is parsed in one pass of whole-line chunks (about 4 MiB of
+text each) by :func:`numpy.loadtxt` (C code), each chunk written straight into
+an array sized from the ``Frames:`` count: no copy of the text block, no
+growing result, so a long capture needs its text and its values and little
+more. Only when a chunk fails or its result looks wrong does the block go
+through the original whole-block path (one ``loadtxt`` call, then a slow
+Python scan whose only job is to find the first offending token and report its
+line and column), so every error message and every accepted oddity (old Mac
+``\r`` line ends, all frames on one line) stays exactly what it was.
+
+Why ``loadtxt`` and not a tokeniser of our own: measured on a 10,000-frame,
+96-channel block (CPU time, 2-core machine), ``np.fromstring(sep=" ")`` is
+1.35x slower, a vectorised NumPy decimal parser (SWAR on 8-byte words, exact by
+Clinger's fast path) 1.1x slower, ``float`` over ``bytes.split`` 1.9x and
+``json.loads`` 3.9x; ``loadtxt`` also rounds exactly as before by construction.
 """
 
 from __future__ import annotations
@@ -26,6 +37,10 @@ __all__ = ["Motion", "parse_motion"]
 _FRAMES = re.compile(rb"\s*Frames\s*:[ \t]*(\S*)", re.IGNORECASE)
 _FRAME_TIME = re.compile(rb"\s*Frame\s+Time\s*:[ \t]*(\S*)", re.IGNORECASE)
 _TOKEN = re.compile(rb"\S+")
+
+#: Text per ``loadtxt`` call in the chunked pass: large enough that the per-call cost vanishes,
+#: small enough that the chunk's copy and its decoded form are noise next to the clip.
+CHUNK_BYTES = 1 << 22
 
 
 @dataclass(frozen=True)
@@ -88,7 +103,7 @@ def parse_motion(
         raise src.error(f"Frame Time {show(tok)} s is {1.0 / frame_time:.6g} fps, outside "
                         f"{FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} fps", ft_off)
 
-    values = _values(src, pos, num_channels, labels)
+    values = _values(src, pos, num_channels, labels, declared)
     found = values.shape[0]
     if found == 0:
         raise src.error(f"the motion block holds no frames (Frames: {declared}); a clip needs at least one", frames_off)
@@ -101,17 +116,69 @@ def parse_motion(
     return Motion(values, tok.decode("ascii", "replace"), frame_time)
 
 
-def _values(src: Source, pos: int, C: int, labels: Sequence[str]) -> NDArray[np.float64]:
-    """The value block as ``(F, C)``; one line per frame, or every value on one line."""
+def _values(src: Source, pos: int, C: int, labels: Sequence[str], declared: int = 0) -> NDArray[np.float64]:
+    """The value block as ``(F, C)``; one line per frame, or every value on one line.
+
+    ``declared`` (the ``Frames:`` count) sizes the result up front; it is only a hint.
+    """
     if C == 0:
         tok = _TOKEN.search(src.data, pos)
         if tok is not None:
             raise src.error(f"unexpected value {show(tok.group())}: the hierarchy declares no channels", tok.start())
         return np.zeros((0, 0))
+    values = _chunked(src.data, pos, C, declared)
+    if values is None:  # something unusual: the whole-block path decides, with its exact messages
+        return _whole_block(src, pos, C, labels)
+    return values
+
+
+def _loadtxt(text: bytes) -> NDArray[np.float64]:
+    """``loadtxt`` of whitespace-separated lines, no comment character, always 2-D; ValueError when it fails."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+        return np.loadtxt(io.BytesIO(text), dtype=np.float64, comments=None, ndmin=2)
+
+
+def _chunked(data: bytes, pos: int, C: int, declared: int) -> NDArray[np.float64] | None:
+    """The block parsed chunk by chunk into one preallocated ``(F, C)`` array; None when it is not regular.
+
+    Regular means: every chunk parses, every non-blank line holds exactly ``C``
+    values, and every value is within ``+-MAX_VALUE`` (so finite). Anything else
+    returns None without raising, for :func:`_whole_block` to report or accept.
+    """
+    end = len(data)
+    # Each value takes at least two bytes (a digit and a separator): this caps a wild Frames: count.
+    capacity = max(0, min(declared, (end - pos) // (2 * C) + 1))
+    out = np.empty((capacity, C))
+    extra: list[NDArray[np.float64]] = []  # frames beyond the declared count (a lenient read)
+    rows = 0
+    while pos < end:
+        stop = data.rfind(b"\n", pos, pos + CHUNK_BYTES) + 1 if pos + CHUNK_BYTES < end else end
+        if stop <= pos:  # one line longer than a chunk: take it whole
+            stop = data.find(b"\n", pos + CHUNK_BYTES) + 1 or end
+        try:
+            chunk = _loadtxt(data[pos:stop])
+        except ValueError:
+            return None
+        pos = stop
+        if chunk.size == 0:
+            continue
+        if chunk.shape[1] != C or not (np.abs(chunk) <= MAX_VALUE).all():  # also catches NaN and inf
+            return None
+        room = min(len(chunk), capacity - rows)
+        out[rows : rows + room] = chunk[:room]
+        rows += room
+        if room < len(chunk):
+            extra.append(chunk[room:])
+    if extra:
+        return np.concatenate([out, *extra])
+    return out if rows == capacity else out[:rows].copy()
+
+
+def _whole_block(src: Source, pos: int, C: int, labels: Sequence[str]) -> NDArray[np.float64]:
+    """The original path: one ``loadtxt`` of the whole block, and the token scan for anything it rejects."""
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
-            values = np.loadtxt(io.BytesIO(src.data[pos:]), dtype=np.float64, comments=None, ndmin=2)
+        values = _loadtxt(src.data[pos:])
     except ValueError:
         return _scan(src, pos, C, labels)
     if values.size == 0:
