@@ -153,6 +153,7 @@ def plan_jobs(
     if unknown:
         raise OptionError(f"unknown read option {', '.join(unknown)} "
                           f"(readers declare: {', '.join(sorted(known)) or 'none'})")
+    _refuse_out_holding_sources(sources, out)
     pairs = expand_sources(sources, extensions)
     if not pairs:
         raise MocapError(f"no input files in {', '.join(os.fspath(s) for s in sources)} "
@@ -164,7 +165,8 @@ def plan_jobs(
     owner: dict[Path, str] = {}
     for file, root in pairs:
         real = file.resolve()
-        if real in seen_src or out_resolved in real.parents:
+        below = out_resolved in real.parents and out_resolved not in (root.resolve(), *root.resolve().parents)
+        if real in seen_src or below:
             continue  # named twice, or an output of this very batch inside a source folder
         seen_src.add(real)
         rel = file.absolute().relative_to(root.absolute())
@@ -182,6 +184,27 @@ def plan_jobs(
             continue
         jobs.append(Job(src, str(dst), writer, method, ropts, dict(write_options), dict(compress_options)))
     return jobs, early
+
+
+def _refuse_out_holding_sources(sources: Sequence[str | os.PathLike[str]], out: Path) -> None:
+    """A folder (or glob) source must not be ``out`` or inside it.
+
+    The outputs would mirror the inputs into the same tree: a later run would take them as
+    inputs, and skipping them would silently do nothing. Files named one by one may be
+    written beside themselves (like ``convert``).
+    """
+    out_resolved = out.resolve()
+    for source in sources:
+        text = os.fspath(source)
+        path = Path(text)
+        root = path if path.is_dir() else _glob_root(text) if not path.is_file() and _MAGIC.search(text) else None
+        if root is None:
+            continue
+        real = root.resolve()
+        if out_resolved == real or out_resolved in real.parents:
+            raise MocapError(f"{out}: the output folder {'is' if out_resolved == real else 'holds'} the source "
+                             f"folder {text}; the outputs would mix with the inputs (and be read as inputs by "
+                             "the next run): choose an --out outside it")
 
 
 def settings_key(to: str, method: str | None, *option_sets: Mapping[str, Any] | None) -> str:
@@ -275,17 +298,64 @@ class OutputLock:
             import fcntl
         except ImportError:  # Windows: no advisory locks; documented
             return self
-        self._fh = fh = open(self.path, "a")  # held until __exit__
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            raise MocapError(f"{self.path.parent}: another batch is writing into this folder") from None
+        import time
+
+        deadline = time.monotonic() + 3.0
+        while True:
+            fh = open(self.path, "a+")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except OSError:
+                holder = _lock_holder(fh)
+                fh.close()
+            # The lock file names the batch that took it. If that process is gone, the lock is held
+            # only by workers it left behind (they inherited it): they die with it on Linux, so
+            # wait a moment; then a fresh lock file replaces the stale one.
+            if holder is None or _alive(holder):
+                raise MocapError(f"{self.path.parent}: another batch is writing into this folder"
+                                 + (f" (process {holder})" if holder else ""))
+            if time.monotonic() > deadline:
+                try:
+                    os.unlink(self.path)
+                except FileNotFoundError:
+                    pass
+                deadline = float("inf")  # one takeover only
+            time.sleep(0.1)
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        self._fh = fh  # held until __exit__
         return self
 
     def __exit__(self, *exc: object) -> None:
         if self._fh is not None:
             self._fh.close()  # closing releases the lock
+
+
+def _lock_holder(fh: TextIO) -> int | None:
+    """The pid written in a lock file, or None (an old lock file without one)."""
+    try:
+        fh.seek(0)
+        text = fh.read(32).strip()
+        return int(text) if text.isdigit() else None
+    except (OSError, ValueError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    try:  # a zombie (killed, not yet reaped) is gone too
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
 
 
 def sweep_partials(out: Path, dsts: Sequence[str]) -> list[Path]:

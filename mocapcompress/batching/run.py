@@ -85,6 +85,31 @@ def _run_inline(jobs: Sequence[Job], on_start: Callable[[Job], None]) -> Generat
         yield run_job(job)
 
 
+def _die_with_parent() -> None:
+    """Pool initializer: the worker gets SIGKILL when the batch process dies (Linux ``PR_SET_PDEATHSIG``).
+
+    A worker outliving a killed batch would keep converting and hold the output folder's lock
+    (inherited across fork), so ``--resume`` could not start. Elsewhere a no-op: there the
+    stale-lock check in :class:`~mocapcompress.batching.plan.OutputLock` still lets a resume in
+    once the batch process is gone.
+    """
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        if os.getppid() == 1:  # the parent died before prctl took effect
+            os._exit(1)
+    except (OSError, AttributeError):
+        pass
+
+
 def _pool_pass(
     queue: deque[Job], workers: int, on_start: Callable[[Job], None]
 ) -> Generator[BatchResult, None, list[Job]]:
@@ -93,7 +118,7 @@ def _pool_pass(
     At most ``2 * workers`` jobs are in flight, so a break (a worker killed,
     out of memory, crashed in C code) leaves few suspects. Returns them.
     """
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent) as pool:
         pending: dict[Future[BatchResult], Job] = {}
         try:
             while queue or pending:

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import traceback
 from collections.abc import Sequence
 from contextlib import redirect_stderr, redirect_stdout
@@ -100,8 +102,24 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: Text
             args = _parse(parser, argv)
     except SystemExit as exc:  # argparse: 0 for --help/--version, 2 for usage errors
         return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
-    with one_line_warnings(err, quiet=args.quiet, verbose=args.verbose):
-        return _run(args, out, err)
+    # SIGTERM (kill, a CI timeout) raises in the main thread like Ctrl-C, so every `finally` and
+    # the output stage's cleanup run: no hidden .part file survives a terminated convert.
+    terminated: list[int] = []
+
+    def on_term(signum: int, frame: object) -> None:
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    previous = None
+    if threading.current_thread() is threading.main_thread() and hasattr(signal, "SIGTERM"):
+        previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        with one_line_warnings(err, quiet=args.quiet, verbose=args.verbose):
+            code = _run(args, out, err)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    return 128 + terminated[0] if terminated else code
 
 
 def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:

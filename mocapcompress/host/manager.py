@@ -139,7 +139,19 @@ def get_plugin_manager() -> pluggy.PluginManager:
         if ep.dist is not None:
             _dists[ep.name] = (ep.dist.metadata["Name"], ep.dist.version)
     _drop_unknown_hooks(pm, targets)
+    _warn_unknown_disabled(set(targets) | {ep.name for ep in metadata.entry_points(group=PROJECT)})
     return pm
+
+
+def _warn_unknown_disabled(known: set[str]) -> None:
+    """Warn about names in MOCAPCOMPRESS_DISABLE_PLUGINS that no entry point has (a typo disables nothing)."""
+    import warnings
+
+    for name in sorted(disabled_plugins() - known):
+        close = difflib.get_close_matches(name, sorted(known), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else f" (plugins: {', '.join(sorted(known)) or 'none'})"
+        warnings.warn(f"{DISABLE_ENV}: no plugin is named {name!r}, so it disables nothing{hint}",
+                      UserWarning, stacklevel=2)
 
 
 def _drop_unknown_hooks(pm: pluggy.PluginManager, targets: dict[str, str]) -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip
 
@@ -82,6 +83,10 @@ def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_
     asf = parse_asf(find_skeleton(path, skeleton))
     channels = {"root": asf.root.order, **{name: b.dof for name, b in asf.bones.items()}}
     amc = parse_amc(path, channels, skeleton=Path(asf.path).name)
+    # Frames come from lines, so the file's size bounds them; the clip built from them is ~50x larger.
+    too_large = timeline_too_large(amc.num_frames, len(asf.bones) + 1)
+    if too_large is not None:
+        raise FormatError(too_large, path)
     degrees = asf.degrees if amc.degrees is None else amc.degrees
     meta = _metadata(asf)
     meta.update({
