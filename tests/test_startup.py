@@ -6,13 +6,16 @@ imported numpy and the plugins.
 
 from __future__ import annotations
 
+import io
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
 import mocapcompress as mc
+from mocapcompress.cli import progress
 
 ROOT = Path(__file__).resolve().parents[1]
 #: What must not be loaded before a command needs it: the array stack, the plugins and their format libraries.
@@ -74,3 +77,71 @@ def test_an_unknown_name_is_an_attribute_error() -> None:
         _ = mc.nonexistent  # type: ignore[attr-defined]
     with pytest.raises(ImportError):
         exec("from mocapcompress import nonexistent", {})
+
+
+# --- progress of a long convert (mocapcompress/cli/progress.py) ---------------------------------
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+    def fileno(self) -> int:
+        return 2
+
+
+def test_progress_stays_silent_for_a_quick_command(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(progress, "DELAY", 5.0)
+    for stream in (io.StringIO(), _Terminal()):
+        with progress.Elapsed(stream, "converting a -> b"):
+            pass
+        assert stream.getvalue() == ""
+
+
+def test_progress_plain_lines_off_a_terminal(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setattr(progress, "DELAY", 0.02)
+    with open(tmp_path / "log", "w+") as stream:  # a log file: a descriptor, not a terminal
+        with progress.Elapsed(stream, "converting a.bvh -> b.glb"):
+            time.sleep(0.3)
+        stream.seek(0)
+        text = stream.read()
+    lines = text.splitlines()
+    assert lines[0] == "mocapcompress: converting a.bvh -> b.glb ..."
+    assert lines[-1].startswith("mocapcompress: converted a.bvh -> b.glb in ") and lines[-1].endswith(" s")
+    assert "\r" not in text
+
+
+def test_progress_leaves_an_in_memory_stream_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(progress, "DELAY", 0.0)
+    stream = io.StringIO()  # captured messages must not depend on how fast the machine is
+    with progress.Elapsed(stream, "converting a -> b"):
+        time.sleep(0.1)
+    assert stream.getvalue() == ""
+
+
+def test_progress_bar_on_a_terminal_is_cleared_at_the_end(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(progress, "DELAY", 0.02)
+    monkeypatch.setenv("TERM", "xterm")
+    stream = _Terminal()
+    with progress.Elapsed(stream, "converting a.bvh -> b.glb"):
+        time.sleep(0.3)
+    text = stream.getvalue()
+    assert "[" in text and "#####" in text and "converting a.bvh -> b.glb" in text
+    assert text.endswith("\r\x1b[K") and "\n" not in text
+
+
+def test_convert_shows_progress_unless_quiet(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from mocapcompress.cli import main
+
+    monkeypatch.setattr(progress, "DELAY", 0.0)
+    src = ROOT / "fixtures" / "walk.bvh"
+    for quiet, name in ((False, "a.glb"), (True, "b.glb")):
+        with open(tmp_path / f"{name}.err", "w+") as err:
+            argv = ["-q"] * quiet + ["convert", str(src), str(tmp_path / name)]
+            assert main(argv, io.StringIO(), err) == 0
+            err.seek(0)
+            text = err.read()
+        if quiet:
+            assert text == ""
+        else:
+            assert text.splitlines()[0] == f"mocapcompress: converting walk.bvh -> {name} ..."

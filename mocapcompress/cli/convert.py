@@ -18,12 +18,14 @@ from mocapcompress.cli.common import (
     compress_options,
     detail,
     global_flags,
+    is_quiet,
     is_verbose,
     reader_shortcuts,
     route_options,
     tell_read,
     writer_name,
 )
+from mocapcompress.cli.progress import Elapsed
 
 if TYPE_CHECKING:
     from mocapcompress.conversion import Conversion
@@ -75,17 +77,18 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     else:
         read_opts, write_opts = reader_shortcuts(args), {}
     start = time.perf_counter()
-    done = conversion.convert(
-        args.input,
-        args.output,
-        from_format=args.from_format,
-        to_format=writer.item.name,
-        method=args.method,
-        read_options=read_opts,
-        write_options=write_opts,
-        report=args.report,
-        **compress_options(args),
-    )
+    with Elapsed(err, f"converting {args.input.name} -> {args.output.name}", quiet=is_quiet(args)):
+        done = conversion.convert(
+            args.input,
+            args.output,
+            from_format=args.from_format,
+            to_format=writer.item.name,
+            method=args.method,
+            read_options=read_opts,
+            write_options=write_opts,
+            report=args.report,
+            **compress_options(args),
+        )
     if is_verbose(args):
         _tell(args, err, done, time.perf_counter() - start, writer)
     if args.stats and done.stats is not None:
