@@ -324,6 +324,17 @@ def targets(results: dict[str, list[Row]]) -> list[str]:
         else:
             met = len(ok_mean) == len(rows)
         out.append(line + (" -- **met**" if met else " -- **missed**"))
+    pairs = [(next(r for r in rs if r.label == "default"), next(r for r in rs if r.label == "fit=true"))
+             for rs in results.values()]
+    pairs = [(d, f) for d, f in pairs if d.bytes and f.bytes]
+    if pairs:
+        def mmm(xs: list[float]) -> str:
+            return f"{min(xs):.3f} / {statistics.median(xs):.3f} / {max(xs):.3f}"
+
+        size = [(f.bytes or 0) / (d.bytes or 1) for d, f in pairs]
+        out.append(f"- `fit=true` against `default` (min / median / max over {len(pairs)} clips): bytes x "
+                   f"{mmm(size)}, mean error x {mmm([f.mean / d.mean for d, f in pairs])}, "
+                   f"max error x {mmm([f.max / d.max for d, f in pairs])}")
     return out
 
 
@@ -374,9 +385,13 @@ def main() -> None:
                 "Errors: world joint positions sampled by three.js (tests/js/rd_sample.mjs) at every "
                 "original frame against the original BVH, cm on a 170 cm body; ratios are ours / "
                 "gltfpack at the same bytes (log-bytes interpolation on gltfpack's -af curve; no `-c` "
-                "for ours, `-cc` for `meshopt=true`). gltfpack flags: `-kn -af N [-cc]`, defaults "
-                "otherwise (12-bit rotations). Writer options it lacks are noted. See the script's "
-                "docstring for the method.\n\n")
+                "for ours, `-cc` for `meshopt=true`; a size outside the curve is not extrapolated). "
+                "gltfpack flags: `-kn -af N [-cc]`, defaults otherwise (12-bit rotations, constant tracks "
+                "dropped); its input is our every-frame .glb written lossless (`--method none -o quantize=false "
+                "-o channel_tolerance=0`). N = 5, 10, 15, 30 Hz as asked, plus 2 and 60 Hz to widen the curve "
+                "at its ends. \"after 0.5 s\" leaves out the start, where the T-pose first frame of many CMU "
+                "clips is a step that resampling smears. Variants the writer lacks are noted. See the "
+                "script's docstring for the method.\n\n")
         text = head + summary + "\n\n" + "\n".join(goal) + "\n\nPer clip:\n\n" + "\n\n".join(tables) + "\n"
         _put_section(text)
 
