@@ -31,6 +31,7 @@ import signal
 import struct
 import tempfile
 import traceback
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -124,7 +125,10 @@ def _real_seeds() -> dict[str, list[Seed]]:
 
 GARBAGE = [b"nan", b"NaN", b"inf", b"-inf", b"1e308", b"-1e308", b"1e400", b"1e-320", b"0", b"-0", b"-1",
            b"-999999", b"99999999999999999999", b"9223372036854775808", b"abc", b"", b"1.2.3", b"0x10",
-           b"+", b"-", b"1e", b".", b"1,5", b"\xff\xfe"]
+           b"+", b"-", b"1e", b".", b"1,5", b"\xff\xfe",
+           # extreme floats and huge timelines (a frame count, a last time sample, a sidecar's source_frames)
+           b"1e30", b"-1e30", b"1e300", b"1e12", b"1000000000000", b"999999999", b"1000000000", b"3.4e38",
+           b"9" * 4400]  # an integer past Python's 4,300-digit limit
 SNIPPETS = [b"{", b"}", b"[", b"]", b"\n", b"\r", b"\x00", b" ", b"\t", b"#", b"\"", b",", b":", b"(", b")",
             b"JOINT X", b"End Site", b"MOTION\n", b"Frames: 3\n", b"CHANNELS 3", b":root", b"begin", b"end",
             b"def Xform \"x\" {", b"1e308 ", b"nan "]
@@ -135,7 +139,16 @@ INTEGER = re.compile(rb"(?<![\w.+-])\d+(?![\w.])")
 TOKEN = re.compile(rb"[^\s{}\[\](),:\"]+")
 
 OPS = ("truncate", "flip", "byte", "delete_line", "duplicate_line", "swap_lines", "delete_token",
-       "duplicate_token", "number", "count", "insert", "float32")
+       "duplicate_token", "number", "count", "insert", "float32", "hostile_path", "deep")
+
+#: Asset paths a mutated USD layer may name: FIFOs inside and outside the model's folder (opening
+#: either would hang the read, which the alarm reports), a device, files outside, URIs.
+#: run_example creates the FIFOs; "outside" is a sibling of the model's folder.
+HOSTILE_ASSETS = [b"./pipe.usda", b"pipe.usda", b"../outside/pipe.usda", b"../outside/layer.usda", b"/dev/zero",
+                  b"/dev/stdin", b"/proc/self/fd/0", b"/etc/passwd", b"file:///etc/hosts.usda", b"http://x.invalid/a.usda",
+                  b"../../../../../../etc/shadow.usda", b"./sub/../../outside/pipe.usda", b"./self.usda", b""]
+HOSTILE_ARCS = [b"subLayers = [@{}@]", b"references = @{}@</X>", b"payload = @{}@", b"prepend references = @{}@",
+                b"clips = {{ dictionary d = {{ asset[] assetPaths = [@{}@] }} }}"]
 
 # Positions favour the first few KB (the header: hierarchy, skeleton, JSON), where most structure is.
 position = st.one_of(st.integers(0, 4096), st.integers(0, 2**31 - 1))
@@ -152,6 +165,8 @@ def _splice(data: bytes, m: re.Match[bytes] | None, new: bytes) -> bytes:
 
 
 def _count(value: bytes, k: int) -> bytes:
+    if len(value) > 4000:  # beyond int()'s digit limit (an earlier mutation's huge integer)
+        return value[:-1]
     n = int(value)
     choices = [n + 1, n - 1, n + 2, max(n - 2, 0), 0, -1, n * 1000, 2**31, 2**63, 10**30]
     return str(choices[k % len(choices)]).encode()
@@ -218,6 +233,42 @@ def mutate(data: bytes, ops: list[tuple[str, int, int]]) -> bytes:
             data = data[:i] + SNIPPETS[b % len(SNIPPETS)] + data[i:]
         elif op == "float32":
             data = _float32(data, a, b)
+        elif op == "hostile_path":
+            data = _hostile_path(data, a, b)
+        elif op == "deep":
+            data = _deep(data, a, b)
+    return data
+
+
+def _hostile_path(data: bytes, a: int, b: int) -> bytes:
+    """A composition arc to a hostile asset, in the layer's metadata or on a prim (USD text layers)."""
+    arc = HOSTILE_ARCS[b % len(HOSTILE_ARCS)].replace(b"{}", b"%s") % HOSTILE_ASSETS[a % len(HOSTILE_ASSETS)]
+    if not data.startswith(b"#usda"):
+        return data
+    head = re.search(rb"\A#usda[^\n]*\n\(\n", data)
+    if b % 2 == 0 and head is not None and arc.startswith(b"subLayers"):
+        return data[: head.end()] + b"    " + arc + b"\n" + data[head.end():]
+    return data + b'\ndef "Hostile' + str(a % 7).encode() + b'" (\n    ' + arc + b"\n)\n{\n}\n"
+
+
+def _deep(data: bytes, a: int, b: int) -> bytes:
+    """Nesting far deeper than any real file: BVH joints, JSON arrays, USD prims."""
+    depth = (500, 1000, 3000, 20000)[b % 4]
+    i = a % (len(data) + 1)
+    if data.lstrip().upper().startswith(b"HIERARCHY"):
+        at = data.find(b"OFFSET", i)
+        at = at if at >= 0 else data.find(b"OFFSET")
+        if at < 0:
+            return data
+        nest = b"".join(b"JOINT d%d\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Yrotation Xrotation\n" % k
+                        for k in range(depth))
+        return data[:at] + nest + b"}\n" * depth + data[at:]
+    if data.lstrip().startswith(b"{"):
+        at = data.find(b"[", i)
+        at = at if at >= 0 else data.find(b"[")
+        return data if at < 0 else data[:at] + b"[" * depth + data[at:]
+    if data.startswith(b"#usda"):
+        return data + b"".join(b'def "p%d" {\n' % k for k in range(min(depth, 3000))) + b"}\n" * min(depth, 3000)
     return data
 
 
@@ -257,15 +308,26 @@ def _check_clip(clip: object) -> None:
 def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
     """Mutate ``seed``, read it, and fail unless the outcome is one of the allowed ones."""
     with tempfile.TemporaryDirectory(prefix="mc-fuzz-") as tmp:
-        folder = Path(tmp)
+        folder = Path(tmp) / "model"
+        folder.mkdir()
+        if any(op == "hostile_path" for op, _, _ in ops) and hasattr(os, "mkfifo"):
+            # Opening either FIFO blocks until the alarm: a hang is a read of a non-regular file, or
+            # (the one outside) of a file outside the model's folder.
+            outside = Path(tmp) / "outside"
+            outside.mkdir()
+            os.mkfifo(outside / "pipe.usda")
+            (outside / "layer.usda").write_bytes(b"#usda 1.0\n")
+            os.mkfifo(folder / "pipe.usda")
         for c in seed.companions:
             shutil.copyfile(c, folder / c.name)
         target = folder / seed.path.name
         target.write_bytes(mutate(seed.path.read_bytes(), ops))
         primary = folder / seed.reads if seed.reads else target
         before = sorted(os.listdir(folder))
+        outside_before = sorted(os.listdir(Path(tmp)))
         try:
-            with _alarm(TIME_LIMIT):
+            with _alarm(TIME_LIMIT), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # usd-core's diagnostics arrive as warnings: allowed
                 clip = mc.read(primary, seed.fmt, **dict(seed.options))
         except MocapError as exc:
             _check_error(seed, folder, target, exc)
@@ -276,11 +338,12 @@ def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
         else:
             _check_clip(clip)
         assert sorted(os.listdir(folder)) == before, "reading created or removed a file"
+        assert sorted(os.listdir(Path(tmp))) == outside_before, "reading created a file outside the model's folder"
 
 
 def _check_error(seed: Seed, folder: Path, target: Path, exc: MocapError) -> None:
     text = str(exc)
-    named = [p for p in sorted(folder.iterdir()) if text.startswith(f"{p}:")]
+    named = [p for p in sorted(folder.iterdir()) if p.is_file() and text.startswith(f"{p}:")]
     assert named, f"the message does not start with the file's path: {text!r}"
     if not seed.lines and not (target.suffix == ".gltf" and "JSON" in text):
         return

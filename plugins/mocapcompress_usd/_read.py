@@ -154,7 +154,8 @@ def _check_layers(px: dict[str, Any], path: str | os.PathLike[str], real: str | 
                 continue  # a layer inside the usdz being read: checked with the archive
             if not _is_layer(px, outer):
                 continue  # a texture or other asset: composition never opens it
-            _refuse(path, asset, outer, policy)
+            _refuse(path, asset, outer, policy, _line_of_asset(real, asset) if layer is root else None,
+                    "" if layer is root else f" (named in the layer {layer.identifier})")
             if not os.path.exists(outer) or absolute in seen:
                 continue  # a missing one usd-core reports itself (a captured diagnostic)
             seen.add(absolute)
@@ -171,7 +172,17 @@ def _is_layer(px: dict[str, Any], asset: str) -> bool:
     return bool(ext) and px["Sdf"].FileFormat.FindByExtension(ext) is not None
 
 
-def _refuse(path: str | os.PathLike[str], asset: str, absolute: str, policy: _Policy) -> None:
+def _line_of_asset(path: str | os.PathLike[str], asset: str) -> int | None:
+    """Line of the first ``@asset@`` in a .usda file (None for binary layers or when absent)."""
+    if Path(path).suffix.lower() != ".usda":
+        return None
+    text = Path(path).read_text(encoding="utf-8", errors="replace")
+    at = text.find(f"@{asset}@")
+    return None if at < 0 else text.count("\n", 0, at) + 1
+
+
+def _refuse(path: str | os.PathLike[str], asset: str, absolute: str, policy: _Policy, line: int | None = None,
+            where: str = "") -> None:
     """Raise when ``absolute`` (the asset ``asset`` of a layer) is not a file the read may open."""
     try:
         st = os.stat(absolute)
@@ -181,11 +192,12 @@ def _refuse(path: str | os.PathLike[str], asset: str, absolute: str, policy: _Po
         kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a folder" if stat.S_ISDIR(st.st_mode)
                 else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "a socket"
                 if stat.S_ISSOCK(st.st_mode) else "not a regular file")
-        raise FormatError(f"refusing to open the layer @{asset}@: {absolute} is {kind}, not a regular file", path)
+        raise FormatError(f"refusing to open the layer @{asset}@{where}: {absolute} is {kind}, not a regular file",
+                          path, line)
     real = Path(os.path.realpath(absolute))
     if not policy.allow_external and policy.folder != real and policy.folder not in real.parents:
-        raise FormatError(f"refusing to open the layer @{asset}@: {absolute} is outside the model's folder "
-                          f"{policy.folder} (reader option allow_external=true follows it)", path)
+        raise FormatError(f"refusing to open the layer @{asset}@{where}: {absolute} is outside the model's folder "
+                          f"{policy.folder} (reader option allow_external=true follows it)", path, line)
 
 
 def _root_only(px: dict[str, Any], path: str | os.PathLike[str], real: str | os.PathLike[str]) -> Any:
