@@ -156,7 +156,7 @@ def test_meshopt_layout_and_round_trip(tmp_path: Path, dense: KeyframedClip, suf
         ext = v["extensions"]["EXT_meshopt_compression"]
         assert v["buffer"] == 1 and ext["buffer"] == 0
         assert ext["byteStride"] * ext["count"] == v["byteLength"] and ext["byteLength"] < v["byteLength"] + 64
-        assert "byteStride" not in v
+        assert v.get("byteStride", ext["byteStride"]) == ext["byteStride"]
         filters[ext.get("filter", "NONE")] = ext["mode"]
     assert filters == {"NONE": "TRIANGLES", "QUATERNION": "ATTRIBUTES"} or "QUATERNION" in filters
     assert out.stat().st_size < plain.stat().st_size

@@ -202,7 +202,8 @@ def test_three_plays_every_cmu_clip_like_sample(node: str, cmu_outputs: list, tm
             _assert_world_like(played, expect, height, 1e-4, glb.name + v)
         played = next(played_all)
         back = conversion.read(glb)
-        _assert_world_like(played, kinematics.world_positions(back.sample()), height, 1e-5, glb.name)
+        # three.js does not renormalize the decoded shorts (|q| is 1 within ~3e-5): within 1e-4, not 1e-5
+        _assert_world_like(played, kinematics.world_positions(back.sample()), height, 1e-4, glb.name)
         _assert_world_like(played, expect, height, 2e-2, glb.name)  # channel_tolerance 0.1% per channel
 
 

@@ -31,9 +31,10 @@ def test_bvh_to_gltf_reads_back_the_compressed_reconstruction(shared_data: Path,
     scale, _ = resolve_unit_scale(kclip)
     truth = kinematics.world_positions(kclip.sample()) * scale
     height = kinematics.body_height(kclip.sample()) * scale
-    # Every pose key in every channel: the quantized rotations alone; the default per-channel keys hold
-    # each channel's displacement to 0.1% of body height (errors add along a chain: measured up to ~0.3%).
-    for options, bound in (({"channel_tolerance": 0}, 1e-4), ({}, 5e-3)):
+    # Every pose key in every channel: the quantized rotations alone (1.5e-5 a component, adding up along
+    # a chain: measured up to 1.1e-4 of body height on ja_compoundRotationTest); the default per-channel
+    # keys hold each channel's displacement to 0.1% of body height (errors add along a chain).
+    for options, bound in (({"channel_tolerance": 0}, 2e-4), ({}, 5e-3)):
         out = tmp_path / (Path(name).stem + ".glb")
         conversion.write(out, kclip, **options)
         back = conversion.read(out)

@@ -46,7 +46,11 @@ def _acc(doc: dict, blob: bytes, i: int) -> np.ndarray:
     n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[a["type"]]
     dt = {5126: "<f4", 5121: "u1", 5122: "<i2", 5123: "<u2"}[a["componentType"]]
     off = v.get("byteOffset", 0) + a.get("byteOffset", 0)
-    out = np.frombuffer(blob, dt, count=a["count"] * n, offset=off).reshape(a["count"], n)
+    size = np.dtype(dt).itemsize * n
+    stride = v.get("byteStride", size)  # the mesh's vertex view is interleaved
+    rows = np.frombuffer(blob, np.uint8, count=stride * (a["count"] - 1) + size, offset=off)
+    idx = np.arange(a["count"])[:, None] * stride + np.arange(size)
+    out = rows[idx].view(dt).reshape(a["count"], n)
     if a.get("normalized") and a["componentType"] == 5122:
         return np.maximum(out / 32767.0, -1.0)  # glTF 2.0: normalized signed short
     return out
@@ -87,7 +91,9 @@ def test_nodes_skin_and_bind_pose(tmp_path: Path, kclip: KeyframedClip) -> None:
     assert np.all(w[:, 0] == 255) and np.all(w[:, 1:] == 0)
     pos = _acc(doc, blob, prim["attributes"]["POSITION"])
     a = doc["accessors"][prim["attributes"]["POSITION"]]
-    assert a["min"] == pos.min(axis=0).tolist() and a["max"] == pos.max(axis=0).tolist()
+    # shortest decimals of the float32 bounds
+    assert np.array_equal(np.float32(a["min"]), pos.min(axis=0))
+    assert np.array_equal(np.float32(a["max"]), pos.max(axis=0))
 
 
 @pytest.mark.parametrize("quantize", [True, False])
@@ -103,7 +109,7 @@ def test_one_shared_time_accessor_and_linear_channels(tmp_path: Path, kclip: Key
     np.testing.assert_allclose(times, kclip.keys / kclip.fps, rtol=1e-7)
     assert times[0] == 0 and np.all(np.diff(times) > 0)
     acc = doc["accessors"][t_index]
-    assert acc["min"] == [float(times[0])] and acc["max"] == [float(times[-1])]
+    assert np.float32(acc["min"]) == times[0] and np.float32(acc["max"]) == times[-1]
     assert {s.get("interpolation", "LINEAR") for s in anim["samplers"]} == {"LINEAR"}
     by_path: dict[str, list[int]] = {}
     for ch in anim["channels"]:

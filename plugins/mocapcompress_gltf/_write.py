@@ -89,9 +89,7 @@ def _short(values: NDArray[np.float32]) -> list[float]:
 #: Buffer views, one per kind of data (fewer JSON objects than one per accessor): target, meshopt mode, filter.
 _KINDS: dict[str, tuple[int | None, str, str]] = {
     "ibm": (None, "ATTRIBUTES", "NONE"),
-    "position": (_ARRAY_BUFFER, "ATTRIBUTES", "NONE"),
-    "joints": (_ARRAY_BUFFER, "ATTRIBUTES", "NONE"),
-    "weights": (_ARRAY_BUFFER, "ATTRIBUTES", "NONE"),
+    "vertex": (_ARRAY_BUFFER, "ATTRIBUTES", "NONE"),  # interleaved POSITION, JOINTS_0, WEIGHTS_0
     "indices": (_ELEMENT_ARRAY_BUFFER, "TRIANGLES", "NONE"),
     "time": (None, "ATTRIBUTES", "NONE"),
     # QUATERNION needs 8-byte rows: normalized shorts (float rotations get no filter)
@@ -162,6 +160,8 @@ class _Blob:
             target, mode, filt = _KINDS[kind]
             length, stride = self.lengths[kind], self.strides[kind]
             view.target = target
+            if kind == "vertex":
+                view.byteStride = stride
             raw = b"".join(a.tobytes() for a in self.parts[kind])
             if mo is None:
                 pos += -pos % 4
@@ -369,7 +369,10 @@ def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, st
                 out_rows, count = per_key.reshape(3 * len(sel), C), 3 * len(sel)
         if mask_key not in times:
             n = dry or len(t_rows)
-            times[mask_key] = blob.accessor("time", t_rows, _FLOAT, n, "SCALAR", min=[t_lo], max=[t_hi])
+            # float32 bounds as their shortest decimals: the validator compares them as float32
+            bounds = np.array([t_lo, t_hi], np.float32)
+            times[mask_key] = blob.accessor("time", t_rows, _FLOAT, n, "SCALAR", min=_short(bounds[:1]),
+                                            max=_short(bounds[1:]))
         out = blob.accessor(path, out_rows, ctype, count, type_, normalized=normalized)
         interp = None if tangents is None else "CUBICSPLINE"  # LINEAR is the default: left out
         anim.samplers.append(lib.AnimationSampler(input=times[mask_key], output=out, interpolation=interp))
@@ -398,10 +401,20 @@ def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, rmat: NDArray[np.flo
     # meshopt's TRIANGLES mode stores 2- or 4-byte indices only
     small = V <= 255 and not blob.meshopt
     itype, idt = (_UBYTE, np.uint8) if small else ((_USHORT, np.uint16) if V <= 65535 else (_UINT, np.uint32))
-    p_acc = blob.accessor("position", verts, _FLOAT, V, "VEC3", min=[float(x) for x in verts.min(axis=0)],
-                          max=[float(x) for x in verts.max(axis=0)])
-    j_acc = blob.accessor("joints", joints, jtype, V, "VEC4")
-    w_acc = blob.accessor("weights", weights, _UBYTE, V, "VEC4", normalized=True)
+    # One interleaved vertex view (byteStride set, as glTF requires for shared vertex views): one bufferView
+    # (and one meshopt stream) instead of three.
+    rows = np.concatenate([verts.astype("<f4").view(np.uint8).reshape(V, 12),
+                           joints.astype(joints.dtype.newbyteorder("<")).view(np.uint8).reshape(V, -1),
+                           weights], axis=1)
+    view, _ = blob.add("vertex", rows)
+    # None leaves pygltflib's defaults (byteOffset 0, normalized false) out of the JSON
+    acc = functools.partial(lib.Accessor, bufferView=view, count=V, type="VEC4", byteOffset=None, normalized=None)
+    gltf.accessors += [
+        acc(componentType=_FLOAT, type="VEC3", min=_short(verts.min(axis=0)), max=_short(verts.max(axis=0))),
+        acc(byteOffset=12, componentType=jtype),
+        acc(byteOffset=12 + joints.itemsize * 4, componentType=_UBYTE, normalized=True),
+    ]
+    p_acc, j_acc, w_acc = range(len(gltf.accessors) - 3, len(gltf.accessors))
     i_acc = blob.accessor("indices", tris.astype(idt).ravel(), itype, tris.size, "SCALAR")
     attrs = lib.Attributes(POSITION=p_acc, JOINTS_0=j_acc, WEIGHTS_0=w_acc)
     gltf.meshes.append(lib.Mesh(name="figure", primitives=[lib.Primitive(attributes=attrs, indices=i_acc, mode=4)]))
