@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import re
+import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -64,14 +66,31 @@ def _read_with(reader: Reader, path: Path, options: dict[str, Any]) -> Clip | Ke
     """``reader.read(path, **options)`` with the options checked and OS errors as MocapError."""
     opts = resolve_options(f"reader {reader.name!r}", reader.options, options)
     try:
-        clip = reader.read(path, **opts)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            clip = reader.read(path, **opts)
     except MocapError:
-        raise
+        raise  # the error is the one line; numerical warnings on the way to it are noise
     except OSError as exc:
         raise MocapError(f"{path}: {exc.strerror or exc}") from exc
+    _replay(path, caught)
     if isinstance(clip, KeyframedClip):
         _check_keys_finite(path, clip)
     return clip
+
+
+def _replay(path: Path, caught: list[warnings.WarningMessage]) -> None:
+    """Re-issue a read's warnings; numpy's RuntimeWarnings (overflow in a product of huge values, one
+    line each, without the file) become one warning naming the file: the read checked its result."""
+    numeric = [w for w in caught if issubclass(w.category, RuntimeWarning)
+               and re.match(r"(overflow|underflow|invalid value|divide by zero) encountered", str(w.message))]
+    for w in caught:
+        if w not in numeric:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if numeric:
+        kinds = sorted({" ".join(str(w.message).split()) for w in numeric})
+        warnings.warn(f"{path}: numerical warnings while reading ({'; '.join(kinds)}); the values read are finite",
+                      RuntimeWarning, stacklevel=4)
 
 
 def _check_keys_finite(path: Path, kclip: KeyframedClip) -> None:

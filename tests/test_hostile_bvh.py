@@ -255,3 +255,26 @@ def test_output_stage_final_of(tmp_path: Path) -> None:
         tmp = stage(tmp_path / "x.bvh")
         assert stage.final_of(tmp) == tmp_path / "x.bvh" and stage.final_of(tmp_path / "nope") is None
         tmp.write_text("")
+
+
+def test_numpy_warnings_of_a_read_become_one_warning_naming_the_file(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    import warnings
+
+    import mocapcompress_bvh._read as r
+
+    real = r._build_clip
+
+    def noisy(*args, **kwargs):  # type: ignore[no-untyped-def]
+        with np.errstate(over="warn"):
+            np.array([1e300]) * 1e300
+            np.array([1e300]) * 1e300
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(r, "_build_clip", noisy)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        mc.read(FIXTURES / "walk.bvh")
+    assert [str(w.message) for w in caught] == [
+        f"{FIXTURES / 'walk.bvh'}: numerical warnings while reading (overflow encountered in multiply); "
+        "the values read are finite"]
