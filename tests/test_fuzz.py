@@ -337,8 +337,32 @@ def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
             pytest.fail(f"{seed!r} {ops}: an exception escaped the reader:\n{traceback.format_exc()}")
         else:
             _check_clip(clip)
+            _check_write_back(seed, clip)
         assert sorted(os.listdir(folder)) == before, "reading created or removed a file"
         assert sorted(os.listdir(Path(tmp))) == outside_before, "reading created a file outside the model's folder"
+
+
+#: Formats a clip that read is written to and read back from (the project's writers and readers).
+WRITE_BACK = {"bvh": (".bvh",), "usd": (".bvh", ".usda"), "amc": (".bvh",), "asf": (".bvh",)}
+
+
+def _check_write_back(seed: Seed, clip: Clip | KeyframedClip) -> None:
+    """A clip that read is written; an output a write reports must read back (or the write refuses)."""
+    for ext in WRITE_BACK.get(seed.fmt, ()):
+        with tempfile.TemporaryDirectory(prefix="mc-fuzz-out-") as tmp:
+            out = Path(tmp) / f"back{ext}"
+            try:
+                with _alarm(TIME_LIMIT), warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    mc.write(out, clip)
+            except MocapError:
+                continue  # refused before writing: allowed
+            try:
+                with _alarm(TIME_LIMIT), warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    mc.read(out)
+            except MocapError as exc:
+                pytest.fail(f"{seed!r}: the {ext} output the writer reported as written does not read back: {exc}")
 
 
 def _check_error(seed: Seed, folder: Path, target: Path, exc: MocapError) -> None:
