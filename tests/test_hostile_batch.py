@@ -143,7 +143,8 @@ def test_a_misspelt_disabled_plugin_is_warned_about_with_a_suggestion(monkeypatc
     monkeypatch.setenv("MOCAPCOMPRESS_DISABLE_PLUGINS", "mocapcompress-bhv")
     manager.reset()
     try:
-        with pytest.warns(UserWarning, match="no plugin is named 'mocapcompress-bhv'.*did you mean 'mocapcompress-bvh'"):
+        with pytest.warns(UserWarning,
+                          match="no plugin is named 'mocapcompress-bhv'.*did you mean 'mocapcompress-bvh'"):
             manager.get_plugin_manager()
     finally:
         monkeypatch.delenv("MOCAPCOMPRESS_DISABLE_PLUGINS")
@@ -204,6 +205,7 @@ def test_an_amc_timeline_beyond_memory_is_a_clear_error(tmp_path: Path, monkeypa
     amc = tmp_path / "acclaim_01.amc"
     amc.write_bytes((fixtures / "acclaim_01.amc").read_bytes())
     (tmp_path / "acclaim.asf").write_bytes((fixtures / "acclaim.asf").read_bytes())
-    with pytest.raises(FormatError, match=r"frames x \d+ joints would need about .* more than the 2 KB available") as info:
+    with pytest.raises(FormatError,
+                       match=r"frames x \d+ joints would need about .* more than the 2 KB available") as info:
         mc.read(amc)
     assert str(info.value).startswith(f"{amc}:")
