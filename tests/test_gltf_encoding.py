@@ -279,3 +279,23 @@ def test_strided_sparse_and_implicit_accessors(tmp_path: Path, sparse: Keyframed
     zeros = np.zeros((4, 3))
     zeros[[1, 3]] = sub
     np.testing.assert_array_equal(asset.accessor(a0 + 3, "t"), zeros)
+
+
+def test_thin_drops_every_key_a_straight_track_does_not_need() -> None:
+    """A track moving at constant speed needs only its ends; equal costs along it do not serialise the rounds."""
+    from mocapcompress_gltf._write import thin
+
+    K = 1000
+    frames = np.arange(K, dtype=np.float64)
+    line = np.zeros((K, 2, 3))
+    line[:, 0, 0] = frames * 0.01  # straight: every interior key costs exactly 0
+    line[:, 1, 1] = np.sin(frames / 50)  # curved: keeps keys, fewer than all
+    kept = thin(frames, line, line, np.array([1e-6, 1e-3]), rotation=False)
+    assert kept[:, 0].sum() == 2 and kept[[0, -1], 0].all()
+    assert 2 < kept[:, 1].sum() < K // 4
+    # within budget at every key
+    from mocapcompress_gltf._write import _track_error
+
+    assert np.all(_track_error(frames, line, line, kept, False) <= [1e-6, 1e-3])
+    # budget 0 keeps everything
+    assert thin(frames, line, line, np.zeros(2), rotation=False).all()

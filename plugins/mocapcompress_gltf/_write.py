@@ -198,10 +198,14 @@ class _Blob:
         self.length, self.fallback_length = pos, fallback
         return bytes(data)
 
-    def filtered(self, kind: str, values: NDArray[np.float64]) -> NDArray[Any]:
-        """Rotation rows as stored: the meshopt QUATERNION filter's 8-byte encoding of unit quaternions (n, 4)."""
-        mo = _meshopt()
-        rows = mo.encode_filter_quat(np.asarray(values, np.float32).reshape(-1, 4), 8, 16)
+    @staticmethod
+    def quaternion_filter(values: NDArray[np.float64]) -> NDArray[np.int16]:
+        """Unit quaternions ``(..., 4)`` as the meshopt QUATERNION filter (16 bits) stores them, shape (n, 4).
+
+        The rows are the filter's encoding (decoders turn them into normalized shorts), which the
+        attribute codec then compresses.
+        """
+        rows = _meshopt().encode_filter_quat(np.asarray(values, np.float32).reshape(-1, 4), 8, 16)
         return np.ascontiguousarray(rows).view(np.int16).reshape(-1, 4)
 
 
@@ -325,15 +329,18 @@ def thin(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[
         e_b = _error(ref, _interp(frames, stored, a, np.minimum(hi_b, K - 1), rotation), rotation)
         np.maximum.at(cost, (b[drop], cols[drop]), e_b[drop])
         interior = kept & (prev >= 0) & (nxt < K)
-        ok = interior & (cost <= budget[None, :])
+        ok = interior & (cost <= budget[None, :]) & (budget[None, :] > 0)
         if not ok.any():
             break
-        # Remove local minima of the cost among kept neighbours: ties go to the earlier key.
+        # Remove local minima of the cost among kept neighbours. Ties go by the parity of the key's rank
+        # among the kept ones (neighbours differ in it), so a run of equal costs loses every other key.
         p, n = np.maximum(prev, 0), np.minimum(nxt, K - 1)
-        cp, cn = cost[p, cols], cost[n, cols]
-        okp, okn = ok[p, cols] & (prev >= 0), ok[n, cols] & (nxt < K)
-        remove = ok & ~(okp & (cp <= cost)) & ~(okn & (cn < cost))
-        kept &= ~remove
+        par = np.cumsum(kept, axis=0) % 2
+        beaten = np.zeros((K, J), bool)
+        for q, valid in ((p, prev >= 0), (n, nxt < K)):
+            cq, pq = cost[q, cols], par[q, cols]
+            beaten |= ok[q, cols] & valid & ((cq < cost) | ((cq == cost) & (pq < par)))
+        kept &= ~(ok & ~beaten)
     return kept
 
 
@@ -512,7 +519,8 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
 
     while alive.sum() > 1:
         n = M.sum(axis=1)
-        union = (M[:, None, :] | M[None, :, :]).sum(axis=2)
+        Mf = M.astype(np.float32)
+        union = n[:, None] + n[None, :] - Mf @ Mf.T  # |A u B| = |A| + |B| - |A n B|, without a (G, G, K) array
         delta = cost(union, row[:, None] + row[None, :]) - cost(n, row)[:, None] - cost(n, row)[None, :]
         pair = alive[:, None] & alive[None, :] & ~np.eye(len(M), dtype=bool)
         delta = np.where(pair, delta, np.inf)
@@ -691,7 +699,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     rq_c = _continuous(rq, kept["rotation"])
     rot_out: NDArray[Any] = quantize_rotations(rq_c) if quant else rq_c.astype(np.float32)
     if quant and blob.meshopt:
-        rot_out = blob.filtered("rotation", rq_c).reshape(rq_c.shape)  # what the QUATERNION filter stores
+        rot_out = _Blob.quaternion_filter(rq_c).reshape(rq_c.shape)
     _add_channels(blob, anim, time_acc, "rotation", rot_out, joints["rotation"], kept["rotation"],
                   _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, dense)
     _add_channels(blob, anim, time_acc, "translation", tr32, joints["translation"], kept["translation"], _FLOAT,
