@@ -299,3 +299,21 @@ def test_thin_drops_every_key_a_straight_track_does_not_need() -> None:
     assert np.all(_track_error(frames, line, line, kept, False) <= [1e-6, 1e-3])
     # budget 0 keeps everything
     assert thin(frames, line, line, np.zeros(2), rotation=False).all()
+
+
+@needs_meshopt
+def test_broken_meshopt_view_is_a_format_error(tmp_path: Path, sparse: KeyframedClip) -> None:
+    from mocapcompress.errors import FormatError
+
+    out = tmp_path / "b.gltf"
+    conversion.write(out, sparse, meshopt=True, embed=True)
+    doc = json.loads(out.read_text())
+    ext = doc["bufferViews"][-1]["extensions"]["EXT_meshopt_compression"]
+    ext["byteLength"] = 3  # truncated stream
+    out.write_text(json.dumps(doc))
+    with pytest.raises(FormatError, match=r"bufferViews\[\d+\]\.extensions\.EXT_meshopt_compression: cannot decode"):
+        conversion.read(out)
+    ext["byteLength"], ext["count"] = 1 << 20, ext["count"] + 1
+    out.write_text(json.dumps(doc))
+    with pytest.raises(FormatError, match="EXT_meshopt_compression"):
+        conversion.read(out)
