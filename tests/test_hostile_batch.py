@@ -6,6 +6,7 @@ Every input is generated here (see docs/hardening.md).
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -209,3 +210,16 @@ def test_an_amc_timeline_beyond_memory_is_a_clear_error(tmp_path: Path, monkeypa
                        match=r"frames x \d+ joints would need about .* more than the 2 KB available") as info:
         mc.read(amc)
     assert str(info.value).startswith(f"{amc}:")
+
+
+def test_an_amc_frame_number_of_4400_digits_is_a_format_error(tmp_path: Path) -> None:
+    from mocapcompress.errors import FormatError
+
+    fixtures = ROOT / "fixtures"
+    amc = tmp_path / "acclaim_01.amc"
+    text = (fixtures / "acclaim_01.amc").read_text()
+    amc.write_text(text.replace("\n1\n", "\n" + "9" * 4400 + "\n", 1))
+    (tmp_path / "acclaim.asf").write_bytes((fixtures / "acclaim.asf").read_bytes())
+    with pytest.raises(FormatError, match=r"\(4400 digits\) is too large") as info:
+        mc.read(amc)
+    assert re.match(rf"{re.escape(str(amc))}:\d+:1: ", str(info.value))

@@ -117,6 +117,8 @@ def parse_amc(
                 degrees = key == ":DEGREES"
             continue
         if len(parts) == 1 and head.isascii() and head.isdigit():  # not '²' (str.isdigit accepts it)
+            if len(head) > 18:  # beyond int64 (and, past 4,300 digits, beyond what int() converts)
+                raise FormatError(f"frame number {head[:12]}... ({len(head)} digits) is too large", path, no, 1)
             number = int(head)
             if frame_numbers and number != frame_numbers[-1] + 1:
                 raise FormatError(
