@@ -38,6 +38,10 @@ READER_OPTIONS = {
     "sparse": Option(
         bool, True, "return the keys themselves (a KeyframedClip) when every sampler is LINEAR on the frame grid"
     ),
+    "allow_external": Option(
+        bool, False, "read buffer files outside the model's folder too (still only regular files: never a FIFO "
+        "or device)"
+    ),
 }
 
 
@@ -51,6 +55,14 @@ def _read_file(path: Any, **options: Any) -> Any:
     from ._read import read
 
     return read(path, **options)
+
+
+def _side_files(path: Any) -> list[Any]:
+    from pathlib import Path
+
+    from ._container import buffer_files
+
+    return buffer_files(Path(path))
 
 
 def _sniff(head: bytes) -> bool:
@@ -107,6 +119,7 @@ def mocap_readers() -> list[Reader]:
             extensions=(".glb", ".gltf"),
             read=_read_file,
             sniff=_sniff,
+            side_files=_side_files,
             options=READER_OPTIONS,
             description="glTF 2.0 skinned animation (LINEAR, STEP, CUBICSPLINE), sampled to a clip",
         )

@@ -11,7 +11,11 @@ import base64
 import binascii
 import importlib
 import json
+import os
+import re
+import stat
 import struct
+import sys
 from pathlib import Path
 from typing import Any, cast
 from urllib.parse import unquote
@@ -21,7 +25,7 @@ from numpy.typing import NDArray
 
 from mocapcompress.errors import FormatError, MissingDependencyError, UnsupportedFeatureError
 
-__all__ = ["Asset", "load"]
+__all__ = ["Asset", "load", "buffer_files"]
 
 _GLB_MAGIC = b"glTF"
 _CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
@@ -33,18 +37,76 @@ _MAX_IMPLICIT = 1 << 24  # elements of an accessor that has no bufferView (the s
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
+#: Deepest nesting of arrays and objects read (real glTF files nest about 6 deep; extras a little more).
+MAX_DEPTH = 100
+_JSON_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"?|[\[\]{}]|-?\d+')
+
+
+def _position(text: str, offset: int) -> tuple[int, int]:
+    """1-based line and column of character ``offset`` of ``text``."""
+    return text.count("\n", 0, offset) + 1, offset - (text.rfind("\n", 0, offset) + 1) + 1
+
+
+def _too_deep(text: str) -> int | None:
+    """Offset of the first bracket nested deeper than MAX_DEPTH, outside strings (None: there is none)."""
+    depth = 0
+    for m in _JSON_TOKEN.finditer(text):
+        c = m.group()[0]
+        if c in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                return m.start()
+        elif c in "]}":
+            depth -= 1
+    return None
+
+
+def _huge_int(text: str, digits: int) -> int | None:
+    """Offset of the first integer literal (outside strings) of more than ``digits`` digits."""
+    for m in _JSON_TOKEN.finditer(text):
+        if m.group()[0] != '"' and len(m.group().lstrip("-")) > digits:
+            return m.start()
+    return None
+
+
+def _doc_depth_ok(doc: Any) -> bool:
+    """Whether no array or object of the parsed ``doc`` is nested deeper than MAX_DEPTH (no recursion)."""
+    stack: list[tuple[Any, int]] = [(doc, 1)]
+    while stack:
+        value, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            return False
+        items = value.values() if isinstance(value, dict) else value
+        stack.extend((v, depth + 1) for v in items if isinstance(v, (dict, list)))
+    return True
+
+
 def _parse_json(text: bytes, path: Path, where: str) -> dict[str, Any]:
     try:
-        doc = json.loads(text.decode("utf-8-sig"))
+        decoded = text.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         # Line and column of the bad byte count in the JSON text (the file itself for .gltf).
         line = text.count(b"\n", 0, exc.start) + 1
         column = exc.start - (text.rfind(b"\n", 0, exc.start) + 1) + 1
         raise FormatError(f"{where} is not UTF-8 text (byte {exc.start})", path, line, column) from None
+    deep = f"{where}: arrays and objects nested more than {MAX_DEPTH} deep"
+    try:
+        doc = json.loads(decoded)
     except json.JSONDecodeError as exc:
         raise FormatError(f"{where}: invalid JSON: {exc.msg}", path, exc.lineno, exc.colno) from None
+    except RecursionError:
+        at = _too_deep(decoded)
+        raise FormatError(deep, path, *(_position(decoded, at) if at is not None else ())) from None
+    except ValueError as exc:  # an integer past int()'s digit limit (sys.set_int_max_str_digits)
+        limit = sys.get_int_max_str_digits() if hasattr(sys, "get_int_max_str_digits") else 0
+        at = _huge_int(decoded, limit) if limit else None
+        message = f"{where}: an integer of more than {limit} digits" if at is not None else f"{where}: {exc}"
+        raise FormatError(message, path, *(_position(decoded, at) if at is not None else ())) from None
     if not isinstance(doc, dict):
         raise FormatError(f"{where}: the top level must be a JSON object", path, 1, 1)
+    if not _doc_depth_ok(doc):  # parsed, but too deep for the checks and pygltflib, which recurse
+        at = _too_deep(decoded)
+        raise FormatError(deep, path, *(_position(decoded, at) if at is not None else ())) from None
     return doc
 
 
@@ -236,10 +298,101 @@ class Asset:
         return out
 
 
-def _resolve_buffers(doc: dict[str, Any], bin_chunk: bytes | None, path: Path) -> list[bytes]:
+_SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*:")
+_BASE64 = re.compile(r"[A-Za-z0-9+/]*={0,2}")
+_CHUNK = 1 << 24  # bytes read at a time from a buffer file (a huge byteLength allocates nothing up front)
+
+
+def _show(uri: str) -> str:
+    """``uri`` quoted for a one-line message: escaped, and cut after 80 characters."""
+    return repr(uri[:80]) + ("..." if len(uri) > 80 else "")
+
+
+def _kind(mode: int) -> str:
+    return ("a FIFO" if stat.S_ISFIFO(mode) else "a folder" if stat.S_ISDIR(mode)
+            else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+            else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+
+
+def _data_uri(uri: str, need: int, where: str, path: Path) -> bytes:
+    """The bytes of a base64 ``data:`` URI, refused unless it decodes to ``need`` bytes (up to 3 of padding)."""
+    head, sep, payload = uri.partition(",")
+    if not sep or not head.endswith(";base64"):
+        raise FormatError(f"{where}: data URI is not base64 ('{head[:40]}')", path)
+    if len(payload) % 4 == 0 and _BASE64.fullmatch(payload) is not None:
+        size = len(payload) // 4 * 3 - (len(payload) - len(payload.rstrip("=")))  # known before decoding
+    else:
+        size = -1  # not plain base64: binascii says what is wrong (or decodes an odd but valid text)
+    if 0 <= size < need:
+        raise FormatError(f"{where} is truncated: byteLength {need}, but {size} bytes are there", path)
+    if size > need + 3:
+        raise FormatError(f"{where}: the data URI holds {size} bytes, but byteLength is {need}", path)
+    try:
+        data = base64.b64decode(payload, validate=True)
+    except (binascii.Error, ValueError) as exc:
+        raise FormatError(f"{where}: broken base64 data URI ({exc})", path) from None
+    if len(data) > need + 3:
+        raise FormatError(f"{where}: the data URI holds {len(data)} bytes, but byteLength is {need}", path)
+    return data
+
+
+def _buffer_file(uri: str, need: int, where: str, path: Path, allow_external: bool) -> bytes:
+    """At most ``need`` bytes of the file a buffer ``uri`` names, if the read may open it.
+
+    Only a regular file (checked with ``os.stat`` before opening: never a FIFO, device, socket or
+    folder) inside the model's folder (real paths, so links are followed first) or, with
+    ``allow_external``, anywhere.
+    """
+    if _SCHEME.match(uri):
+        raise FormatError(f"{where}: refusing the uri {_show(uri)}: only a relative path to a file in the model's "
+                          "folder or a data: URI is read", path)
+    name = unquote(uri)
+    side = path.parent / name
+    try:
+        st = os.stat(side)
+    except ValueError:  # a NUL byte
+        raise FormatError(f"{where}: refusing the uri {_show(uri)}: not a file name", path) from None
+    except OSError as exc:
+        raise FormatError(f"{where}: cannot read {_show(uri)} ({exc.strerror or exc})", path) from None
+    if not stat.S_ISREG(st.st_mode):
+        raise FormatError(f"{where}: refusing the uri {_show(uri)}: {side} is {_kind(st.st_mode)}, not a regular "
+                          "file", path)
+    real = Path(os.path.realpath(side))
+    folder = Path(os.path.realpath(path.parent))
+    if not allow_external and folder not in real.parents:
+        raise FormatError(f"{where}: refusing the uri {_show(uri)}: {real} is outside the model's folder {folder} "
+                          "(reader option allow_external=true reads it)", path)
+    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(real, flags)  # O_NONBLOCK: a FIFO swapped in after the stat does not block the open
+    except OSError as exc:
+        raise FormatError(f"{where}: cannot read {_show(uri)} ({exc.strerror or exc})", path) from None
+    try:
+        opened = os.fstat(fd)
+        if not stat.S_ISREG(opened.st_mode) or (opened.st_dev, opened.st_ino) != (st.st_dev, st.st_ino):
+            raise FormatError(f"{where}: refusing the uri {_show(uri)}: {real} changed while it was opened", path)
+        chunks: list[bytes] = []
+        left = need
+        while left > 0:
+            chunk = os.read(fd, min(left, _CHUNK))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            left -= len(chunk)
+    except OSError as exc:
+        raise FormatError(f"{where}: cannot read {_show(uri)} ({exc.strerror or exc})", path) from None
+    finally:
+        os.close(fd)
+    return b"".join(chunks)
+
+
+def _resolve_buffers(doc: dict[str, Any], bin_chunk: bytes | None, path: Path,
+                     allow_external: bool = False) -> list[bytes]:
     out: list[bytes] = []
     for i, buf in enumerate(doc.get("buffers", [])):
         uri = buf.get("uri")
+        need = int(buf.get("byteLength", 0))
+        where = f"buffers[{i}]"
         if uri is None and ((buf.get("extensions") or {}).get(_MESHOPT) or {}).get("fallback") is True:
             out.append(b"")  # no data: only compressed views (decoded on load) point into it
             continue
@@ -247,29 +400,47 @@ def _resolve_buffers(doc: dict[str, Any], bin_chunk: bytes | None, path: Path) -
             if i != 0 or bin_chunk is None:
                 raise FormatError(f"buffers[{i}] has no uri and there is no GLB binary chunk for it", path)
             data = bin_chunk
-        elif uri.startswith("data:"):
-            head, sep, payload = uri.partition(",")
-            if not sep or not head.endswith(";base64"):
-                raise FormatError(f"buffers[{i}]: data URI is not base64 ('{head[:40]}')", path)
-            try:
-                data = base64.b64decode(payload, validate=True)
-            except (binascii.Error, ValueError) as exc:
-                raise FormatError(f"buffers[{i}]: broken base64 data URI ({exc})", path) from None
+        elif uri[:5].lower() == "data:":
+            data = _data_uri(uri, need, where, path)
         else:
-            side = path.parent / unquote(uri)
-            try:
-                data = side.read_bytes()
-            except OSError as exc:
-                raise FormatError(f"buffers[{i}]: cannot read '{uri}' ({exc.strerror or exc})", path) from None
-        need = int(buf.get("byteLength", 0))
+            data = _buffer_file(uri, need, where, path, allow_external)
         if len(data) < need:
             raise FormatError(f"buffers[{i}] is truncated: byteLength {need}, but {len(data)} bytes are there", path)
         out.append(data)
     return out
 
 
-def load(path: Path) -> Asset:
-    """Parse ``path`` (.glb or .gltf) into an :class:`Asset` with every buffer loaded."""
+def buffer_files(path: Path) -> list[Path]:
+    """The files the buffers of the glTF ``path`` name (not data URIs): the reader's side files.
+
+    Cheap and never raising (a file that cannot be parsed names none); it opens only ``path``,
+    and only if it is a regular file.
+    """
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return []
+        with open(path, "rb") as f:
+            raw = f.read()
+        if raw[:4] == _GLB_MAGIC:
+            (jlen,) = struct.unpack_from("<I", raw, 12)
+            raw = raw[20:20 + jlen]
+        doc = json.loads(raw.decode("utf-8-sig"))
+        out = []
+        for buf in doc.get("buffers", []):
+            uri = buf.get("uri") if isinstance(buf, dict) else None
+            if isinstance(uri, str) and uri and not _SCHEME.match(uri) and "\0" not in uri:
+                out.append(path.parent / unquote(uri))
+        return out
+    except Exception:  # noqa: BLE001 - side_files must never raise: the read itself reports the problem
+        return []
+
+
+def load(path: Path, allow_external: bool = False) -> Asset:
+    """Parse ``path`` (.glb or .gltf) into an :class:`Asset` with every buffer loaded.
+
+    Buffer files are read only inside the model's folder unless ``allow_external``; see
+    :func:`_buffer_file`.
+    """
     try:
         import pygltflib
     except ImportError:  # pragma: no cover - depends on the environment
@@ -293,7 +464,7 @@ def load(path: Path) -> Asset:
         gltf = pygltflib.GLTF2.from_json(json.dumps(doc))
     except Exception as exc:  # pygltflib's decoder raises assorted types on malformed objects
         raise FormatError(f"malformed glTF document ({type(exc).__name__}: {exc})", path) from None
-    buffers = _resolve_buffers(doc, bin_chunk, path)
+    buffers = _resolve_buffers(doc, bin_chunk, path, allow_external)
     asset = Asset(path, doc, gltf, buffers)
     if _MESHOPT in doc.get("extensionsUsed", []):
         asset.decoded = _decode_meshopt(doc, buffers, path, _MESHOPT in doc.get("extensionsRequired", []))

@@ -229,11 +229,15 @@ def _unique_names(asset: Asset, joints: list[int]) -> tuple[str, ...]:
 
 
 def read(path: str | Path, *, skin: str = "", animation: str = "", fps: float = 0.0,
-         sparse: bool = True) -> Clip | KeyframedClip:
-    """Read one skinned animation; see the module docstring and ``docs/formats/gltf.md``."""
+         sparse: bool = True, allow_external: bool = False) -> Clip | KeyframedClip:
+    """Read one skinned animation; see the module docstring and ``docs/formats/gltf.md``.
+
+    Buffer files are read only from the model's folder unless ``allow_external`` (never a FIFO,
+    device or other non-regular file); see ``docs/hardening.md``.
+    """
     path = Path(path)
     try:
-        return _read(path, skin, animation, fps, sparse)
+        return _read(path, skin, animation, fps, sparse, allow_external)
     except FormatError as exc:
         if exc.path is None:
             raise FormatError(exc.message, path) from None
@@ -242,8 +246,9 @@ def read(path: str | Path, *, skin: str = "", animation: str = "", fps: float = 
         raise FormatError(f"the animation does not make a valid clip: {exc}", path) from None
 
 
-def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool) -> Clip | KeyframedClip:
-    asset = load(path)
+def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
+          allow_external: bool) -> Clip | KeyframedClip:
+    asset = load(path, allow_external)
     g = asset.gltf
     skin_i = _pick(g.skins, skin, "skin", asset)
     anim_i = _pick(g.animations, animation, "animation", asset)
