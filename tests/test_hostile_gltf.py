@@ -1,0 +1,331 @@
+"""Hostile .gltf input: buffer URIs that point outside the model's folder or at non-regular files,
+data URIs that disagree with byteLength, JSON nested too deep, integers past int()'s digit limit.
+
+Every case is a one-line FormatError naming the file; nothing blocks (a FIFO) or reads without
+bound (/dev/zero). See docs/hardening.md ("glTF buffer URIs").
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from mocapcompress import conversion
+from mocapcompress.cli import main
+from mocapcompress.errors import FormatError, MocapError
+
+pytest.importorskip("pygltflib")
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "gltf_two_joints.gltf"
+
+
+def _doc() -> tuple[dict[str, Any], bytes]:
+    doc = json.loads(FIXTURE.read_text())
+    blob = base64.b64decode(doc["buffers"][0]["uri"].partition(",")[2])
+    return doc, blob
+
+
+def _model(folder: Path, uri: str | None = "model.bin", name: str = "model.gltf") -> Path:
+    """``folder/name`` with its buffer at ``uri`` (``model.bin`` is written beside it)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    doc, blob = _doc()
+    (folder / "model.bin").write_bytes(blob)
+    if uri is not None:
+        doc["buffers"][0]["uri"] = uri
+    path = folder / name
+    path.write_text(json.dumps(doc, indent=1))
+    return path
+
+
+def _refused(path: Path, pattern: str, **options: Any) -> str:
+    with pytest.raises(FormatError) as info:
+        conversion.read(path, **options)
+    text = str(info.value)
+    assert "\n" not in text
+    assert text.startswith(f"{path}: buffers[0]"), text
+    assert pattern in text, text
+    return text
+
+
+def test_the_model_with_its_bin_reads(tmp_path: Path) -> None:
+    clip = conversion.read(_model(tmp_path / "m"))
+    assert clip.skeleton.names == ("hip", "knee")
+
+
+@pytest.mark.parametrize("uri", ["../secret.bin", "%2e%2e%2fsecret.bin", "..%2Fsecret.bin", "sub/../../secret.bin"])
+def test_a_relative_path_out_of_the_folder_is_refused(tmp_path: Path, uri: str) -> None:
+    _, blob = _doc()
+    (tmp_path / "secret.bin").write_bytes(blob)  # a valid buffer: only the rule refuses it
+    (tmp_path / "m" / "sub").mkdir(parents=True)
+    path = _model(tmp_path / "m", uri)
+    text = _refused(path, "is outside the model's folder")
+    assert f"refusing the uri {uri!r}: {tmp_path / 'secret.bin'}" in text
+    assert "allow_external=true" in text
+
+
+def test_an_absolute_path_is_refused(tmp_path: Path) -> None:
+    _, blob = _doc()
+    (tmp_path / "secret.bin").write_bytes(blob)
+    _refused(_model(tmp_path / "m", str(tmp_path / "secret.bin")), "is outside the model's folder")
+    _refused(_model(tmp_path / "m", "/etc/passwd"), "is outside the model's folder")
+
+
+def test_a_symlink_out_of_the_folder_is_refused(tmp_path: Path) -> None:
+    _, blob = _doc()
+    (tmp_path / "secret.bin").write_bytes(blob)
+    path = _model(tmp_path / "m", "link.bin")
+    (tmp_path / "m" / "link.bin").symlink_to(tmp_path / "secret.bin")
+    _refused(path, f"{tmp_path / 'secret.bin'} is outside the model's folder")
+    # A link inside the folder to a file inside it is fine: real paths are compared.
+    (tmp_path / "m" / "inner.bin").symlink_to(tmp_path / "m" / "model.bin")
+    assert conversion.read(_model(tmp_path / "m", "inner.bin")).num_frames > 0
+
+
+@pytest.mark.parametrize("uri", ["file:///etc/passwd", "FILE:model.bin", "http://x.invalid/a.bin", "c:/a.bin"])
+def test_urls_are_refused(tmp_path: Path, uri: str) -> None:
+    text = _refused(_model(tmp_path / "m", uri), "only a relative path to a file in the model's folder or a data: URI")
+    assert repr(uri) in text
+    _refused(_model(tmp_path / "m", uri), "only a relative path", allow_external=True)
+
+
+@pytest.mark.parametrize("uri", ["/dev/zero", "/dev/null", "/dev/stdin", "/proc/self/fd/0"])
+def test_devices_are_refused_even_with_allow_external(tmp_path: Path, uri: str) -> None:
+    if not os.path.exists(uri):
+        pytest.skip(f"{uri} does not exist here")
+    path = _model(tmp_path / "m", uri)
+    for allow in (False, True):
+        with pytest.raises(FormatError, match=r"buffers\[0\]: refusing the uri .*not a regular file") as info:
+            conversion.read(path, allow_external=allow)
+        assert str(info.value).startswith(f"{path}: ")
+
+
+def test_a_folder_and_an_empty_uri_are_refused(tmp_path: Path) -> None:
+    (tmp_path / "m" / "dir.bin").mkdir(parents=True)
+    _refused(_model(tmp_path / "m", "dir.bin"), "is a folder, not a regular file")
+    _refused(_model(tmp_path / "m", ""), "is a folder, not a regular file")
+
+
+def test_a_nul_byte_is_refused(tmp_path: Path) -> None:
+    _refused(_model(tmp_path / "m", "model.bin\u0000x"), "not a file name")
+
+
+def _read_with_timeout(path: Path, seconds: float = 10.0, **options: Any) -> BaseException | None:
+    """Read ``path`` in a thread; fail if it has not finished in ``seconds`` (a blocked open or read)."""
+    outcome: list[BaseException | None] = []
+
+    def run() -> None:
+        try:
+            conversion.read(path, **options)
+            outcome.append(None)
+        except BaseException as exc:  # noqa: BLE001 - handed to the test
+            outcome.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        # Unblock the thread (open a writer on every FIFO) so the test process can exit.
+        for fifo in path.parent.parent.rglob("*.bin"):
+            if fifo.is_fifo():
+                fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+                os.close(fd)
+        pytest.fail(f"reading {path} blocked for more than {seconds} s")
+    return outcome[0]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="os.mkfifo is not available on this platform")
+@pytest.mark.parametrize("where", ["inside", "outside"])
+@pytest.mark.parametrize("allow", [False, True])
+def test_a_fifo_never_blocks(tmp_path: Path, where: str, allow: bool) -> None:
+    folder = tmp_path / "m"
+    folder.mkdir()
+    fifo = folder / "pipe.bin" if where == "inside" else tmp_path / "pipe.bin"
+    os.mkfifo(fifo)
+    path = _model(folder, "pipe.bin" if where == "inside" else "../pipe.bin")
+    exc = _read_with_timeout(path, allow_external=allow)
+    assert isinstance(exc, FormatError), exc
+    assert str(exc) == (f"{path}: buffers[0]: refusing the uri {fifo.name if where == 'inside' else '../pipe.bin'!r}: "
+                        f"{folder / ('pipe.bin' if where == 'inside' else '../pipe.bin')} is a FIFO, "
+                        "not a regular file")
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="os.mkfifo is not available on this platform")
+def test_a_fifo_never_blocks_the_cli(tmp_path: Path) -> None:
+    """The whole command in a subprocess: a hang would be the subprocess timing out."""
+    os.mkfifo(tmp_path / "pipe.bin")
+    path = _model(tmp_path / "m", "../pipe.bin")
+    proc = subprocess.run([sys.executable, "-m", "mocapcompress", "convert", str(path), str(tmp_path / "out.bvh"),
+                           "-o", "allow_external=true"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert proc.stderr.strip().endswith("is a FIFO, not a regular file"), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out.bvh").exists()
+
+
+def test_allow_external_reads_an_outside_regular_file(tmp_path: Path) -> None:
+    _, blob = _doc()
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "buffer.bin").write_bytes(blob)
+    path = _model(tmp_path / "m", "../shared/buffer.bin")
+    _refused(path, "is outside the model's folder")
+    inside = conversion.read(_model(tmp_path / "ref", "model.bin"))
+    outside = conversion.read(path, allow_external=True)
+    assert (outside.rotations == inside.rotations).all()
+
+
+def test_allow_external_from_the_cli(tmp_path: Path) -> None:
+    _, blob = _doc()
+    (tmp_path / "buffer.bin").write_bytes(blob)
+    path = _model(tmp_path / "m", "../buffer.bin")
+    assert main(["-q", "convert", str(path), str(tmp_path / "out.bvh")]) == 1
+    assert not (tmp_path / "out.bvh").exists()
+    assert main(["-q", "convert", str(path), str(tmp_path / "out.bvh"), "-o", "allow_external=true"]) == 0
+    assert (tmp_path / "out.bvh").is_file()
+
+
+def test_never_more_than_byte_length_is_read(tmp_path: Path) -> None:
+    """A buffer file longer than byteLength is read up to byteLength (a huge file costs nothing extra)."""
+    _, blob = _doc()
+    path = _model(tmp_path / "m")
+    with open(tmp_path / "m" / "model.bin", "ab") as f:
+        f.truncate(len(blob) + (1 << 34))  # a sparse 16 GiB tail
+    from mocapcompress_gltf._container import load
+
+    asset = load(path)
+    assert len(asset.buffers[0]) == len(blob)
+
+
+def test_a_missing_and_a_short_file_keep_their_messages(tmp_path: Path) -> None:
+    _refused(_model(tmp_path / "m", "nope.bin"), "cannot read 'nope.bin' (No such file or directory)")
+    path = _model(tmp_path / "m")
+    (tmp_path / "m" / "model.bin").write_bytes(b"\0" * 8)
+    _refused(path, "is truncated: byteLength")
+
+
+def _data_model(folder: Path, payload_change: Any = None, byte_length: int | None = None) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    doc, blob = _doc()
+    data = payload_change(blob) if payload_change else blob
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(data).decode()
+    if byte_length is not None:
+        doc["buffers"][0]["byteLength"] = byte_length
+    path = folder / "embedded.gltf"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_a_data_uri_must_match_byte_length(tmp_path: Path) -> None:
+    _, blob = _doc()
+    assert conversion.read(_data_model(tmp_path)).num_frames > 0
+    assert conversion.read(_data_model(tmp_path, lambda b: b + b"\0\0")).num_frames > 0  # padding: allowed
+    text = _refused(_data_model(tmp_path, lambda b: b + bytes(1 << 20)), "the data URI holds")
+    assert text.endswith(f"the data URI holds {len(blob) + (1 << 20)} bytes, but byteLength is {len(blob)}")
+    _refused(_data_model(tmp_path, byte_length=1), "the data URI holds")
+    _refused(_data_model(tmp_path, byte_length=2**63), f"is truncated: byteLength {2**63}, but {len(blob)} bytes")
+
+
+def test_a_data_uri_size_is_refused_before_decoding(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import base64 as b64
+
+    def no_decode(*args: Any, **kwargs: Any) -> bytes:
+        raise AssertionError("decoded")
+
+    path = _data_model(tmp_path, lambda b: b * 1000)
+    monkeypatch.setattr(b64, "b64decode", no_decode)
+    _refused(path, "the data URI holds")
+
+
+def _deep_doc(depth: int, where: str = "extras") -> str:
+    doc, _ = _doc()
+    text = json.dumps(doc, indent=1)
+    nest = "[" * depth + "]" * depth
+    return text.replace('"asset": {', '"asset": {\n "extras": {"deep": ' + nest + '},', 1) if where == "extras" else text
+
+
+@pytest.mark.parametrize("depth", [150, 900, 5000, 100_000])
+def test_deep_nesting_is_a_format_error_at_its_line(tmp_path: Path, depth: int) -> None:
+    path = tmp_path / "deep.gltf"
+    path.write_text(_deep_doc(depth))
+    with pytest.raises(FormatError) as info:
+        conversion.read(path)
+    exc = info.value
+    assert exc.message == "glTF JSON: arrays and objects nested more than 100 deep"
+    assert exc.line == 3 and exc.column is not None
+    assert str(exc).startswith(f"{path}:3:")
+
+
+def test_modest_nesting_reads(tmp_path: Path) -> None:
+    path = tmp_path / "ok.gltf"
+    path.write_text(_deep_doc(50))
+    assert conversion.read(path).num_frames > 0
+
+
+def test_a_huge_integer_is_a_format_error_at_its_line(tmp_path: Path) -> None:
+    doc, _ = _doc()
+    text = json.dumps(doc, indent=1).replace('"scene": 0', '"scene": ' + "9" * 4400, 1)
+    path = tmp_path / "huge.gltf"
+    path.write_text(text)
+    line = text[: text.index("9" * 4400)].count("\n") + 1
+    with pytest.raises(FormatError) as info:
+        conversion.read(path)
+    exc = info.value
+    assert "\n" not in str(exc)
+    assert exc.line == line and exc.message.startswith("glTF JSON: an integer of more than ")
+    # A long digit run inside a string is no integer: the read goes on (and the real one is found).
+    text2 = text.replace('"generator": "', '"generator": "' + "1" * 5000, 1)
+    path.write_text(text2)
+    with pytest.raises(FormatError) as info:
+        conversion.read(path)
+    assert info.value.line == line
+
+
+def test_deep_and_huge_in_a_glb(tmp_path: Path) -> None:
+    import struct
+
+    for body in (_deep_doc(5000), json.dumps(_doc()[0]).replace('"scene": 0', '"scene": ' + "9" * 4400)):
+        chunk = body.encode() + b" " * (-len(body) % 4)
+        glb = b"glTF" + struct.pack("<II", 2, 20 + len(chunk)) + struct.pack("<I", len(chunk)) + b"JSON" + chunk
+        path = tmp_path / "x.glb"
+        path.write_bytes(glb)
+        with pytest.raises(FormatError, match=r"GLB JSON chunk: (arrays and objects nested|an integer of more)"):
+            conversion.read(path)
+
+
+def test_the_bin_is_a_side_file(tmp_path: Path) -> None:
+    from mocapcompress.host.registry import get_registry
+
+    path = _model(tmp_path / "m", "model%20data.bin")
+    (tmp_path / "m" / "model.bin").rename(tmp_path / "m" / "model data.bin")
+    reader = get_registry().reader_for(path).item
+    assert reader.name == "gltf" and reader.side_files is not None
+    assert list(reader.side_files(path)) == [tmp_path / "m" / "model data.bin"]
+    assert list(reader.side_files(_data_model(tmp_path / "e"))) == []
+    assert list(reader.side_files(tmp_path / "nope.gltf")) == []  # never raises
+    (tmp_path / "junk.gltf").write_bytes(b"\xff{[")
+    assert list(reader.side_files(tmp_path / "junk.gltf")) == []
+
+
+def test_a_conversion_never_overwrites_the_bin(tmp_path: Path) -> None:
+    path = _model(tmp_path / "m")
+    bin_file = tmp_path / "m" / "model.bin"
+    before = bin_file.read_bytes()
+    with pytest.raises(MocapError, match="refusing to write the output onto the input file"):
+        conversion.convert(path, bin_file, to_format="gltf")
+    assert bin_file.read_bytes() == before
+    # An output whose own .bin would be the input's buffer.
+    other = _model(tmp_path / "n", "out.bin")
+    (tmp_path / "n" / "out.bin").write_bytes(before)
+    with pytest.raises(MocapError, match="refusing to write the output onto the input file"):
+        conversion.convert(other, tmp_path / "n" / "out.gltf")
+    assert (tmp_path / "n" / "out.bin").read_bytes() == before
+    assert not (tmp_path / "n" / "out.gltf").exists()
+    assert main(["-q", "convert", str(path), str(bin_file), "--to", "gltf"]) == 1
+    assert bin_file.read_bytes() == before
