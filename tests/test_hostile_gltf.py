@@ -243,11 +243,11 @@ def test_a_data_uri_size_is_refused_before_decoding(tmp_path: Path, monkeypatch:
     _refused(path, "the data URI holds")
 
 
-def _deep_doc(depth: int, where: str = "extras") -> str:
+def _deep_doc(depth: int) -> str:
+    """The fixture with ``depth`` nested arrays in asset.extras, on line 3."""
     doc, _ = _doc()
-    text = json.dumps(doc, indent=1)
     nest = "[" * depth + "]" * depth
-    return text.replace('"asset": {', '"asset": {\n "extras": {"deep": ' + nest + '},', 1) if where == "extras" else text
+    return json.dumps(doc, indent=1).replace('"asset": {', '"asset": {\n "extras": {"deep": ' + nest + '},', 1)
 
 
 @pytest.mark.parametrize("depth", [150, 900, 5000, 100_000])
