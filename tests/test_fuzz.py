@@ -331,7 +331,7 @@ def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
         for c in seed.companions:
             shutil.copyfile(c, folder / c.name)
         target = folder / seed.path.name
-        target.write_bytes(mutate(seed.path.read_bytes(), ops, hostile=seed.fmt != "gltf"))
+        target.write_bytes(mutate(seed.path.read_bytes(), ops))
         primary = folder / seed.reads if seed.reads else target
         before = sorted(os.listdir(folder))
         outside_before = sorted(os.listdir(Path(tmp)))
