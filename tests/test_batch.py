@@ -81,8 +81,8 @@ def test_real_and_broken_files(shared_data: Path, tmp_path: Path) -> None:
         (lib / rel).write_bytes(data)
     out = tmp_path / "out"
     err = io.StringIO()
-    code = main_batch([str(lib), "--out", str(out), "--to", "bvh", "-j", "2",
-                       "--report", str(tmp_path / "report.json")], io.StringIO(), err)
+    code = main_batch([str(lib), "--out", str(out), "--to", "bvh", "-j", "2", "--compress-option", "fit=false",
+                       "--report", str(tmp_path / "report.json")], io.StringIO(), err)  # original poses, checked below
     assert code == 1
 
     results = {Path(r["src"]).relative_to(lib).as_posix(): r for r in json.loads((tmp_path / "report.json").read_text())["results"]}

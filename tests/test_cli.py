@@ -131,7 +131,7 @@ def test_formats_options_lists_the_host_compression_options(capsys: pytest.Captu
     out = capsys.readouterr().out
     assert "dense=False (bool)" in out  # a writer's own option
     tail = out.split("options the host takes for every compressor")[1]
-    for key in ("ratio", "tolerance", "fit=False", "interpolation='linear'", "contacts=False"):
+    for key in ("ratio", "tolerance", "fit=True", "interpolation='linear'", "contacts=False"):
         assert key in tail
 
 

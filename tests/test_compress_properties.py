@@ -42,7 +42,7 @@ def _snapshot(clip: Clip) -> tuple[np.ndarray, np.ndarray, dict]:
 @SETTINGS
 @given(clip=clips(), method=st.sampled_from(METHODS))
 def test_keys_span_the_clip_strictly_increasing(clip, method):
-    kclip, stats = mc.compress(clip, method)
+    kclip, stats = mc.compress(clip, method, fit=False)  # the key values checked below are the original poses
     keys = kclip.keys
     assert keys[0] == 0 and keys[-1] == clip.num_frames - 1
     assert np.all(np.diff(keys) > 0)

@@ -95,10 +95,11 @@ def test_still_channels_stay_exact_and_scales_fit() -> None:
 
 def test_compress_option_fit_is_recorded_and_helps() -> None:
     clip = make_clip(frames=200, fps=60)
-    plain, s0 = mc.compress(clip, ratio=0.05)
-    fitted, s1 = mc.compress(clip, ratio=0.05, fit="true")
+    plain, s0 = mc.compress(clip, ratio=0.05, fit="false")
+    fitted, s1 = mc.compress(clip, ratio=0.05)  # fitted values are the default
     np.testing.assert_array_equal(plain.keys, fitted.keys)
-    assert fitted.metadata["compress:params"]["fit"] is True
+    assert plain.metadata["compress:params"]["fit"] is False  # a non-default choice is recorded
+    assert "fit" not in fitted.metadata["compress:params"]
     assert s1.mean_error < s0.mean_error
 
 

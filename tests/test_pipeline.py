@@ -77,7 +77,7 @@ def test_settings_from_keywords_and_settings_object_compress_the_same():
     b, sb = mc.compress(clip, "saliency", tolerance="1%", fit=True, sigma=0.04)
     np.testing.assert_array_equal(a.keys, b.keys)
     assert sa == sb
-    assert a.metadata["compress:params"] == {**settings.method_options, "tolerance": "1%", "fit": True}
+    assert a.metadata["compress:params"] == {**settings.method_options, "tolerance": "1%"}  # fit=true: the default
 
 
 @pytest.mark.parametrize("options,message", [

@@ -152,6 +152,13 @@ def test_error_curves_are_the_reconstruction_errors_at_one_budget(clip, budget) 
         np.testing.assert_allclose(got.max_error, err.max(axis=1))
         np.testing.assert_allclose(got.mean_error, err.mean(axis=1))
         assert got.max_error.max() == pytest.approx(stats.max_error_cm)
+
+
+
+def test_error_curves_are_zero_at_the_keys_with_the_original_poses(clip) -> None:
+    data = error_data(clip, ["saliency", "uniform"], num_keys=15, options={"saliency": {"fit": False},
+                                                                          "uniform": {"fit": False}})
+    for got in data.methods:
         np.testing.assert_allclose(got.max_error[got.keys], 0.0, atol=1e-9)
 
 
@@ -179,7 +186,7 @@ def test_pick_poses_spreads_and_keeps_the_ends() -> None:
 
 
 def test_poses_are_the_original_world_positions_at_the_keys(clip) -> None:
-    kclip, _ = compress(clip)
+    kclip, _ = compress(clip, fit=False)
     data = poses_data(kclip, limit=5)
     assert data.frames.size == 5
     np.testing.assert_array_equal(data.keys, kclip.keys)

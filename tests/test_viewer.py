@@ -166,7 +166,7 @@ def test_view_cli_errors_are_one_line(tmp_path):
 
 def test_error_is_distance_to_the_reconstruction():
     clip = make_clip(frames=40)
-    kclip, _ = mc.compress(clip, ratio=0.2)
+    kclip, _ = mc.compress(clip, ratio=0.2, fit=False)  # original poses at the keys: zero error there
     vc = prepare_clip(clip, kclip, "x")
     a = mc.kinematics.world_positions(clip)
     b = mc.kinematics.world_positions(kclip.sample())

@@ -177,6 +177,8 @@ def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **me
     keys = np.asarray(keys, np.int64)
     F, J = clip.num_frames, clip.num_joints
     K = keys.size
+    if K == F:  # every frame a key: the original poses are the exact fit (a solve would add round-off)
+        return clip.keyframed(keys, **metadata)
     B = linear_basis(keys, F)
     tr = solve_normal(B, clip.translations.reshape(F, J * 3)).reshape(K, J, 3)
     sc = None if clip.scales is None else solve_normal(B, clip.scales.reshape(F, J * 3)).reshape(K, J, 3)

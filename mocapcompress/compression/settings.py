@@ -29,7 +29,7 @@ DEFAULT_METHOD = "saliency"
 #: The host's budget modes, for every compressor; at most one is given.
 BUDGET_OPTIONS = ("ratio", "num_keys", "tolerance")
 #: The host's post-selection options (``docs/beyond.md``), for every compressor, with their defaults.
-STAGE_OPTIONS: dict[str, Any] = {"fit": False, "refine": False, "interpolation": "linear", "contacts": False,
+STAGE_OPTIONS: dict[str, Any] = {"fit": True, "refine": False, "interpolation": "linear", "contacts": False,
                                  "slide_tolerance": "0.5%", "steps": True, "error_cap": "15%"}
 
 _TOL = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(mm|cm|m|%|units?)?\s*$")
@@ -131,7 +131,7 @@ class CompressionSettings:
     tolerance : Tolerance or None
         With ``budget="tolerance"``: largest world joint error at any frame.
     fit : bool
-        Optimised key values instead of the original poses.
+        Optimised key values (the default: lower error at the same bytes); false stores the original poses.
     refine : bool
         Error-driven key placement at the same count.
     interpolation : {"linear", "cubic"}
@@ -151,7 +151,7 @@ class CompressionSettings:
     ratio: float | None = None
     num_keys: int | None = None
     tolerance: Tolerance | None = None
-    fit: bool = False
+    fit: bool = True
     refine: bool = False
     interpolation: Literal["linear", "cubic"] = "linear"
     contacts: bool = False
@@ -223,7 +223,7 @@ class CompressionSettings:
             ratio=ratio,
             num_keys=num_keys,
             tolerance=tolerance,
-            fit=parse_bool(stage.get("fit", False), "fit"),
+            fit=parse_bool(stage.get("fit", STAGE_OPTIONS["fit"]), "fit"),
             refine=parse_bool(stage.get("refine", False), "refine"),
             interpolation="cubic" if interpolation == "cubic" else "linear",
             contacts=parse_bool(stage.get("contacts", False), "contacts"),
