@@ -126,8 +126,7 @@ def _real_seeds() -> dict[str, list[Seed]]:
 GARBAGE = [b"nan", b"NaN", b"inf", b"-inf", b"1e308", b"-1e308", b"1e400", b"1e-320", b"0", b"-0", b"-1",
            b"-999999", b"99999999999999999999", b"9223372036854775808", b"abc", b"", b"1.2.3", b"0x10",
            b"+", b"-", b"1e", b".", b"1,5", b"\xff\xfe"]
-#: Garbage for the readers hardened against hostile input (not yet the glTF reader: its rewrite is
-#: in progress; docs/hardening.md lists what it still needs).
+#: Garbage for the readers hardened against hostile input (every reader, glTF included).
 HOSTILE_GARBAGE = [*GARBAGE,
            # extreme floats and huge timelines (a frame count, a last time sample, a sidecar's source_frames)
            b"1e30", b"-1e30", b"1e300", b"1e12", b"1000000000000", b"999999999", b"1000000000", b"3.4e38",
