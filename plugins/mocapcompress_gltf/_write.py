@@ -780,15 +780,15 @@ def encode(
     _check_finite(kclip)
     build_clip = functools.partial(build, kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize,
                                    channel_tolerance=channel_tolerance, meshopt=meshopt)
-    extra: dict[str, Any] = {}
     if size_ratio:
         dense_bytes = _dense_estimate(kclip, unit_scale, mesh, quantize, suffix, embed, bin_name)
-        # The record changes the file's own size: iterate to the fixed point (a few bytes move).
+        # The record changes the file's own size: iterate to the fixed point (a few bytes move). Only
+        # asset.extras changes between rounds, so the file is built once (key thinning is the costly part).
         size = 0
+        g, d, info = build_clip(extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": dense_bytes, "ratio": None}})
         for _ in range(_MAX_SIZE_ITERATIONS):
-            extra = {"mocapcompress:size": {"bytes": size, "dense_bytes": dense_bytes,
-                                            "ratio": dense_bytes / size if size else None}}
-            g, d, info = build_clip(extra=extra)
+            g.asset.extras["mocapcompress:size"] = {"bytes": size, "dense_bytes": dense_bytes,
+                                                    "ratio": dense_bytes / size if size else None}
             main, side = _serialise(g, d, suffix, embed, bin_name)
             new = len(main) + (len(side) if side is not None else 0)
             if new == size:
