@@ -19,6 +19,9 @@ from mocapcompress.host.options import resolve_options
 from mocapcompress.host.registry import get_registry
 from mocapcompress.metrics import CompressionStats, measure
 from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.orientation import reorient
+from mocapcompress.trim import trim
+from mocapcompress.units import settle_unit
 
 __all__ = ["read", "write", "convert", "Conversion", "to_keyframed"]
 
@@ -26,11 +29,16 @@ PathLike = str | os.PathLike[str]
 
 
 class Conversion(NamedTuple):
-    """What :func:`convert` did: its stats, the files it wrote and the files it read."""
+    """What :func:`convert` did: its stats, the files it wrote and the files it read.
+
+    ``animations`` has one ``(name, stats)`` pair per animation written, in
+    file order, when the input held several (``stats`` is the first's).
+    """
 
     stats: CompressionStats | None
     outputs: tuple[Path, ...]
     inputs: tuple[Path, ...]
+    animations: tuple[tuple[str, CompressionStats | None], ...] = ()
 
 
 def read(path: PathLike, format: str | None = None, **options: Any) -> Clip | KeyframedClip:
@@ -49,7 +57,9 @@ def read(path: PathLike, format: str | None = None, **options: Any) -> Clip | Ke
     Clip or KeyframedClip
         Formats that store sparse keys (sparse BVH with its sidecar, USD time
         samples) come back as a :class:`KeyframedClip`; call ``.sample()`` for
-        the dense clip.
+        the dense clip. ``metadata["unit"]`` is always set: by the file, by a
+        reader option (``unit=``), or guessed (``metadata["unit:source"]``
+        says which, :func:`mocapcompress.units.settle_unit`).
     """
     path = Path(path)
     return _read_with(_reader_for(path, format), path, options)
@@ -76,7 +86,7 @@ def _read_with(reader: Reader, path: Path, options: dict[str, Any]) -> Clip | Ke
     _replay(path, caught)
     if isinstance(clip, KeyframedClip):
         _check_keys_finite(path, clip)
-    return clip
+    return settle_unit(clip)  # the one unit decision: every writer and metric after this uses it
 
 
 def _replay(path: Path, caught: list[warnings.WarningMessage]) -> None:
@@ -176,17 +186,24 @@ def write(path: PathLike, clip: Clip | KeyframedClip, format: str | None = None,
 
 
 def _write(path: Path, clip: Clip | KeyframedClip, format: str | None, inputs: tuple[Path, ...],
-           options: dict[str, Any]) -> list[Path]:
-    """:func:`write`, refusing to replace any of ``inputs`` with an output or side file."""
+           options: dict[str, Any], others: tuple[KeyframedClip, ...] = ()) -> list[Path]:
+    """:func:`write`, refusing to replace any of ``inputs`` with an output or side file.
+
+    ``others`` are further animations for a writer with ``many_animations``.
+    """
     provided = get_registry().writer_for(path, format)
     writer = provided.item
     opts = resolve_options(f"writer {writer.name!r}", writer.options, options)
     if not path.parent.is_dir():
         raise MocapError(f"{path}: the folder {path.parent} does not exist")
-    kclip = to_keyframed(clip)
+    takes = [_for_writer(k, writer.up_axis) for k in (clip, *others)]
+    if len(takes) > 1:
+        if not writer.many_animations:
+            raise MocapError(f"{path}: writer {writer.name!r} holds one animation, {len(takes)} were given")
+        opts["others"] = tuple(takes[1:])
     stage = _GuardedStage(inputs)
     try:
-        writer.write(path, kclip, stage=stage, **opts)
+        writer.write(path, takes[0], stage=stage, **opts)
         written = stage.targets
         stage.commit(last=path)  # side files first: the main file never appears without them
     except OSError as exc:
@@ -200,6 +217,12 @@ def _write(path: Path, clip: Clip | KeyframedClip, format: str | None, inputs: t
     return written
 
 
+def _for_writer(clip: Clip | KeyframedClip, up_axis: str | None) -> KeyframedClip:
+    """The sparse clip a writer gets: its unit settled, turned to the format's up axis if it has one."""
+    kclip = to_keyframed(settle_unit(clip))
+    return kclip if up_axis is None else reorient(kclip, up_axis)
+
+
 def convert(
     src: PathLike,
     dst: PathLike,
@@ -210,12 +233,18 @@ def convert(
     read_options: dict[str, Any] | None = None,
     write_options: dict[str, Any] | None = None,
     report: PathLike | None = None,
+    frames: tuple[int, int] | None = None,
+    skip_rest_pose: bool = False,
     **compress_options: Any,
 ) -> Conversion:
     """Read ``src``, compress it and write ``dst``.
 
     A sparse input (a :class:`KeyframedClip`) keeps its own keys unless a
-    ``method`` (or budget option) is given.
+    ``method`` (or budget option) is given, or its keys are every frame (a
+    dense clip stored as keys, not a compression). An input holding several
+    animations (glTF, USD) has each compressed on its own; a writer that holds
+    one animation gets the first (or the reader's ``animation=`` option's),
+    with a warning that names the others.
 
     Parameters
     ----------
@@ -227,6 +256,10 @@ def convert(
         Also write the saliency and error plots of this conversion there
         (``.png``, ``.svg``, ``.pdf``, or ``.html`` with the images embedded;
         needs the ``plot`` extra). Checked before any work is done.
+    frames : (int, int), optional
+        Keep frames ``START..END`` only (inclusive, 0-based), see :func:`mocapcompress.trim.trim`.
+    skip_rest_pose : bool
+        Drop a leading rest (T-) pose frame when the clip has one.
 
     Returns
     -------
@@ -243,23 +276,49 @@ def convert(
 
         check_report_path(report)
     settings = settings_of(method, compress_options)  # a bad option fails before any file is read
+    writer = get_registry().writer_for(dst, to_format).item  # an unknown output format fails before the reading
     reader = _reader_for(src, from_format)  # once: content sniffing reads the file's head
-    clip = _read_with(reader, src, dict(read_options or {}))
-    stats: CompressionStats | None = None
-    if isinstance(clip, KeyframedClip) and method is None and not compress_options:
-        kclip = clip
-    else:
-        kclip, stats = compress(clip, settings)
-        kclip = _with_stats(kclip, stats, src)
-    inputs = _input_files(src, reader, dict(read_options or {}))
-    outputs = _write(dst, kclip, to_format, inputs, dict(write_options or {}))
+    read_opts = dict(read_options or {})
+    takes = _takes(reader, src, read_opts, writer.many_animations)
+    keep_keys = method is None and not compress_options
+    done: list[tuple[str, Clip | KeyframedClip, KeyframedClip, CompressionStats | None]] = []
+    for name, opts in takes:
+        clip = trim(_read_with(reader, src, opts), frames=frames, skip_rest_pose=skip_rest_pose)
+        stats: CompressionStats | None = None
+        if isinstance(clip, KeyframedClip) and keep_keys and clip.num_keys < clip.num_frames:
+            kclip = clip
+        else:
+            kclip, stats = compress(clip, settings)
+            kclip = _with_stats(kclip, stats, src)
+        done.append((name, clip, kclip, stats))
+    inputs = _input_files(src, reader, read_opts)
+    _, clip, kclip, stats = done[0]
+    others = tuple(k for _, _, k, _ in done[1:])
+    outputs = _write(dst, kclip, to_format, inputs, dict(write_options or {}), others)
     if report is not None:
         from mocapcompress.plot.report import write_report
 
         if stats is None:  # a sparse input passed through: measure it against its own reconstruction
             stats = measure(kclip.sample(), kclip, method=str(kclip.metadata.get("compress:method", "input keys")))
         write_report(report, clip, kclip, stats)
-    return Conversion(stats, tuple(outputs), tuple(p for p in inputs if p.exists()))
+    animations = tuple((name, s) for name, _, _, s in done) if len(done) > 1 else ()
+    return Conversion(stats, tuple(outputs), tuple(p for p in inputs if p.exists()), animations)
+
+
+def _takes(reader: Reader, src: Path, options: dict[str, Any], many: bool) -> list[tuple[str, dict[str, Any]]]:
+    """``(name, read options)`` for each animation of ``src`` to convert: all of them when the reader lists
+    several, no ``animation`` option was given and the writer holds several; else the one the options name."""
+    if reader.animations is None or options.get("animation") not in (None, ""):
+        return [("", options)]
+    names = list(reader.animations(src, **{k: v for k, v in options.items() if k != "animation"}))
+    if len(names) <= 1:
+        return [("", options)]
+    if not many:
+        listed = ", ".join(repr(n) for n in names)
+        warnings.warn(f"{src}: holds {len(names)} animations ({listed}); the output format holds one, so only "
+                      f"the first is written (choose another with -o animation=NAME)", stacklevel=3)
+        return [(names[0], {**options, "animation": "0"})]
+    return [(name, {**options, "animation": str(i)}) for i, name in enumerate(names)]
 
 
 def _with_stats(kclip: KeyframedClip, stats: CompressionStats, src: Path) -> KeyframedClip:

@@ -14,7 +14,7 @@ import numpy as np
 from mocapcompress import kinematics
 from mocapcompress.model import Clip, KeyframedClip
 
-__all__ = ["HUMAN_HEIGHT_M", "COMMON_UNITS", "known_unit", "guess_unit"]
+__all__ = ["HUMAN_HEIGHT_M", "COMMON_UNITS", "UNIT_SOURCES", "known_unit", "guess_unit", "settle_unit"]
 
 #: Height assumed for a skeleton whose unit is unknown (an adult human).
 HUMAN_HEIGHT_M = 1.7
@@ -74,3 +74,25 @@ def guess_unit(clip: Clip | KeyframedClip) -> tuple[float, str]:
         return s, f"heuristic: unit unknown, figure {h:.4g} units tall taken as {name} ({h * s:.3g} m)"
     s = HUMAN_HEIGHT_M / h
     return s, f"heuristic: unit unknown, figure {h:.4g} units tall scaled to {HUMAN_HEIGHT_M} m"
+
+
+#: Where a clip's ``metadata["unit"]`` came from, in ``metadata["unit:source"]``.
+UNIT_SOURCES = ("file", "user", "guess")
+
+
+def settle_unit(clip: Clip | KeyframedClip) -> Clip | KeyframedClip:
+    """``clip`` with its one unit decision made: the unit it has, or :func:`guess_unit`'s, reported as a guess.
+
+    Sets ``metadata["unit"]`` (metres per scene unit), ``metadata["unit:source"]``
+    (one of :data:`UNIT_SOURCES`) and ``metadata["unit:how"]`` (a sentence).
+    A clip that has a unit keeps it; ``unit:source`` defaults to ``"file"``.
+    """
+    from dataclasses import replace
+
+    unit = known_unit(clip)
+    if unit is not None:
+        if clip.metadata.get("unit:source") in UNIT_SOURCES:
+            return clip
+        return replace(clip, metadata={**clip.metadata, "unit:source": "file"})
+    scale, how = guess_unit(clip)
+    return replace(clip, metadata={**clip.metadata, "unit": scale, "unit:source": "guess", "unit:how": how})

@@ -71,6 +71,17 @@ class Reader:
     this format; it must be cheap and never raise. ``side_files(path)`` lists
     the other files a read of ``path`` may open (a sidecar, a skeleton), so the
     host never lets a conversion overwrite them.
+
+    A format that holds several animations of one skeleton (glTF, USD) lists
+    their names, in file order, with ``animations(path, **options)``; its
+    ``read`` then takes an ``animation`` option (a name or an index) and puts
+    the name it read in ``metadata["animation"]``. ``convert`` compresses each
+    animation on its own and hands them all to a writer that takes several.
+
+    The clip ``read`` returns may say which way is up (``metadata["up_axis"]``
+    and ``"up_axis:source"``, see :mod:`mocapcompress.orientation`) and what
+    a scene unit is (``metadata["unit"]`` and ``"unit:source"``, see
+    :mod:`mocapcompress.units`); the host guesses the unit when it does not.
     """
 
     name: str
@@ -80,6 +91,7 @@ class Reader:
     options: Mapping[str, Option] = field(default_factory=dict)
     description: str = ""
     side_files: Callable[[Path], Sequence[Path]] | None = None
+    animations: Callable[..., Sequence[str]] | None = None
 
 
 @dataclass(frozen=True)
@@ -95,6 +107,13 @@ class Writer:
     So a failed write never leaves a partial file, and an existing output is
     only ever replaced by a complete one. Content that names a side file
     (a glTF buffer URI) uses the final name.
+
+    ``up_axis`` is the axis the format is up along by definition (glTF:
+    ``"Y"``); the host turns every clip to it (rotating the roots, see
+    :func:`mocapcompress.orientation.reorient`) before ``write`` sees it.
+    A writer that sets ``many_animations`` also gets ``others=``, a tuple of
+    further :class:`~mocapcompress.model.KeyframedClip` of the same skeleton
+    (each named by ``metadata["animation"]``), when the input held several.
     """
 
     name: str
@@ -102,6 +121,8 @@ class Writer:
     write: Callable[..., None]
     options: Mapping[str, Option] = field(default_factory=dict)
     description: str = ""
+    up_axis: str | None = None
+    many_animations: bool = False
 
 
 @dataclass(frozen=True)

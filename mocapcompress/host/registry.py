@@ -6,7 +6,7 @@ sniffing of the first bytes (readers only), else
 :class:`~mocapcompress.errors.UnknownFormatError` listing what exists.
 
 Calls into plugin code are attributed to their plugin: the registry hands out
-descriptors whose ``read``, ``side_files``, ``write``, ``select`` and ``rank``
+descriptors whose ``read``, ``side_files``, ``animations``, ``write``, ``select`` and ``rank``
 turn an unexpected exception into a :class:`~mocapcompress.errors.PluginError`
 naming the plugin and its version (see :class:`PluginCall`).
 """
@@ -92,6 +92,8 @@ def _guarded(item: D, label: str) -> D:
         changes["read"] = PluginCall(item.read, label, returns=(Clip, KeyframedClip), what=f"reader {item.name!r}")
         if item.side_files is not None:
             changes["side_files"] = PluginCall(item.side_files, label)
+        if item.animations is not None:
+            changes["animations"] = PluginCall(item.animations, label)
     elif isinstance(item, Writer):
         changes["write"] = PluginCall(item.write, label)
     else:

@@ -56,7 +56,8 @@ def _metadata(asf: Asf) -> dict[str, object]:
     return {
         # CMU ASF lengths are inches times the :units length multiplier (0.45).
         "unit": INCH / length,
-        "unit:source": f"ASF length {length:g}: 1 unit = 1/{length:g} inch",
+        "unit:source": "file",
+        "unit:how": f"ASF length {length:g}: 1 unit = 1/{length:g} inch",
         "asf:name": asf.name,
         "asf:version": asf.version,
         "asf:units": dict(asf.units),
