@@ -106,6 +106,7 @@ def mocap_writers() -> list[Writer]:
             extensions=(".glb", ".gltf"),
             write=_write_file,
             options=WRITER_OPTIONS,
+            up_axis="Y",  # glTF is +Y up by definition: the host turns a Z-up clip's roots before writing
             description="glTF 2.0 skinned figure with a sparse LINEAR animation (.glb, or .gltf with .bin)",
         )
     ]
