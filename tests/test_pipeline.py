@@ -127,3 +127,14 @@ def test_a_stage_is_one_function_and_one_line(monkeypatch):
     monkeypatch.setattr(pipeline, "STAGES", (*pipeline.STAGES, key_frame_100))
     kclip, stats = mc.compress(clip)
     assert 100 in kclip.keys and stats.num_keys == plain.num_keys + 1
+
+
+def test_a_metric_tolerance_on_a_guessed_unit_warns_once_and_uses_it():
+    clip = make_clip(frames=120, seed=3).with_metadata(unit=0.01, **{"unit:source": "guess", "unit:how": "by test"})
+    with pytest.warns(UserWarning, match=r"guessed unit \(by test\).*-o unit=") as caught:
+        guessed, _ = mc.compress(clip, tolerance="1cm")
+    assert len([w for w in caught if "guessed unit" in str(w.message)]) == 1
+    # The guess is used, exactly as a declared unit would be: 1 cm at 0.01 m per unit is 1 scene unit.
+    declared, _ = mc.compress(clip.with_metadata(**{"unit:source": "user"}), tolerance="1cm")
+    assert np.array_equal(guessed.keys, declared.keys)
+    assert np.array_equal(declared.keys, mc.compress(clip, tolerance=1.0)[0].keys)

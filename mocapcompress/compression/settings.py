@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -83,6 +84,11 @@ class Tolerance:
         ------
         OptionError
             For a metric bound on a clip whose unit is unknown.
+
+        Warns
+        -----
+        UserWarning
+            For a metric bound on a clip whose unit was guessed (``metadata["unit:source"] == "guess"``).
         """
         if self.unit == "%":
             return self.number / 100.0 * reference.body_height
@@ -92,6 +98,11 @@ class Tolerance:
                     f"{self.what} {self.given!r} is in {self.unit} but the clip's unit is unknown; "
                     f"give it in % of body height or in scene units"
                 )
+            meta = reference.clip.metadata
+            if meta.get("unit:source") == "guess":
+                # Usable (the guess is what every writer uses too) but not a measurement: say so once, one line.
+                warnings.warn(f"{self.what} {self.given!r} rests on a guessed unit ({meta.get('unit:how', 'guessed')});"
+                              f" declare the file's unit with -o unit=cm|mm|m|inch|NUMBER", stacklevel=2)
             return self.number * _METRES[self.unit] / reference.unit
         return self.number
 
