@@ -106,9 +106,15 @@ def test_sparse_samples_come_in_as_keys(shared_data: Path) -> None:
 def test_unit_and_up_axis_metadata(shared_data: Path) -> None:
     z_up = mc.read(shared_data / "usd" / "assimp_simple-skin-animation-test.usda")
     assert z_up.metadata["usd:upAxis"] == "Z" and z_up.metadata["unit"] == 1.0
+    # The host's conventions (mocapcompress.orientation, units.settle_unit): both declared by the stage.
+    assert z_up.metadata["up_axis"] == "Z" and z_up.metadata["up_axis:source"] == "file"
+    assert z_up.metadata["unit:source"] == "file"
+    y_up = mc.read(shared_data / "usd" / "CesiumMan.usdz")
+    assert y_up.metadata["up_axis"] == "Y" and y_up.metadata["up_axis:source"] == "file"
     unauthored = mc.read(shared_data / "usd" / "openusd_usdview_arm.usda")
     # metersPerUnit not authored: USD's own fallback, centimetres.
     assert unauthored.metadata["unit"] == 0.01 and unauthored.metadata["usd:metersPerUnitAuthored"] is False
+    assert unauthored.metadata["unit:source"] == "file"  # USD's fallback is the format's rule, not a guess
 
 
 @pytest.mark.realdata

@@ -459,10 +459,15 @@ def _read_skeleton(
         rest_r,
         is_end=_end_flags(skel, joint_paths),
     )
+    up_axis = str(px["UsdGeom"].GetStageUpAxis(stage))
     metadata = {
         "unit": float(px["UsdGeom"].GetStageMetersPerUnit(stage)),
+        # USD declares both (metersPerUnit falls back to its documented 0.01 when unauthored: still the file's).
+        "unit:source": "file",
+        "up_axis": up_axis,
+        "up_axis:source": "file",
         "source": Path(path).name,
-        "usd:upAxis": str(px["UsdGeom"].GetStageUpAxis(stage)),
+        "usd:upAxis": up_axis,  # kept for readers of older metadata
         "usd:metersPerUnitAuthored": bool(stage.HasAuthoredMetadata("metersPerUnit")),
         "usd:skeleton": str(skel.GetPath()),
         "usd:animation": str(anim.GetPrim().GetPath()),
