@@ -192,7 +192,8 @@ def test_poses_are_the_original_world_positions_at_the_keys(clip) -> None:
     np.testing.assert_array_equal(data.keys, kclip.keys)
     np.testing.assert_allclose(data.positions, kinematics.world_positions(clip)[data.frames], atol=1e-9)
     assert (data.up, data.front, data.side) == (1, (0, 1), (2, 1))
-    z = poses_data(kclip.__class__(**{**kclip.__dict__, "metadata": {"usd:upAxis": "Z"}}), limit=3)
-    assert (z.up, z.front, z.side) == (2, (0, 2), (1, 2))
+    for meta in ({"up_axis": "Z"}, {"usd:upAxis": "Z"}):
+        z = poses_data(kclip.__class__(**{**kclip.__dict__, "metadata": meta}), limit=3)
+        assert (z.up, z.front, z.side) == (2, (0, 2), (1, 2))
     with pytest.raises(OptionError, match="up axis"):
         poses_data(kclip, up_axis="X")

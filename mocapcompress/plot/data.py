@@ -392,14 +392,16 @@ def poses_data(kclip: KeyframedClip, limit: int = 12, up_axis: str | None = None
     limit : int
         Most poses shown, see :func:`pick_poses`.
     up_axis : {"Y", "Z"}, optional
-        Default: the clip's ``usd:upAxis`` metadata, else Y.
+        Default: the clip's own (``metadata["up_axis"]``, see
+        :func:`mocapcompress.orientation.up_axis_of`; the older ``usd:upAxis``
+        is still honoured), else Y.
 
     Notes
     -----
     Y-up: the front view looks along -Z (X right, Y up), the side view along
     X (Z right). Z-up: front along Y (X right, Z up), side along X (Y right).
     """
-    axis = (up_axis or str(kclip.metadata.get("usd:upAxis", "Y"))).upper()
+    axis = (up_axis or str(kclip.metadata.get("up_axis", kclip.metadata.get("usd:upAxis", "Y")))).upper()
     if axis not in ("Y", "Z"):
         raise OptionError(f"up axis {axis!r} must be Y or Z")
     frames = pick_poses(kclip.keys, limit)
