@@ -174,6 +174,19 @@ def test_error_is_distance_to_the_reconstruction():
     np.testing.assert_allclose(vc.error[kclip.keys], 0, atol=1e-9)
 
 
+def test_a_z_up_clip_is_shown_standing_like_its_glb():
+    from mocapcompress.orientation import reorient
+
+    upright = make_clip(frames=40).with_metadata(unit=0.01)
+    lying = reorient(upright, "Z")  # the same motion in a Z-up world
+    kclip, _ = mc.compress(lying, ratio=0.2, fit=False)
+    shown = prepare_clip(lying, kclip, "z")
+    expected = prepare_clip(upright, reorient(kclip, "Y"), "y")
+    np.testing.assert_allclose(shown.original, expected.original, atol=1e-5)
+    np.testing.assert_allclose(shown.key_positions, expected.key_positions, atol=1e-5)
+    assert shown.glb == expected.glb
+
+
 # --- in the browser -------------------------------------------------------------------------
 
 

@@ -40,6 +40,7 @@ from mocapcompress.errors import MocapError
 from mocapcompress.host.registry import get_registry
 from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.orientation import reorient
 
 __all__ = ["ViewerClip", "build_page", "prepare", "prepare_clip", "three_version", "write_page"]
 
@@ -216,7 +217,9 @@ def prepare_clip(original: Clip | KeyframedClip, kclip: KeyframedClip, name: str
     info : dict, optional
         Shown beside the player (method, stats).
     """
-    dense = _dense(original)
+    # The page is Y-up, as the glb is (its writer turns a Z-up clip): turn the positions shown beside it alike.
+    dense = reorient(_dense(original), "Y")
+    kclip = reorient(kclip, "Y")
     _check_pair(dense, kclip)
     glb, scale = _encode_glb(kclip)
     orig = kinematics.world_positions(dense)
@@ -254,13 +257,17 @@ def _read_animations(path: Path, from_format: str | None,
                      options: dict[str, Any]) -> list[Clip | KeyframedClip]:
     """Every animation of ``path``: what the reader returns, and the others where it can be asked for them.
 
-    A reader returns one clip today; one that declares an ``animation`` option
-    (the glTF reader: name or index) is asked for index 0, 1, ... until it says
-    there is no such animation, unless the caller chose one.
+    A reader that lists its animations (``Reader.animations``) is asked for
+    each by index; one that only declares an ``animation`` option is asked for
+    index 0, 1, ... until it says there is no such animation; unless the
+    caller chose one.
     """
-    declared = get_registry().reader_for(path, from_format).item.options
-    if "animation" not in declared or "animation" in options:
+    reader = get_registry().reader_for(path, from_format).item
+    if "animation" not in reader.options or "animation" in options:
         return _clips_of(read(path, from_format, **options))
+    if reader.animations is not None:  # the reader lists them: no probing
+        count = min(len(reader.animations(path, **options)), MAX_ANIMATIONS)
+        return [read(path, from_format, **options, animation=str(i)) for i in range(max(count, 1))]
     clips = _clips_of(read(path, from_format, **options, animation="0"))
     if len(clips) != 1:  # a reader returning several itself: take them as they are
         return clips
