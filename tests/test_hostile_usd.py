@@ -121,6 +121,9 @@ def test_a_time_sample_at_1e12_is_refused_before_anything_is_allocated(tmp_path:
     text = src.read_text()
     for attr in ("rotations", "translations"):
         text = re.sub(rf"({attr}\.timeSamples = \{{.*?\n\s+)2:", r"\g<1>1000000000000:", text, count=1, flags=re.S)
+    # The stage's range must claim it too: samples after endTimeCode are not read.
+    text, n = re.subn(r"endTimeCode = 2\b", "endTimeCode = 1000000000000", text)
+    assert n == 1
     src.write_text(text)
     with pytest.raises(FormatError, match=r"1000000000001 frames x 9 joints would need about") as info:
         mc.read(src)

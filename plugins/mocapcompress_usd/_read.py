@@ -412,7 +412,14 @@ def _read_skeleton(
     samples = np.asarray(anim.GetJointTransformTimeSamples(), np.float64)
     if not np.all(np.isfinite(samples)):
         raise FormatError(f"SkelAnimation <{anim.GetPrim().GetPath()}> has a non-finite time sample", path)
-    times, keys, dense = _timeline(samples, fps, tcps)
+    start, end = _stage_range(path, stage)
+    times, keys, dense, outside = _timeline(samples, fps, tcps, start, end)
+    if outside[0] or outside[1]:
+        warnings.warn(f"{path}: SkelAnimation <{anim.GetPrim().GetPath()}>: "
+                      + " and ".join(f"{n} time sample{'s' * (n != 1)} {side}" for n, side in (
+                          (outside[0], f"before the stage's startTimeCode {start:g}"),
+                          (outside[1], f"after its endTimeCode {end:g}")) if n)
+                      + " not read: the clip covers the stage's time range", UserWarning, stacklevel=2)
     if dense and len(times) > MAX_RESAMPLED:
         raise FormatError(f"SkelAnimation <{anim.GetPrim().GetPath()}>: its off-grid time samples would resample to "
                           f"{len(times)} frames (at most {MAX_RESAMPLED})", path)
@@ -474,7 +481,10 @@ def _read_skeleton(
         "usd:joints": tuple(joint_paths),
         "usd:timeCodesPerSecond": tcps,
         "usd:framesPerSecond": fps,
+        # Frame 0's time code (the stage's startTimeCode when authored) and the last frame's.
         "usd:startTimeCode": None if times[0] is None else float(times[0]),
+        "usd:endTimeCode": None if times[-1] is None else float(times[-1]),
+        "usd:timeRangeAuthored": start is not None,
         "usd:resampled": dense,
     }
     if dense:
@@ -498,30 +508,73 @@ def _check_pose_values(path: str | os.PathLike[str], anim: Any, source: list[str
             raise FormatError(f"{where}: {kind} of joint {source[j]!r} at time code {times[i]}", path)
 
 
-def _timeline(
-    samples: NDArray[np.float64], fps: float, tcps: float
-) -> tuple[list[float | None], NDArray[np.int64], bool]:
-    """Times to evaluate, key frame indices, and whether the result is a dense resampling.
+def _stage_range(path: str | os.PathLike[str], stage: Any) -> tuple[float | None, float | None]:
+    """The stage's authored ``startTimeCode`` and ``endTimeCode`` (None where not authored).
 
-    Frame 0 is the first time sample; a time code ``t`` is frame
-    ``(t - t0) * fps / tcps``. Samples on that integer grid become keys;
-    otherwise the animation is sampled at every frame of the grid, the last
-    grid frame at or after the last sample (UsdSkel holds the last value).
+    An ``endTimeCode`` before the ``startTimeCode`` (an empty range, which players
+    treat as no range) is ignored with a warning: the samples then say where the
+    clip ends.
+    """
+    bounds: list[float | None] = []
+    for name, value in (("startTimeCode", stage.GetStartTimeCode()), ("endTimeCode", stage.GetEndTimeCode())):
+        if not stage.HasAuthoredMetadata(name):
+            bounds.append(None)
+            continue
+        if not np.isfinite(value):
+            raise FormatError(f"the stage's {name} is {value:g}; it must be finite", path,
+                              _line_of_property(path, name))
+        bounds.append(float(value))
+    start, end = bounds
+    if start is not None and end is not None and end < start:
+        warnings.warn(f"{path}: the stage's endTimeCode {end:g} is before its startTimeCode {start:g}; "
+                      "ignored (the clip ends at the last time sample)", UserWarning, stacklevel=3)
+        end = None
+    return start, end
+
+
+def _timeline(
+    samples: NDArray[np.float64], fps: float, tcps: float, start: float | None = None, end: float | None = None
+) -> tuple[list[float | None], NDArray[np.int64], bool, tuple[int, int]]:
+    """Times to evaluate, key frame indices, whether the result is a dense resampling, and how many
+    samples lie before and after the stage's range (not read).
+
+    Frame 0 is the stage's ``start`` time code, else the first time sample; a
+    time code ``t`` is frame ``(t - t0) * fps / tcps``. The last frame is the
+    last grid frame at or before ``end`` when that is authored, else the first
+    grid frame at or after the last sample. Samples inside that range and on
+    the grid become keys, with a key added at frame 0 and at the last frame
+    when no sample is there (UsdSkel's value at that time: the held first or
+    last sample, or the interpolation across a range boundary). Otherwise the
+    animation is sampled at every grid frame.
     """
     if samples.size == 0:  # default values only: one pose
-        return [None], np.zeros(1, np.int64), False
+        return [None], np.zeros(1, np.int64), False, (0, 0)
     step = tcps / fps
-    pos = (samples - samples[0]) / step
-    if pos[-1] > 2**53:  # beyond exact integers in float64: no frame grid (the caller refuses the length)
-        return [None] * (MAX_RESAMPLED + 1), np.arange(0), True
-    keys = np.rint(pos).astype(np.int64)
-    if np.all(np.abs(pos - keys) <= GRID_TOLERANCE) and np.all(np.diff(keys) > 0):
-        return list(samples), keys, False
-    frames = int(np.ceil(pos[-1] - GRID_TOLERANCE)) + 1
-    if frames > MAX_RESAMPLED:
-        return [None] * (MAX_RESAMPLED + 1), np.arange(0), True
-    times = samples[0] + np.arange(frames) * step
-    return list(times), np.arange(frames), True
+    t0 = samples[0] if start is None else start
+    pos = (samples - t0) / step
+    last = pos[-1] if end is None else (end - t0) / step
+    last = max(last, 0.0)  # samples all before an authored start, no end: one frame at the start
+    if max(abs(pos[0]), abs(pos[-1]), last) > 2**53:  # beyond exact integers: no frame grid (refused by the caller)
+        return [None] * (MAX_RESAMPLED + 1), np.arange(0), True, (0, 0)
+    n_last = int(np.floor(last + GRID_TOLERANCE)) if end is not None else int(np.ceil(last - GRID_TOLERANCE))
+    before = pos < -GRID_TOLERANCE
+    after = pos > last + GRID_TOLERANCE
+    inside = ~(before | after)
+    outside = (int(np.count_nonzero(before)), int(np.count_nonzero(after)))
+    p = pos[inside]
+    keys = np.rint(p).astype(np.int64)
+    if np.all(np.abs(p - keys) <= GRID_TOLERANCE) and np.all(np.diff(keys) > 0):
+        times = list(samples[inside])
+        if keys.size == 0 or keys[0] != 0:
+            times.insert(0, t0)
+            keys = np.concatenate([[0], keys])
+        if keys[-1] != n_last:
+            times.append(t0 + n_last * step)
+            keys = np.concatenate([keys, [n_last]])
+        return times, keys, False, outside
+    if n_last + 1 > MAX_RESAMPLED:
+        return [None] * (MAX_RESAMPLED + 1), np.arange(0), True, outside
+    return list(t0 + np.arange(n_last + 1) * step), np.arange(n_last + 1), True, outside
 
 
 def _rest_pose(
