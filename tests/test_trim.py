@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from realdata import SHARED  # tests/realdata.py
 
 from mocapcompress import conversion
 from mocapcompress import rotations as rot
@@ -15,7 +16,6 @@ from mocapcompress.errors import OptionError
 from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.testing import make_clip
 from mocapcompress.trim import JUMP_FACTOR, detect_rest_pose, trim
-from realdata import SHARED  # tests/realdata.py
 
 
 def _with_rest_frame(clip: Clip) -> Clip:
