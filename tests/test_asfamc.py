@@ -138,7 +138,7 @@ def test_cli_info_shows_channels_and_unit(acclaim: Path, capsys: pytest.CaptureF
     assert main(["info", str(acclaim), "--fps", "60"]) == 0
     out = capsys.readouterr().out
     assert "frames    3 at 60 fps" in out
-    assert "unit      0.0254 m per unit (ASF length 1: 1 unit = 1/1 inch)" in out
+    assert "unit      0.0254 m per unit (file: ASF length 1: 1 unit = 1/1 inch)" in out
     assert "  root  [TX TY TZ RZ RY RX]\n    spine  [rz rx ry]\n      arm  [rz]\n        End Site\n" in out
 
 

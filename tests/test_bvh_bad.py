@@ -48,7 +48,7 @@ GOLDEN_SIDECAR = {
     "sidecar_key_count.bvh": "11: the sidecar lists 2 keys but the BVH holds 3 frames (one frame per key)",
     "sidecar_unsorted.bvh": "11: keys are not strictly increasing: keys[0] = 5, keys[1] = 0",
     "sidecar_out_of_range.bvh": "11: key frame index 12 (keys[2]) is outside the source frames 0..9",
-    "sidecar_fps.bvh": "6: sidecar fps 24 disagrees with the BVH Frame Time 0.033333 s (30.0003 fps)",
+    "sidecar_fps.bvh": "6: sidecar fps 24 disagrees with the BVH Frame Time 0.033333 s (30 fps)",
 }
 
 

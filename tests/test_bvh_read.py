@@ -57,7 +57,7 @@ def test_mixed_orders_six_channels_and_partial_channels(fixtures_dir: Path) -> N
     )
     assert clip.metadata["bvh:orders"] == ("ZXY", "XYZ", "YZX", "", "ZYX", "ZXY")
     assert clip.metadata["bvh:frame_time"] == "0.04"
-    assert "unit" not in clip.metadata
+    assert clip.metadata["unit:source"] == "guess"  # BVH stores no unit: the host's guess, said to be one
 
 
 def test_line_endings_whitespace_bom_and_one_line_agree(fixtures_dir: Path) -> None:
@@ -65,7 +65,7 @@ def test_line_endings_whitespace_bom_and_one_line_agree(fixtures_dir: Path) -> N
     one = conversion.read(fixtures_dir / "bvh_one_line.bvh")  # BOM, CRLF, every value on one line
     for clip in (mixed, one):
         assert clip.num_frames == 3
-        assert clip.fps == 1 / 0.0083333
+        assert clip.fps == 120.0  # Frame Time 0.0083333 snaps to 120 fps
         assert clip.metadata["bvh:frame_time"] == ".0083333"
         np.testing.assert_allclose(clip.skeleton.offsets[1], [0, 7.5, 0])
     np.testing.assert_array_equal(mixed.rotations, one.rotations)

@@ -102,7 +102,8 @@ def test_info_says_when_the_unit_is_a_guess(capsys: pytest.CaptureFixture[str]) 
     assert main(["info", str(WALK)]) == 0
     out = capsys.readouterr().out
     assert "frames    180 at 60 fps (2.983 s)" in out
-    assert "not stored" in out and "heuristic" in out and "taken as cm" in out
+    assert "unit      0.01 m per unit (guess: heuristic: unit unknown, figure " in out and "taken as cm" in out
+    assert "up axis   Y (guess: guessed from " in out
     assert "Hips  [Xposition Yposition Zposition Zrotation Xrotation Yrotation]" in out
 
 

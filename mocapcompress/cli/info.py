@@ -40,11 +40,19 @@ def _tree_lines(clip: Clip | KeyframedClip) -> list[str]:
     return lines
 
 
+def _source(meta: dict[str, Any], key: str) -> str:
+    """``"guess: <how>"``, ``"user: <how>"``, ``"file"``...: where ``meta[key]`` came from, and how when known."""
+    source = str(meta.get(f"{key}:source") or ("file" if key in meta else "not stored, the default"))
+    how = meta.get(f"{key}:how")
+    return f"{source}: {how}" if how else source
+
+
 def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Run a parsed ``info`` command; the description goes to ``out``."""
     from mocapcompress import conversion
     from mocapcompress.model import KeyframedClip
-    from mocapcompress.units import guess_unit, known_unit
+    from mocapcompress.orientation import up_axis_of
+    from mocapcompress.units import known_unit
 
     start = time.perf_counter()
     clip = conversion.read(args.input, args.from_format, **reader_options(args))
@@ -58,13 +66,11 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     if isinstance(clip, KeyframedClip):
         print(f"keys      {clip.num_keys} ({100 * clip.num_keys / frames:.2f}% of frames)", file=out)
     print(f"joints    {joints} joints, {ends} end sites", file=out)
-    unit = known_unit(clip)
+    meta = clip.metadata
+    unit = known_unit(clip)  # always set: read() settles the unit (file, user or guess)
     if unit is not None:
-        source = clip.metadata.get("unit:source", "from the file")
-        print(f"unit      {unit:g} m per unit ({source})", file=out)
-    else:
-        guess, how = guess_unit(clip)
-        print(f"unit      not stored; writers that need metres assume {guess:g} m per unit ({how})", file=out)
+        print(f"unit      {unit:g} m per unit ({_source(meta, 'unit')})", file=out)
+    print(f"up axis   {up_axis_of(clip)} ({_source(meta, 'up_axis')})", file=out)
     print("skeleton", file=out)
     for line in _tree_lines(clip):
         print(line, file=out)

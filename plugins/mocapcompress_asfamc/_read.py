@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,8 @@ import numpy as np
 from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip
+from mocapcompress.orientation import guess_clip_up_axis
+from mocapcompress.units import declared_scene
 
 from ._amc import parse_amc
 from ._asf import Asf, parse_asf
@@ -66,7 +69,8 @@ def _metadata(asf: Asf) -> dict[str, object]:
     }
 
 
-def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_FPS) -> Clip:
+def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_FPS, unit: str = "",
+             up: str = "") -> Clip:
     """Read an AMC motion with its ASF skeleton into a dense :class:`Clip`.
 
     Parameters
@@ -77,7 +81,12 @@ def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_
         The ``.asf`` file; by default ``SUBJECT.asf`` beside ``SUBJECT_TRIAL.amc``.
     fps : float
         Frames per second (AMC does not store one); 120, the CMU rate, by default.
+    unit : str
+        ``cm``, ``mm``, ``m``, ``inch`` or metres per unit, overriding the ASF's ``:units length``.
+    up : str
+        ``Y`` or ``Z``; by default guessed from the rest pose (CMU files are Y-up).
     """
+    declared = declared_scene(unit, up, "reader 'amc'")
     path = Path(path)
     if not (np.isfinite(fps) and fps > 0):
         raise FormatError(f"fps must be a positive number, got {fps!r}", path)
@@ -96,17 +105,28 @@ def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_
         "amc:fully_specified": amc.fully_specified,
         "amc:angle": "deg" if degrees else "rad",
     })
-    return _to_clip(path, asf, amc.values, fps, degrees, meta)
+    return _with_scene(_to_clip(path, asf, amc.values, fps, degrees, meta), declared)
 
 
-def read_asf(path: str | os.PathLike[str], fps: float = CMU_FPS) -> Clip:
-    """Read an ASF skeleton alone as a one-frame clip in its rest pose (for ``info``)."""
+def read_asf(path: str | os.PathLike[str], fps: float = CMU_FPS, unit: str = "", up: str = "") -> Clip:
+    """Read an ASF skeleton alone as a one-frame clip in its rest pose (for ``info``); ``unit`` and ``up`` as
+    :func:`read_amc`'s."""
+    declared = declared_scene(unit, up, "reader 'asf'")
     path = Path(path)
     asf = parse_asf(path)
     values = {"root": np.zeros((1, len(asf.root.order)))}
     values.update({name: np.zeros((1, len(b.dof))) for name, b in asf.bones.items()})
     meta = {**_metadata(asf), "source": path.name}
-    return _to_clip(path, asf, values, fps, asf.degrees, meta)
+    return _with_scene(_to_clip(path, asf, values, fps, asf.degrees, meta), declared)
+
+
+def _with_scene(clip: Clip, declared: dict[str, object]) -> Clip:
+    """``clip`` with the options' unit and up axis, the up axis guessed from the rest pose when not declared."""
+    meta = {**clip.metadata, **declared}
+    if "up_axis" not in meta:
+        axis, how = guess_clip_up_axis(clip)
+        meta.update({"up_axis": axis, "up_axis:source": "guess", "up_axis:how": how})
+    return replace(clip, metadata=meta)
 
 
 def _to_clip(path: Path, asf: Asf, *args: object) -> Clip:

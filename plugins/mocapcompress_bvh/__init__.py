@@ -30,6 +30,8 @@ def mocap_readers() -> list[Reader]:
                 "sparse": Option(
                     bool, True, "use the sidecar to rebuild the sparse clip; false reads the poses as stored"
                 ),
+                "unit": Option(str, "", "declare the unit: cm, mm, m, inch or metres per unit (default: guessed)"),
+                "up": Option(str, "", "declare the up axis: Y or Z (default: guessed from the rest pose)"),
             },
             description="Biovision Hierarchy; sparse with a NAME.keys.json sidecar",
         )

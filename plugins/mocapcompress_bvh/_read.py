@@ -9,6 +9,11 @@ Conventions (see ``docs/formats/bvh.md``):
   position and rotation channels in the list does not matter.
 - End sites become leaf joints with ``is_end=True`` named ``<parent>_end``
   (``<parent>_end2``... if that name is taken).
+- A Frame Time within 1e-4 (relative) of ``1/n`` for a whole ``n`` or an NTSC
+  rate (``24000/1001``...) is that rate exactly (:func:`snap_fps`).
+- BVH stores no unit and no up axis: ``unit=`` and ``up=`` declare them;
+  otherwise the up axis is guessed from the rest pose (the unit is guessed by
+  the host, :func:`mocapcompress.units.settle_unit`), or restored from a sidecar.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import re
 from collections import defaultdict
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,12 +31,14 @@ from mocapcompress import rotations as rot
 from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
+from mocapcompress.orientation import guess_clip_up_axis
+from mocapcompress.units import declared_scene
 
 from . import _sidecar
 from ._hierarchy import Hierarchy, Source, parse_hierarchy
 from ._motion import parse_motion
 
-__all__ = ["read_bvh", "sniff"]
+__all__ = ["read_bvh", "sniff", "snap_fps", "SNAP_TOLERANCE", "NTSC_RATES"]
 
 _BOM = b"\xef\xbb\xbf"
 # MOTION opens a line (a joint may be called "Motion"); the loose form is the fallback.
@@ -38,6 +46,26 @@ _MOTION_LINE = re.compile(rb"^[ \t]*MOTION(?!\S)", re.MULTILINE)
 _MOTION = re.compile(rb"(?<!\S)MOTION(?!\S)", re.IGNORECASE)
 # Control bytes never found in text (tab, LF, VT, FF and CR are fine).
 _BINARY = re.compile(rb"[\x00-\x08\x0e-\x1f\x7f]")
+
+
+#: A Frame Time ``t`` is taken as the rate ``r`` when ``|t r - 1| <= SNAP_TOLERANCE``.
+SNAP_TOLERANCE = 1e-4
+#: The non-integer rates a Frame Time snaps to (NTSC video: 23.976, 29.97, 47.952, 59.94, 119.88 fps).
+NTSC_RATES = tuple(n * 1000 / 1001 for n in (24, 30, 48, 60, 120))
+
+
+def snap_fps(frame_time: float) -> float:
+    """The frame rate of a Frame Time: the nearest whole or NTSC rate within :data:`SNAP_TOLERANCE`, else ``1/t``.
+
+    Exporters print the Frame Time to 6 or 7 digits (``0.0333333``,
+    ``0.008333``), so ``1/t`` is 30.00003 or 120.0048 fps: a clock that drifts
+    against the capture's real rate. ``0.008333 * 120 = 0.99996`` is within
+    1e-4, so it is 120 fps; ``0.0417083750417`` is 24000/1001.
+    """
+    raw = 1.0 / frame_time
+    candidates = [float(round(raw))] if raw >= 0.5 else []
+    best = min([*candidates, *NTSC_RATES], key=lambda r: abs(frame_time * r - 1.0))
+    return best if abs(frame_time * best - 1.0) <= SNAP_TOLERANCE else raw
 
 
 def sniff(head: bytes) -> bool:
@@ -60,7 +88,8 @@ def _check_text(src: Source) -> None:
         raise src.error(f"binary data (byte 0x{m.group()[0]:02x}), not a BVH text file", m.start())
 
 
-def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = True) -> Clip | KeyframedClip:
+def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = True, unit: str = "",
+             up: str = "") -> Clip | KeyframedClip:
     """Read a BVH file.
 
     Parameters
@@ -72,11 +101,17 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
         Sidecar path; default ``NAME.keys.json`` beside the file, used when present.
     sparse : bool
         Use the sidecar (default). False reads the stored poses as a plain clip.
+    unit : str
+        ``cm``, ``mm``, ``m``, ``inch`` or metres per unit: declares the unit
+        (``metadata["unit:source"] = "user"``). Default: the sidecar's, else guessed by the host.
+    up : str
+        ``Y`` or ``Z``: declares the up axis. Default: the sidecar's, else guessed from the rest pose.
 
     Returns
     -------
     Clip, or KeyframedClip when a sidecar gives the key frames.
     """
+    declared = declared_scene(unit, up, "reader 'bvh'")  # a bad option fails before the file is read
     data = Path(path).read_bytes()
     digest = hashlib.sha256(data).hexdigest()  # a sidecar names the BVH it was written with
     # A BOM is blanked rather than cut so reported columns stay byte columns of the file.
@@ -91,21 +126,21 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     too_large = timeline_too_large(motion.values.shape[0], len(h.names))
     if too_large is not None:
         raise FormatError(too_large, path)
-    clip = _build_clip(h, motion.values, 1.0 / motion.frame_time, motion.frame_time_text)
+    clip = _build_clip(h, motion.values, snap_fps(motion.frame_time), motion.frame_time_text)
 
     side = Path(keys) if keys else _sidecar.sidecar_path(path)
-    if not sparse:
-        return clip
-    try:
-        present = side.is_file()
-    except OSError:  # a name the file system cannot hold (a 250-byte BVH name + .keys.json) is no sidecar
-        present = False
-    if not present:
-        if keys:
+    present = False
+    if sparse:
+        try:
+            present = side.is_file()
+        except OSError:  # a name the file system cannot hold (a 250-byte BVH name + .keys.json) is no sidecar
+            present = False
+        if not present and keys:
             raise FormatError("sidecar not found (reader option keys=...)", side)
-        return clip
-    sc = _sidecar.load(side, clip.num_frames, motion.frame_time, digest, clip.num_joints)
-    meta = {**clip.metadata, "bvh:sidecar": str(side)}
+    if not present:
+        return _with_scene(clip, {}, declared)
+    sc = _sidecar.load(side, clip.num_frames, motion.frame_time, digest, clip.num_joints, bvh_fps=clip.fps)
+    meta = {**_with_scene(clip, sc.scene, declared).metadata, "bvh:sidecar": str(side)}
     if sc.method is not None:
         meta["compress:method"] = sc.method
     if sc.stats is not None:
@@ -114,7 +149,7 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
         meta["compress:params"] = sc.params
     return KeyframedClip(
         skeleton=clip.skeleton,
-        fps=sc.fps,
+        fps=clip.fps,  # the Frame Time's rate, snapped: a sidecar of an older version may hold 1 / t
         num_frames=sc.num_frames,
         keys=sc.keys,
         rotations=clip.rotations,
@@ -122,6 +157,16 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
         interpolation=sc.interpolation,
         metadata=meta,
     )
+
+
+def _with_scene(clip: Clip, stored: dict[str, object], declared: dict[str, object]) -> Clip:
+    """``clip`` with its unit and up axis: declared by options, else stored in the sidecar, else the up axis
+    guessed from the rest pose as the clip stands it (the unit is left to the host's guess)."""
+    meta = {**clip.metadata, **stored, **declared}
+    if "up_axis" not in meta:
+        axis, how = guess_clip_up_axis(clip)
+        meta.update({"up_axis": axis, "up_axis:source": "guess", "up_axis:how": how})
+    return replace(clip, metadata=meta)
 
 
 def rotation_order(channels: tuple[str, ...]) -> str:

@@ -16,8 +16,14 @@ restores the original timing::
       "params": {"sigma": 0.05, ...},
       "stats": {...},
       "bvh_sha256": "9f2c...",
+      "scene": {"unit": 0.0564, "unit_source": "guess", "unit_how": "...",
+                "up_axis": "Z", "up_axis_source": "user"},
       "keys": [0, 12, 31, ..., 342]
     }
+
+``scene`` (optional, added within version 1: older readers ignore it) keeps
+the clip's unit and up axis with where they came from, so a sparse BVH read
+back has the unit and the up axis of its source instead of a new guess.
 
 ``bvh_sha256`` is the SHA-256 of the BVH file written with it. The writer renames
 the sidecar into place first and the BVH last, so a kill between the two renames
@@ -31,7 +37,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeGuard
 
@@ -43,7 +49,7 @@ from mocapcompress.errors import FormatError
 from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import INTERPOLATIONS
 
-__all__ = ["FORMAT", "VERSION", "Sidecar", "sidecar_path", "dumps", "load"]
+__all__ = ["FORMAT", "VERSION", "Sidecar", "SCENE_KEYS", "sidecar_path", "scene_of", "dumps", "load"]
 
 FORMAT = "mocapcompress-bvh-keys"
 #: Longest source timeline a sidecar may claim (a KeyframedClip this long samples to ~10^9 poses).
@@ -64,7 +70,12 @@ def sidecar_path(bvh: str | os.PathLike[str]) -> Path:
 
 @dataclass(frozen=True)
 class Sidecar:
-    """A validated sidecar: ``keys (K,)`` on a ``num_frames``-frame timeline at ``fps``."""
+    """A validated sidecar: ``keys (K,)`` on a ``num_frames``-frame timeline at ``fps``.
+
+    ``scene`` holds the clip metadata the sidecar restores (``unit``,
+    ``unit:source``, ``unit:how``, ``up_axis``, ``up_axis:source``,
+    ``up_axis:how``), empty for a sidecar written without it.
+    """
 
     keys: NDArray[np.int64]
     num_frames: int
@@ -73,6 +84,32 @@ class Sidecar:
     method: str | None
     stats: dict[str, Any] | None
     params: dict[str, Any] | None = None
+    scene: dict[str, Any] = field(default_factory=dict)
+
+
+#: ``scene`` fields of the sidecar and the clip metadata keys they hold.
+SCENE_KEYS = {"unit": "unit", "unit_source": "unit:source", "unit_how": "unit:how",
+              "up_axis": "up_axis", "up_axis_source": "up_axis:source", "up_axis_how": "up_axis:how"}
+_UNIT_SOURCES = ("file", "user", "guess")
+_UP_SOURCES = ("file", "format", "user", "guess")
+
+
+def scene_of(metadata: dict[str, Any]) -> dict[str, Any]:
+    """The ``scene`` object for a clip's metadata: its unit and up axis with their sources (what it has of them)."""
+    out: dict[str, Any] = {}
+    for field_name, key in SCENE_KEYS.items():
+        value = metadata.get(key)
+        if value is None:
+            continue
+        if field_name == "unit":
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                continue
+            if not (math.isfinite(value) and value > 0):
+                continue
+        out[field_name] = value if field_name == "unit" else str(value)
+    return out
 
 
 def dumps(
@@ -87,6 +124,7 @@ def dumps(
     stats: dict[str, Any] | None,
     params: dict[str, Any] | None = None,
     bvh_sha256: str | None = None,
+    scene: dict[str, Any] | None = None,
 ) -> str:
     """The sidecar text: fields one per line, the key list on one line at the end."""
     head = {
@@ -103,6 +141,8 @@ def dumps(
     }
     if bvh_sha256 is not None:
         head["bvh_sha256"] = bvh_sha256
+    if scene:
+        head["scene"] = scene
     body = json.dumps(head, indent=2, allow_nan=False)
     return body[:-2] + ',\n  "keys": ' + json.dumps([int(k) for k in keys]) + "\n}\n"
 
@@ -113,7 +153,7 @@ def _line_of(text: str, key: str) -> int | None:
 
 
 def load(path: Path, bvh_frames: int, frame_time: float, bvh_sha256: str | None = None,
-         joints: int = 1) -> Sidecar:
+         joints: int = 1, bvh_fps: float | None = None) -> Sidecar:
     """Read and check the sidecar ``path`` against its BVH.
 
     Parameters
@@ -127,6 +167,9 @@ def load(path: Path, bvh_frames: int, frame_time: float, bvh_sha256: str | None 
         Digest of the BVH's bytes, compared with the sidecar's ``bvh_sha256`` when it has one.
     joints : int
         Joints of the skeleton, to bound the timeline by the memory a conversion can use.
+    bvh_fps : float, optional
+        The BVH's rate as the reader snapped it (``snap_fps``); the sidecar's
+        ``fps`` may be it or ``1 / frame_time`` (sidecars written before snapping).
 
     Raises
     ------
@@ -201,9 +244,11 @@ def load(path: Path, bvh_frames: int, frame_time: float, bvh_sha256: str | None 
     if arr[0] != 0 or arr[-1] != F - 1:
         raise fail(f"keys must start at frame 0 and end at the last source frame {F - 1}, "
                    f"found {keys[0]}..{keys[-1]}", "keys")
-    if abs(fps * frame_time - 1.0) > 1e-6:
+    snapped = bvh_fps is not None and abs(fps - bvh_fps) <= 1e-9 * bvh_fps
+    if abs(fps * frame_time - 1.0) > 1e-6 and not snapped:
         raise fail(f"sidecar fps {fps:g} disagrees with the BVH Frame Time {frame_time:g} s "
-                   f"({1.0 / frame_time:.6g} fps)", "fps")
+                   f"({(bvh_fps or 1.0 / frame_time):.6g} fps)", "fps")
+    scene = _scene(doc.get("scene"), fail)
     method = doc.get("method")
     stats = doc.get("stats")
     params = doc.get("params")
@@ -215,7 +260,38 @@ def load(path: Path, bvh_frames: int, frame_time: float, bvh_sha256: str | None 
         method=method if isinstance(method, str) else None,
         stats=stats if isinstance(stats, dict) else None,
         params=params if isinstance(params, dict) else None,
+        scene=scene,
     )
+
+
+def _scene(value: object, fail: Any) -> dict[str, Any]:
+    """Clip metadata from a ``scene`` object, checked; {} when absent."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise fail(f"\"scene\" must be an object, found {value!r}", "scene")
+    out: dict[str, Any] = {}
+    unit = value.get("unit")
+    if unit is not None:
+        if not _is_number(unit) or not math.isfinite(unit) or unit <= 0:
+            raise fail(f"\"scene\": \"unit\" must be a positive number of metres, found {unit!r}", "scene")
+        out["unit"] = float(unit)
+    axis = value.get("up_axis")
+    if axis is not None:
+        if axis not in ("Y", "Z"):
+            raise fail(f"\"scene\": \"up_axis\" must be \"Y\" or \"Z\", found {axis!r}", "scene")
+        out["up_axis"] = axis
+    for name, allowed, needs in (("unit_source", _UNIT_SOURCES, "unit"), ("up_axis_source", _UP_SOURCES, "up_axis")):
+        source = value.get(name)
+        if source is not None and needs in out:
+            if source not in allowed:
+                raise fail(f"\"scene\": \"{name}\" must be one of {', '.join(allowed)}, found {source!r}", "scene")
+            out[SCENE_KEYS[name]] = source
+    for name in ("unit_how", "up_axis_how"):
+        how = value.get(name)
+        if isinstance(how, str) and SCENE_KEYS[name].split(":")[0] in out:
+            out[SCENE_KEYS[name]] = how
+    return out
 
 
 def _long_number(text: str) -> tuple[int, int]:

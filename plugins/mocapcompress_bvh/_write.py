@@ -31,7 +31,7 @@ from mocapcompress.model import KeyframedClip, Skeleton
 
 from . import _sidecar
 from ._hierarchy import CHANNEL_NAMES, MAX_VALUE, NAME_STOPS
-from ._read import rotation_order
+from ._read import rotation_order, snap_fps
 
 __all__ = ["write_bvh", "channel_layout", "DEFAULT_ROOT", "DEFAULT_JOINT"]
 
@@ -226,13 +226,18 @@ def _check_range(path: Path, sk: Skeleton, values: NDArray[np.float64], is_pos: 
 
 
 def _frame_time(kclip: KeyframedClip) -> str:
-    """The source's Frame Time text when it matches ``fps``, else the shortest exact decimal."""
+    """The source's Frame Time text when it reads back as ``fps`` (snapped), else the shortest exact decimal.
+
+    ``0.008333`` stays ``0.008333`` for a 120 fps clip read from it, so the
+    header keeps its bytes; the decimal of ``1/fps`` reads back as ``fps``.
+    """
     text = kclip.metadata.get("bvh:frame_time")
     if isinstance(text, str):
         try:
-            if abs(1.0 / float(text) - kclip.fps) <= 1e-9 * kclip.fps:
+            t = float(text)
+            if t > 0 and abs(snap_fps(t) - kclip.fps) <= 1e-9 * kclip.fps:
                 return text
-        except (ValueError, ZeroDivisionError):
+        except (ValueError, ZeroDivisionError, OverflowError):
             pass
     return _number(1.0 / kclip.fps)
 
@@ -307,6 +312,7 @@ def write_bvh(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Outp
             stats=stats if isinstance(stats, dict) else None,
             params=params if isinstance(params, dict) else None,
             bvh_sha256=out.hexdigest,
+            scene=_sidecar.scene_of(kclip.metadata),
         ), encoding="utf-8", newline="\n")
     elif _exists(side):
         stage.remove(side)  # a sidecar from an earlier sparse write would misread this dense file

@@ -14,9 +14,11 @@ __all__ = ["HUMAN_HEIGHT_M", "resolve_unit_scale"]
 def resolve_unit_scale(kclip: KeyframedClip, unit_scale: float | None = None) -> tuple[float, str]:
     """Metres per scene unit for ``kclip``, and how it was found.
 
-    Order: the ``unit_scale`` option; ``metadata["unit"]``; else the core's
+    Order: the ``unit_scale`` option; ``metadata["unit"]`` (which the host
+    always sets, :func:`mocapcompress.units.settle_unit`); else the core's
     :func:`mocapcompress.units.guess_unit` heuristic (a human figure of a
-    common unit, or scaled to 1.7 m).
+    common unit, or scaled to 1.7 m). A unit the host guessed reports its
+    ``metadata["unit:how"]`` (``"heuristic: ..."``), not ``"metadata"``.
 
     Returns
     -------
@@ -32,5 +34,8 @@ def resolve_unit_scale(kclip: KeyframedClip, unit_scale: float | None = None) ->
         return s, "option"
     meta = known_unit(kclip)
     if meta is not None:
+        how = kclip.metadata.get("unit:how")
+        if kclip.metadata.get("unit:source") == "guess" and isinstance(how, str):
+            return meta, how
         return meta, "metadata"
     return guess_unit(kclip)
