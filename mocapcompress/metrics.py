@@ -32,7 +32,7 @@ _CHUNK = 1 << 15
 
 __all__ = [
     "CompressionStats", "ErrorReport", "Reference", "error_report", "joint_errors", "measure", "position_errors",
-    "reconstruction_errors", "reconstruction_positions", "stats_rows",
+    "reconstruction_errors", "reconstruction_positions", "stats_fields", "stats_rows",
 ]
 
 
@@ -42,12 +42,20 @@ class CompressionStats:
 
     Distances are world-space joint position errors at every original frame,
     in scene units; ``*_cm`` are None when the unit is unknown; ``*_pct`` are
-    percent of ``body_height``. Angles are degrees. ``file_size_ratio``
-    (output bytes / input bytes) and ``seconds`` (time spent selecting keys)
-    are filled in by whoever knows them. ``foot_contacts`` counts the foot
-    contact intervals detected on the original; ``*_foot_slide`` is the extra
-    horizontal slide of a planted foot in the reconstruction (scene units,
-    :mod:`mocapcompress.contacts`).
+    percent of ``body_height``. Angles are degrees. ``foot_contacts`` counts
+    the foot contact intervals detected on the original; ``*_foot_slide`` is
+    the extra horizontal slide of a planted foot in the reconstruction (scene
+    units, :mod:`mocapcompress.contacts`).
+
+    From the original's metadata (:func:`measure` fills them): ``fps``,
+    ``unit_source`` (``"file"``, ``"user"`` or ``"guess"``, see
+    :func:`mocapcompress.units.settle_unit`), and what
+    :func:`mocapcompress.trim.trim` did: ``first_frame`` (the source frame of
+    frame 0), ``source_frames``, ``rest_pose_dropped`` and ``rest_pose`` (None
+    when no rest pose test was asked). Filled in by whoever knows them:
+    ``seconds`` (time spent selecting keys), ``bytes`` (every file of the
+    output) and ``every_frame_bytes`` (the same clip with every frame a key,
+    same writer and options).
     """
 
     method: str
@@ -71,11 +79,18 @@ class CompressionStats:
     max_angle_error_deg: float = 0.0
     worst_angle_joint: str = ""
     seconds: float | None = None
-    file_size_ratio: float | None = None
     foot_contacts: int = 0
     max_foot_slide: float = 0.0
     mean_foot_slide: float = 0.0
     max_foot_slide_cm: float | None = None
+    fps: float | None = None
+    unit_source: str | None = None
+    first_frame: int = 0
+    source_frames: int | None = None
+    rest_pose_dropped: bool | None = None
+    rest_pose: str | None = None
+    bytes: int | None = None
+    every_frame_bytes: int | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -264,33 +279,121 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
         max_foot_slide=float(report.foot_slide.max(initial=0.0)),
         mean_foot_slide=float(report.foot_slide.mean()) if report.foot_slide.size else 0.0,
         max_foot_slide_cm=cm(float(report.foot_slide.max(initial=0.0))),
+        fps=float(clip.fps),
+        unit_source=None if unit is None else str(clip.metadata.get("unit:source", "file")),
+        first_frame=int(clip.metadata.get("trim:first_frame", 0)),
+        source_frames=int(clip.metadata.get("trim:source_frames", clip.num_frames)),
+        rest_pose_dropped=None if "trim:dropped" not in clip.metadata else bool(clip.metadata["trim:dropped"]),
+        rest_pose=None if "trim:rest_pose" not in clip.metadata else str(clip.metadata["trim:rest_pose"]),
     )
 
 
-def stats_rows(stats: CompressionStats) -> list[tuple[str, str]]:
-    """The stats as (label, text) rows, for the CLI table and the HTML report."""
-    def dist(x: float, cm: float | None, pct: float) -> str:
-        return f"{x:.4g} units, {pct:.3g}% of height" + (f", {cm:.3g} cm" if cm is not None else "")
+#: Where a unit came from, in words (``unit_source``).
+_UNIT_SOURCES = {
+    "file": "stored in the file",
+    "user": "declared by the user",
+    "guess": "guessed from the figure's height (declare it with -o unit=)",
+}
 
+
+def stats_fields(stats: CompressionStats, name: str = "") -> dict[str, Any]:
+    """One animation's stats as plain JSON, for ``convert --stats json`` (the keys are a stable interface).
+
+    Distances are in ``error_unit``: ``"cm"`` when the unit is known (from the
+    file, the user or a guess: ``unit_source`` says which), else ``"units"``
+    (scene units). ``unit`` is metres per scene unit. Frames count the output's
+    frames; ``first_frame`` is the source frame of its frame 0.
+
+    Keys: ``name method keys frames key_percent fps first_frame source_frames
+    rest_pose_dropped unit unit_source error_unit mean_error rms_error max_error
+    max_error_frame max_error_joint mean_error_pct max_error_pct
+    mean_angle_error_deg max_angle_error_deg max_angle_error_joint foot_contacts
+    max_foot_slide`` (``*_pct``: percent of the body height; ``rest_pose_dropped``
+    is null when no rest pose test was asked).
+    """
+    to_cm = 100.0 * stats.unit if stats.unit else None
+    scale = 1.0 if to_cm is None else to_cm
+    return {
+        "name": name,
+        "method": stats.method,
+        "keys": stats.num_keys,
+        "frames": stats.num_frames,
+        "key_percent": stats.key_percent,
+        "fps": stats.fps,
+        "first_frame": stats.first_frame,
+        "source_frames": stats.source_frames,
+        "rest_pose_dropped": stats.rest_pose_dropped,
+        "unit": stats.unit,
+        "unit_source": stats.unit_source,
+        "error_unit": "units" if to_cm is None else "cm",
+        "mean_error": stats.mean_error * scale,
+        "rms_error": stats.rms_error * scale,
+        "max_error": stats.max_error * scale,
+        "max_error_frame": stats.worst_frame,
+        "max_error_joint": stats.worst_joint,
+        "mean_error_pct": stats.mean_error_pct,
+        "max_error_pct": stats.max_error_pct,
+        "mean_angle_error_deg": stats.mean_angle_error_deg,
+        "max_angle_error_deg": stats.max_angle_error_deg,
+        "max_angle_error_joint": stats.worst_angle_joint,
+        "foot_contacts": stats.foot_contacts,
+        "max_foot_slide": stats.max_foot_slide * scale,
+    }
+
+
+def _size(n: int) -> str:
+    return f"{n:,} bytes" if n < 10_000 else f"{n / 1024:,.1f} KiB" if n < 10_000_000 else f"{n / 2**20:,.1f} MiB"
+
+
+def stats_rows(stats: CompressionStats) -> list[tuple[str, str]]:
+    """The stats as (label, text) rows, for the CLI table and the HTML report.
+
+    Distances in cm when the unit is known ("(unit guessed)" when it was
+    guessed), with the percent of body height and the scene units.
+    """
+    guessed = " (unit guessed)" if stats.unit_source == "guess" else ""
+
+    def dist(x: float, cm: float | None, pct: float) -> str:
+        units = f"{x:.4g} scene units"
+        return (f"{cm:.3g} cm{guessed}, {pct:.3g}% of height, {units}" if cm is not None
+                else f"{units}, {pct:.3g}% of height (unit unknown: no cm)")
+
+    frames = f"{stats.num_frames}" + (f" at {stats.fps:g} fps" if stats.fps else "")
+    if stats.source_frames is not None and stats.source_frames != stats.num_frames:
+        last = stats.first_frame + stats.num_frames - 1
+        frames += f" (source frames {stats.first_frame}..{last} of {stats.source_frames})"
+    if stats.unit:
+        how = _UNIT_SOURCES.get(stats.unit_source or "file", stats.unit_source or "")
+        unit = f"{stats.unit:g} m per scene unit, {how}"
+    else:
+        unit = "unknown: no cm figures"
     rows = [
         ("method", stats.method),
         ("keys", f"{stats.num_keys} of {stats.num_frames} frames ({stats.key_percent:.2f}%)"),
-        ("unit", f"{stats.unit:g} m per scene unit" if stats.unit else
-         "not stored in the file: no cm figures; writers that need metres (glTF) guess it from the "
-         "figure's height ('mocapcompress info' shows the guess)"),
+        ("frames", frames),
+    ]
+    if stats.rest_pose is not None:
+        rows.append(("rest pose", stats.rest_pose))
+    rows += [
+        ("unit", unit),
         ("mean error", dist(stats.mean_error, stats.mean_error_cm, stats.mean_error_pct)),
         ("rms error", dist(stats.rms_error, stats.rms_error_cm, stats.rms_error_pct)),
         ("max error", dist(stats.max_error, stats.max_error_cm, stats.max_error_pct)
-         + f" at frame {stats.worst_frame}, joint {stats.worst_joint}"),
+         + f" at frame {stats.worst_frame}" + (f" (source frame {stats.first_frame + stats.worst_frame})"
+                                               if stats.first_frame else "") + f", joint {stats.worst_joint}"),
         ("angle error", f"mean {stats.mean_angle_error_deg:.3g} deg, max {stats.max_angle_error_deg:.3g} deg"
          + (f" (joint {stats.worst_angle_joint})" if stats.worst_angle_joint else "")),
     ]
     if stats.foot_contacts:
-        slide = f"{stats.max_foot_slide:.4g} units" + (
-            f", {stats.max_foot_slide_cm:.3g} cm" if stats.max_foot_slide_cm is not None else "")
+        slide = (f"{stats.max_foot_slide_cm:.3g} cm{guessed}" if stats.max_foot_slide_cm is not None
+                 else f"{stats.max_foot_slide:.4g} scene units")
         rows.append(("foot slide", f"max {slide} over {stats.foot_contacts} contacts"))
     if stats.seconds is not None:
         rows.append(("time", f"{1000 * stats.seconds:.1f} ms"))
-    if stats.file_size_ratio is not None:
-        rows.append(("file size", f"{100 * stats.file_size_ratio:.1f}% of the input (main output file)"))
+    if stats.bytes is not None:
+        size = f"{_size(stats.bytes)} written"
+        if stats.every_frame_bytes:
+            size += (f", {100 * stats.bytes / stats.every_frame_bytes:.1f}% of the "
+                     f"{_size(stats.every_frame_bytes)} the same output takes with every frame a key")
+        rows.append(("size", size))
     return rows

@@ -95,7 +95,7 @@ def test_as_dict_has_every_field():
     clip = _still_clip(frames=3)
     d = measure(clip, clip.keyframed([0, 2]), "m").as_dict()
     for key in ("method", "num_keys", "key_percent", "mean_error_cm", "rms_error_pct", "max_angle_error_deg",
-                "worst_frame", "worst_joint", "file_size_ratio", "seconds"):
+                "worst_frame", "worst_joint", "bytes", "every_frame_bytes", "seconds", "fps", "unit_source"):
         assert key in d
 
 
