@@ -31,7 +31,8 @@ from mocapcompress import rotations as rot
 from mocapcompress.errors import OptionError
 from mocapcompress.model import Clip, KeyframedClip
 
-__all__ = ["trim", "detect_rest_pose", "RestPose", "REST_POSE_DEGREES", "JUMP_FACTOR", "JUMP_FLOOR_DEGREES"]
+__all__ = ["trim", "detect_rest_pose", "RestPose", "FrameRangeError", "REST_POSE_DEGREES", "JUMP_FACTOR",
+           "JUMP_FLOOR_DEGREES"]
 
 #: Largest mean angle (degrees) between frame 0's local rotations and the rest's for a rest pose.
 REST_POSE_DEGREES = 5.0
@@ -39,6 +40,10 @@ REST_POSE_DEGREES = 5.0
 JUMP_FACTOR = 5.0
 #: Smallest step (mean degrees per joint) from frame 0 to frame 1 that counts as a jump.
 JUMP_FLOOR_DEGREES = 1.0
+
+
+class FrameRangeError(OptionError):
+    """A frame range the clip does not have (its message gives the clip's frame count)."""
 
 
 @dataclass(frozen=True)
@@ -101,9 +106,9 @@ def _check_range(frames: tuple[int, int], F: int, where: str) -> tuple[int, int]
     start, end = int(frames[0]), int(frames[1])
     has = f"the clip has {F} frame{'s' if F != 1 else ''} (0:{F - 1})"
     if start > end:
-        raise OptionError(f"{where}frames {start}:{end}: START is after END; {has}")
+        raise FrameRangeError(f"{where}frames {start}:{end}: START is after END; {has}")
     if start < 0 or end > F - 1:
-        raise OptionError(f"{where}frames {start}:{end} are outside the clip: {has}")
+        raise FrameRangeError(f"{where}frames {start}:{end} are outside the clip: {has}")
     return start, end
 
 
@@ -134,8 +139,8 @@ def trim(clip: Clip | KeyframedClip, *, frames: tuple[int, int] | None = None,
 
     Raises
     ------
-    OptionError
-        A range outside the clip, START after END, or nothing left after the
+    FrameRangeError
+        (an :class:`OptionError`) A range outside the clip, START after END, or nothing left after the
         rest pose is dropped; one line giving the clip's frame count.
     """
     if frames is None and not skip_rest_pose:
@@ -151,7 +156,7 @@ def trim(clip: Clip | KeyframedClip, *, frames: tuple[int, int] | None = None,
         found = detect_rest_pose(clip if dense is None else dense)
         drop = found.found and start == 0
         if drop and end == 0:
-            raise OptionError(f"{where}frames 0:0 hold only the rest pose that skip_rest_pose drops; "
+            raise FrameRangeError(f"{where}frames 0:0 hold only the rest pose that skip_rest_pose drops; "
                               f"the clip has {F} frames (0:{F - 1})")
         meta["trim:dropped"] = int(drop)
         outcome = ("dropped" if drop else "outside the frames kept anyway") if found.found else "nothing dropped"

@@ -403,7 +403,7 @@ def test_summary_totals_come_from_the_results() -> None:
     results = [
         BatchResult("/l/a.bvh", "/o/a.bvh", "ok", frames=100, keys=5, mean_error=1.0, max_error=4.0, error_unit="cm"),
         BatchResult("/l/b.bvh", "/o/b.bvh", "skipped", "already done (resume)", frames=300, keys=30,
-                    mean_error=2.0, max_error=3.0, error_unit="cm"),
+                    mean_error=2.0, max_error=3.0, error_unit="cm", unit_source="guess"),
         BatchResult("/l/c.bvh", "/o/c.bvh", "ok", frames=10, keys=2, mean_error=0.5, max_error=0.7, error_unit="units"),
         BatchResult("/l/d.bvh", "/o/d.bvh", "failed", "/l/d.bvh:3:1: unexpected token 'x'"),
     ]
@@ -411,11 +411,12 @@ def test_summary_totals_come_from_the_results() -> None:
     assert (s["files"], s["ok"], s["skipped"], s["failed"]) == (4, 2, 1, 1)
     assert (s["frames_in"], s["keys_out"]) == (410, 37)
     assert s["mean_ratio"] == pytest.approx((0.05 + 0.1 + 0.2) / 3)
-    assert s["error_cm"] == {"clips": 2, "mean": 1.5, "max": 4.0, "max_src": "/l/a.bvh"}
+    assert s["error_cm"] == {"clips": 2, "mean": 1.5, "max": 4.0, "max_src": "/l/a.bvh", "unit_guessed": 1}
     assert s["error_units"]["max"] == 0.7
     table = format_summary(results, wall=2.0)
     assert "mean ratio  11.67% of frames kept" in table
     assert "max error   4 cm (a.bvh)" in table and "0.7 units" in table
+    assert "(unit guessed for 1 of 2 clips)" in table
     assert table.endswith("failures\n  /l/d.bvh:3:1: unexpected token 'x'")
 
 

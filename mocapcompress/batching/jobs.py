@@ -23,6 +23,8 @@ class Job:
     read_options: Mapping[str, Any] = field(default_factory=dict)
     write_options: Mapping[str, Any] = field(default_factory=dict)
     compress_options: Mapping[str, Any] = field(default_factory=dict)
+    frames: tuple[int, int] | None = None
+    skip_rest_pose: bool = False
 
 
 @dataclass(frozen=True)
@@ -40,12 +42,22 @@ class BatchResult:
         One line: the :class:`~mocapcompress.errors.MocapError` message, or
         ``ExceptionType: message`` for anything unexpected.
     frames, keys : int or None
-        Source frames and keys written (None when unknown, e.g. a sparse
-        input passed through unchanged).
+        Frames converted (after ``frames`` and ``skip_rest_pose``) and keys
+        written (None when unknown, e.g. a sparse input passed through unchanged).
     mean_error, max_error : float or None
         World joint position error, in ``error_unit``.
     error_unit : {"cm", "units"} or None
-        ``cm`` when the source unit is known, else scene units.
+        ``cm`` when the unit is known (``unit_source`` says whether the file,
+        the user or a guess gave it), else scene units.
+    max_error_frame, max_error_joint : int or str or None
+        Where ``max_error`` is (the frame counts the output's frames).
+    unit_source : {"file", "user", "guess"} or None
+    first_frame : int or None
+        The source frame of the output's frame 0.
+    rest_pose_dropped : bool or None
+        Whether a leading rest pose frame was dropped (None: not asked).
+    bytes : int or None
+        Bytes of every file written.
     seconds : float
         Time spent on the job (0 for skipped files).
     outputs, inputs : tuple of str
@@ -63,6 +75,12 @@ class BatchResult:
     mean_error: float | None = None
     max_error: float | None = None
     error_unit: str | None = None
+    max_error_frame: int | None = None
+    max_error_joint: str | None = None
+    unit_source: str | None = None
+    first_frame: int | None = None
+    rest_pose_dropped: bool | None = None
+    bytes: int | None = None
     seconds: float = 0.0
     outputs: tuple[str, ...] = ()
     inputs: tuple[str, ...] = ()

@@ -136,6 +136,8 @@ def plan_jobs(
     read_options: Mapping[str, Any],
     write_options: Mapping[str, Any],
     compress_options: Mapping[str, Any],
+    frames: tuple[int, int] | None = None,
+    skip_rest_pose: bool = False,
 ) -> tuple[list[Job], list[BatchResult]]:
     """The jobs of a batch, and failures known before running (two inputs, one output).
 
@@ -182,7 +184,8 @@ def plan_jobs(
         except MocapError as exc:
             early.append(BatchResult(src, str(dst), "failed", str(exc)))
             continue
-        jobs.append(Job(src, str(dst), writer, method, ropts, dict(write_options), dict(compress_options)))
+        jobs.append(Job(src, str(dst), writer, method, ropts, dict(write_options), dict(compress_options),
+                        None if frames is None else (int(frames[0]), int(frames[1])), bool(skip_rest_pose)))
     return jobs, early
 
 

@@ -124,7 +124,10 @@ class LogProgress(_Base):
         if result.status == "ok":
             detail = f" -> {result.dst}"
             if result.keys is not None:
-                detail += f" ({result.keys}/{result.frames} keys, max error {result.max_error:.3g} {result.error_unit})"
+                guessed = " (unit guessed)" if result.unit_source == "guess" else ""
+                dropped = ", rest pose dropped" if result.rest_pose_dropped else ""
+                detail += (f" ({result.keys}/{result.frames} keys, max error {result.max_error:.3g} "
+                           f"{result.error_unit}{guessed}{dropped})")
             detail += f" {result.seconds:.2f}s"
         else:
             detail = f": {result.error}"
@@ -168,8 +171,9 @@ def summarize(results: list[BatchResult]) -> dict[str, Any]:
                      for r in results if r.status == "failed"],
     }
     for unit in ("cm", "units"):
-        group = [(r.mean_error, r.max_error, r.src) for r in measured
-                 if r.error_unit == unit and r.mean_error is not None and r.max_error is not None]
+        mine = [r for r in measured if r.error_unit == unit and r.mean_error is not None and r.max_error is not None]
+        group = [(r.mean_error, r.max_error, r.src) for r in mine if r.mean_error is not None
+                 and r.max_error is not None]  # repeated for mypy, which does not narrow through the first
         if group:
             worst = max(group, key=lambda g: g[1])
             summary[f"error_{unit}"] = {
@@ -177,6 +181,7 @@ def summarize(results: list[BatchResult]) -> dict[str, Any]:
                 "mean": statistics.fmean(mean for mean, _, _ in group),
                 "max": worst[1],
                 "max_src": worst[2],
+                "unit_guessed": sum(r.unit_source == "guess" for r in mine),
             }
     return summary
 
@@ -193,6 +198,8 @@ def format_summary(results: list[BatchResult], wall: float | None = None) -> str
         e = s.get(f"error_{unit}")
         if e:
             note = f" over {e['clips']} clips" if unit == "units" or "error_units" in s else ""
+            if e.get("unit_guessed"):
+                note += f" (unit guessed for {e['unit_guessed']} of {e['clips']} clips)"
             rows.append(("mean error", f"{e['mean']:.3g} {unit}{note}"))
             rows.append(("max error", f"{e['max']:.3g} {unit} ({Path(e['max_src']).name})"))
     if wall is not None:

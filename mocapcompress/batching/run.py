@@ -28,6 +28,7 @@ from mocapcompress import conversion
 from mocapcompress.batching.jobs import BatchResult, Job
 from mocapcompress.batching.plan import Manifest, OutputLock, plan_jobs, settings_key, sweep_partials
 from mocapcompress.errors import MissingDependencyError, MocapError
+from mocapcompress.metrics import stats_fields
 
 __all__ = ["BatchResult", "Job", "batch", "run_job"]
 
@@ -56,23 +57,31 @@ def run_job(job: Job) -> BatchResult:
             method=job.method,
             read_options=dict(job.read_options),
             write_options=dict(job.write_options),
+            frames=job.frames,
+            skip_rest_pose=job.skip_rest_pose,
             **dict(job.compress_options),
         )
     except Exception as exc:  # noqa: BLE001 - one bad file must not stop the batch
         return BatchResult(job.src, job.dst, "failed", _one_line(exc), seconds=time.perf_counter() - start)
     stats = done.stats
-    result = BatchResult(job.src, job.dst, "ok", seconds=time.perf_counter() - start,
+    size = sum(os.stat(p).st_size for p in done.outputs)
+    result = BatchResult(job.src, job.dst, "ok", seconds=time.perf_counter() - start, bytes=size,
                          outputs=tuple(map(str, done.outputs)), inputs=tuple(map(str, done.inputs)))
     if stats is None:
         return result
-    scale, unit = (100.0 * stats.unit, "cm") if stats.unit else (1.0, "units")
+    fields = stats_fields(stats)  # the same numbers and units as convert --stats json
     return replace(
         result,
-        frames=stats.num_frames,
-        keys=stats.num_keys,
-        mean_error=stats.mean_error * scale,
-        max_error=stats.max_error * scale,
-        error_unit=unit,
+        frames=fields["frames"],
+        keys=fields["keys"],
+        mean_error=fields["mean_error"],
+        max_error=fields["max_error"],
+        error_unit=fields["error_unit"],
+        max_error_frame=fields["max_error_frame"],
+        max_error_joint=fields["max_error_joint"],
+        unit_source=fields["unit_source"],
+        first_frame=fields["first_frame"],
+        rest_pose_dropped=fields["rest_pose_dropped"],
     )
 
 
@@ -232,6 +241,8 @@ def batch(
     write_options: dict[str, Any] | None = None,
     read_options: dict[str, Any] | None = None,
     progress: Any = None,
+    frames: tuple[int, int] | None = None,
+    skip_rest_pose: bool = False,
     **compress_options: Any,
 ) -> list[BatchResult]:
     """Convert every motion file under ``sources`` into ``out``.
@@ -267,6 +278,10 @@ def batch(
     read_options : dict, optional
         Reader options; each file's reader gets those it declares (an option
         no reader declares is an error).
+    frames, skip_rest_pose
+        Passed to :func:`mocapcompress.conversion.convert` for every file: the
+        source frames START..END of each, its leading rest pose dropped (a file
+        shorter than the range fails with its frame count).
     progress : object, optional
         Something with ``start(total)``, ``started(job)``, ``finished(result,
         done, total)`` and ``close(results)`` (see :mod:`mocapcompress.batching.progress`),
@@ -289,6 +304,8 @@ def batch(
         read_options=read_options or {},
         write_options=write_options or {},
         compress_options=compress_options,
+        frames=frames,
+        skip_rest_pose=skip_rest_pose,
     )
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -299,7 +316,9 @@ def batch(
     with OutputLock(out):
         sweep_partials(out, [j.dst for j in planned])
         manifest = Manifest(out)
-        key = settings_key(to, method, read_options, write_options, compress_options)
+        # Trimming joins the key only when asked, so the records of earlier batches stay valid.
+        trimming = {k: v for k, v in (("frames", frames), ("skip_rest_pose", skip_rest_pose)) if v}
+        key = settings_key(to, method, read_options, write_options, compress_options, *([trimming] if trimming else []))
         todo = []
         for job in planned:
             done = _recorded_result(manifest.completed(job, key)) if resume else None

@@ -21,6 +21,7 @@ from mocapcompress.cli.common import (
     add_input_arguments,
     add_report_argument,
     add_to_argument,
+    add_trim_arguments,
     compress_options,
     detail,
     global_flags,
@@ -28,6 +29,7 @@ from mocapcompress.cli.common import (
     is_verbose,
     reader_shortcuts,
     route_options,
+    trim_options,
     writer_name,
 )
 
@@ -38,7 +40,9 @@ __all__ = ["add_parser", "run"]
 
 _EPILOG = """\
 Outputs mirror each source's tree under --out. --resume skips files whose
-output a previous batch completed (see docs/batch.md). With --dask the
+output a previous batch completed with the same settings (--frames and
+--skip-rest-pose included; see docs/batch.md). A file shorter than --frames
+fails with its frame count; the others are converted. With --dask the
 workers open the input and output paths themselves: use paths every worker
 can read and write (a shared file system). -q shows only the failures; -v
 adds, per file, the reader and writer that handled it.
@@ -66,6 +70,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_input_arguments(p, from_format=False,
                         read_option_help="reader option only (repeatable); each reader gets the ones it declares",
                         skeleton_help="one skeleton for every AMC file (default: SUBJECT.asf beside it)")
+    add_trim_arguments(p, each="of each file")
     add_compression_arguments(p)
     r = p.add_argument_group("execution")
     r.add_argument("-j", "--jobs", type=_jobs, metavar="N",
@@ -176,6 +181,7 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         write_options=write_opts,
         read_options=read_opts,
         progress=progress,
+        **trim_options(args),
         **compress_options(args),
     )
     return 1 if any(r.status == "failed" for r in results) else 0
