@@ -31,7 +31,8 @@ def test_convert_prints_stats_on_stderr(two_clips, tmp_path, capsys):
     assert "method       saliency" in captured.err
     assert "12 of 240 frames (5.00%)" in captured.err
     assert "max error" in captured.err and "% of height" in captured.err and "angle error" in captured.err
-    assert "% of the input" in captured.err
+    # The size against the same output with every frame a key, not against the input's (another format's) bytes.
+    assert "the same output takes with every frame a key" in captured.err and "of the input" not in captured.err
 
 
 def test_convert_passes_saliency_options(two_clips, tmp_path, capsys):

@@ -36,10 +36,12 @@ __all__ = [
     "add_input_arguments",
     "add_report_argument",
     "add_to_argument",
+    "add_trim_arguments",
     "add_version_flag",
     "compress_options",
     "detail",
     "did_you_mean",
+    "frame_range",
     "global_flags",
     "installed_version",
     "is_quiet",
@@ -50,6 +52,7 @@ __all__ = [
     "route_options",
     "tell_read",
     "selected_parser",
+    "trim_options",
     "unknown_arguments",
     "writer_name",
 ]
@@ -305,6 +308,46 @@ def writer_name(to: str) -> str:
     hint = did_you_mean(to, [*writers, *exts, *(e.lstrip(".") for e in exts)])
     raise UnknownFormatError(f"no writer named or with the extension {to!r}{hint}; "
                              f"writers: {', '.join(writers) or 'none'}; extensions: {' '.join(exts) or 'none'}")
+
+
+# --- frames ---------------------------------------------------------------------------------
+
+
+def frame_range(text: str) -> tuple[int, int]:
+    """An argparse type: ``START:END``, two frame numbers (0-based, inclusive), as ``plot`` and ``convert`` take.
+
+    Only the form is checked here (a usage error, exit 2); the range is checked
+    against the clip once it is read (:func:`mocapcompress.trim.trim`, exit 1).
+    """
+    start, sep, end = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(start), int(end)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} must look like START:END (frame numbers)") from None
+
+
+def add_trim_arguments(p: Any, *, title: str | None = "frames", each: str = "") -> None:
+    """``--frames START:END`` and ``--skip-rest-pose``: which source frames are converted (``each``: "of each file")."""
+    g: Any = p.add_argument_group(title) if title else p
+    of = f" {each}" if each else ""
+    g.add_argument("--frames", type=frame_range, metavar="START:END",
+                   help=f"convert only source frames START..END{of} (0-based, inclusive; the frame numbers "
+                        f"of 'info' and 'plot', also with --skip-rest-pose); the output starts at its frame 0")
+    g.add_argument("--skip-rest-pose", action="store_true",
+                   help=f"drop frame 0{of} when it is a rest (T-) pose prepended to the motion, as in the CMU "
+                        f"BVH conversions; says on stderr what was dropped, or that nothing was")
+
+
+def trim_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``frames`` and ``skip_rest_pose`` for :func:`mocapcompress.conversion.convert`, only those given."""
+    opts: dict[str, Any] = {}
+    if getattr(args, "frames", None) is not None:
+        opts["frames"] = tuple(args.frames)
+    if getattr(args, "skip_rest_pose", False):
+        opts["skip_rest_pose"] = True
+    return opts
 
 
 # --- compression ----------------------------------------------------------------------------

@@ -19,6 +19,7 @@ from mocapcompress.cli.common import (
     add_format_options,
     add_input_arguments,
     detail,
+    frame_range,
     global_flags,
     reader_options,
     tell_read,
@@ -46,16 +47,6 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _frame_range(text: str) -> tuple[int, int]:
-    start, sep, end = text.partition(":")
-    try:
-        if not sep:
-            raise ValueError
-        return int(start), int(end)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} must look like START:END (frame numbers)") from None
-
-
 def _reader_pair(text: str) -> str:
     """A ``-o`` value: KEY=VALUE; a path is refused with the flag it was meant for (``-o`` was the picture)."""
     if "=" not in text:
@@ -64,7 +55,7 @@ def _reader_pair(text: str) -> str:
 
 
 def _window_argument(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--frames", type=_frame_range, metavar="START:END",
+    p.add_argument("--frames", type=frame_range, metavar="START:END",
                    help="show only frames START..END (inclusive); the computation still uses the whole clip")
 
 
