@@ -240,7 +240,8 @@ def rest_figure(skeleton: Skeleton) -> Figure | str:
     The mirror plane is the one of 259 through the body root that maps the
     body joints (reference roots left out, end sites in) closest onto
     themselves; the vertical is the first principal axis of the joints seen
-    from the side. Needs 8 body joints, a joint with 3 children, a mirror
+    from the side, or the coordinate axis within 26 degrees of it (feet
+    reaching forward tilt the principal axis). Needs 8 body joints, a joint with 3 children, a mirror
     misfit under 5% of the size and a side view 2x longer than deep.
     """
     ref = reference_joints(skeleton)
@@ -261,6 +262,9 @@ def rest_figure(skeleton: Skeleton) -> Figure | str:
     if values[-1] < 4.0 * values[-2]:  # spread (standard deviation) 2x longer than deep
         return "the rest pose is not clearly taller than deep"
     tall = vectors[:, -1]
+    k = int(np.argmax(np.abs(tall)))
+    if abs(tall[k]) >= 0.9:  # within 26 degrees of an axis: that axis (feet reaching forward tilt the principal one)
+        tall = np.eye(3)[k]
     h = pts @ tall
     height = float(h.max() - h.min())
     top = body[h >= h.max() - 0.1 * height]
