@@ -341,6 +341,11 @@ def stats_fields(stats: CompressionStats, name: str = "") -> dict[str, Any]:
     }
 
 
+def _num(x: float, digits: int = 3) -> str:
+    """``digits`` significant digits, without an exponent up to a million (1106 cm, not 1.11e+03 cm)."""
+    return f"{x:.{digits}g}" if abs(x) < 10 ** digits or abs(x) >= 1e6 else f"{x:.0f}"
+
+
 def _size(n: int) -> str:
     return f"{n:,} bytes" if n < 10_000 else f"{n / 1024:,.1f} KiB" if n < 10_000_000 else f"{n / 2**20:,.1f} MiB"
 
@@ -354,8 +359,8 @@ def stats_rows(stats: CompressionStats) -> list[tuple[str, str]]:
     guessed = " (unit guessed)" if stats.unit_source == "guess" else ""
 
     def dist(x: float, cm: float | None, pct: float) -> str:
-        units = f"{x:.4g} scene units"
-        return (f"{cm:.3g} cm{guessed}, {pct:.3g}% of height, {units}" if cm is not None
+        units = f"{_num(x, 4)} scene units"
+        return (f"{_num(cm)} cm{guessed}, {pct:.3g}% of height, {units}" if cm is not None
                 else f"{units}, {pct:.3g}% of height (unit unknown: no cm)")
 
     frames = f"{stats.num_frames}" + (f" at {stats.fps:g} fps" if stats.fps else "")
@@ -385,8 +390,8 @@ def stats_rows(stats: CompressionStats) -> list[tuple[str, str]]:
          + (f" (joint {stats.worst_angle_joint})" if stats.worst_angle_joint else "")),
     ]
     if stats.foot_contacts:
-        slide = (f"{stats.max_foot_slide_cm:.3g} cm{guessed}" if stats.max_foot_slide_cm is not None
-                 else f"{stats.max_foot_slide:.4g} scene units")
+        slide = (f"{_num(stats.max_foot_slide_cm)} cm{guessed}" if stats.max_foot_slide_cm is not None
+                 else f"{_num(stats.max_foot_slide, 4)} scene units")
         rows.append(("foot slide", f"max {slide} over {stats.foot_contacts} contacts"))
     if stats.seconds is not None:
         rows.append(("time", f"{1000 * stats.seconds:.1f} ms"))
