@@ -57,6 +57,12 @@ def _read_file(path: Any, **options: Any) -> Any:
     return read(path, **options)
 
 
+def _animations(path: Any, **options: Any) -> list[str]:
+    from ._read import animations
+
+    return animations(path, **options)
+
+
 def _side_files(path: Any) -> list[Any]:
     from pathlib import Path
 
@@ -107,7 +113,9 @@ def mocap_writers() -> list[Writer]:
             write=_write_file,
             options=WRITER_OPTIONS,
             up_axis="Y",  # glTF is +Y up by definition: the host turns a Z-up clip's roots before writing
-            description="glTF 2.0 skinned figure with a sparse LINEAR animation (.glb, or .gltf with .bin)",
+            many_animations=True,  # one glTF animation per take, sharing one skin
+            description="glTF 2.0 skinned figure with sparse LINEAR animations (.glb, or .gltf with .bin); a clip "
+            "read from glTF rewrites its source asset's animation data only",
         )
     ]
 
@@ -121,6 +129,7 @@ def mocap_readers() -> list[Reader]:
             read=_read_file,
             sniff=_sniff,
             side_files=_side_files,
+            animations=_animations,
             options=READER_OPTIONS,
             description="glTF 2.0 skinned animation (LINEAR, STEP, CUBICSPLINE), sampled to a clip",
         )

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import hashlib
 import importlib
 import json
 import os
@@ -25,7 +26,7 @@ from numpy.typing import NDArray
 
 from mocapcompress.errors import FormatError, MissingDependencyError, UnsupportedFeatureError
 
-__all__ = ["Asset", "load", "buffer_files"]
+__all__ = ["Asset", "load", "buffer_files", "digest_of"]
 
 _GLB_MAGIC = b"glTF"
 _CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
@@ -219,6 +220,9 @@ class Asset:
         self.buffers = buffers
         #: EXT_meshopt_compression views, decoded: their data instead of their buffer's bytes.
         self.decoded: dict[int, bytes] = {}
+        #: SHA-256 (hex) of the file's bytes and of every buffer file it names, in order: what the writer
+        #: checks before it rewrites this asset (:func:`digest_of`).
+        self.digest = ""
 
     def error(self, message: str) -> FormatError:
         return FormatError(message, self.path)
@@ -410,6 +414,16 @@ def _resolve_buffers(doc: dict[str, Any], bin_chunk: bytes | None, path: Path,
     return out
 
 
+def digest_of(raw: bytes, doc: dict[str, Any], buffers: list[bytes]) -> str:
+    """SHA-256 (hex) of a glTF file's bytes ``raw`` and of the buffers its ``doc`` reads from files."""
+    h = hashlib.sha256(raw)
+    for buf, data in zip(doc.get("buffers", []), buffers, strict=False):
+        uri = buf.get("uri")
+        if isinstance(uri, str) and uri[:5].lower() != "data:":
+            h.update(data)
+    return h.hexdigest()
+
+
 def buffer_files(path: Path) -> list[Path]:
     """The files the buffers of the glTF ``path`` name (not data URIs): the reader's side files.
 
@@ -466,6 +480,7 @@ def load(path: Path, allow_external: bool = False) -> Asset:
         raise FormatError(f"malformed glTF document ({type(exc).__name__}: {exc})", path) from None
     buffers = _resolve_buffers(doc, bin_chunk, path, allow_external)
     asset = Asset(path, doc, gltf, buffers)
+    asset.digest = digest_of(raw, doc, buffers)
     if _MESHOPT in doc.get("extensionsUsed", []):
         asset.decoded = _decode_meshopt(doc, buffers, path, _MESHOPT in doc.get("extensionsRequired", []))
     return asset

@@ -27,7 +27,7 @@ from mocapcompress.model import Clip, KeyframedClip, Skeleton
 from ._container import Asset, load
 from ._sampler import INTERPOLATIONS, evaluate
 
-__all__ = ["read", "infer_fps"]
+__all__ = ["read", "infer_fps", "animations", "animation_label", "skin_layout"]
 
 _PATHS = {"translation": 3, "rotation": 4, "scale": 3}
 _COMMON_FPS = (24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 72.0, 90.0, 100.0, 120.0, 240.0)
@@ -60,6 +60,9 @@ def _pick(items: list[Any] | None, wanted: str, kind: str, asset: Asset) -> int:
     names = [getattr(it, "name", None) for it in items]
     if wanted in names:
         return names.index(wanted)
+    labels = [f"{kind} {i}" for i, n in enumerate(names) if not n]  # the label the animations hook gives
+    if wanted in labels:
+        return int(wanted.rsplit(" ", 1)[1])
     listed = ", ".join(f"{i}:{n!r}" for i, n in enumerate(names))
     raise FormatError(f"no {kind} {wanted!r}; the file has {listed}", asset.path)
 
@@ -200,10 +203,17 @@ def infer_fps(inputs: list[NDArray[np.float64]]) -> float:
     return float(min(max(natural, _MIN_FPS), 240.0))
 
 
-def _clip_fps(asset: Asset, chans: dict[int, dict[str, Channel]], fps: float) -> float:
+def _clip_fps(asset: Asset, chans: dict[int, dict[str, Channel]], fps: float, anim_i: int = 0) -> float:
     if fps and fps > 0:
         return float(fps)
-    recorded = asset.doc.get("asset", {}).get("extras", {})
+    extras = asset.doc.get("asset", {}).get("extras", {})
+    # This writer's record per animation (several animations may have different rates), else for the file.
+    clips = extras.get("mocapcompress:clips") if isinstance(extras, dict) else None
+    if isinstance(clips, list) and len(clips) == len(asset.gltf.animations or []):
+        entry = clips[anim_i]
+        if isinstance(entry, dict) and isinstance(entry.get("fps"), (int, float)) and entry["fps"] > 0:
+            return float(entry["fps"])
+    recorded = extras
     recorded = recorded.get("mocapcompress:clip", {}) if isinstance(recorded, dict) else {}
     if isinstance(recorded, dict) and isinstance(recorded.get("fps"), (int, float)) and recorded["fps"] > 0:
         return float(recorded["fps"])
@@ -246,14 +256,36 @@ def read(path: str | Path, *, skin: str = "", animation: str = "", fps: float = 
         raise FormatError(f"the animation does not make a valid clip: {exc}", path) from None
 
 
-def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
-          allow_external: bool) -> Clip | KeyframedClip:
+def animation_label(asset: Asset, index: int) -> str:
+    """The name of ``animations[index]``, or ``"animation INDEX"`` for an unnamed one (a stable label)."""
+    name = getattr(asset.gltf.animations[index], "name", None)
+    return name if isinstance(name, str) and name else f"animation {index}"
+
+
+def animations(path: str | Path, *, skin: str = "", fps: float = 0.0, sparse: bool = True,
+               allow_external: bool = False) -> list[str]:
+    """Names of the file's animations in file order (unnamed ones labelled, see :func:`animation_label`)."""
+    del skin, fps, sparse  # the reader's other options: the list does not depend on them
+    path = Path(path)
     asset = load(path, allow_external)
-    g = asset.gltf
-    skin_i = _pick(g.skins, skin, "skin", asset)
-    anim_i = _pick(g.animations, animation, "animation", asset)
-    nodes = g.nodes or []
-    skin_joints = list(g.skins[skin_i].joints or [])
+    return [animation_label(asset, i) for i in range(len(asset.gltf.animations or []))]
+
+
+def skin_layout(asset: Asset, skin_i: int) -> tuple[list[int], list[int], list[list[int]]]:
+    """How the reader makes joints of ``skins[skin_i]``.
+
+    Returns
+    -------
+    joints : list of int
+        The node of each clip joint, in the clip's (topological) order.
+    joint_parent : list of int
+        Each joint's parent joint (index into ``joints``), -1 for a root.
+    local_chain : list of list of int
+        Per joint, the nodes whose transforms make up its local transform: after its parent
+        joint's node down to its own (the last).
+    """
+    nodes = asset.gltf.nodes or []
+    skin_joints = list(asset.gltf.skins[skin_i].joints or [])
     if not skin_joints:
         raise asset.error(f"skins[{skin_i}] has no joints")
     if any(not isinstance(n, int) or not 0 <= n < len(nodes) for n in skin_joints):
@@ -262,9 +294,6 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
     chains = {n: _chain_to_root(n, parent, asset) for n in skin_joints}
     joints = _topological(list(dict.fromkeys(skin_joints)), chains)
     jset = set(joints)
-    chans = _channels(asset, anim_i)
-
-    # The nodes whose transforms make up each joint's local transform: after its joint parent, down to itself.
     local_chain: list[list[int]] = []
     joint_parent: list[int] = []
     for n in joints:
@@ -273,8 +302,19 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
         cut = above[-1] + 1 if above else 0
         joint_parent.append(joints.index(up[above[-1]]) if above else -1)
         local_chain.append(chains[n][cut:])
+    return joints, joint_parent, local_chain
 
-    rate = _clip_fps(asset, chans, fps)
+
+def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
+          allow_external: bool) -> Clip | KeyframedClip:
+    asset = load(path, allow_external)
+    g = asset.gltf
+    skin_i = _pick(g.skins, skin, "skin", asset)
+    anim_i = _pick(g.animations, animation, "animation", asset)
+    joints, joint_parent, local_chain = skin_layout(asset, skin_i)
+    chans = _channels(asset, anim_i)
+
+    rate = _clip_fps(asset, chans, fps, anim_i)
     t_end = max(float(ch[0][-1]) for node in chans.values() for ch in node.values())
     last = t_end * rate
     if not last < _MAX_FRAMES:
@@ -323,9 +363,19 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
     extras = asset.doc.get("asset", {}).get("extras")
     metadata: dict[str, Any] = {
         "unit": 1.0,
+        "up_axis": "Y",  # glTF is +Y up by definition
+        "up_axis:source": "format",
         "source": path.name,
+        "animation": animation_label(asset, anim_i),
         "gltf:skin": g.skins[skin_i].name or skin_i,
         "gltf:animation": g.animations[anim_i].name or anim_i,
+        # Provenance: the glTF writer rewrites this very asset (its animation data only) when the file
+        # is still there, unchanged, and the clip still has this skin's joints (see _asset.py).
+        "gltf:source": str(path.resolve()),
+        "gltf:digest": asset.digest,
+        "gltf:skin_index": skin_i,
+        "gltf:animation_index": anim_i,
+        "gltf:allow_external": allow_external,
     }
     if isinstance(extras, dict) and extras:
         metadata["gltf:asset_extras"] = extras

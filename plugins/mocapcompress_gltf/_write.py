@@ -30,6 +30,7 @@ import importlib
 import json
 import os
 import struct
+import warnings
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
@@ -346,13 +347,15 @@ def thin(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[
 
 def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, stored: NDArray[Any],
                   joints: list[int], kept: NDArray[np.bool_] | None, ctype: int, frames: NDArray[np.float64],
-                  fps: float, tangents: NDArray[np.float32] | None = None, dry: int = 0) -> None:
+                  fps: float, tangents: NDArray[np.float32] | None = None, dry: int = 0,
+                  nodes: list[int] | None = None) -> None:
     """One sampler per joint in ``joints``, outputs in ``path``'s buffer view (joint-major).
 
     ``kept`` (K, J) says which keys each track keeps (None: all); tracks with the same key set
     share one time accessor (``times``, by the key set's bytes). With ``tangents`` ``(2, K, J, C)``
     (in, out) the samplers are CUBICSPLINE and each key's output is in-tangent, value, out-tangent.
     With ``dry`` (the every-frame estimate) every track has ``dry`` keys and no data is kept.
+    ``nodes`` maps joints to the nodes the channels target (default: joint ``j`` is node ``j``).
     """
     lib = blob.lib
     C = stored.shape[-1]
@@ -384,7 +387,8 @@ def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, st
         interp = None if tangents is None else "CUBICSPLINE"  # LINEAR is the default: left out
         anim.samplers.append(lib.AnimationSampler(input=times[mask_key], output=out, interpolation=interp))
         anim.channels.append(
-            lib.AnimationChannel(sampler=len(anim.samplers) - 1, target=lib.AnimationChannelTarget(node=j, path=path))
+            lib.AnimationChannel(sampler=len(anim.samplers) - 1,
+                                 target=lib.AnimationChannelTarget(node=j if nodes is None else nodes[j], path=path))
         )
 
 
@@ -428,7 +432,10 @@ def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, rmat: NDArray[np.flo
     return len(gltf.meshes) - 1
 
 
-def _extras(kclip: KeyframedClip, scale: float, how: str, fmt_extra: dict[str, Any]) -> dict[str, Any]:
+def _extras(kclip: KeyframedClip, scale: float, how: str, fmt_extra: dict[str, Any],
+            takes: list[KeyframedClip] | None = None) -> dict[str, Any]:
+    """``asset.extras``: the source, the compression record, ``mocapcompress:clip`` (the first animation's
+    rate, length, keys, unit) and, for several animations, ``mocapcompress:clips`` (one per animation)."""
     meta = kclip.metadata
     out: dict[str, Any] = {}
     for key in ("source", "compress:method", "compress:stats"):
@@ -442,6 +449,11 @@ def _extras(kclip: KeyframedClip, scale: float, how: str, fmt_extra: dict[str, A
         "unit_from": how,
         "source_unit": meta.get("unit"),
     }
+    if takes is not None:
+        out["mocapcompress:clips"] = [
+            {"animation": _take_name(t, i), "fps": t.fps, "num_frames": t.num_frames, "keys": t.num_keys}
+            for i, t in enumerate(takes)
+        ]
     out.update(fmt_extra)
     return json_value(out)
 
@@ -573,10 +585,208 @@ def channel_keys(kclip: KeyframedClip, scale: float, tolerance: float, values: d
     return out
 
 
+def _prepare(kclip: KeyframedClip) -> KeyframedClip:
+    """Check the interpolation; a one-key cubic clip becomes LINEAR (CUBICSPLINE needs two keys)."""
+    if kclip.interpolation not in ("linear", "cubic"):
+        raise UnsupportedFeatureError(
+            f"the glTF writer writes LINEAR or CUBICSPLINE keys; got {kclip.interpolation!r} interpolation")
+    if kclip.interpolation == "cubic" and kclip.num_keys < 2:
+        return kclip.sample().keyframed([0])
+    return kclip
+
+
+def check_takes(takes: list[KeyframedClip]) -> None:
+    """Every take animates the first one's skeleton (the one skin they share)."""
+    sk = takes[0].skeleton
+    for i, other in enumerate(takes[1:], 1):
+        o = other.skeleton
+        if o.names != sk.names or not np.array_equal(o.parents, sk.parents):
+            raise MocapError(f"cannot write glTF: animation {i} ({_take_name(other, i)!r}) has another skeleton "
+                             "than the first; the animations of one file share one skin")
+
+
+def _take_name(kclip: KeyframedClip, index: int) -> str:
+    """The glTF animation name of a take: its ``metadata["animation"]``, else the source file's stem."""
+    name = kclip.metadata.get("animation")
+    if isinstance(name, str) and name:
+        return name
+    stem = Path(str(kclip.metadata.get("source", "clip"))).stem or "clip"
+    return stem if index == 0 else f"{stem} {index}"
+
+
+#: A joint's static transform folded into its clip-local one (rotation (J, 4), translation (J, 3), uniform
+#: scale (J,)): clip local = prefix * node local. The glTF reader folds non-joint ancestors in this way.
+Prefix = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+
+
+def to_node(prefix: Prefix | None, path: str, v: NDArray[np.float64], tangent: bool = False) -> NDArray[np.float64]:
+    """Clip-local values ``(..., J, C)`` of ``path`` as the node's own (``prefix``'s inverse applied)."""
+    if prefix is None:
+        return v
+    rp, tp, sp = prefix
+    if path == "rotation":
+        return rot.multiply(rot.conjugate(rp), v)
+    if path == "translation":
+        return rot.rotate(rot.conjugate(rp), v if tangent else v - tp) / sp[:, None]
+    return v / sp[:, None]
+
+
+def from_node(prefix: Prefix | None, path: str, v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`to_node`'s inverse for values (not tangents)."""
+    if prefix is None:
+        return v
+    rp, tp, sp = prefix
+    if path == "rotation":
+        return rot.multiply(rp, v)
+    if path == "translation":
+        return tp + rot.rotate(rp, v) * sp[:, None]
+    return v * sp[:, None]
+
+
+#: Largest difference (float32 values) between a constant track and its node's own value for which the
+#: track gets no channel: the node shows its value when the animation does not target it.
+_STATIC_TOL = 1e-6
+
+
+def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str | None, quantize: bool,
+                  channel_tolerance: float, dry: bool, static: dict[str, NDArray[np.float64]],
+                  nodes: list[int] | None = None, prefix: Prefix | None = None,
+                  force: dict[str, set[int]] | None = None, lead: int = 0) -> tuple[Any, dict[str, Any]]:
+    """One glTF animation of ``kclip`` appended to ``blob``'s document.
+
+    Parameters
+    ----------
+    static : dict of path -> ndarray, shape (J, C)
+        Each joint node's own translation/rotation/scale: a track that is constant at that value
+        gets no channel (the node shows it anyway).
+    nodes : list of int, optional
+        The node of each joint (default: node ``j`` for joint ``j``).
+    prefix : Prefix, optional
+        Static transforms folded into the clip's joint-local values (see :func:`to_node`); the
+        channels hold the nodes' own values.
+    force : dict of path -> set of joint indices, optional
+        Tracks that get a channel even when constant (the source animation targeted them).
+    lead : int
+        Frame of the source animation's first key: before it the reader held the first value, so
+        a track's frame-0 key that repeats its next key (at or before ``lead``) is dropped, as
+        the source has none (glTF holds the first key's value before it).
+
+    Returns
+    -------
+    anim : pygltflib.Animation
+        Not yet appended to the document.
+    info : dict
+        The channel counts and ``channel_keys`` (keys over all tracks).
+    """
+    lib = blob.lib
+    kclip = _prepare(kclip)
+    cubic = kclip.interpolation == "cubic"
+    sk = kclip.skeleton
+    J = sk.num_joints
+    force = force or {}
+    times = (kclip.keys / kclip.fps).astype(np.float32)
+    if np.any(np.diff(times) <= 0):
+        raise UnsupportedFeatureError(
+            f"the clip is too long for float32 key times at {kclip.fps:g} fps: two keys get the same time"
+        )
+    rq = kclip.rotations / np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)
+    tr = kclip.translations * scale
+    sc = kclip.scales
+    if sc is None and (prefix is not None and np.any(prefix[2] != 1.0) or force.get("scale")):
+        sc = np.ones_like(tr)  # the nodes' own scale is the prefix's inverse, or a targeted unit scale
+    rq_n = rot.normalize(to_node(prefix, "rotation", rq))
+    rq32 = rq_n.astype(np.float32)
+    tr32 = to_node(prefix, "translation", tr).astype(np.float32)
+    sc32 = None if sc is None else to_node(prefix, "scale", sc).astype(np.float32)
+    rt32 = tt32 = st32 = None
+    if cubic:
+        # KeyframedClip gives a cubic clip every tangent (the scale ones exactly when it has scales).
+        r_tan, t_tan, s_tan = kclip.rotation_tangents, kclip.translation_tangents, kclip.scale_tangents
+        assert r_tan is not None and t_tan is not None
+        # Same scaling as the values: unit for rotations (keys are unit), metres for translations.
+        norm = np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)
+        rt32 = to_node(prefix, "rotation", r_tan / norm, tangent=True).astype(np.float32)
+        tt32 = to_node(prefix, "translation", t_tan * scale, tangent=True).astype(np.float32)
+        if sc32 is not None:
+            s_t = np.zeros((2, *sc32.shape)) if s_tan is None else s_tan
+            st32 = to_node(prefix, "scale", s_t, tangent=True).astype(np.float32)
+
+    def animated(path: str, values: NDArray[np.float32], tangents: NDArray[np.float32] | None) -> list[int]:
+        moving = _varies(values) | np.any(np.abs(values[0] - static[path]) > _STATIC_TOL, axis=-1)
+        if tangents is not None:
+            moving |= np.any(tangents != 0, axis=(0, 1, 3))
+        moving[sorted(force.get(path, ()))] = True
+        return [int(j) for j in np.nonzero(moving)[0]]
+
+    joints = {"rotation": animated("rotation", rq32, rt32), "translation": animated("translation", tr32, tt32)}
+    if sc32 is not None:
+        joints["scale"] = animated("scale", sc32, st32)
+    if not any(joints.values()):
+        # an animation needs a channel: the (constant) root rotation keeps the duration
+        joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
+
+    # Stored values: quantized rotations for LINEAR (CUBICSPLINE tangents are not unit quaternions: float).
+    # Errors are measured in the clip's joint space: the stored node values mapped back through the prefix.
+    quant = quantize and not cubic
+    rot_stored = dequantize(quantize_rotations(rq_n)) if quant else rq32.astype(np.float64)
+    values = {"rotation": rq, "translation": tr if prefix is not None else tr32.astype(np.float64)}
+    stored = {"rotation": from_node(prefix, "rotation", rot_stored),
+              "translation": from_node(prefix, "translation", tr32.astype(np.float64))}
+    if sc32 is not None:
+        assert sc is not None
+        values["scale"] = sc if prefix is not None else sc32.astype(np.float64)
+        stored["scale"] = from_node(prefix, "scale", sc32.astype(np.float64))
+    kept: dict[str, NDArray[np.bool_] | None] = dict.fromkeys(values)
+    if not cubic and channel_tolerance > 0 and not dry:
+        elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
+        kept.update(channel_keys(kclip, scale, channel_tolerance, values, stored, joints, elem))
+    if lead > 0 and not cubic and not dry and kclip.num_keys > 2 and kclip.keys[1] <= lead:
+        out_values: dict[str, NDArray[Any] | None] = {"rotation": rot_stored, "translation": tr32, "scale": sc32}
+        for path in kept:
+            mask = kept[path]
+            mask = np.ones((kclip.num_keys, J), bool) if mask is None else mask
+            nxt = np.argmax(mask[1:], axis=0) + 1  # each track's second kept key
+            v = out_values[path]
+            assert v is not None
+            cols = np.arange(J)
+            drop = (kclip.keys[nxt] <= lead) & np.all(v[0] == v[nxt, cols], axis=-1) & mask[1:].any(axis=0)
+            mask[0, drop] = False
+            kept[path] = mask
+    if dry:
+        # The every-frame file is the LINEAR reconstruction: no tangents, quantized as asked.
+        quant, rt32, tt32, st32 = quantize, None, None, None
+    frames = kclip.keys.astype(np.float64)
+    time_acc: dict[bytes, int] = {}
+    dense = kclip.num_frames if dry else 0
+    anim = lib.Animation(name=name)
+    rq_c = _continuous(rq_n, kept["rotation"])
+    rot_out: NDArray[Any] = quantize_rotations(rq_c) if quant else rq_c.astype(np.float32)
+    if quant and blob.meshopt:
+        rot_out = _Blob.quaternion_filter(rq_c).reshape(rq_c.shape)
+    node_of = list(range(J)) if nodes is None else nodes
+    _add_channels(blob, anim, time_acc, "rotation", rot_out, joints["rotation"], kept["rotation"],
+                  _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, dense, node_of)
+    _add_channels(blob, anim, time_acc, "translation", tr32, joints["translation"], kept["translation"], _FLOAT,
+                  frames, kclip.fps, tt32, dense, node_of)
+    if sc32 is not None:
+        _add_channels(blob, anim, time_acc, "scale", sc32, joints["scale"], kept["scale"], _FLOAT, frames,
+                      kclip.fps, st32, dense, node_of)
+    track_keys = sum(int(k[:, joints[p]].sum()) if k is not None else len(joints[p]) * kclip.num_keys
+                     for p, k in kept.items())
+    info = {
+        "rotation_channels": len(joints["rotation"]),
+        "translation_channels": len(joints["translation"]),
+        "scale_channels": len(joints.get("scale", [])),
+        "channel_keys": track_keys,
+    }
+    return anim, info
+
+
 def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool = True, quantize: bool = True,
           channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False, dry: bool = False,
-          extra: dict[str, Any] | None = None) -> tuple[Any, bytes, dict[str, Any]]:
-    """The glTF document and its binary buffer for ``kclip``.
+          extra: dict[str, Any] | None = None, others: tuple[KeyframedClip, ...] = ()
+          ) -> tuple[Any, bytes, dict[str, Any]]:
+    """The glTF document and its binary buffer for ``kclip`` (and ``others``, one animation each).
 
     Parameters
     ----------
@@ -590,6 +800,8 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     dry : bool
         The same file with every frame a key in every animated track, sizes only (no data): the
         buffer is zeros. For the every-frame size estimate.
+    others : tuple of KeyframedClip
+        Further animations of the same skeleton; the figure's nodes hold ``kclip``'s first pose.
 
     Returns
     -------
@@ -599,40 +811,37 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     blob : bytes
         The buffer, padded to 4 bytes.
     info : dict
-        ``metres_per_unit``, ``unit_from``, the channel counts and ``channel_keys`` (keys over all tracks).
+        ``metres_per_unit``, ``unit_from``, the channel counts and ``channel_keys`` (keys over all
+        tracks) of the first animation, and ``animations``: one such dict per animation.
     """
-    if kclip.interpolation not in ("linear", "cubic"):
-        raise UnsupportedFeatureError(
-            f"the glTF writer writes LINEAR or CUBICSPLINE keys; got {kclip.interpolation!r} interpolation")
     if not (channel_tolerance >= 0 and np.isfinite(channel_tolerance)):
         raise OptionError(f"writer 'gltf': option channel_tolerance={channel_tolerance!r} must be a number >= 0")
-    cubic = kclip.interpolation == "cubic"
-    if cubic and kclip.num_keys < 2:
-        kclip = kclip.sample().keyframed([0])  # CUBICSPLINE needs two keys: one pose is LINEAR
-        cubic = False
+    takes = [_prepare(k) for k in (kclip, *others)]
+    check_takes(takes)
+    kclip = takes[0]
     lib = _pygltflib()
     sk = kclip.skeleton
     J = sk.num_joints
     scale, how = resolve_unit_scale(kclip, unit_scale)
-    _check_finite(kclip, scale)
+    for k in takes:
+        _check_finite(k, scale)
     gltf = lib.GLTF2(asset=lib.Asset(version="2.0", generator=GENERATOR))
     blob = _Blob(gltf, lib, meshopt=meshopt and not dry, dry=dry)
 
-    rq = kclip.rotations / np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)
-    rq32 = rq.astype(np.float32)
-    tr32 = (kclip.translations * scale).astype(np.float32)
-    sc32 = None if kclip.scales is None else kclip.scales.astype(np.float32)
+    rq32 = (kclip.rotations[0] / np.linalg.norm(kclip.rotations[0], axis=-1, keepdims=True)).astype(np.float32)
+    tr32 = (kclip.translations[0] * scale).astype(np.float32)
+    sc32 = None if kclip.scales is None else kclip.scales[0].astype(np.float32)
 
     roots = [int(j) for j in np.nonzero(sk.parents < 0)[0]]
     for j in range(J):
         node = lib.Node(name=sk.names[j], children=sk.children(j) or [])
         # Defaults (zero translation, identity rotation, unit scale) are left out of the JSON.
-        if np.any(tr32[0, j] != 0):
-            node.translation = _short(tr32[0, j])
-        if np.any(rq32[0, j] != np.float32(rot.IDENTITY)):
-            node.rotation = _short(rq32[0, j])
-        if sc32 is not None and np.any(sc32[0, j] != 1.0):
-            node.scale = _short(sc32[0, j])
+        if np.any(tr32[j] != 0):
+            node.translation = _short(tr32[j])
+        if np.any(rq32[j] != np.float32(rot.IDENTITY)):
+            node.rotation = _short(rq32[j])
+        if sc32 is not None and np.any(sc32[j] != 1.0):
+            node.scale = _short(sc32[j])
         gltf.nodes.append(node)
     scene_nodes = roots
     if len(roots) > 1:
@@ -650,76 +859,20 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     gltf.scenes.append(lib.Scene(nodes=scene_nodes))
     gltf.scene = 0
 
-    times = (kclip.keys / kclip.fps).astype(np.float32)
-    if np.any(np.diff(times) <= 0):
-        raise UnsupportedFeatureError(
-            f"the clip is too long for float32 key times at {kclip.fps:g} fps: two keys get the same time"
-        )
-    name = Path(str(kclip.metadata.get("source", "clip"))).stem or "clip"
-    anim = lib.Animation(name=name)
-    rt32 = tt32 = st32 = None
-    if cubic:
-        # KeyframedClip gives a cubic clip every tangent (the scale ones exactly when it has scales).
-        r_tan, t_tan, s_tan = kclip.rotation_tangents, kclip.translation_tangents, kclip.scale_tangents
-        assert r_tan is not None and t_tan is not None and (s_tan is not None or sc32 is None)
-        # Same scaling as the values: unit for rotations (keys are unit), metres for translations.
-        rt32 = (r_tan / np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)).astype(np.float32)
-        tt32 = (t_tan * scale).astype(np.float32)
-        st32 = None if s_tan is None else s_tan.astype(np.float32)
-
-    def animated(values: NDArray[np.float32], tangents: NDArray[np.float32] | None) -> list[int]:
-        moving = _varies(values)
-        if tangents is not None:
-            moving |= np.any(tangents != 0, axis=(0, 1, 3))
-        return [int(j) for j in np.nonzero(moving)[0]]
-
-    joints = {"rotation": animated(rq32, rt32), "translation": animated(tr32, tt32)}
-    if sc32 is not None:
-        joints["scale"] = animated(sc32, st32)
-    if not any(joints.values()):
-        joints["rotation"] = [roots[0]]  # an animation needs a channel: the (constant) root rotation keeps the duration
-
-    # Stored values: quantized rotations for LINEAR (CUBICSPLINE tangents are not unit quaternions: float).
-    quant = quantize and not cubic
-    rot_stored = dequantize(quantize_rotations(rq)) if quant else rq32.astype(np.float64)
-    values = {"rotation": rq, "translation": tr32.astype(np.float64)}
-    stored = {"rotation": rot_stored, "translation": values["translation"]}
-    if sc32 is not None:
-        values["scale"] = stored["scale"] = sc32.astype(np.float64)
-    kept: dict[str, NDArray[np.bool_] | None] = dict.fromkeys(values)
-    if not cubic and channel_tolerance > 0 and not dry:
-        elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
-        kept.update(channel_keys(kclip, scale, channel_tolerance, values, stored, joints, elem))
-    if dry:
-        # The every-frame file is the LINEAR reconstruction: no tangents, quantized as asked.
-        quant, rt32, tt32, st32 = quantize, None, None, None
-    frames = kclip.keys.astype(np.float64)
-    time_acc: dict[bytes, int] = {}
-    dense = kclip.num_frames if dry else 0
-    rq_c = _continuous(rq, kept["rotation"])
-    rot_out: NDArray[Any] = quantize_rotations(rq_c) if quant else rq_c.astype(np.float32)
-    if quant and blob.meshopt:
-        rot_out = _Blob.quaternion_filter(rq_c).reshape(rq_c.shape)
-    _add_channels(blob, anim, time_acc, "rotation", rot_out, joints["rotation"], kept["rotation"],
-                  _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, dense)
-    _add_channels(blob, anim, time_acc, "translation", tr32, joints["translation"], kept["translation"], _FLOAT,
-                  frames, kclip.fps, tt32, dense)
-    if sc32 is not None:
-        _add_channels(blob, anim, time_acc, "scale", sc32, joints["scale"], kept["scale"], _FLOAT, frames,
-                      kclip.fps, st32, dense)
-    gltf.animations.append(anim)
-
-    track_keys = sum(int(k[:, joints[p]].sum()) if k is not None else len(joints[p]) * kclip.num_keys
-                     for p, k in kept.items())
-    info = {
-        "metres_per_unit": scale,
-        "unit_from": how,
-        "rotation_channels": len(joints["rotation"]),
-        "translation_channels": len(joints["translation"]),
-        "scale_channels": len(joints.get("scale", [])),
-        "channel_keys": track_keys,
-    }
-    gltf.asset.extras = _extras(kclip, scale, how, extra or {})
+    # What a node shows where an animation does not target it: the first take's first pose.
+    static = {"rotation": rq32.astype(np.float64), "translation": tr32.astype(np.float64),
+              "scale": np.ones((J, 3)) if sc32 is None else sc32.astype(np.float64)}
+    infos = []
+    for i, take in enumerate(takes):
+        name = _take_name(take, i) if len(takes) > 1 or "animation" in take.metadata else \
+            (Path(str(take.metadata.get("source", "clip"))).stem or "clip")
+        anim, a_info = add_animation(blob, take, scale, name=name, quantize=quantize,
+                                     channel_tolerance=channel_tolerance, dry=dry, static=static)
+        gltf.animations.append(anim)
+        infos.append({"name": name, **a_info})
+    info: dict[str, Any] = {"metres_per_unit": scale, "unit_from": how,
+                            **{k: v for k, v in infos[0].items() if k != "name"}, "animations": infos}
+    gltf.asset.extras = _extras(kclip, scale, how, extra or {}, takes if len(takes) > 1 else None)
     data = blob.finish()
     gltf.buffers.append(lib.Buffer(byteLength=blob.length))
     if blob.meshopt:
@@ -729,16 +882,20 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     return gltf, data, info
 
 
+def _glb(text: bytes, data: bytes) -> bytes:
+    """A GLB container: the JSON chunk (padded with spaces) and the BIN chunk (already padded with zeros)."""
+    text += b" " * (-len(text) % 4)
+    total = 12 + 8 + len(text) + 8 + len(data)
+    head = struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<II", len(text), _CHUNK_JSON)
+    return head + text + struct.pack("<II", len(data), _CHUNK_BIN) + data
+
+
 def _serialise(gltf: Any, data: bytes, suffix: str, embed: bool, bin_name: str) -> tuple[bytes, bytes | None]:
     """Bytes of the main file and of the side ``.bin`` (None when there is none)."""
     if suffix == ".glb":
         # Packed here, not by pygltflib, which drops every buffer but the first (meshopt's fallback buffer).
         gltf.buffers[0].uri = None
-        text = gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
-        text += b" " * (-len(text) % 4)  # the JSON chunk is padded with spaces, BIN with zeros (already)
-        total = 12 + 8 + len(text) + 8 + len(data)
-        head = struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<II", len(text), _CHUNK_JSON)
-        return head + text + struct.pack("<II", len(data), _CHUNK_BIN) + data, None
+        return _glb(gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8"), data), None
     if embed:
         gltf.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(data).decode("ascii")
         side = None
@@ -747,6 +904,51 @@ def _serialise(gltf: Any, data: bytes, suffix: str, embed: bool, bin_name: str) 
         side = data
     text = gltf.gltf_to_json(separators=(",", ":"), indent=None)
     return text.encode("utf-8"), side
+
+
+def _serialise_doc(doc: dict[str, Any], data: bytes, suffix: str, embed: bool,
+                   bin_name: str) -> tuple[bytes, bytes | None]:
+    """:func:`_serialise` for a JSON document kept as dicts (a rewritten source asset)."""
+    buf = doc["buffers"][0]
+    buf.pop("uri", None)
+    if suffix == ".glb":
+        return _glb(json.dumps(doc, separators=(",", ":")).encode("utf-8"), data), None
+    side = None
+    if embed:
+        buf["uri"] = "data:application/octet-stream;base64," + base64.b64encode(data).decode("ascii")
+    else:
+        buf["uri"], side = quote(bin_name), data
+    doc["buffers"][0] = {"uri": buf.pop("uri"), **buf}
+    return json.dumps(doc, separators=(",", ":")).encode("utf-8"), side
+
+
+def _doc_size(doc: dict[str, Any], length: int, suffix: str, embed: bool, bin_name: str) -> int:
+    """Bytes :func:`_serialise_doc` writes for ``doc`` with a buffer of ``length`` bytes, without the data."""
+    doc = {**doc, "buffers": [dict(b) for b in doc["buffers"]]}
+    doc["buffers"][0].pop("uri", None)
+    if suffix == ".glb":
+        text = json.dumps(doc, separators=(",", ":")).encode("utf-8")
+        return 28 + len(text) + (-len(text) % 4) + length
+    doc["buffers"][0]["uri"] = ("data:application/octet-stream;base64," + "A" * (4 * ((length + 2) // 3))) \
+        if embed else quote(bin_name)
+    return len(json.dumps(doc, separators=(",", ":")).encode("utf-8")) + (0 if embed else length)
+
+
+def _fixed_point(make: Any, dense_bytes: int) -> tuple[bytes, bytes | None, int]:
+    """Serialise with ``asset.extras["mocapcompress:size"]`` recording the file's own size.
+
+    The record changes the file's own size: iterate to the fixed point (a few bytes move). ``make(record)``
+    puts the record in and returns ``(main, side)``; only the record changes between rounds.
+    """
+    size = 0
+    main, side = make({"bytes": 0, "dense_bytes": dense_bytes, "ratio": None})
+    for _ in range(_MAX_SIZE_ITERATIONS):
+        main, side = make({"bytes": size, "dense_bytes": dense_bytes, "ratio": dense_bytes / size if size else None})
+        new = len(main) + (len(side) if side is not None else 0)
+        if new == size:
+            break
+        size = new
+    return main, side, size
 
 
 def encode(
@@ -761,8 +963,15 @@ def encode(
     channel_tolerance: float = CHANNEL_TOLERANCE,
     meshopt: bool = False,
     bin_name: str = "clip.bin",
+    others: tuple[KeyframedClip, ...] = (),
+    out_path: Path | None = None,
 ) -> tuple[bytes, bytes | None, dict[str, Any]]:
-    """Encode ``kclip`` in memory.
+    """Encode ``kclip`` (and ``others``, one glTF animation each) in memory.
+
+    A clip read from a glTF file that is still there unchanged, with that file's skin, is
+    written into that asset (only the animation data replaced, see :mod:`._asset`); otherwise a
+    skinned figure is built for it. ``out_path`` (the final output) places relative image URIs
+    of a rewritten asset.
 
     With ``size_ratio``, ``asset.extras["mocapcompress:size"]`` records the
     total bytes written (main file plus side buffer), the bytes the same writer
@@ -775,35 +984,75 @@ def encode(
     side : bytes or None
         The ``.bin`` buffer of a non-embedded ``.gltf``.
     info : dict
-        See :func:`build`; with ``bytes``, ``dense_bytes`` and ``size_ratio`` when measured.
+        See :func:`build`; with ``bytes``, ``dense_bytes`` and ``size_ratio`` when measured, and
+        ``asset`` (True when the source asset was rewritten).
     """
-    _check_finite(kclip)
+    takes = [kclip, *others]
+    for k in takes:
+        _check_finite(k)
+    if not (channel_tolerance >= 0 and np.isfinite(channel_tolerance)):
+        raise OptionError(f"writer 'gltf': option channel_tolerance={channel_tolerance!r} must be a number >= 0")
+    from ._asset import _Refused, find_source
+
+    source = find_source(takes, unit_scale)
+    if source is not None:
+        try:
+            return _encode_asset(source, takes, suffix, embed=embed, size_ratio=size_ratio, quantize=quantize,
+                                 channel_tolerance=channel_tolerance, meshopt=meshopt, bin_name=bin_name,
+                                 out_path=out_path or source.asset.path)
+        except _Refused as exc:
+            warnings.warn(f"glTF writer: {exc}; writing a new skinned figure with the animation instead of the "
+                          "source asset", UserWarning, stacklevel=3)
     build_clip = functools.partial(build, kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize,
-                                   channel_tolerance=channel_tolerance, meshopt=meshopt)
+                                   channel_tolerance=channel_tolerance, meshopt=meshopt, others=others)
     if size_ratio:
-        dense_bytes = _dense_estimate(kclip, unit_scale, mesh, quantize, suffix, embed, bin_name)
-        # The record changes the file's own size: iterate to the fixed point (a few bytes move). Only
-        # asset.extras changes between rounds, so the file is built once (key thinning is the costly part).
-        size = 0
+        dense_bytes = _dense_estimate(kclip, unit_scale, mesh, quantize, suffix, embed, bin_name, others)
+        # Only asset.extras changes between rounds, so the file is built once (key thinning is the costly part).
         g, d, info = build_clip(extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": dense_bytes, "ratio": None}})
-        for _ in range(_MAX_SIZE_ITERATIONS):
-            g.asset.extras["mocapcompress:size"] = {"bytes": size, "dense_bytes": dense_bytes,
-                                                    "ratio": dense_bytes / size if size else None}
-            main, side = _serialise(g, d, suffix, embed, bin_name)
-            new = len(main) + (len(side) if side is not None else 0)
-            if new == size:
-                break
-            size = new
-        info.update(bytes=size, dense_bytes=dense_bytes, size_ratio=dense_bytes / size)
+
+        def make(record: dict[str, Any]) -> tuple[bytes, bytes | None]:
+            g.asset.extras["mocapcompress:size"] = record
+            return _serialise(g, d, suffix, embed, bin_name)
+
+        main, side, size = _fixed_point(make, dense_bytes)
+        info.update(bytes=size, dense_bytes=dense_bytes, size_ratio=dense_bytes / size, asset=False)
         return main, side, info
     g, d, info = build_clip()
     main, side = _serialise(g, d, suffix, embed, bin_name)
     info["bytes"] = len(main) + (len(side) if side is not None else 0)
+    info["asset"] = False
+    return main, side, info
+
+
+def _encode_asset(source: Any, takes: list[KeyframedClip], suffix: str, *, embed: bool, size_ratio: bool,
+                  quantize: bool, channel_tolerance: float, meshopt: bool, bin_name: str,
+                  out_path: Path) -> tuple[bytes, bytes | None, dict[str, Any]]:
+    """:func:`encode` into the source asset (:func:`._asset.build_asset`)."""
+    from ._asset import build_asset
+
+    build_doc = functools.partial(build_asset, source, takes, out_path, quantize=quantize)
+    if not size_ratio:
+        doc, data, _, info = build_doc(channel_tolerance=channel_tolerance, meshopt=meshopt)
+        main, side = _serialise_doc(doc, data, suffix, embed, bin_name)
+        info.update(bytes=len(main) + (len(side) if side is not None else 0), asset=True)
+        return main, side, info
+    placeholder = {"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}}
+    # The every-frame file: the same asset, every frame a key in every animated track, no meshopt.
+    dense_doc, _, dense_len, _ = build_doc(channel_tolerance=0.0, meshopt=False, dry=True, extra=placeholder)
+    dense_bytes = _doc_size(dense_doc, dense_len, suffix, embed, bin_name)
+    doc, data, _, info = build_doc(channel_tolerance=channel_tolerance, meshopt=meshopt, extra=placeholder)
+
+    def make(record: dict[str, Any]) -> tuple[bytes, bytes | None]:
+        doc["asset"]["extras"]["mocapcompress:size"] = record
+        return _serialise_doc(doc, data, suffix, embed, bin_name)
+
+    main, side, size = _fixed_point(make, dense_bytes)
+    info.update(bytes=size, dense_bytes=dense_bytes, size_ratio=dense_bytes / size, asset=True)
     return main, side, info
 
 
 def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, quantize: bool, suffix: str,
-                    embed: bool, bin_name: str) -> int:
+                    embed: bool, bin_name: str, others: tuple[KeyframedClip, ...] = ()) -> int:
     """Bytes this writer writes for ``kclip.sample()`` with every frame a key in every animated track.
 
     The same options but no per-channel key removal and no meshopt (whose size is only known by
@@ -814,7 +1063,7 @@ def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, 
     record itself: tens of bytes).
     """
     g, _, _ = build(kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize, channel_tolerance=0.0, dry=True,
-                    extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}})
+                    extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}}, others=others)
     n = g.buffers[0].byteLength
     if suffix == ".glb":
         # header 12, two chunk headers 8 each, the JSON padded to 4, the buffer (already padded)
@@ -828,8 +1077,10 @@ def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, 
 
 def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, unit_scale: float | None = None,
           mesh: bool = True, embed: bool = False, size_ratio: bool = True, quantize: bool = True,
-          channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False) -> None:
-    """Write ``kclip`` as ``.glb`` (binary, one file) or ``.gltf`` (JSON, with ``NAME.bin`` or embedded)."""
+          channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False,
+          others: tuple[KeyframedClip, ...] = ()) -> None:
+    """Write ``kclip`` (and ``others``) as ``.glb`` (binary, one file) or ``.gltf`` (JSON, with ``NAME.bin``
+    or embedded); into its source asset when it came from one (see :func:`encode`)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".glb", ".gltf"):
@@ -837,7 +1088,7 @@ def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, uni
     bin_path = path.with_suffix(".bin")
     main, side, _ = encode(kclip, suffix, unit_scale=unit_scale, mesh=mesh, embed=embed, size_ratio=size_ratio,
                            quantize=quantize, channel_tolerance=channel_tolerance, meshopt=meshopt,
-                           bin_name=bin_path.name)
+                           bin_name=bin_path.name, others=others, out_path=path)
     if side is not None:
         stage(bin_path).write_bytes(side)
     stage(path).write_bytes(main)

@@ -1,0 +1,290 @@
+"""glTF in, glTF out: the source asset survives, only its animation data is replaced (issue 16).
+
+Every shared glTF file (Khronos samples: Fox.glb with three animations and an embedded PNG,
+RiggedFigure, RiggedSimple as .glb and as .gltf with a .bin, SimpleSkin with data URIs) goes
+through :func:`mocapcompress.conversion.convert` with the defaults, and the output is checked
+against the input: the same meshes, materials, textures, images (their bytes), samplers, skins,
+nodes, scenes and animation names; fewer keys; the Khronos validator; three.js playing every
+animation (tests/js/three_play_all.mjs) close to the input played the same way.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mocapcompress import conversion
+from mocapcompress.cli import main
+from mocapcompress.model import KeyframedClip
+
+pytest.importorskip("pygltflib")
+from mocapcompress_gltf._container import Asset, load  # noqa: E402
+
+JS = Path(__file__).resolve().parent / "js"
+FILES = ("Fox.glb", "RiggedFigure.glb", "RiggedSimple.glb", "RiggedSimple_gltf/RiggedSimple.gltf", "SimpleSkin.gltf")
+
+
+def _accessor_values(asset: Asset, index: int) -> tuple[Any, ...]:
+    """What an accessor means (its type and values), whatever view or offset holds it."""
+    acc = asset.doc["accessors"][index]
+    meta = {k: v for k, v in acc.items() if k not in ("bufferView", "byteOffset", "sparse")}
+    return json.dumps(meta, sort_keys=True), asset.accessor(index, "test").tobytes()
+
+
+def _resolved(asset: Asset, value: Any, key: str = "") -> Any:
+    """``value`` (a piece of the JSON) with accessor indices replaced by what they hold."""
+    if isinstance(value, dict):
+        return {k: _resolved(asset, v, k) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_resolved(asset, v) for v in value]
+    if key in ("inverseBindMatrices", "indices", "POSITION", "NORMAL", "TANGENT") or key.startswith(
+            ("TEXCOORD_", "COLOR_", "JOINTS_", "WEIGHTS_")):
+        return _accessor_values(asset, value)
+    return value
+
+
+def _image_bytes(asset: Asset, image: dict[str, Any]) -> bytes:
+    if "bufferView" in image:
+        view = asset.doc["bufferViews"][image["bufferView"]]
+        off = view.get("byteOffset", 0)
+        return asset.buffers[view["buffer"]][off:off + view["byteLength"]]
+    return (asset.path.parent / image["uri"]).read_bytes()
+
+
+def _names(src: Path) -> list[str]:
+    """The reader's list of the file's animations (its ``animations`` hook)."""
+    listing = conversion._reader_for(src, None).animations
+    assert listing is not None
+    return list(listing(src))
+
+
+def _channel_keys(asset: Asset) -> list[int]:
+    """Per animation, the keys over all its channels (sum of the samplers' input counts)."""
+    out = []
+    for anim in asset.doc.get("animations", []):
+        out.append(sum(asset.doc["accessors"][anim["samplers"][c["sampler"]]["input"]]["count"]
+                       for c in anim["channels"]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def converted(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[Path, Path, conversion.Conversion]]:
+    """Every shared glTF file converted with the defaults to .glb, plus the .gltf ones to .gltf elsewhere."""
+    from realdata import SHARED
+
+    data = SHARED / "gltf"
+    if not data.is_dir():
+        pytest.skip(f"{data} is missing")
+    out_dir = tmp_path_factory.mktemp("asset")
+    other = tmp_path_factory.mktemp("elsewhere")
+    done = []
+    for name in FILES:
+        src = data / name
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # the asset is rewritten: no fallback warning
+            dst = out_dir / (Path(name).stem + src.suffix.replace(".", "_") + ".glb")  # two RiggedSimple inputs
+            done.append((src, dst, conversion.convert(src, dst)))
+            if src.suffix == ".gltf":
+                dst = other / (Path(name).stem + ".gltf")
+                done.append((src, dst, conversion.convert(src, dst)))
+    return done
+
+
+_SAME = ("meshes", "materials", "textures", "samplers", "skins", "nodes", "scenes", "scene", "cameras",
+         "extensionsUsed", "extensionsRequired", "extras", "extensions")
+
+
+@pytest.mark.realdata
+def test_the_asset_is_kept_and_only_the_animation_data_replaced(converted: list) -> None:
+    for src, dst, result in converted:
+        a, b = load(src), load(dst)
+        for key in _SAME:
+            assert _resolved(a, a.doc.get(key)) == _resolved(b, b.doc.get(key)), f"{dst.name}: {key} differs"
+        head_a = {k: v for k, v in a.doc["asset"].items() if k != "extras"}
+        assert head_a == {k: v for k, v in b.doc["asset"].items() if k != "extras"}, dst.name
+        assert len(a.doc.get("images", [])) == len(b.doc.get("images", [])), dst.name
+        for ia, ib in zip(a.doc.get("images", []), b.doc.get("images", []), strict=True):
+            assert {k: v for k, v in ia.items() if k != "bufferView"} == \
+                {k: v for k, v in ib.items() if k != "bufferView"}, dst.name
+            assert _image_bytes(a, ia) == _image_bytes(b, ib), f"{dst.name}: image bytes differ"
+        names_a = [an.get("name") for an in a.doc["animations"]]
+        assert names_a == [an.get("name") for an in b.doc["animations"]], dst.name
+        for an_a, an_b in zip(a.doc["animations"], b.doc["animations"], strict=True):
+            # The channels animate the nodes the source animated (a path may join where the motion needs it).
+            targets = {(c["target"]["node"], c["target"]["path"]) for c in an_a["channels"]}
+            assert targets <= {(c["target"]["node"], c["target"]["path"]) for c in an_b["channels"]}, dst.name
+        # One packed buffer: every view is used and no byte of buffer 0 lies outside a view.
+        assert len(b.doc["buffers"]) == 1, dst.name
+        spans = sorted((v.get("byteOffset", 0), v.get("byteOffset", 0) + v["byteLength"])
+                       for v in b.doc["bufferViews"])
+        gaps = sum(max(0, lo - hi) for (_, hi), (lo, _) in zip(spans, spans[1:], strict=False)) + spans[0][0]
+        assert gaps <= 3 * len(spans) and b.doc["buffers"][0]["byteLength"] - spans[-1][1] <= 3, dst.name
+        # The source's own .bin is not referenced by the output: its data is in the output's buffer.
+        if dst.suffix == ".gltf":
+            assert b.doc["buffers"][0]["uri"] == dst.with_suffix(".bin").name
+        assert dst in result.outputs
+
+
+#: Inputs whose every key is needed (kept, not fewer): RiggedSimple.gltf (the hand-cleaned one) animates one
+#: rotation with 3 keys, rest - bend - rest; SimpleSkin.gltf one rotation with 12 keys half a second apart
+#: tracing a sine (0, 22.5, 45, 45, 22.5, 0, ... degrees): dropping any key changes the motion by degrees.
+#: Both are sparse inputs (fewer keys than frames), which convert keeps as they are.
+_MINIMAL = ("RiggedSimple.gltf", "SimpleSkin.gltf")
+
+
+@pytest.mark.realdata
+def test_each_animation_has_fewer_keys(converted: list) -> None:
+    rows = []
+    for src, dst, _ in converted:
+        keys_in, keys_out = _channel_keys(load(src)), _channel_keys(load(dst))
+        a = load(src)
+        for i, (k_in, k_out) in enumerate(zip(keys_in, keys_out, strict=True)):
+            per_track = max(a.doc["accessors"][s["input"]]["count"] for s in a.doc["animations"][i]["samplers"])
+            rows.append((dst.name, i, k_in, k_out, src.stat().st_size, dst.stat().st_size))
+            if per_track > 2 and src.name not in _MINIMAL:
+                assert k_out < k_in, f"{dst.name} animation {i}: {k_out} keys out, {k_in} in"
+            else:
+                assert k_out <= k_in, f"{dst.name} animation {i}: {k_out} keys out, {k_in} in"
+    print("\n".join(map(str, rows)))
+
+
+def _node() -> str:
+    exe = shutil.which("node")
+    if exe is None:
+        pytest.skip("Node.js is not installed")
+    for pkg in ("gltf-validator", "three"):
+        if not (JS / "node_modules" / pkg).is_dir():
+            pytest.skip(f"tests/js/node_modules/{pkg} is missing: run `npm ci` in tests/js")
+    return exe
+
+
+@pytest.mark.node
+@pytest.mark.realdata
+def test_validator_reports_no_errors(converted: list) -> None:
+    node = _node()
+    files = [str(dst) for _, dst, _ in converted] + [str(src) for src, _, _ in converted]
+    run = subprocess.run([node, str(JS / "validate.mjs"), *files], capture_output=True, text=True, timeout=600,
+                         check=False)
+    assert run.returncode == 0, run.stderr
+    reports = {r["file"]: r for r in map(json.loads, run.stdout.splitlines())}
+    for src, dst, _ in converted:
+        out, inp = reports[str(dst)], reports[str(src)]
+        # RiggedFigure's own mesh has weights that do not sum to 1 (31 errors in the input): kept as they are,
+        # they are the only errors allowed, and no issue may be new.
+        issues = {(m["code"], m["pointer"], m["message"]) for m in inp["messages"]}
+        new = [m for m in out["messages"] if (m["code"], m["pointer"], m["message"]) not in issues
+               and m["severity"] <= 1]
+        assert not new, f"{dst.name}: {new[:5]}"
+        assert out["errors"] <= inp["errors"] and out["warnings"] <= inp["warnings"], dst.name
+        if inp["errors"] == 0:
+            assert out["errors"] == 0, dst.name
+
+
+@pytest.mark.node
+@pytest.mark.realdata
+def test_three_plays_every_animation_like_the_input(converted: list, tmp_path: Path) -> None:
+    node = _node()
+    jobs = []
+    for i, (src, dst, _) in enumerate(converted):
+        names = _names(src)
+        clips = [conversion.read(src, animation=str(a)) for a in range(len(names))]
+        times = [(np.arange(c.num_frames) / c.fps).tolist() for c in clips]
+        for tag, f in (("in", src), ("out", dst)):
+            jobs.append({"file": str(f), "times": times, "out": str(tmp_path / f"{i}_{tag}.json")})
+    (tmp_path / "jobs.json").write_text(json.dumps(jobs))
+    run = subprocess.run([node, str(JS / "three_play_all.mjs"), str(tmp_path / "jobs.json")], capture_output=True,
+                         text=True, timeout=900, check=False)
+    assert run.returncode == 0, run.stderr
+    for i, (_, dst, result) in enumerate(converted):
+        played_in = json.loads((tmp_path / f"{i}_in.json").read_text())
+        played_out = json.loads((tmp_path / f"{i}_out.json").read_text())
+        assert played_in["names"] == played_out["names"]
+        stats = dict(result.animations) if result.animations else {"": result.stats}
+        for a, (pin, pout) in enumerate(zip(played_in["animations"], played_out["animations"], strict=True)):
+            assert pin["name"] == pout["name"] and abs(pin["duration"] - pout["duration"]) < 1e-5, dst.name
+            w_in, w_out = np.asarray(pin["world"]), np.asarray(pout["world"])
+            assert w_in.shape == w_out.shape and w_in.size, dst.name
+            err = float(np.linalg.norm(w_in - w_out, axis=-1).max())
+            height = float(np.ptp(w_in.reshape(-1, 3), axis=0).max())
+            s = list(stats.values())[a] if len(stats) > 1 else next(iter(stats.values()))
+            # The compressor's own bound (its measured max error; none for a sparse input passed through),
+            # plus the writer's per-channel removal (1e-3 of body height) and float32 / quantization.
+            bound = (s.max_error if s is not None else 0.0) + 2e-3 * max(height, 1e-9) + 1e-5
+            print(f"{dst.name} {pin['name']}: max joint error {err:.4g} (height {height:.4g}, bound {bound:.4g})")
+            assert err <= bound, f"{dst.name} {pin['name']}: three.js poses differ by {err:.3g} (bound {bound:.3g})"
+
+
+@pytest.mark.realdata
+def test_a_changed_source_gives_a_new_figure_with_a_warning(shared_data: Path, tmp_path: Path) -> None:
+    src = tmp_path / "Fox.glb"
+    shutil.copy(shared_data / "gltf" / "Fox.glb", src)
+    clips = [conversion.read(src, animation=str(i)) for i in range(3)]
+    with open(src, "ab") as f:
+        f.write(b"\0\0\0\0")  # the file is not what was read any more
+    with pytest.warns(UserWarning, match="changed since it was read"):
+        conversion.write(tmp_path / "out.glb", clips[0])
+    doc = load(tmp_path / "out.glb").doc
+    assert [m["name"] for m in doc["meshes"]] == ["figure"]  # the writer's own figure, not the fox
+
+
+@pytest.mark.realdata
+def test_fox_to_usd_gives_three_skel_animations(shared_data: Path, tmp_path: Path) -> None:
+    pxr = pytest.importorskip("pxr")
+    out = tmp_path / "fox.usda"
+    result = conversion.convert(shared_data / "gltf" / "Fox.glb", out)
+    assert [n for n, _ in result.animations] == ["Survey", "Walk", "Run"]
+    stage = pxr.Usd.Stage.Open(str(out))
+    anims = [p for p in stage.Traverse() if p.IsA(pxr.UsdSkel.Animation)]
+    assert [p.GetName() for p in anims] == ["Survey", "Walk", "Run"]
+    skel = next(p for p in stage.Traverse() if p.IsA(pxr.UsdSkel.Skeleton))
+    source = pxr.UsdSkel.BindingAPI(skel).GetAnimationSourceRel().GetTargets()
+    assert source == [anims[0].GetPath()]
+
+
+@pytest.mark.realdata
+def test_fox_to_bvh_warns_listing_the_others_and_writes_the_first(shared_data: Path, tmp_path: Path) -> None:
+    out = tmp_path / "fox.bvh"
+    with pytest.warns(UserWarning, match=r"3 animations \('Survey', 'Walk', 'Run'\)"):
+        conversion.convert(shared_data / "gltf" / "Fox.glb", out)
+    first = conversion.read(shared_data / "gltf" / "Fox.glb", animation="Survey")
+    assert conversion.read(out).num_frames == first.num_frames == 83
+
+
+@pytest.mark.realdata
+def test_option_animation_picks_walk(shared_data: Path, tmp_path: Path) -> None:
+    out = tmp_path / "walk.bvh"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # one animation chosen: no warning about the others
+        assert main(["convert", str(shared_data / "gltf" / "Fox.glb"), str(out), "-o", "animation=Walk"]) == 0
+    assert conversion.read(out).num_frames == 18
+    glb = tmp_path / "walk.glb"
+    assert main(["convert", str(shared_data / "gltf" / "Fox.glb"), str(glb), "-o", "animation=Walk"]) == 0
+    doc = load(glb).doc
+    assert [a["name"] for a in doc["animations"]] == ["Walk"]
+    assert [m["name"] for m in doc["meshes"]] == ["fox1"]
+
+
+def test_several_takes_without_a_source_share_one_figure_and_unnamed_ones_get_labels(tmp_path: Path) -> None:
+    from mocapcompress.testing import make_clip
+
+    clip = make_clip(frames=20)
+    takes = [clip.keyframed(np.arange(20), animation="a"), clip.keyframed([*range(0, 20, 2), 19], animation="b")]
+    written = tmp_path / "two.gltf"
+    conversion._write(written, takes[0], None, (), {"embed": True}, (takes[1],))
+    doc = json.loads(written.read_text())
+    assert [a["name"] for a in doc["animations"]] == ["a", "b"] and len(doc["skins"]) == 1
+    del doc["animations"][1]["name"]
+    src = tmp_path / "unnamed.gltf"
+    src.write_text(json.dumps(doc))
+    names = _names(src)
+    assert names == ["a", "animation 1"]
+    assert conversion.read(src, animation="1").metadata["animation"] == "animation 1"
+    back = conversion.read(src, animation="animation 1")
+    assert isinstance(back, KeyframedClip) and back.num_keys == 11
