@@ -144,11 +144,15 @@ T_POSE = {
 }
 
 
+#: Shared USD files with no joint animation (blend shapes only): the reader refuses them, on purpose.
+NO_JOINT_ANIMATION = {"openusd_bakeSkinning_blendshapes.usda", "openusd_skelCache_populate.usda"}
+
+
 def _shared_motion_files() -> list[str]:
     if not SHARED.is_dir():
         return []
     found = [p for pattern in ("bvh/*.bvh", "asfamc/*.amc", "gltf/*.gl*", "usd/*.usd*") for p in SHARED.glob(pattern)]
-    return sorted(str(p.relative_to(SHARED)) for p in found)
+    return sorted(str(p.relative_to(SHARED)) for p in found if p.name not in NO_JOINT_ANIMATION)
 
 
 def _read(path: Path) -> Clip | KeyframedClip:
@@ -160,10 +164,7 @@ def _read(path: Path) -> Clip | KeyframedClip:
 @pytest.mark.realdata
 @pytest.mark.parametrize("rel", _shared_motion_files())
 def test_every_shared_t_pose_is_found_and_nothing_else(shared_data: Path, rel: str) -> None:
-    try:
-        clip = _read(shared_data / rel)
-    except Exception as exc:  # noqa: BLE001 - files the readers refuse have their own tests
-        pytest.skip(f"not readable: {exc}")
+    clip = _read(shared_data / rel)
     found = detect_rest_pose(clip)
     assert found.found == (Path(rel).name in T_POSE), found.reason
     cut = trim(clip, skip_rest_pose=True)
