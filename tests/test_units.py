@@ -210,3 +210,92 @@ def test_cli_info_shows_a_declared_unit(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["info", str(path), "-o", "unit=parsec"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "option unit='parsec' must be cm, mm, m, inch or a positive number" in err
+
+
+# --- the clock's unit: a BVH Frame Time snaps to the rate it stands for ------------------------------------------
+
+
+@pytest.mark.parametrize(("frame_time", "fps"), [
+    (0.0333333, 30.0), (0.033333, 30.0), (0.008333, 120.0), (0.0083333, 120.0), (0.041667, 24.0),
+    (0.016666666666666666, 60.0), (1.0, 1.0), (0.0417083750417, 24000 / 1001), (0.0333667, 30000 / 1001),
+    (0.0166833, 60000 / 1001), (1001 / 120000, 120000 / 1001), (0.0125, 80.0),
+])
+def test_frame_time_snaps_to_whole_and_ntsc_rates(frame_time: float, fps: float) -> None:
+    from mocapcompress_bvh._read import snap_fps
+
+    assert snap_fps(frame_time) == fps
+
+
+@pytest.mark.parametrize("frame_time", [0.0337, 0.00834, 0.0421, 2.5, 1 / 29.5])
+def test_a_frame_time_far_from_any_rate_keeps_its_own(frame_time: float) -> None:
+    from mocapcompress_bvh._read import snap_fps
+
+    assert snap_fps(frame_time) == 1.0 / frame_time
+
+
+def _manifest_frame_times(shared: Path) -> dict[str, str]:
+    import csv
+
+    with open(shared / "MANIFEST.tsv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh, delimiter="\t"))
+    return {r["local_path"]: r["frame_time_fps"].split()[0] for r in rows if r["local_path"].startswith("bvh/")}
+
+
+@pytest.mark.realdata
+def test_every_shared_bvh_runs_at_its_snapped_rate_and_keeps_its_frame_time_text(shared_data: Path) -> None:
+    times = _manifest_frame_times(shared_data)
+    assert len(times) >= 40
+    seen = set()
+    for rel, text in sorted(times.items()):
+        clip = conversion.read(shared_data / rel)
+        t = float(text)
+        expected = 24000 / 1001 if rel.endswith("pybvh_full_precision_frame_time.bvh") else float(round(1 / t))
+        assert clip.fps == expected, rel
+        assert abs(clip.fps * t - 1) <= 1e-4, rel
+        header = (shared_data / rel).read_bytes().split(b"Frame Time:")[1].split()[0].decode()
+        assert clip.metadata["bvh:frame_time"] == header, rel
+        seen.add(clip.fps)
+    assert {30.0, 120.0, 24.0, 60.0, 1.0, 24000 / 1001} <= seen
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", ["02_01.bvh", "01_03.bvh", "fairmotion_pfnn_hierarchy.bvh",
+                                  "pybvh_full_precision_frame_time.bvh"])
+def test_written_back_the_frame_time_keeps_its_bytes(shared_data: Path, tmp_path: Path, name: str) -> None:
+    src = shared_data / "bvh" / name
+    text = src.read_bytes().split(b"Frame Time:")[1].split()[0]
+    dense = tmp_path / "dense.bvh"
+    conversion.convert(src, dense, method="none")  # every frame a key: a plain BVH
+    assert b"\nFrame Time: " + text + b"\n" in dense.read_bytes()
+    sparse = tmp_path / "sparse.bvh"
+    conversion.convert(src, sparse)
+    assert b"\nFrame Time: " + text + b"\n" in sparse.read_bytes()
+    back = conversion.read(sparse)
+    assert back.fps == conversion.read(src).fps  # the sidecar holds the snapped rate and reads back
+
+
+@pytest.mark.realdata
+def test_a_sidecar_written_before_snapping_still_reads(shared_data: Path, tmp_path: Path) -> None:
+    import json
+
+    sparse = tmp_path / "walk.bvh"
+    conversion.convert(shared_data / "bvh" / "02_01.bvh", sparse)
+    side = tmp_path / "walk.keys.json"
+    doc = json.loads(side.read_text())
+    assert doc["fps"] == 120.0 and doc["frame_time"] == "0.008333"
+    doc["fps"] = 1 / 0.008333  # what the writer stored before: 120.0048
+    del doc["scene"]
+    side.write_text(json.dumps(doc))
+    back = conversion.read(sparse)
+    assert back.fps == 120.0 and back.metadata["unit:source"] == "guess"
+
+
+@pytest.mark.realdata
+def test_bvh_to_usd_runs_at_the_snapped_rate(shared_data: Path, tmp_path: Path) -> None:
+    pytest.importorskip("pxr")
+    from pxr import Usd
+
+    out = tmp_path / "pfnn.usda"
+    conversion.convert(shared_data / "bvh" / "fairmotion_pfnn_hierarchy.bvh", out)  # Frame Time: 0.0333333
+    stage = Usd.Stage.Open(str(out))
+    assert stage.GetTimeCodesPerSecond() == 30.0
