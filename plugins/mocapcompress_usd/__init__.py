@@ -71,10 +71,12 @@ def mocap_writers() -> list[Writer]:
             extensions=_WRITE_EXTENSIONS,
             write=_write_file,
             options={
-                "up_axis": Option(str, "", "stage upAxis, Y or Z (default: the clip's usd:upAxis, else Y)"),
+                "up_axis": Option(str, "", "stage upAxis, Y or Z (default: the clip's up axis, else Y); another "
+                                  "axis than the clip's turns the figure to stand along it"),
                 "meters_per_unit": Option(float, 0.0, "stage metersPerUnit (default: the clip's unit, else 0.01)"),
                 "mesh": Option(bool, True, "add a simple skinned figure mesh so viewers show the motion"),
             },
+            many_animations=True,  # one SkelAnimation per take, the skeleton bound to the first
             description="UsdSkel SkelRoot/Skeleton/SkelAnimation with key-frame time samples, via usd-core",
         )
     ]

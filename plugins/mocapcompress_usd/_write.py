@@ -1,17 +1,23 @@
-"""UsdSkel writer: SkelRoot, Skeleton, a sparse SkelAnimation and an optional figure mesh.
+"""UsdSkel writer: SkelRoot, Skeleton, sparse SkelAnimations and an optional figure mesh.
 
 Layout of the written stage (``NAME`` is the output file's stem made a valid
 identifier)::
 
     /NAME                     SkelRoot (defaultPrim)
-    /NAME/Skeleton            Skeleton + SkelBindingAPI (skel:animationSource)
+    /NAME/Skeleton            Skeleton + SkelBindingAPI (skel:animationSource: the first animation)
     /NAME/Skeleton/Animation  SkelAnimation, time samples at the key frames only
     /NAME/Figure              Mesh + SkelBindingAPI (mesh=true)
 
+Several animations (a glTF file's, ``others=``) become one SkelAnimation each
+under the Skeleton, named by the take's ``metadata["animation"]`` made a valid,
+unique prim name (``/NAME/Skeleton/Survey``, ``/NAME/Skeleton/Walk``, ...); the
+skeleton is bound to the first, and the stage's range covers the longest.
+
 Time code ``k`` is frame ``k``: ``timeCodesPerSecond = framesPerSecond = fps``
-and the range is ``0 .. num_frames - 1``, so UsdSkel's linear interpolation of
-the key samples (slerp for quatf, lerp otherwise) is
-:meth:`KeyframedClip.sample`.
+(the first animation's) and the range is ``0 .. num_frames - 1``, so UsdSkel's
+linear interpolation of the key samples (slerp for quatf, lerp otherwise) is
+:meth:`KeyframedClip.sample`. A further animation at another rate has its key
+``k`` at time code ``k * fps / its fps`` (the same second).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import os
 import tempfile
 import warnings
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +36,11 @@ from numpy.typing import NDArray
 from mocapcompress.errors import MocapError, OptionError, UnsupportedFeatureError
 from mocapcompress.figure import BoneStyle, bone_figure, skeleton_extent
 from mocapcompress.model import KeyframedClip
+from mocapcompress.orientation import reorient
 
 from ._common import pxr_modules, trs_to_matrices
 
-__all__ = ["write_usd", "joint_paths", "DEFAULT_METERS_PER_UNIT"]
+__all__ = ["write_usd", "joint_paths", "animation_names", "DEFAULT_METERS_PER_UNIT"]
 
 # USD's own fallback for metersPerUnit (centimetres): writing it changes nothing for a reader.
 DEFAULT_METERS_PER_UNIT = 0.01
@@ -46,8 +54,9 @@ def write_usd(
     up_axis: str = "",
     meters_per_unit: float = 0.0,
     mesh: bool = True,
+    others: tuple[KeyframedClip, ...] = (),
 ) -> None:
-    """Write ``kclip`` as UsdSkel to ``stage(path)``; the suffix picks usda, usdc or usdz.
+    """Write ``kclip`` (and ``others``) as UsdSkel to ``stage(path)``; the suffix picks usda, usdc or usdz.
 
     Parameters
     ----------
@@ -57,45 +66,70 @@ def write_usd(
     stage : callable
         The host's staging function; the only place bytes are written.
     up_axis : {"", "Y", "Z"}
-        Stage ``upAxis``; empty means the clip's ``usd:upAxis`` metadata, else Y.
-        Joint data is written unchanged: this declares the axis the data uses.
+        Stage ``upAxis``; empty means the clip's own (``metadata["up_axis"]``, else the
+        older ``usd:upAxis``, else Y). An axis other than the clip's converts the clip
+        (:func:`mocapcompress.orientation.reorient` turns its roots), so the figure
+        stands up along the stage's axis.
     meters_per_unit : float
-        Stage ``metersPerUnit``; 0 means ``metadata["unit"]``, else 0.01.
+        Stage ``metersPerUnit``; 0 means ``metadata["unit"]`` (the host always
+        settles one), else 0.01.
     mesh : bool
         Add the skinned figure mesh (one bone per joint segment).
+    others : tuple of KeyframedClip
+        Further animations of the same skeleton: one SkelAnimation each.
     """
     px = pxr_modules()
     path = Path(path)
-    if kclip.interpolation == "cubic":
-        # UsdSkel has no cubic time samples: the densest faithful linear equivalent is every frame.
-        warnings.warn(f"{path.name}: USD time samples play back linearly; the cubic keys are written as "
-                      f"every frame of their playback ({kclip.num_frames} samples instead of {kclip.num_keys} keys)",
-                      UserWarning, stacklevel=3)
-        dense = kclip.sample()
-        kclip = dense.keyframed(np.arange(dense.num_frames))
-    elif kclip.interpolation != "linear":
-        raise UnsupportedFeatureError(
-            f"UsdSkel plays time samples back linearly; {kclip.interpolation!r} keys would not reproduce the clip", path
-        )
-    axis = (up_axis or str(kclip.metadata.get("usd:upAxis", "Y"))).upper()
+    takes = [_linear(path, k) for k in (kclip, *others)]
+    for i, other in enumerate(takes[1:], 1):
+        if other.skeleton.names != takes[0].skeleton.names or not np.array_equal(other.skeleton.parents,
+                                                                                  takes[0].skeleton.parents):
+            raise MocapError(f"{path}: animation {i} has another skeleton than the first; one USD Skeleton "
+                             "holds the animations of one skeleton")
+    kclip = takes[0]
+    source_axis = str(kclip.metadata.get("up_axis") or kclip.metadata.get("usd:upAxis") or "Y").upper()
+    axis = (up_axis or source_axis).upper()
     if axis not in ("Y", "Z"):
         if up_axis:
             raise OptionError(f"writer 'usd': option up_axis={up_axis!r} must be Y or Z")
         source = kclip.metadata.get("source") or "the input"
         raise UnsupportedFeatureError(
-            f"the clip's up axis {kclip.metadata.get('usd:upAxis')!r} (from {source}) is not one USD allows "
+            f"the clip's up axis {source_axis!r} (from {source}) is not one USD allows "
             "(Y or Z); pass -o up_axis=Y or -o up_axis=Z to declare one", path)
+    if axis != source_axis:
+        if source_axis not in ("Y", "Z"):
+            raise UnsupportedFeatureError(f"the clip's up axis {source_axis!r} cannot be converted to {axis}", path)
+        # Convert, not relabel: the roots turn so the figure stands along the stage's up axis.
+        takes = [reorient(replace(t, metadata={**t.metadata, "up_axis": source_axis}), axis) for t in takes]
+        kclip = takes[0]
     mpu = float(meters_per_unit) or float(kclip.metadata.get("unit") or DEFAULT_METERS_PER_UNIT)
     if not np.isfinite(mpu) or mpu <= 0:
         raise OptionError(f"writer 'usd': option meters_per_unit={meters_per_unit!r} must be positive")
-    _check_values(path, kclip)
-    usd_stage = build_stage(px, kclip, path.stem, axis, mpu, mesh)
+    for t in takes:
+        _check_values(path, t)
+    usd_stage = build_stage(px, kclip, path.stem, axis, mpu, mesh, others=tuple(takes[1:]))
     suffix = path.suffix.lower()
     if suffix == ".usdz":
         _write_usdz(px, usd_stage, path, stage)
     else:
         out = stage(path)
         _export(px, usd_stage, out, path, "write the layer")
+
+
+def _linear(path: Path, kclip: KeyframedClip) -> KeyframedClip:
+    """``kclip`` as keys UsdSkel plays back as they are: linear (a cubic clip becomes every frame)."""
+    if kclip.interpolation == "cubic":
+        # UsdSkel has no cubic time samples: the densest faithful linear equivalent is every frame.
+        warnings.warn(f"{path.name}: USD time samples play back linearly; the cubic keys are written as "
+                      f"every frame of their playback ({kclip.num_frames} samples instead of {kclip.num_keys} keys)",
+                      UserWarning, stacklevel=4)
+        dense = kclip.sample()
+        kclip = dense.keyframed(np.arange(dense.num_frames))
+    elif kclip.interpolation != "linear":
+        raise UnsupportedFeatureError(
+            f"UsdSkel plays time samples back linearly; {kclip.interpolation!r} keys would not reproduce the clip", path
+        )
+    return kclip
 
 
 def _export(px: dict[str, Any], usd_stage: Any, out: Path, path: Path, what: str) -> None:
@@ -198,8 +232,25 @@ def _rest_matrices(kclip: KeyframedClip) -> tuple[NDArray[np.float64], NDArray[n
     return local, world
 
 
-def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: str, mpu: float, mesh: bool) -> Any:
-    """The complete stage, in memory."""
+def animation_names(px: dict[str, Any], takes: list[KeyframedClip]) -> list[str]:
+    """SkelAnimation prim names: ``Animation`` for one take; else each take's ``metadata["animation"]`` (or
+    ``Animation_I``) made a valid identifier, unique among them and never ``Figure``."""
+    if len(takes) == 1:
+        return ["Animation"]
+    out: list[str] = []
+    for i, t in enumerate(takes):
+        name = t.metadata.get("animation")
+        base = _identifier(px, name if isinstance(name, str) and name else f"Animation_{i}")
+        candidate, n = base, 1
+        while candidate in out:
+            candidate, n = f"{base}_{n}", n + 1
+        out.append(candidate)
+    return out
+
+
+def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: str, mpu: float, mesh: bool,
+                others: tuple[KeyframedClip, ...] = ()) -> Any:
+    """The complete stage, in memory (one SkelAnimation per take: ``kclip`` and ``others``)."""
     Usd, UsdGeom, UsdSkel, Vt = px["Usd"], px["UsdGeom"], px["UsdSkel"], px["Vt"]
     sk = kclip.skeleton
     st = Usd.Stage.CreateInMemory()
@@ -207,15 +258,17 @@ def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: st
     UsdGeom.SetStageMetersPerUnit(st, mpu)
     st.SetTimeCodesPerSecond(kclip.fps)
     st.SetFramesPerSecond(kclip.fps)
+    takes = [kclip, *others]
     st.SetStartTimeCode(0)
-    st.SetEndTimeCode(kclip.num_frames - 1)
-    st.GetRootLayer().documentation = f"Written by mocapcompress: {kclip.num_keys} key frames of {kclip.num_frames}"
+    st.SetEndTimeCode(max((t.num_frames - 1) * kclip.fps / t.fps for t in takes))
+    st.GetRootLayer().documentation = "Written by mocapcompress: " + "; ".join(
+        f"{t.num_keys} key frames of {t.num_frames}" for t in takes)
 
     root = UsdSkel.Root.Define(st, "/" + _identifier(px, stem))
     st.SetDefaultPrim(root.GetPrim())
     skel = UsdSkel.Skeleton.Define(st, root.GetPath().AppendChild("Skeleton"))
-    anim = UsdSkel.Animation.Define(st, skel.GetPath().AppendChild("Animation"))
-    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    anims = [UsdSkel.Animation.Define(st, skel.GetPath().AppendChild(n)) for n in animation_names(px, takes)]
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anims[0].GetPath()])
 
     paths = joint_paths(px, sk.names, sk.parents)
     tokens = Vt.TokenArray(paths)
@@ -229,15 +282,18 @@ def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: st
         ends = [p for p, e in zip(paths, sk.is_end, strict=True) if e]
         skel.GetPrim().SetCustomDataByKey("mocapcompress:endSites", Vt.TokenArray(ends))
 
-    anim.CreateJointsAttr(tokens)
-    _author_samples(px, st, anim, kclip)
+    for anim, take in zip(anims, takes, strict=True):
+        anim.CreateJointsAttr(tokens)
+        _author_samples(px, st, anim, take, kclip.fps / take.fps)
     if mesh:
         _add_figure(px, st, root, skel, world_rest[:, 3, :3], sk.parents)
     return st
 
 
-def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip) -> None:
-    """Time samples at the key frames only, written at the Sdf level inside one change block."""
+def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip, codes_per_frame: float = 1.0
+                    ) -> None:
+    """Time samples at the key frames only (time code ``key * codes_per_frame``), written at the Sdf level
+    inside one change block."""
     Sdf, Vt = px["Sdf"], px["Vt"]
     t_attr = anim.CreateTranslationsAttr()
     r_attr = anim.CreateRotationsAttr()
@@ -252,11 +308,12 @@ def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip
     else:
         scales = kclip.scales.astype(np.float16)  # the schema's half3; exact for scales like 1, 0.5, 2
     with Sdf.ChangeBlock():
-        for i, k in enumerate(kclip.keys.tolist()):
-            layer.SetTimeSample(t_path, float(k), Vt.Vec3fArray.FromNumpy(translations[i]))
-            layer.SetTimeSample(r_path, float(k), Vt.QuatfArray.FromNumpy(rotations[i]))
+        codes = kclip.keys.astype(np.float64) if codes_per_frame == 1.0 else kclip.keys * codes_per_frame
+        for i, k in enumerate(codes.tolist()):
+            layer.SetTimeSample(t_path, k, Vt.Vec3fArray.FromNumpy(translations[i]))
+            layer.SetTimeSample(r_path, k, Vt.QuatfArray.FromNumpy(rotations[i]))
             if scales is not None:
-                layer.SetTimeSample(s_path, float(k), Vt.Vec3hArray.FromNumpy(scales[i]))
+                layer.SetTimeSample(s_path, k, Vt.Vec3hArray.FromNumpy(scales[i]))
 
 
 def _add_figure(
