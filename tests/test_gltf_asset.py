@@ -288,3 +288,76 @@ def test_several_takes_without_a_source_share_one_figure_and_unnamed_ones_get_la
     assert conversion.read(src, animation="1").metadata["animation"] == "animation 1"
     back = conversion.read(src, animation="animation 1")
     assert isinstance(back, KeyframedClip) and back.num_keys == 11
+
+
+def _fox_as_gltf_with_image_file(shared_data: Path, folder: Path) -> Path:
+    """Fox.glb as a .gltf with its buffer in fox.bin and its texture as the file fox.png beside it."""
+    asset = load(shared_data / "gltf" / "Fox.glb")
+    doc = json.loads(json.dumps(asset.doc))
+    image = doc["images"][0]
+    (folder / "fox.png").write_bytes(_image_bytes(asset, image))
+    del image["bufferView"], image["mimeType"]
+    image["uri"] = "fox.png"
+    (folder / "fox.bin").write_bytes(asset.buffers[0])
+    doc["buffers"][0]["uri"] = "fox.bin"
+    src = folder / "fox.gltf"
+    src.write_text(json.dumps(doc))
+    return src
+
+
+@pytest.mark.realdata
+def test_image_files_stay_files_named_from_the_output_folder(shared_data: Path, tmp_path: Path) -> None:
+    (tmp_path / "src").mkdir()
+    (tmp_path / "out" / "deeper").mkdir(parents=True)
+    src = _fox_as_gltf_with_image_file(shared_data, tmp_path / "src")
+    for dst, uri in ((tmp_path / "src" / "fox_small.gltf", "fox.png"),
+                     (tmp_path / "out" / "deeper" / "fox.glb", "../../src/fox.png")):
+        conversion.convert(src, dst)
+        doc = load(dst).doc
+        assert doc["images"] == [{"uri": uri}], dst
+        assert (dst.parent / uri).read_bytes() == (tmp_path / "src" / "fox.png").read_bytes()
+        assert [a["name"] for a in doc["animations"]] == ["Survey", "Walk", "Run"]
+    node = _node()
+    run = subprocess.run([node, str(JS / "validate.mjs"), str(tmp_path / "out" / "deeper" / "fox.glb")],
+                         capture_output=True, text=True, timeout=600, check=False)
+    report = json.loads(run.stdout)
+    assert report["errors"] == 0 and report["warnings"] == 0, report["messages"][:5]
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("options", [{"meshopt": True}, {"quantize": False}, {"channel_tolerance": 0},
+                                     {"embed": True}], ids=["meshopt", "float", "every-key", "embed"])
+def test_writer_options_apply_to_the_rewritten_animation_data(shared_data: Path, tmp_path: Path,
+                                                               options: dict[str, Any]) -> None:
+    src = shared_data / "gltf" / "Fox.glb"
+    dst = tmp_path / ("fox.gltf" if options.get("embed") else "fox.glb")
+    conversion.convert(src, dst, write_options=options)
+    out = load(dst)
+    assert [m["name"] for m in out.doc["meshes"]] == ["fox1"]
+    anim_views = {out.doc["accessors"][s["output"]]["bufferView"] for a in out.doc["animations"]
+                  for s in a["samplers"]}
+    rot_types = {out.doc["accessors"][s["output"]]["componentType"] for a in out.doc["animations"]
+                 for s, c in zip(a["samplers"], a["channels"], strict=True) if c["target"]["path"] == "rotation"}
+    if options.get("meshopt"):
+        assert out.doc["extensionsRequired"] == ["EXT_meshopt_compression"]
+        assert all("EXT_meshopt_compression" in out.doc["bufferViews"][v]["extensions"] for v in anim_views)
+        assert "extensions" not in out.doc["bufferViews"][out.doc["images"][0]["bufferView"]]  # only animation data
+    else:
+        assert "extensionsUsed" not in out.doc
+    assert rot_types == ({5126} if options.get("quantize") is False else {5122})
+    if options.get("channel_tolerance") == 0:
+        # every pose key in every channel the source animated
+        for a, take in zip(out.doc["animations"], [conversion.read(src, animation=str(i)) for i in range(3)],
+                           strict=True):
+            counts = {out.doc["accessors"][s["input"]]["count"] for s in a["samplers"]}
+            assert max(counts) <= take.num_frames
+    if options.get("embed"):
+        assert out.doc["buffers"][0]["uri"].startswith("data:application/octet-stream;base64,")
+    if shutil.which("node") and (JS / "node_modules" / "three").is_dir():
+        jobs = [{"file": str(dst), "times": [[0.0, 0.5], [0.0, 0.5], [0.0, 0.5]], "out": str(tmp_path / "p.json")}]
+        (tmp_path / "jobs.json").write_text(json.dumps(jobs))
+        run = subprocess.run(["node", str(JS / "three_play_all.mjs"), str(tmp_path / "jobs.json")],
+                             capture_output=True, text=True, timeout=600, check=False)
+        assert run.returncode == 0, run.stderr
+        played = json.loads((tmp_path / "p.json").read_text())
+        assert [a["name"] for a in played["animations"]] == ["Survey", "Walk", "Run"]
