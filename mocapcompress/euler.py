@@ -15,7 +15,8 @@ import warnings
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
+
+# scipy's Rotation is imported where it is used: only Euler output (BVH writing, Euler curves) needs it.
 
 __all__ = ["continuous_euler"]
 
@@ -24,6 +25,8 @@ GIMBAL_EPS = 1e-6
 
 
 def _as_euler(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
+    from scipy.spatial.transform import Rotation
+
     with warnings.catch_warnings():
         # At gimbal lock scipy warns and sets the third angle to zero; handled below.
         warnings.simplefilter("ignore", UserWarning)
@@ -112,6 +115,8 @@ def _hold_through_lock(
             third = e[src, n, 2]
         rows = np.nonzero(lock[:, n])[0]
         c = third[rows]
+        from scipy.spatial.transform import Rotation
+
         # q = R0(a) R1(b) R2(c)  =>  q R2(c)^-1 = R0(a) R1(b): solve a, b with the third angle zero.
         r2 = Rotation.from_euler(order[2], c[:, None])
         rest = _as_euler((Rotation.from_quat(q[rows, n]) * r2.inv()).as_quat(), order)

@@ -43,18 +43,30 @@ def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float6
 
 def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64],
               translations: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """World rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` of unscaled joints.
+
+    Works component-major, ``(J, 4, F)`` and ``(J, 3, F)``: every quaternion and vector component
+    of a joint is one contiguous row, so each arithmetic step is a plain 1-D ufunc call. The
+    operations and their order are those of :func:`mocapcompress.rotations.multiply` and
+    :func:`~mocapcompress.rotations.rotate`, so the results are the same to the bit.
+    """
     F, J = rotations.shape[:2]
-    world_rot = np.empty((F, J, 4))
-    world_pos = np.empty((F, J, 3))
+    local_r = np.ascontiguousarray(np.asarray(rotations, np.float64).transpose(1, 2, 0))  # (J, 4, F)
+    local_t = np.ascontiguousarray(np.asarray(translations, np.float64).transpose(1, 2, 0))  # (J, 3, F)
+    world_r = np.empty((J, 4, F))
+    world_p = np.empty((J, 3, F))
     for j in range(J):  # J is small (tens); each step is vectorised over all frames
         p = parents[j]
         if p < 0:
-            world_rot[:, j] = rotations[:, j]
-            world_pos[:, j] = translations[:, j]
-        else:
-            world_pos[:, j] = world_pos[:, p] + rot.rotate(world_rot[:, p], translations[:, j])
-            world_rot[:, j] = rot.multiply(world_rot[:, p], rotations[:, j])
-    return world_rot, world_pos
+            world_r[j] = local_r[j]
+            world_p[j] = local_t[j]
+            continue
+        rot.rotate_rows(world_r[p], local_t[j], out=world_p[j])
+        world_p[j] += world_p[p]
+        rot.multiply_rows(world_r[p], local_r[j], out=world_r[j])
+    # p + rotate(...) and rotate(...) + p are the same sum: IEEE addition commutes exactly.
+    # C order out, as before: reductions downstream sum in memory order.
+    return np.ascontiguousarray(world_r.transpose(2, 0, 1)), np.ascontiguousarray(world_p.transpose(2, 0, 1))
 
 
 def _scaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], translations: NDArray[np.float64],

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
+
+# scipy (its spatial package costs ~0.05 s to import on top of numpy's 0.1 s) is imported by the three
+# functions that use Rotation, so that importing this module, which every reader and writer does, stays cheap.
 
 __all__ = [
     "IDENTITY",
@@ -24,6 +26,11 @@ __all__ = [
     "from_euler",
     "from_matrix",
     "to_matrix",
+    "to_rows",
+    "from_rows",
+    "multiply_rows",
+    "rotate_rows",
+    "slerp_rows",
 ]
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -34,24 +41,99 @@ IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 def normalize(q: ArrayLike) -> NDArray[np.float64]:
     """Scale quaternions ``(..., 4)`` to unit length."""
     q = np.asarray(q, dtype=np.float64)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return q / _length(q)[..., None]
+
+
+def _length(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Euclidean length over the last axis, shape ``q.shape[:-1]``: ``np.linalg.norm``'s value to the bit
+    (it sums the squares in index order), without its generic passes."""
+    sq = q * q
+    total = np.add(sq[..., 0], sq[..., 1], out=np.empty(q.shape[:-1]))  # an array also for one quaternion
+    for i in range(2, q.shape[-1]):
+        total += sq[..., i]
+    return np.sqrt(total, out=total)
 
 
 def multiply(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``), broadcasting."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    out = multiply_rows(to_rows(a, shape), to_rows(b, shape))
+    return from_rows(out, shape)
+
+
+def to_rows(q: NDArray[np.float64], shape: tuple[int, ...] | None = None) -> NDArray[np.float64]:
+    """Component-major copy ``(C, N)`` of ``q`` ``(..., C)`` (broadcast to ``shape`` first when given), writable.
+
+    The ``*_rows`` helpers compute on these: each component is one contiguous
+    row, so every step is a plain 1-D ufunc call, several times faster than on
+    interleaved components. They apply the same operations in the same order
+    as the public functions, so results agree to the bit.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if shape is not None:
+        q = np.broadcast_to(q, shape)
+    # Always a copy (never a view of the caller's array): the *_rows helpers may work in place.
+    return np.moveaxis(q, -1, 0).copy(order="C").reshape(q.shape[-1], -1)
+
+
+def from_rows(rows: NDArray[np.float64], shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """The C-ordered ``(..., C)`` array of component rows ``(C, N)``; inverse of :func:`to_rows`."""
+    return np.ascontiguousarray(rows.T).reshape(shape)
+
+
+# Hamilton product, one output component per row: (a index, b index, sign) after the first product.
+_PRODUCT_TERMS = (
+    ((3, 0), (0, 3, 1), (1, 2, 1), (2, 1, -1)),
+    ((3, 1), (0, 2, -1), (1, 3, 1), (2, 0, 1)),
+    ((3, 2), (0, 1, 1), (1, 0, -1), (2, 3, 1)),
+    ((3, 3), (0, 0, -1), (1, 1, -1), (2, 2, -1)),
+)
+
+
+def multiply_rows(a: NDArray[np.float64], b: NDArray[np.float64],
+                  out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """:func:`multiply` on component rows ``(4, N)`` (see :func:`to_rows`); ``out`` may not alias ``a`` or ``b``."""
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    tmp = np.empty(out.shape[1:])
+    for row, ((i, k), *rest) in enumerate(_PRODUCT_TERMS):
+        o = out[row]
+        np.multiply(a[i], b[k], out=o)
+        for i, k, sign in rest:
+            np.multiply(a[i], b[k], out=tmp)
+            if sign > 0:
+                o += tmp
+            else:
+                o -= tmp
+    return out
+
+
+def rotate_rows(q: NDArray[np.float64], v: NDArray[np.float64],
+                out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """:func:`rotate` on component rows, ``q (4, N)`` and ``v (3, N)``; ``out`` may not alias them."""
+    if out is None:
+        out = np.empty(np.broadcast_shapes(q[:3].shape, v.shape))
+    tmp = np.empty((2, *out.shape[1:]))
+    t = _cross_rows(np.empty(out.shape), q, v, tmp)
+    t *= 2.0
+    np.multiply(q[3], t, out=out)
+    out += v  # v + w t: IEEE addition commutes exactly
+    return _cross_rows(out, q, t, tmp, add=True)
+
+
+def _cross_rows(out: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64],
+                tmp: NDArray[np.float64], add: bool = False) -> NDArray[np.float64]:
+    """``u[:3] x v`` per column as :func:`numpy.cross` forms it (``u1 v2 - u2 v1``, ...); ``add`` adds it to ``out``."""
+    for row, (i, k) in enumerate(((1, 2), (2, 0), (0, 1))):
+        target = tmp[1] if add else out[row]
+        np.multiply(u[i], v[k], out=target)
+        np.multiply(u[k], v[i], out=tmp[0])
+        target -= tmp[0]
+        if add:
+            out[row] += target
+    return out
 
 
 def conjugate(q: ArrayLike) -> NDArray[np.float64]:
@@ -65,11 +147,9 @@ def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
     """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``, broadcasting."""
     q = np.asarray(q, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
-    u = q[..., :3]
-    w = q[..., 3:4]
     # v' = v + 2w (u x v) + 2 u x (u x v): two cross products, no matrices.
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    shape = np.broadcast_shapes(q.shape[:-1], v.shape[:-1])
+    return from_rows(rotate_rows(to_rows(q, (*shape, 4)), to_rows(v, (*shape, 3))), (*shape, 3))
 
 
 def slerp(a: ArrayLike, b: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
@@ -89,9 +169,19 @@ def slerp(a: ArrayLike, b: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
     """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    t = np.asarray(t, dtype=np.float64)[..., None]
-    dot = np.sum(a * b, axis=-1, keepdims=True)
-    b = np.where(dot < 0.0, -b, b)
+    t = np.asarray(t, dtype=np.float64)
+    shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1], t.shape)
+    out = slerp_rows(to_rows(a, (*shape, 4)), to_rows(b, (*shape, 4)),
+                     np.ascontiguousarray(np.broadcast_to(t, shape)).reshape(-1))
+    return from_rows(out, (*shape, 4))
+
+
+def slerp_rows(a: NDArray[np.float64], b: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`slerp` on component rows ``(4, N)`` with ``t (N,)``; ``b`` is flipped in place (pass a copy)."""
+    dot = a[0] * b[0]
+    for i in (1, 2, 3):
+        dot += a[i] * b[i]
+    b *= np.where(dot < 0.0, -1.0, 1.0)  # the short arc (times -1 is negation, exactly)
     dot = np.abs(dot)
     # Nearly parallel: lerp is exact to float precision and avoids 0/0.
     near = dot > 1.0 - 1e-9
@@ -99,7 +189,10 @@ def slerp(a: ArrayLike, b: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
     sin_theta = np.where(near, 1.0, np.sin(theta))
     wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / sin_theta)
     wb = np.where(near, t, np.sin(t * theta) / sin_theta)
-    return normalize(wa * a + wb * b)
+    out = wa * a
+    out += wb * b
+    out /= _length(out.T)  # normalize(), on the rows
+    return out
 
 
 def make_continuous(q: ArrayLike, axis: int = 0) -> NDArray[np.float64]:
@@ -130,6 +223,8 @@ def from_euler(angles: ArrayLike, order: str, degrees: bool = True) -> NDArray[n
     ``order="ZYX"`` (intrinsic) means ``R = Rz(angles[..., 0]) Ry(angles[..., 1])
     Rx(angles[..., 2])``, the BVH reading of ``Zrotation Yrotation Xrotation``.
     """
+    from scipy.spatial.transform import Rotation
+
     angles = np.asarray(angles, dtype=np.float64)
     shape = angles.shape[:-1]
     rot = Rotation.from_euler(order, angles.reshape(-1, 3), degrees=degrees)
@@ -138,11 +233,15 @@ def from_euler(angles: ArrayLike, order: str, degrees: bool = True) -> NDArray[n
 
 def from_matrix(m: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternions from rotation matrices ``(..., 3, 3)``."""
+    from scipy.spatial.transform import Rotation
+
     m = np.asarray(m, dtype=np.float64)
     return Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat().reshape(*m.shape[:-2], 4)
 
 
 def to_matrix(q: ArrayLike) -> NDArray[np.float64]:
     """Rotation matrices ``(..., 3, 3)`` from unit quaternions ``(..., 4)``."""
+    from scipy.spatial.transform import Rotation
+
     q = np.asarray(q, dtype=np.float64)
     return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(*q.shape[:-1], 3, 3)

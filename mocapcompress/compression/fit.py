@@ -104,10 +104,20 @@ def solve_normal(A: sp.spmatrix, Y: NDArray[np.float64], ridge: NDArray[np.float
 
 def quat_log(q: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation vectors (radians, axis times angle) of unit quaternions ``(..., 4)`` -> ``(..., 3)``."""
-    q = np.where(q[..., 3:] < 0, -q, q)
-    v = q[..., :3]
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    angle = 2.0 * np.arctan2(s, q[..., 3:])
+    q = np.asarray(q, np.float64)
+    return rot.from_rows(_log_rows(rot.to_rows(q)), (*q.shape[:-1], 3))
+
+
+def _log_rows(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`quat_log` on component rows ``(4, N)`` -> ``(3, N)`` (see :func:`mocapcompress.rotations.to_rows`);
+    ``q`` is overwritten."""
+    q *= np.where(q[3] < 0, -1.0, 1.0)  # the w >= 0 half (times -1 is negation, exactly)
+    v = q[:3]
+    s = v[0] * v[0]
+    s += v[1] * v[1]
+    s += v[2] * v[2]
+    np.sqrt(s, out=s)  # np.linalg.norm's value: the squares summed in index order
+    angle = 2.0 * np.arctan2(s, q[3])
     # angle / s -> 2 as s -> 0 (first order of 2 atan2(s, w) / s with w -> 1).
     scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
     return v * scale
@@ -132,10 +142,16 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: sp.csr_matrix, steps:
     if K == 1:
         return q
     i0, t = segment_positions(keys, np.arange(F, dtype=np.float64))
+    # Component rows (see rotations.to_rows), made once: the residual runs 1 + steps times over all frames.
+    original = rot.to_rows(clip.rotations)
+    t_rows = np.repeat(t, J)
 
     def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
-        recon = rot.slerp(q[i0], q[i0 + 1], t[:, None])
-        return quat_log(rot.multiply(rot.conjugate(recon), clip.rotations))  # (F, J, 3), body frame
+        """``log(recon^-1 original)`` per frame and joint, ``(F, J, 3)`` in the body frame."""
+        keyed = rot.to_rows(q).reshape(4, K, J)
+        recon = rot.slerp_rows(keyed[:, i0].reshape(4, -1), keyed[:, i0 + 1].reshape(4, -1), t_rows)
+        recon[:3] *= -1.0  # conjugate
+        return rot.from_rows(_log_rows(rot.multiply_rows(recon, original)), (F, J, 3))
 
     resid = residual(q)
     cost = np.einsum("fjc,fjc->j", resid, resid)
