@@ -101,8 +101,9 @@ def standing_height(clip: Clip | KeyframedClip) -> tuple[float, str]:
     A skeleton whose rest pose reads as a standing figure
     (:func:`mocapcompress.orientation.rest_figure`: a mirror plane, taller
     than deep) gives its rest height along its own vertical: the capture's
-    crouches, jumps and raised arms do not change it. Otherwise, or when that
-    height is not within a factor 2 of the clip's, the median over up to
+    crouches, jumps and raised arms do not change it, nor does the up axis.
+    Otherwise, or when that height is not within a factor 2 of the clip's
+    median largest extent (the rest pose is no standing pose), the median over up to
     :data:`~mocapcompress.orientation.SAMPLE_FRAMES` poses spread over the
     clip of the extent along its up axis (:func:`~mocapcompress.orientation.up_axis_of`);
     a clip flat along it takes the median largest extent. Reference roots on
@@ -123,16 +124,17 @@ def standing_height(clip: Clip | KeyframedClip) -> tuple[float, str]:
     clip_h = float(np.median(along.max(axis=1) - along.min(axis=1)))
     n = poses.shape[0]
     poses_n = f"{n} pose{'s' if n != 1 else ''}"
+    extent = float(np.median((poses.max(axis=1) - poses.min(axis=1)).max(axis=1)))
     fig = rest_figure(clip.skeleton)
     if not isinstance(fig, str):
-        if clip_h <= 0 or 0.5 <= fig.height / clip_h <= 2.0:
+        # Whatever the up axis, a clip of a standing rest pose spans about its height (arm span, a lying pose).
+        if extent <= 0 or 0.5 <= fig.height / extent <= 2.0:
             return fig.height, f"rest pose, feet to head; {poses_n} along {'XYZ'[up]}: median {clip_h:.4g}"
-        why = f"the rest pose's {fig.height:.4g} is far from the clip's"
+        why = f"the rest pose's {fig.height:.4g} is far from the clip's extent {extent:.4g}"
     else:
         why = fig
     if clip_h > 0:
         return clip_h, f"median height along {'XYZ'[up]} over {poses_n}: {why}"
-    extent = float(np.median((poses.max(axis=1) - poses.min(axis=1)).max(axis=1)))
     return extent, f"median largest extent over {poses_n}, flat along {'XYZ'[up]}: {why}"
 
 
