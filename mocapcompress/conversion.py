@@ -283,7 +283,7 @@ def convert(
     keep_keys = method is None and not compress_options
     done: list[tuple[str, Clip | KeyframedClip, KeyframedClip, CompressionStats | None]] = []
     for name, opts in takes:
-        clip = trim(_read_with(reader, src, opts), frames=frames, skip_rest_pose=skip_rest_pose)
+        clip = trim(_read_with(reader, src, opts), frames=frames, skip_rest_pose=skip_rest_pose, source=src)
         stats: CompressionStats | None = None
         if isinstance(clip, KeyframedClip) and keep_keys and clip.num_keys < clip.num_frames:
             kclip = clip
@@ -321,10 +321,17 @@ def _takes(reader: Reader, src: Path, options: dict[str, Any], many: bool) -> li
     return [(name, {**options, "animation": str(i)}) for i, name in enumerate(names)]
 
 
+#: Stats fields a written file never records (see :func:`_with_stats`).
+_NOT_EMBEDDED = frozenset({"seconds", "bytes", "every_frame_bytes"})
+_ONLY_WHEN_SET = frozenset({"rest_pose_dropped", "rest_pose"})
+
+
 def _with_stats(kclip: KeyframedClip, stats: CompressionStats, src: Path) -> KeyframedClip:
     from dataclasses import replace
 
-    # Timings differ run to run; leaving them out keeps a conversion byte-for-byte reproducible.
-    embedded = {k: v for k, v in stats.as_dict().items() if k != "seconds"}
+    # Timings differ run to run, and the sizes are not known until the file is written: leaving them
+    # out keeps a conversion byte-for-byte reproducible. Trimming fields are recorded only when asked.
+    embedded = {k: v for k, v in stats.as_dict().items()
+                if k not in _NOT_EMBEDDED and not (k in _ONLY_WHEN_SET and v is None)}
     meta = {**kclip.metadata, "source": str(src.name), "compress:stats": embedded}
     return replace(kclip, metadata=meta)

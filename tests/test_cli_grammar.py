@@ -187,7 +187,7 @@ def test_an_unknown_format_option_suggests_the_declared_one(tmp_path: Path) -> N
     code, out, err = run("convert", str(WALK), str(tmp_path / "w.bvh"), "-o", "lenent=true")
     assert code == 1
     assert err == ("mocapcompress: error: unknown option lenent (did you mean 'lenient'?) "
-                   "(reader 'bvh' takes: keys, lenient, sparse; writer 'bvh' takes: dense)\n")
+                   "(reader 'bvh' takes: keys, lenient, sparse, unit, up; writer 'bvh' takes: dense)\n")
 
 
 # --- plot: -o is a format option, -O the picture ------------------------------------------------
@@ -208,7 +208,7 @@ def test_info_and_bench_take_dash_o_for_the_reader(capsys: pytest.CaptureFixture
     assert code == 0 and json.loads(out)["rows"][0]["frames"] == 3
     code, out, err = run("info", str(WALK), "-o", "dense=true")  # a writer's option: info writes nothing
     assert code == 1
-    assert err == "mocapcompress: error: reader 'bvh': unknown option dense (known: keys, lenient, sparse)\n"
+    assert err == "mocapcompress: error: reader 'bvh': unknown option dense (known: keys, lenient, sparse, unit, up)\n"
 
 
 def test_plot_dash_o_goes_to_the_reader(tmp_path: Path) -> None:
@@ -221,7 +221,7 @@ def test_plot_dash_o_goes_to_the_reader(tmp_path: Path) -> None:
     assert "Frames: says 4" in err  # lenient read it, with its one-line warning
     code, out, err = run("plot", "error", str(WALK), "-o", "colour=red", "-O", str(tmp_path / "f.png"))
     assert code == 1
-    assert err == "mocapcompress: error: reader 'bvh': unknown option colour (known: keys, lenient, sparse)\n"
+    assert err == "mocapcompress: error: reader 'bvh': unknown option colour (known: keys, lenient, sparse, unit, up)\n"
 
 
 # --- --to: the same names and extensions in convert and batch ---------------------------------

@@ -274,7 +274,10 @@ def test_batch_applies_frames_and_rest_pose_per_file(tmp_path: Path) -> None:
     assert results["rest.bvh"]["rest_pose_dropped"] is True
     assert results["plain.bvh"]["frames"] == 50 and results["plain.bvh"]["rest_pose_dropped"] is False
     assert results["short.bvh"]["status"] == "failed"
-    assert results["short.bvh"]["error"] == "frames 0:49 are outside the clip: the clip has 20 frames (0:19)"
+    # named like every error about one file: by its path, once
+    assert results["short.bvh"]["error"] == (f"{lib / 'short.bvh'}: frames 0:49 are outside the clip: "
+                                             "the clip has 20 frames (0:19)")
+    assert f"{lib / 'short.bvh'}: {lib / 'short.bvh'}" not in err and "short.bvh: short.bvh" not in err
     assert not (tmp_path / "out" / "short.bvh").exists()
     assert read(tmp_path / "out" / "rest.bvh").num_frames == 49
     assert "rest pose dropped" in err and f"{lib / 'short.bvh'}: frames 0:49 are outside the clip" in err
@@ -322,3 +325,13 @@ def test_batch_skip_rest_pose_on_shared_files(shared_data: Path, tmp_path: Path)
     results = {Path(r["src"]).name: r for r in json.loads((tmp_path / "r.json").read_text())["results"]}
     assert {n: (r["rest_pose_dropped"], r["first_frame"], r["frames"]) for n, r in results.items()} == {
         "01_01.bvh": (True, 1, 200), "02_01_daz.bvh": (True, 1, 200), "02_01.bvh": (False, 0, 201)}
+
+
+@pytest.mark.parametrize("position", ["first", "between"])
+def test_bare_stats_before_the_files_does_not_swallow_one(tmp_path: Path, position: str) -> None:
+    out = tmp_path / "w.glb"
+    argv = ["--stats", str(WALK), str(out)] if position == "first" else [str(WALK), "--stats", str(out)]
+    code, stdout, err = run("convert", *argv)
+    assert code == 0 and stdout == "" and err.startswith("method ") and out.exists()
+    code, stdout, _ = run("convert", "--stats", "json", str(WALK), str(tmp_path / "x.glb"))
+    assert code == 0 and json.loads(stdout)["keys"] > 0

@@ -522,3 +522,29 @@ def one_line_warnings(err: TextIO, *, quiet: bool = False, verbose: bool = False
 
         warnings.showwarning = show
         yield
+
+
+#: Flags whose value may be left out (argparse ``nargs="?"``), with the values they take. A bare
+#: flag before a positional argument (``convert --stats IN OUT``) must not swallow ``IN`` as its
+#: value: :func:`bind_optional_values` writes such a flag as ``--flag=<const>`` first.
+OPTIONAL_VALUES: dict[str, tuple[str, ...]] = {"--stats": ("text", "json")}
+
+
+def _looks_like_a_path(token: str) -> bool:
+    # No flag value has a dot or a separator; a file name nearly always does (or exists).
+    return "." in token or "/" in token or "\\" in token or Path(token).exists()
+
+
+def bind_optional_values(argv: Sequence[str]) -> list[str]:
+    """``argv`` with every bare flag of :data:`OPTIONAL_VALUES` that is followed by a path (or nothing)
+    bound to its first value (``["--stats", "in.bvh"]`` -> ``["--stats=text", "in.bvh"]``). A
+    following word that is no path stays the flag's value, so ``--stats yaml`` is still refused as
+    an invalid choice. Nothing after ``--`` is touched."""
+    out = list(argv)
+    for i, token in enumerate(out):
+        if token == "--":
+            break
+        values = OPTIONAL_VALUES.get(token)
+        if values is not None and (i + 1 == len(out) or (out[i + 1] not in values and _looks_like_a_path(out[i + 1]))):
+            out[i] = f"{token}={values[0]}"
+    return out

@@ -6,8 +6,6 @@ import argparse
 import json
 import time
 import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
@@ -121,8 +119,7 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         read_opts, write_opts = reader_shortcuts(args), {}
     trimming = trim_options(args)
     start = time.perf_counter()
-    with Elapsed(err, f"converting {args.input.name} -> {args.output.name}", quiet=is_quiet(args)), \
-            _naming_the_input(args.input):
+    with Elapsed(err, f"converting {args.input.name} -> {args.output.name}", quiet=is_quiet(args)):
         done = conversion.convert(
             args.input,
             args.output,
@@ -151,19 +148,6 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         else:
             print(_stats_text(measured, size, every), file=err)
     return 0
-
-
-@contextmanager
-def _naming_the_input(src: Path) -> Iterator[None]:
-    """A frame range the input does not have says which file it is (as every error about a file does)."""
-    from mocapcompress.trim import FrameRangeError
-
-    try:
-        yield
-    except FrameRangeError as exc:
-        if str(exc).startswith(f"{src}: "):
-            raise
-        raise FrameRangeError(f"{src}: {exc}") from exc
 
 
 def _measured(args: argparse.Namespace, done: Conversion, read_opts: dict[str, Any],

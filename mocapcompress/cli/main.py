@@ -38,6 +38,7 @@ from mocapcompress.cli.common import (
     Parser,
     add_global_flags,
     add_version_flag,
+    bind_optional_values,
     one_line_warnings,
     selected_parser,
     unknown_arguments,
@@ -75,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
     """Parse ``argv``; a usage error prints its one line and raises ``SystemExit(2)``."""
-    args, extras = parser.parse_known_args(argv)
+    args, extras = parser.parse_known_args(bind_optional_values(sys.argv[1:] if argv is None else argv))
     if extras:  # parse_known_args, so the suggestion can come from the subcommand's own options
         unknown_arguments(parser, args, extras)
     if args.quiet and args.verbose:
