@@ -12,6 +12,7 @@ import pytest
 import mocapcompress as mc
 from mocapcompress import conversion, kinematics
 from mocapcompress.model import KeyframedClip
+from mocapcompress.orientation import reorient
 
 pytestmark = pytest.mark.realdata
 pygltflib = pytest.importorskip("pygltflib")
@@ -29,7 +30,8 @@ def _bvh_files() -> list[str]:
 def test_bvh_to_gltf_reads_back_the_compressed_reconstruction(shared_data: Path, tmp_path: Path, name: str) -> None:
     kclip, _ = mc.compress(conversion.read(shared_data / "bvh" / name))
     scale, _ = resolve_unit_scale(kclip)
-    truth = kinematics.world_positions(kclip.sample()) * scale
+    # glTF is +Y up: a Z-up source (three shared BVHs) is turned at its roots, so the truth is the turned clip.
+    truth = kinematics.world_positions(reorient(kclip, "Y").sample()) * scale
     height = kinematics.body_height(kclip.sample()) * scale
     # Every pose key in every channel: the quantized rotations alone (1.5e-5 a component, adding up along
     # a chain: measured up to 1.1e-4 of body height on ja_compoundRotationTest); the default per-channel
