@@ -11,6 +11,7 @@ import json
 import re
 import shutil
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -218,7 +219,11 @@ def test_validator_on_clips_from_other_sources(node: str, shared_data: Path, tmp
     files = []
     for src in sources:
         f = tmp_path / f"{src.stem}.glb"
-        conversion.write(f, conversion.read(src))
+        clip = conversion.read(src)
+        # Without its provenance a clip read from glTF gets this writer's own figure (with it, the source
+        # asset is rewritten instead: tests/test_gltf_asset.py), which is what is checked here.
+        meta = {k: v for k, v in clip.metadata.items() if k != "gltf:source"}
+        conversion.write(f, replace(clip, metadata=meta))
         files.append(f)
     for rep in _validate(node, files):
         _clean(rep)
