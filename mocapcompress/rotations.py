@@ -240,8 +240,29 @@ def from_matrix(m: ArrayLike) -> NDArray[np.float64]:
 
 
 def to_matrix(q: ArrayLike) -> NDArray[np.float64]:
-    """Rotation matrices ``(..., 3, 3)`` from unit quaternions ``(..., 4)``."""
-    from scipy.spatial.transform import Rotation
+    """Rotation matrices ``(..., 3, 3)`` from quaternions ``(..., 4)``, normalised first.
 
+    In NumPy, without scipy (whose spatial package costs ~0.3 s to import, for
+    one frame of a glTF export): the usual products of the unit quaternion's
+    components, in the order that gives ``Rotation.from_quat(q).as_matrix()``
+    to the bit (checked on a million random quaternions, in the tests too).
+
+    Raises
+    ------
+    ValueError
+        For a zero-length quaternion, as scipy does.
+    """
     q = np.asarray(q, dtype=np.float64)
-    return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(*q.shape[:-1], 3, 3)
+    rows = to_rows(q)
+    length = _length(rows.T)
+    if np.any(length == 0.0):
+        raise ValueError("Found zero norm quaternions in `quat`.")
+    x, y, z, w = rows / length
+    xx, yy, zz, ww = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    m = np.stack([
+        xx - yy - zz + ww, 2 * (xy - zw), 2 * (xz + yw),
+        2 * (xy + zw), -xx + yy - zz + ww, 2 * (yz - xw),
+        2 * (xz - yw), 2 * (yz + xw), -xx - yy + zz + ww,
+    ], axis=-1)
+    return m.reshape(*q.shape[:-1], 3, 3)

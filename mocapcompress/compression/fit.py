@@ -25,14 +25,19 @@ frames: no loop over frames or channels.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.linalg import solveh_banded
-from scipy.sparse.linalg import splu
 
 from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, KeyframedClip
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+# scipy is imported inside the functions: scipy.sparse alone costs ~0.1 s, and the default fit
+# (fit_linear) needs only scipy.linalg's banded solver.
 
 __all__ = ["segment_positions", "linear_basis", "solve_normal", "fit_linear", "quat_log", "quat_exp"]
 
@@ -54,6 +59,8 @@ def linear_basis(keys: NDArray[np.int64], num_frames: int) -> sp.csr_matrix:
     """Hat functions of ``keys`` at every frame: ``(F, K)`` sparse, two non-zeros per row."""
     f = np.arange(num_frames, dtype=np.float64)
     i0, t = segment_positions(keys, f)
+    import scipy.sparse as sp
+
     K = keys.size
     if K == 1:
         return sp.csr_matrix(np.ones((num_frames, 1)))
@@ -73,6 +80,10 @@ def solve_normal(A: sp.spmatrix, Y: NDArray[np.float64], ridge: NDArray[np.float
     stored otherwise (the cubic design groups values and tangents); a normal
     matrix that is not narrowly banded falls back to a sparse LU.
     """
+    import scipy.sparse as sp
+    from scipy.linalg import solveh_banded
+    from scipy.sparse.linalg import splu
+
     A = sp.csc_matrix(A)
     n = A.shape[1]
     if order is not None:
@@ -100,6 +111,76 @@ def solve_normal(A: sp.spmatrix, Y: NDArray[np.float64], ridge: NDArray[np.float
         out[order] = x
         return out
     return x
+
+
+class _Hats:
+    """The hat basis of ``keys`` over ``F`` frames as its two weights per frame (what :func:`linear_basis`
+    stores): frame ``f`` is ``(1 - t[f])`` of key ``i0[f]`` plus ``t[f]`` of key ``i0[f] + 1``."""
+
+    def __init__(self, keys: NDArray[np.int64], num_frames: int) -> None:
+        self.num_keys = int(keys.size)
+        self.i0, self.t = segment_positions(keys, np.arange(num_frames, dtype=np.float64))
+        self.w0 = 1.0 - self.t
+        self._order: NDArray[np.int64] | None = None
+        self._by_count = self._counts = self._starts = np.zeros(0, np.int64)
+        # Per step s: how many keys (in _by_count order) have an s-th term, where it is, and its frame.
+        self._steps: list[tuple[int, NDArray[np.int64], NDArray[np.int64]]] = []
+        # The normal matrix B^T B (tridiagonal), summed frame by frame like the sparse product does.
+        self.diag = self.transpose_times(np.ones((num_frames, 1)), squared=True)[:, 0]
+        self.upper = np.zeros(max(self.num_keys - 1, 0))
+        if self.num_keys > 1:
+            np.add.at(self.upper, self.i0, self.w0 * self.t)
+
+    def transpose_times(self, Y: NDArray[np.float64], squared: bool = False) -> NDArray[np.float64]:
+        """``B^T Y`` ``(K, C)`` for ``Y`` ``(F, C)`` (``squared``: ``(B * B)^T Y``), equal to scipy's CSR product.
+
+        That product sums each key's terms one after the other in frame order, starting from 0:
+        first the frames weighting key ``k`` by ``t`` (segment ``k - 1``), then those weighting it by
+        ``1 - t`` (segment ``k``). The terms are gathered in that order and added the same way,
+        the ``s``-th term of every key at once (NumPy's own reductions sum pairwise, not in order).
+        """
+        if self._order is None:
+            F, K = self.t.size, self.num_keys
+            target = np.concatenate([self.i0 + 1, self.i0]) if K > 1 else self.i0
+            # Stable: for one key, the t-weighted (earlier) frames first, each pass in frame order.
+            self._order = np.argsort(target, kind="stable")
+            counts = np.bincount(target, minlength=K)
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            self._by_count = np.argsort(-counts, kind="stable")  # keys with most terms first
+            self._counts = counts[self._by_count]
+            self._starts = starts[self._by_count]
+            frames = self._order % F  # key after key
+            active = counts.size
+            for step in range(int(self._counts[0]) if counts.size else 0):
+                while active and self._counts[active - 1] <= step:  # counts descend: the active keys, a prefix
+                    active -= 1
+                at = self._starts[:active] + step
+                self._steps.append((active, at, frames[at]))
+        w0, w1 = (self.w0 * self.w0, self.t * self.t) if squared else (self.w0, self.t)
+        weights = (np.concatenate([w1, w0]) if self.num_keys > 1 else w0)[self._order]
+        out = np.zeros((self.num_keys, Y.shape[1]))
+        for active, at, frames_at in self._steps:
+            out[:active] += weights[at, None] * Y[frames_at]
+        result = np.empty_like(out)
+        result[self._by_count] = out
+        return result
+
+
+def _solve_hats(B: _Hats, Y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`solve_normal` of :func:`linear_basis` (no ridge), to the bit, without building sparse matrices
+    (scipy.sparse costs ~0.1 s to import, more than the solve)."""
+    from scipy.linalg import solveh_banded
+
+    n = B.num_keys
+    rhs = B.transpose_times(Y)
+    reg = np.zeros(n) + 1e-12 * (1.0 + B.diag.max(initial=0.0))
+    band = 1 if np.any(B.upper != 0.0) else 0  # the sparse product stores no exact zeros
+    ab = np.zeros((band + 1, n))
+    if band:
+        ab[0, 1:] = B.upper
+    ab[band] = B.diag
+    ab[band] += reg
+    return np.asarray(solveh_banded(ab, rhs, check_finite=False))
 
 
 def quat_log(q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -131,17 +212,17 @@ def quat_exp(r: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.concatenate([r * k, np.cos(half)], axis=-1)
 
 
-def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: sp.csr_matrix, steps: int) -> NDArray[np.float64]:
+def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int) -> NDArray[np.float64]:
     """Key quaternions ``(K, J, 4)`` whose slerp best matches the clip's rotations (see module notes)."""
     F, J = clip.num_frames, clip.num_joints
     K = keys.size
-    q = solve_normal(B, clip.rotations.reshape(F, J * 4)).reshape(K, J, 4)
+    q = _solve_hats(B, clip.rotations.reshape(F, J * 4)).reshape(K, J, 4)
     norm = np.linalg.norm(q, axis=-1, keepdims=True)
     q = np.where(norm > 1e-9, q / np.where(norm > 1e-9, norm, 1.0), clip.rotations[keys])
     q = rot.make_continuous(q, axis=0)
     if K == 1:
         return q
-    i0, t = segment_positions(keys, np.arange(F, dtype=np.float64))
+    i0, t = B.i0, B.t
     # Component rows (see rotations.to_rows), made once: the residual runs 1 + steps times over all frames.
     original = rot.to_rows(clip.rotations)
     t_rows = np.repeat(t, J)
@@ -156,7 +237,7 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: sp.csr_matrix, steps:
     resid = residual(q)
     cost = np.einsum("fjc,fjc->j", resid, resid)
     for _ in range(steps):
-        delta = solve_normal(B, resid.reshape(F, J * 3)).reshape(K, J, 3)
+        delta = _solve_hats(B, resid.reshape(F, J * 3)).reshape(K, J, 3)
         trial = rot.make_continuous(rot.normalize(rot.multiply(q, quat_exp(delta))), axis=0)
         r2 = residual(trial)
         c2 = np.einsum("fjc,fjc->j", r2, r2)
@@ -195,9 +276,9 @@ def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **me
     K = keys.size
     if K == F:  # every frame a key: the original poses are the exact fit (a solve would add round-off)
         return clip.keyframed(keys, **metadata)
-    B = linear_basis(keys, F)
-    tr = solve_normal(B, clip.translations.reshape(F, J * 3)).reshape(K, J, 3)
-    sc = None if clip.scales is None else solve_normal(B, clip.scales.reshape(F, J * 3)).reshape(K, J, 3)
+    B = _Hats(keys, F)  # linear_basis's weights; the solves equal solve_normal's to the bit
+    tr = _solve_hats(B, clip.translations.reshape(F, J * 3)).reshape(K, J, 3)
+    sc = None if clip.scales is None else _solve_hats(B, clip.scales.reshape(F, J * 3)).reshape(K, J, 3)
     q = _fit_rotations(clip, keys, B, steps)
     # Channels that do not move stay exactly at their value (writers then skip them, as before).
     still_t = np.all(clip.translations == clip.translations[:1], axis=(0, 2))

@@ -1,0 +1,109 @@
+"""The fast paths of rotations, kinematics and fit give the same bits as the plain formulations they replace.
+
+Compressed outputs must not change with a speed-up (issue 18), so each fast path is compared here, with
+``np.array_equal``, against the straightforward NumPy / scipy computation it stands for.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mocapcompress import kinematics
+from mocapcompress import rotations as rot
+from mocapcompress.compression import fit
+from mocapcompress.testing import make_clip, make_skeleton
+
+
+def _quats(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    q = rng.normal(size=(*shape, 4))
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _plain_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def _plain_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    t = 2.0 * np.cross(q[..., :3], v)
+    return v + q[..., 3:4] * t + np.cross(q[..., :3], t)
+
+
+def _plain_slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    t = np.asarray(t, np.float64)[..., None]
+    dot = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(dot < 0.0, -b, b)
+    dot = np.abs(dot)
+    near = dot > 1.0 - 1e-9
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin_theta = np.where(near, 1.0, np.sin(theta))
+    wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / sin_theta)
+    wb = np.where(near, t, np.sin(t * theta) / sin_theta)
+    out = wa * a + wb * b
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+@pytest.mark.parametrize("shapes", [((50, 7), (50, 7)), ((7,), (50, 7)), ((), (9,)), ((3, 1), (1, 5)), ((), ())])
+def test_multiply_rotate_slerp_normalize_equal_the_plain_formulas(shapes: tuple[tuple[int, ...], ...]) -> None:
+    rng = np.random.default_rng(11)
+    a, b = _quats(rng, shapes[0]), _quats(rng, shapes[1])
+    b_close = np.broadcast_to(a, np.broadcast_shapes(a.shape, b.shape)) * (1 - 1e-12)  # the lerp branch
+    v = rng.normal(size=(*shapes[1], 3)) * 1e3
+    t = rng.random(np.broadcast_shapes(shapes[0], shapes[1]))
+    assert np.array_equal(rot.multiply(a, b), _plain_multiply(a, b))
+    assert np.array_equal(rot.rotate(a, v), _plain_rotate(a, v))
+    assert np.array_equal(rot.slerp(a, b, t), _plain_slerp(a, b, t))
+    assert np.array_equal(rot.slerp(a, -b, 0.25), _plain_slerp(a, -b, 0.25))  # the short arc
+    assert np.array_equal(rot.slerp(a, b_close, t), _plain_slerp(a, b_close, t))
+    raw = rng.normal(size=(*shapes[0], 4)) * 1e5
+    assert np.array_equal(rot.normalize(raw), raw / np.linalg.norm(raw, axis=-1, keepdims=True))
+
+
+def test_fast_paths_leave_their_inputs_alone() -> None:
+    rng = np.random.default_rng(12)
+    for shape in [(), (1,), (4, 1), (3,)]:
+        a, b = _quats(rng, shape), -_quats(rng, shape)
+        a0, b0 = a.copy(), b.copy()
+        rot.slerp(a, b, 0.5)
+        rot.multiply(a, b)
+        fit.quat_log(b)
+        assert np.array_equal(a, a0) and np.array_equal(b, b0)
+
+
+def test_to_matrix_equals_scipy_to_the_bit() -> None:
+    rng = np.random.default_rng(13)
+    q = rng.normal(size=(20_000, 4)) * rng.choice([1e-3, 1.0, 1e3], size=(20_000, 1))  # normalised inside
+    q[:3] = [[0, 0, 0, 1], [-0.0, 0.0, -0.0, -1.0], [1, 0, 0, 0]]
+    assert np.array_equal(rot.to_matrix(q), Rotation.from_quat(q).as_matrix())
+    assert rot.to_matrix(q.reshape(100, 200, 4)).shape == (100, 200, 3, 3)
+    with pytest.raises(ValueError, match="zero norm"):
+        rot.to_matrix(np.zeros((2, 4)))
+
+
+def test_forward_kinematics_equals_the_per_joint_products() -> None:
+    clip = make_clip(frames=300, fps=60, skeleton=make_skeleton(chain=4, branches=3), seed=4)
+    world_r, world_p = kinematics.world_transforms(clip)
+    parents = clip.skeleton.parents
+    for j in range(clip.num_joints):
+        p = parents[j]
+        if p < 0:
+            assert np.array_equal(world_p[:, j], clip.translations[:, j])
+            continue
+        assert np.array_equal(world_r[:, j], _plain_multiply(world_r[:, p], clip.rotations[:, j]))
+        assert np.array_equal(world_p[:, j], world_p[:, p] + _plain_rotate(world_r[:, p], clip.translations[:, j]))
+    assert world_p.flags.c_contiguous and world_r.flags.c_contiguous
+
+
+@pytest.mark.parametrize("keys", [[0, 299], [0, 1, 2, 50, 51, 299], list(range(0, 300, 7)) + [299], [0, 150, 298, 299]])
+def test_the_hat_solve_equals_the_sparse_solve_to_the_bit(keys: list[int]) -> None:
+    rng = np.random.default_rng(14)
+    k = np.array(keys)
+    Y = np.concatenate([rng.normal(size=(300, 6)) * 1e3, np.zeros((300, 1)), -np.zeros((300, 1))], axis=1)
+    Y[:, 0] = np.repeat([-0.0, 2.5], 150)
+    expected = fit.solve_normal(fit.linear_basis(k, 300), Y)
+    assert np.array_equal(fit._solve_hats(fit._Hats(k, 300), Y), expected)
+    assert np.array_equal(np.signbit(fit._solve_hats(fit._Hats(k, 300), Y)), np.signbit(expected))
