@@ -210,7 +210,8 @@ def _mirror_misfit(points: NDArray[np.float64], normals: NDArray[np.float64]) ->
         n = normals[lo : lo + block]
         mirrored = points[None] - 2.0 * (points @ n.T).T[:, :, None] * n[:, None, :]  # (M, J, 3)
         # |m - p|^2 = |p|^2 + |p|^2 - 2 m.p (a mirror keeps lengths): no (M, J, J, 3) temporary.
-        sq = norms[None, :, None] + norms[None, None, :] - 2.0 * np.einsum("mjc,kc->mjk", mirrored, points)
+        dots = (mirrored.reshape(-1, 3) @ points.T).reshape(len(n), points.shape[0], points.shape[0])
+        sq = norms[None, :, None] + norms[None, None, :] - 2.0 * dots
         out[lo : lo + block] = np.sqrt(np.maximum(sq.min(axis=2), 0.0)).mean(axis=1)
     return out
 
@@ -252,7 +253,10 @@ def rest_figure(skeleton: Skeleton) -> Figure | str:
     size = float(np.max(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
     if pts.shape[0] < 8 or children.max() < 3 or size <= 0:
         return f"{skeleton.num_joints} joints do not branch like a figure"
-    misfit = _mirror_misfit(pts, _MIRRORS)
+    # Rest poses are nearly always built on the axes: try those first, the whole hemisphere only if none fits.
+    misfit = _mirror_misfit(pts, _MIRRORS[:3])
+    if misfit.min() > 0.02 * size:
+        misfit = _mirror_misfit(pts, _MIRRORS)
     best = int(np.argmin(misfit))
     if misfit[best] > 0.05 * size:
         return f"the rest pose has no left-right mirror plane (best misfit {misfit[best] / size:.0%} of its size)"

@@ -158,3 +158,19 @@ def test_every_shared_figure_turned_to_the_other_axis_is_guessed_so(shared_data:
             continue  # chains: Y whatever they do (the convention)
         other = "Y" if clip.metadata["up_axis"] == "Z" else "Z"
         assert guess_clip_up_axis(reorient(clip, other))[0] == other, path.name
+
+
+def test_a_rest_pose_facing_off_the_axes_finds_its_mirror_plane() -> None:
+    # The rest pose turned 40 degrees about Y (a root rest rotation): no axis plane mirrors it, a tilted one does.
+    sk = figure_skeleton()
+    rest = np.array(sk.rest_rotations)
+    rest[0] = rot.from_euler([[0, 40.0, 0]], "XYZ")[0]
+    turned = Skeleton(sk.names, sk.parents, sk.offsets, rest, sk.is_end)
+    fig = rest_figure(turned)
+    assert not isinstance(fig, str)
+    assert abs(fig.lateral @ rot.rotate(rest[0], [1.0, 0, 0])) > 0.99  # the turned X axis is its left-right
+    assert fig.height == pytest.approx(HEIGHT_CM)
+    assert guess_up_axis(turned)[0] == "Y"
+    z_rest = np.array(rest)
+    z_rest[0] = rot.multiply(rot.from_euler([[90.0, 0, 0]], "XYZ")[0], rest[0])
+    assert guess_up_axis(Skeleton(sk.names, sk.parents, sk.offsets, z_rest, sk.is_end))[0] == "Z"
