@@ -22,7 +22,7 @@ def _take(name: str | None, frames: int = 30, step: int = 3, **meta: object) -> 
     clip = make_clip(frames=frames)
     keys = sorted({*range(0, frames, step), frames - 1})
     extra = {"animation": name} if name is not None else {}
-    return clip.keyframed(keys, **extra, **meta)  # type: ignore[arg-type]
+    return clip.keyframed(keys, **extra, **meta)
 
 
 _OPEN: list[Usd.Stage] = []  # stages stay open while their prims are used
@@ -118,7 +118,7 @@ def test_takes_of_another_skeleton_are_refused(tmp_path: Path) -> None:
 
     other = _take("b")
     sk = other.skeleton
-    renamed = Skeleton([f"x{n}" for n in sk.names], sk.parents, sk.offsets, sk.rest_rotations, sk.is_end)
+    renamed = Skeleton(tuple(f"x{n}" for n in sk.names), sk.parents, sk.offsets, sk.rest_rotations, sk.is_end)
     with pytest.raises(MocapError, match="another skeleton"):
         conversion._write(tmp_path / "bad.usda", _take("a"), None, (), {}, (replace(other, skeleton=renamed),))
 
@@ -140,4 +140,5 @@ def test_fox_gives_three_skel_animations_that_play_like_the_glb(shared_data: Pat
         assert codes[-1] == pytest.approx((take.num_frames - 1) * fps / take.fps), name
         if stats is not None:
             assert len(codes) == stats.num_keys, name
-    assert kinematics.body_height(conversion.read(src).sample()) > 0
+    first = conversion.read(src)
+    assert isinstance(first, KeyframedClip) and kinematics.body_height(first.sample()) > 0
