@@ -361,3 +361,59 @@ def test_writer_options_apply_to_the_rewritten_animation_data(shared_data: Path,
         assert run.returncode == 0, run.stderr
         played = json.loads((tmp_path / "p.json").read_text())
         assert [a["name"] for a in played["animations"]] == ["Survey", "Walk", "Run"]
+
+
+def _fox_doc(shared_data: Path, folder: Path) -> tuple[dict[str, Any], Asset]:
+    """Fox.glb's JSON with its buffer as folder/fox.bin (the caller edits the JSON and saves it)."""
+    asset = load(shared_data / "gltf" / "Fox.glb")
+    doc = json.loads(json.dumps(asset.doc))
+    (folder / "fox.bin").write_bytes(asset.buffers[0])
+    doc["buffers"][0]["uri"] = "fox.bin"
+    return doc, asset
+
+
+@pytest.mark.realdata
+def test_channels_off_the_skin_are_kept_with_their_data(shared_data: Path, tmp_path: Path) -> None:
+    doc, asset = _fox_doc(shared_data, tmp_path)
+    # A marker node outside the skin, moved by Survey with a translation track of its own.
+    doc["nodes"].append({"name": "marker", "extras": {"note": "kept"}})
+    doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 1)
+    survey = doc["animations"][0]
+    vec3 = next(s for s in survey["samplers"] if doc["accessors"][s["output"]]["type"] == "VEC3")
+    survey["samplers"].append(dict(vec3))
+    survey["channels"].append({"sampler": len(survey["samplers"]) - 1,
+                               "target": {"node": len(doc["nodes"]) - 1, "path": "translation"}})
+    survey["extras"] = {"take": 3}
+    src = tmp_path / "fox.gltf"
+    src.write_text(json.dumps(doc))
+    dst = tmp_path / "out.glb"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        conversion.convert(src, dst)
+    out = load(dst)
+    survey_out = out.doc["animations"][0]
+    assert survey_out["extras"] == {"take": 3}
+    marker = [(c, survey_out["samplers"][c["sampler"]]) for c in survey_out["channels"]
+              if c["target"]["node"] == len(doc["nodes"]) - 1]
+    assert len(marker) == 1 and marker[0][0]["target"]["path"] == "translation"
+    s = marker[0][1]
+    src_asset = load(src)
+    np.testing.assert_array_equal(out.accessor(s["input"], "t"), src_asset.accessor(vec3["input"], "t"))
+    np.testing.assert_array_equal(out.accessor(s["output"], "v"), src_asset.accessor(vec3["output"], "v"))
+    assert out.doc["nodes"][-1] == {"name": "marker", "extras": {"note": "kept"}}
+
+
+@pytest.mark.realdata
+def test_an_animated_node_between_joints_gives_a_new_figure_with_a_warning(shared_data: Path,
+                                                                            tmp_path: Path) -> None:
+    doc, _ = _fox_doc(shared_data, tmp_path)
+    # Node 0 ('root') is above the root joint, not a joint: its motion is folded into the joint.
+    walk = doc["animations"][1]
+    rot = next(s for s in walk["samplers"] if doc["accessors"][s["output"]]["type"] == "VEC4")
+    walk["samplers"].append(dict(rot))
+    walk["channels"].append({"sampler": len(walk["samplers"]) - 1, "target": {"node": 0, "path": "rotation"}})
+    src = tmp_path / "fox.gltf"
+    src.write_text(json.dumps(doc))
+    with pytest.warns(UserWarning, match="animates node 0, which is not a joint"):
+        conversion.convert(src, tmp_path / "out.glb")
+    assert [m["name"] for m in load(tmp_path / "out.glb").doc["meshes"]] == ["figure"]

@@ -235,7 +235,8 @@ def build_asset(source: Source, takes: list[KeyframedClip], out_path: Path, *, q
         lead = int(round(min(firsts) * take.fps)) - int(take.metadata.get("trim:first_frame", 0) or 0) if firsts else 0
         anim, a_info = add_animation(blob, take, 1.0, name=None, quantize=quantize,
                                      channel_tolerance=channel_tolerance, dry=dry, static=source.static,
-                                     nodes=source.nodes, prefix=source.prefix, force=force, lead=max(lead, 0))
+                                     nodes=source.nodes, prefix=source.prefix, force=force, lead=max(lead, 0),
+                                     need_channel=not kept_channels)
         scratch.animations.append(anim)
         new_anims.append((src, kept_channels, anim))
         name = src.get("name")

@@ -262,10 +262,11 @@ def animation_label(asset: Asset, index: int) -> str:
     return name if isinstance(name, str) and name else f"animation {index}"
 
 
-def animations(path: str | Path, *, skin: str = "", fps: float = 0.0, sparse: bool = True,
-               allow_external: bool = False) -> list[str]:
-    """Names of the file's animations in file order (unnamed ones labelled, see :func:`animation_label`)."""
-    del skin, fps, sparse  # the reader's other options: the list does not depend on them
+def animations(path: str | Path, *, allow_external: bool = False, **_options: Any) -> list[str]:
+    """Names of the file's animations in file order (unnamed ones labelled, see :func:`animation_label`).
+
+    The reader's other options (``skin``, ``fps``, ...) are accepted and do not change the list.
+    """
     path = Path(path)
     asset = load(path, allow_external)
     return [animation_label(asset, i) for i in range(len(asset.gltf.animations or []))]

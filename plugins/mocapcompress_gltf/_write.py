@@ -651,7 +651,8 @@ _STATIC_TOL = 1e-6
 def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str | None, quantize: bool,
                   channel_tolerance: float, dry: bool, static: dict[str, NDArray[np.float64]],
                   nodes: list[int] | None = None, prefix: Prefix | None = None,
-                  force: dict[str, set[int]] | None = None, lead: int = 0) -> tuple[Any, dict[str, Any]]:
+                  force: dict[str, set[int]] | None = None, lead: int = 0,
+                  need_channel: bool = True) -> tuple[Any, dict[str, Any]]:
     """One glTF animation of ``kclip`` appended to ``blob``'s document.
 
     Parameters
@@ -670,6 +671,9 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         Frame of the source animation's first key: before it the reader held the first value, so
         a track's frame-0 key that repeats its next key (at or before ``lead``) is dropped, as
         the source has none (glTF holds the first key's value before it).
+    need_channel : bool
+        When nothing moves, still write the (constant) root rotation, so the animation has a
+        channel and its duration; false when the caller adds other channels.
 
     Returns
     -------
@@ -721,7 +725,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     joints = {"rotation": animated("rotation", rq32, rt32), "translation": animated("translation", tr32, tt32)}
     if sc32 is not None:
         joints["scale"] = animated("scale", sc32, st32)
-    if not any(joints.values()):
+    if need_channel and not any(joints.values()):
         # an animation needs a channel: the (constant) root rotation keeps the duration
         joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
 
