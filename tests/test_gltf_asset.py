@@ -417,3 +417,23 @@ def test_an_animated_node_between_joints_gives_a_new_figure_with_a_warning(share
     with pytest.warns(UserWarning, match="animates node 0, which is not a joint"):
         conversion.convert(src, tmp_path / "out.glb")
     assert [m["name"] for m in load(tmp_path / "out.glb").doc["meshes"]] == ["figure"]
+
+
+@pytest.mark.realdata
+def test_an_unknown_extension_keeps_every_index_and_says_so(shared_data: Path, tmp_path: Path) -> None:
+    doc, _ = _fox_doc(shared_data, tmp_path)
+    doc["extensionsUsed"] = ["VENDOR_refers_by_index"]
+    doc["nodes"][1]["extensions"] = {"VENDOR_refers_by_index": {"accessor": 4}}  # the skin's matrices, say
+    src = tmp_path / "fox.gltf"
+    src.write_text(json.dumps(doc))
+    dst = tmp_path / "out.glb"
+    with pytest.warns(UserWarning, match="VENDOR_refers_by_index, which may refer to accessors"):
+        conversion.convert(src, dst)
+    out = load(dst).doc
+    # Nothing renumbered: the vendor's index still names the same accessor, old animation data included.
+    assert out["accessors"][:len(doc["accessors"])] == doc["accessors"]
+    assert [{k: v for k, v in view.items() if k != "byteOffset"} for view in out["bufferViews"][:8]] == \
+        [{k: v for k, v in view.items() if k != "byteOffset"} for view in doc["bufferViews"]]
+    assert out["nodes"][1]["extensions"] == {"VENDOR_refers_by_index": {"accessor": 4}}
+    assert out["extensionsUsed"] == ["VENDOR_refers_by_index"]
+    assert len(out["accessors"]) > len(doc["accessors"])  # the new animation data follows
