@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import functools
 import hashlib
 import importlib
 import json
@@ -449,6 +450,19 @@ def buffer_files(path: Path) -> list[Path]:
         return []
 
 
+@functools.lru_cache(maxsize=4)
+def _typed(text: str) -> Any:
+    """pygltflib's document for the JSON ``text``, parsed once per text.
+
+    A conversion loads one file several times (its animation list, each animation, the writer
+    checking the source), and pygltflib's decoder is the slow part (0.3 s for Fox.glb). Nothing
+    mutates the typed document, so equal texts can share it.
+    """
+    import pygltflib
+
+    return pygltflib.GLTF2.from_json(text)
+
+
 def load(path: Path, allow_external: bool = False) -> Asset:
     """Parse ``path`` (.glb or .gltf) into an :class:`Asset` with every buffer loaded.
 
@@ -456,7 +470,7 @@ def load(path: Path, allow_external: bool = False) -> Asset:
     :func:`_buffer_file`.
     """
     try:
-        import pygltflib
+        import pygltflib  # noqa: F401 - the dependency check, before any work
     except ImportError:  # pragma: no cover - depends on the environment
         raise MissingDependencyError("pygltflib", "gltf", "glTF input") from None
     raw = path.read_bytes()
@@ -475,7 +489,7 @@ def load(path: Path, allow_external: bool = False) -> Asset:
         raise UnsupportedFeatureError(f"required extension {', '.join(packed)} (compressed buffer views) is not read",
                                       path)
     try:
-        gltf = pygltflib.GLTF2.from_json(json.dumps(doc))
+        gltf = _typed(json.dumps(doc))
     except Exception as exc:  # pygltflib's decoder raises assorted types on malformed objects
         raise FormatError(f"malformed glTF document ({type(exc).__name__}: {exc})", path) from None
     buffers = _resolve_buffers(doc, bin_chunk, path, allow_external)
