@@ -88,9 +88,14 @@ def test_error_command(tmp_path: Path, bvh: Path) -> None:
     clip = conversion.read(bvh)
     stats = [compress(clip, m, ratio=0.1)[1] for m in ("saliency", "uniform")]
     assert f"{stats[0].num_keys} keys each" in out
-    # The file has no unit: errors are in % of body height, as the stats give them.
+    # The file stores no unit, so it is a guess: errors are in % of body height, as the stats give them.
     assert f"saliency max {stats[0].max_error_pct:.3g}%" in out
     assert f"uniform max {stats[1].max_error_pct:.3g}%" in out
+    # Declared, the unit is drawn in: cm.
+    code, out, err = run("error", str(bvh), "--methods", "saliency", "--ratio", "0.1", "-o", "unit=cm",
+                         "-O", str(tmp_path / "c.png"))
+    declared = compress(conversion.read(bvh, unit="cm"), "saliency", ratio=0.1)[1]
+    assert code == 0 and f"saliency max {declared.max_error_cm:.3g} cm" in out, out + err
 
 
 def test_poses_command_dense_and_sparse(tmp_path: Path, bvh: Path) -> None:
@@ -116,7 +121,7 @@ def test_poses_command_dense_and_sparse(tmp_path: Path, bvh: Path) -> None:
     (["saliency", "{bvh}", "--compress-option", "bogus=1"], "unknown saliency option(s) bogus"),
     (["saliency", "{bvh}", "-O", "{tmp}/s.gif"], "pictures are written as .png, .svg, .pdf"),
     (["error", "{bvh}", "--methods", "saliency,nope"], "nope"),
-    (["error", "{bvh}", "--unit", "cm"], "unit is unknown"),
+    (["error", "{bvh}", "-o", "unit=furlong"], "option unit='furlong' must be cm, mm, m, inch"),
     (["poses", "{tmp}/missing.bvh"], "no such file"),
     (["error", "{bvh}", "--frames", "50:10"], "frame range 50:10"),
 ])

@@ -235,11 +235,12 @@ def error_unit(clip: Clip, unit: str | None = None) -> tuple[str, float]:
     """The unit errors are drawn in and the factor from scene units.
 
     ``unit`` is ``"cm"``, ``"%"`` (of body height) or ``"units"``; by default
-    cm when the clip's unit is known, else % of body height.
+    cm when the file (or the user) declared the clip's unit, else % of body
+    height: a picture's axis does not carry the "(unit guessed)" a table can.
     """
     metres = clip.metadata.get("unit")
     if unit is None:
-        unit = "cm" if metres else "%"
+        unit = "cm" if metres and clip.metadata.get("unit:source") != "guess" else "%"
     if unit == "cm":
         if not metres:
             raise OptionError("the clip's unit is unknown: draw errors in % of body height or in scene units")
