@@ -107,3 +107,36 @@ def test_the_hat_solve_equals_the_sparse_solve_to_the_bit(keys: list[int]) -> No
     expected = fit.solve_normal(fit.linear_basis(k, 300), Y)
     assert np.array_equal(fit._solve_hats(fit._Hats(k, 300), Y), expected)
     assert np.array_equal(np.signbit(fit._solve_hats(fit._Hats(k, 300), Y)), np.signbit(expected))
+
+
+def test_the_tridiagonal_loop_equals_lapack_ptsv_to_the_bit() -> None:
+    from scipy.linalg import solveh_banded
+
+    rng = np.random.default_rng(15)
+    for n in (2, 3, 40, 500):
+        off = rng.random(n - 1) * rng.choice([1e-6, 1.0], size=n - 1)
+        d = np.abs(np.concatenate([off, [0.0]])) + np.abs(np.concatenate([[0.0], off])) + rng.random(n) + 1e-12
+        b = rng.normal(size=(n, 9)) * 1e3
+        ab = np.stack([np.concatenate([[0.0], off]), d])
+        assert np.array_equal(fit._solve_tridiagonal(d, off, b), solveh_banded(ab, b, check_finite=False))
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
+        fit._solve_tridiagonal(np.array([1.0, -1.0]), np.array([0.5]), np.ones((2, 1)))
+
+
+def test_the_numpy_filters_equal_scipy_ndimage_to_the_bit() -> None:
+    from scipy import ndimage
+
+    from mocapcompress.compression import filters
+
+    rng = np.random.default_rng(16)
+    for shape in [(1,), (5,), (30, 7), (12, 900)]:
+        v = rng.normal(size=shape) * rng.choice([1e-3, 1.0, 1e3], size=(*shape[:-1], 1))
+        for sigma in (0.5, 1.3, 6.0, 12.5, 40.0):  # 40: radius 160, the scipy branch
+            assert np.array_equal(filters.gaussian_filter1d(v, sigma),
+                                  ndimage.gaussian_filter1d(v, sigma, axis=-1, mode="nearest"))
+    for F in (1, 4, 301):
+        for size in (1, 2, 5, 21, 1000):
+            for v in (rng.random(F), (rng.random(F) > 0.6).astype(np.uint8)):
+                expected = ndimage.maximum_filter1d(v, size=size, mode="constant", cval=0)
+                got = filters.maximum_filter1d(v, size)
+                assert got.dtype == expected.dtype and np.array_equal(got, expected)

@@ -169,8 +169,6 @@ class _Hats:
 def _solve_hats(B: _Hats, Y: NDArray[np.float64]) -> NDArray[np.float64]:
     """:func:`solve_normal` of :func:`linear_basis` (no ridge), to the bit, without building sparse matrices
     (scipy.sparse costs ~0.1 s to import, more than the solve)."""
-    from scipy.linalg import solveh_banded
-
     n = B.num_keys
     rhs = B.transpose_times(Y)
     reg = np.zeros(n) + 1e-12 * (1.0 + B.diag.max(initial=0.0))
@@ -180,7 +178,51 @@ def _solve_hats(B: _Hats, Y: NDArray[np.float64]) -> NDArray[np.float64]:
         ab[0, 1:] = B.upper
     ab[band] = B.diag
     ab[band] += reg
+    if band == 1 and n <= _TRIDIAGONAL_LOOP_MAX:
+        return _solve_tridiagonal(ab[1], ab[0, 1:], rhs)
+    from scipy.linalg import solveh_banded
+
     return np.asarray(solveh_banded(ab, rhs, check_finite=False))
+
+
+#: Up to this many keys the tridiagonal solve runs as a NumPy loop over the keys (vectorised over the
+#: channels); beyond, scipy's LAPACK call is faster than its import. Both give the same bits.
+_TRIDIAGONAL_LOOP_MAX = 4096
+
+
+def _solve_tridiagonal(d: NDArray[np.float64], e: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``x`` ``(n, C)`` with ``T x = b`` for the symmetric positive definite tridiagonal ``T`` (diagonal
+    ``d`` ``(n,)``, off-diagonal ``e`` ``(n - 1,)``).
+
+    The ``L D L^T`` factorisation and the two substitutions of LAPACK ``ptsv`` (what
+    :func:`scipy.linalg.solveh_banded` calls for one off-diagonal), step for step in the same
+    order, so the result is the same to the bit (checked on every system the fit builds for the
+    shared CMU clips) while scipy.linalg is not imported (~0.15 s).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When ``T`` is not positive definite.
+    """
+    d = np.array(d, dtype=np.float64)
+    e = np.array(e, dtype=np.float64)
+    x = np.array(b, dtype=np.float64)
+    n = d.size
+    for i in range(n - 1):  # factorisation: sequential by nature, n scalar steps
+        if not d[i] > 0.0:
+            raise np.linalg.LinAlgError(f"the fit's normal matrix is not positive definite (pivot {i})")
+        ei = e[i]
+        e[i] = ei / d[i]
+        d[i + 1] = d[i + 1] - e[i] * ei
+    if n and not d[n - 1] > 0.0:
+        raise np.linalg.LinAlgError(f"the fit's normal matrix is not positive definite (pivot {n - 1})")
+    for i in range(1, n):  # L y = b, each step over all channels at once
+        x[i] -= x[i - 1] * e[i - 1]
+    if n:
+        x[n - 1] /= d[n - 1]
+    for i in range(n - 2, -1, -1):  # D L^T x = y
+        x[i] = x[i] / d[i] - x[i + 1] * e[i]
+    return x
 
 
 def quat_log(q: NDArray[np.float64]) -> NDArray[np.float64]:

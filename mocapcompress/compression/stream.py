@@ -54,9 +54,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import gaussian_filter1d
 
 from mocapcompress.compression.curves import euler_curves, joint_orders
+from mocapcompress.compression.filters import gaussian_filter1d
 from mocapcompress.compression.methods.saliency import DEFAULTS, check_scales
 from mocapcompress.model import Clip, Skeleton
 
@@ -118,10 +118,10 @@ def _decide(X: NDArray[np.float64], origin: int, at_end: bool, s: float, gap: in
     end are meaningful; the caller keeps those.
     """
     C, m = X.shape
-    g1 = gaussian_filter1d(X, s, axis=-1, mode="nearest")
-    g2 = gaussian_filter1d(X, 2.0 * s, axis=-1, mode="nearest")
+    g1 = gaussian_filter1d(X, s)
+    g2 = gaussian_filter1d(X, 2.0 * s)
     S = np.abs(g1 - g2)
-    T = gaussian_filter1d(S, 4.0 * s, axis=-1, mode="nearest")
+    T = gaussian_filter1d(S, 4.0 * s)
     cand = (S > T) & (S > _FLOOR)
     rel = S / np.where(T > 0, T, 1.0)
     d = np.diff(g1, axis=-1)

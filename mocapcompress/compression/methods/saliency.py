@@ -30,9 +30,9 @@ from typing import TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from mocapcompress.compression.curves import DEFAULT_ORDER, curve_blocks
+from mocapcompress.compression.filters import gaussian_filter1d, maximum_filter1d
 from mocapcompress.host.hookspecs import Compressor, Option, hookimpl
 from mocapcompress.model import Clip
 
@@ -104,8 +104,8 @@ def curve_saliency(values: NDArray[np.float64], sigma_frames: float) -> tuple[ND
     smooth : ndarray, shape (C, F)
         ``G(x, s)``, reused to find the curve's extrema.
     """
-    g1 = gaussian_filter1d(values, sigma_frames, axis=-1, mode="nearest")
-    g2 = gaussian_filter1d(values, 2.0 * sigma_frames, axis=-1, mode="nearest")
+    g1 = gaussian_filter1d(values, sigma_frames)
+    g2 = gaussian_filter1d(values, 2.0 * sigma_frames)
     return np.abs(g1 - g2), g1
 
 
@@ -176,17 +176,17 @@ def _suppress_close(
     kept[fixed] = True
     undecided = np.zeros(F, bool)
     undecided[keys] = True
-    undecided &= ~(maximum_filter1d(kept.astype(np.uint8), size=size, mode="constant") > 0)
+    undecided &= ~(maximum_filter1d(kept.astype(np.uint8), size) > 0)
     # Unique ranks 1..K (stable: equal priority goes to the earlier frame).
     order = np.lexsort((-keys, priority[keys]))
     rank = np.zeros(F, np.float64)
     rank[keys[order]] = np.arange(1, keys.size + 1)
     while undecided.any():
         live = np.where(undecided, rank, 0.0)
-        win = maximum_filter1d(live, size=size, mode="constant", cval=0.0)
+        win = maximum_filter1d(live, size)
         winners = undecided & (live == win)
         kept |= winners
-        blocked = maximum_filter1d(winners.astype(np.uint8), size=size, mode="constant") > 0
+        blocked = maximum_filter1d(winners.astype(np.uint8), size) > 0
         undecided &= ~blocked
     return np.flatnonzero(kept).astype(np.int64)
 

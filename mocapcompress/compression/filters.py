@@ -1,0 +1,103 @@
+"""The two scipy.ndimage filters the compressors use, in NumPy: the same values to the bit, without the import.
+
+``scipy.ndimage`` costs about 0.1 s to import (it pulls in ``scipy.special``), more than the
+saliency analysis of a typical clip takes, and every conversion with the default method
+needed it. :func:`gaussian_filter1d` computes scipy's kernel and sums the taps in scipy's order
+(outermost pair first), so the results are identical (the tests compare them); for large inputs,
+where scipy's C loop is faster than the NumPy passes and its import is paid back, it calls scipy.
+:func:`maximum_filter1d` is exact by nature (a maximum has no rounding).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["gaussian_filter1d", "maximum_filter1d"]
+
+#: Above this many elements, or this kernel radius, the Gaussian runs in scipy (same bits, about twice as
+#: fast per element, and its import is paid back).
+SCIPY_ABOVE = 2_000_000
+SCIPY_RADIUS_ABOVE = 128
+
+
+def gaussian_kernel(sigma: float) -> NDArray[np.float64]:
+    """Normalised Gaussian weights, shape ``(2 r + 1,)`` with radius ``r = int(4 sigma + 0.5)`` (scipy's truncation)."""
+    radius = int(4.0 * float(sigma) + 0.5)
+    x = np.arange(-radius, radius + 1)
+    phi = np.exp(-0.5 / (sigma * sigma) * x ** 2)
+    return phi / phi.sum()
+
+
+def gaussian_filter1d(values: NDArray[np.float64], sigma: float) -> NDArray[np.float64]:
+    """Gaussian smoothing along the last axis, edges extended with the edge value.
+
+    Same as ``scipy.ndimage.gaussian_filter1d(values, sigma, axis=-1, mode="nearest")``.
+
+    Parameters
+    ----------
+    values : ndarray, shape (..., F)
+    sigma : float
+        Standard deviation in samples, positive.
+
+    Returns
+    -------
+    ndarray, shape (..., F)
+    """
+    values = np.asarray(values, dtype=np.float64)
+    r = int(4.0 * float(sigma) + 0.5)
+    if values.size > SCIPY_ABOVE or r > SCIPY_RADIUS_ABOVE:
+        from scipy import ndimage
+
+        return np.asarray(ndimage.gaussian_filter1d(values, sigma, axis=-1, mode="nearest"))
+    w = gaussian_kernel(sigma)
+    F = values.shape[-1]
+    padded = np.concatenate([np.repeat(values[..., :1], r, axis=-1), values,
+                             np.repeat(values[..., -1:], r, axis=-1)], axis=-1)
+    out = padded[..., r:r + F] * w[r]
+    pair = np.empty_like(out)
+    for j in range(r, 0, -1):  # symmetric taps: (left + right) * weight, the outermost pair first
+        np.add(padded[..., r - j:r - j + F], padded[..., r + j:r + j + F], out=pair)
+        pair *= w[r + j]
+        out += pair
+    return out
+
+
+def maximum_filter1d(values: NDArray[Any], size: int) -> NDArray[Any]:
+    """Running maximum over windows of ``size`` samples of a 1-D array, zero beyond the ends.
+
+    Same as ``scipy.ndimage.maximum_filter1d(values, size, mode="constant", cval=0)``: output
+    ``i`` is the maximum of ``values[i - size // 2 : i - size // 2 + size]``. Blocks of ``size``
+    with prefix and suffix maxima (van Herk / Gil-Werman), so the cost does not grow with ``size``.
+
+    Parameters
+    ----------
+    values : ndarray, shape (F,)
+    size : int
+        Window length, at least 1.
+
+    Returns
+    -------
+    ndarray, shape (F,), the dtype of ``values``
+    """
+    values = np.asarray(values)
+    if size < 1:
+        raise ValueError(f"size must be at least 1, got {size}")
+    F = values.size
+    if F == 0:
+        return values.copy()
+    # A window wider than 2F + 1 covers the whole array and zeros beyond, for every i: as that one does.
+    size = min(int(size), 2 * F + 1)
+    left = size // 2
+    # Window i covers padded[i : i + size] once ``left`` zeros are put in front.
+    n = -(-(F + size - 1) // size) * size
+    padded = np.zeros(n + size, dtype=values.dtype)
+    padded[left:left + F] = values
+    blocks = padded[:n].reshape(-1, size)
+    prefix = np.maximum.accumulate(blocks, axis=1).ravel()
+    suffix = np.maximum.accumulate(blocks[:, ::-1], axis=1)[:, ::-1].ravel()
+    i = np.arange(F)
+    # [i, i + size - 1] spans at most two blocks: the suffix of i's block and the prefix up to i + size - 1.
+    return np.maximum(suffix[i], prefix[i + size - 1])
