@@ -23,7 +23,7 @@ from mocapcompress.orientation import reorient
 from mocapcompress.trim import trim
 from mocapcompress.units import settle_unit
 
-__all__ = ["read", "write", "convert", "Conversion", "to_keyframed"]
+__all__ = ["read", "write", "convert", "Conversion", "to_keyframed", "is_a_compression"]
 
 PathLike = str | os.PathLike[str]
 
@@ -240,8 +240,9 @@ def convert(
     """Read ``src``, compress it and write ``dst``.
 
     A sparse input (a :class:`KeyframedClip`) keeps its own keys unless a
-    ``method`` (or budget option) is given, or its keys are every frame (a
-    dense clip stored as keys, not a compression). An input holding several
+    ``method`` (or budget option) is given, or its keys are samples rather
+    than a key selection (every frame or every n-th frame, and not written
+    by this tool; :func:`is_a_compression`). An input holding several
     animations (glTF, USD) has each compressed on its own; a writer that holds
     one animation gets the first (or the reader's ``animation=`` option's),
     with a warning that names the others.
@@ -285,7 +286,7 @@ def convert(
     for name, opts in takes:
         clip = trim(_read_with(reader, src, opts), frames=frames, skip_rest_pose=skip_rest_pose, source=src)
         stats: CompressionStats | None = None
-        if isinstance(clip, KeyframedClip) and keep_keys and clip.num_keys < clip.num_frames:
+        if isinstance(clip, KeyframedClip) and keep_keys and is_a_compression(clip):
             kclip = clip
         else:
             kclip, stats = compress(clip, settings)
@@ -303,6 +304,28 @@ def convert(
         write_report(report, clip, kclip, stats)
     animations = tuple((name, s) for name, _, _, s in done) if len(done) > 1 else ()
     return Conversion(stats, tuple(outputs), tuple(p for p in inputs if p.exists()), animations)
+
+
+def is_a_compression(kclip: KeyframedClip) -> bool:
+    """Whether ``kclip``'s keys are a key selection to keep rather than samples of a curve to compress.
+
+    A file this tool wrote says so (``compress:method`` or ``compress:stats`` in its metadata). Other
+    keys are samples when nearly all of them are one sampling step apart: keys on every frame, or on
+    every n-th frame (an exporter sampling at a lower rate than the reader's grid), allowing a few
+    odd intervals (a hole, a shorter last step; Fox.glb's Run has one of each). Keys at uneven,
+    mostly wider intervals were chosen, by a key-frame tool or an animator.
+    """
+    if "compress:method" in kclip.metadata or "compress:stats" in kclip.metadata:
+        return True
+    gaps = np.diff(kclip.keys)
+    if gaps.size < 2:
+        return bool(gaps.size == 1 and gaps[0] > 1)  # two keys far apart were chosen; a 2-frame clip was not
+    _, counts = np.unique(gaps, return_counts=True)  # the sampling step is the most common interval
+    return bool(counts.max() < SAMPLED_SHARE * gaps.size)
+
+
+#: Share of key intervals that must be one step to count as samples (:func:`is_a_compression`).
+SAMPLED_SHARE = 0.75
 
 
 def _takes(reader: Reader, src: Path, options: dict[str, Any], many: bool) -> list[tuple[str, dict[str, Any]]]:

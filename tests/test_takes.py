@@ -161,3 +161,37 @@ def test_reorient_keeps_the_motion_and_turns_the_world() -> None:
     np.testing.assert_allclose(q, np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1), atol=1e-9)
     np.testing.assert_allclose(kinematics.world_positions(reorient(z, "Y")), p, atol=1e-9)
     np.testing.assert_array_equal(z.rotations[:, 1:], clip.rotations[:, 1:])  # below the roots nothing changes
+
+
+def _keyed(keys: list[int], **metadata: object) -> mc.KeyframedClip:
+    clip = make_clip(frames=keys[-1] + 1, seed=5)
+    return clip.keyframed(keys, **metadata)
+
+
+@pytest.mark.parametrize("keys, chosen", [
+    (list(range(30)), False),                      # every frame: a dense clip stored as keys
+    (list(range(0, 30, 5)) + [29], False),         # every 5th frame, a shorter last step: a lower sampling rate
+    ([0, 5, 10, 15, 20, 25, 30, 35, 40, 64, 69, 74, 79], False),  # mostly one step, with a hole (Fox's Run)
+    ([0, 7, 9, 30, 31, 52, 60], True),             # uneven: chosen keys
+    ([0, 40], True),                               # two keys far apart
+    ([0, 1], False),                               # a two-frame clip
+])
+def test_keys_that_are_samples_are_told_from_chosen_ones(keys: list[int], chosen: bool) -> None:
+    from mocapcompress.conversion import is_a_compression
+
+    assert is_a_compression(_keyed(keys)) is chosen
+    # A file this tool wrote says it is a compression, however its keys are spaced.
+    assert is_a_compression(_keyed(keys, **{"compress:method": "uniform"})) is True
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".glb", ".bvh"])
+def test_a_compression_this_tool_wrote_keeps_its_keys_in_the_next_conversion(tmp_path: Path, suffix: str) -> None:
+    pytest.importorskip("pxr" if suffix == ".usda" else "pygltflib" if suffix == ".glb" else "numpy")
+    walk = Path(__file__).resolve().parents[1] / "fixtures" / "walk.bvh"
+    first = tmp_path / f"uniform{suffix}"
+    mc.convert(walk, first, method="uniform", ratio=0.1)  # evenly spaced keys, which alone would read as samples
+    kept = mc.read(first)
+    assert isinstance(kept, mc.KeyframedClip) and kept.metadata.get("compress:method") == "uniform"
+    again = mc.convert(first, tmp_path / "again.usda")
+    assert again.stats is None  # passed through, not compressed a second time
+    assert np.array_equal(mc.read(tmp_path / "again.usda").keys, kept.keys)

@@ -380,6 +380,10 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
     }
     if isinstance(extras, dict) and extras:
         metadata["gltf:asset_extras"] = extras
+        # A file this tool wrote says it holds a compression: convert keeps its keys (see conversion.py).
+        for key in ("compress:method", "compress:stats"):
+            if key in extras:
+                metadata[key] = extras[key]
     scale_out = None if np.all(np.abs(scales - 1.0) <= _SCALE_TOL) else scales
     rotations = rot.make_continuous(rotations, axis=0)
     if keys is None:

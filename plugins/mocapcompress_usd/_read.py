@@ -487,6 +487,9 @@ def _read_skeleton(
         "usd:timeRangeAuthored": start is not None,
         "usd:resampled": dense,
     }
+    method = anim.GetPrim().GetCustomDataByKey("mocapcompress:method")
+    if method:  # written by this project's writer: the samples are a compression's keys
+        metadata["compress:method"] = str(method)
     if dense:
         return Clip(skeleton, fps, rotations, translations, kept_scales, metadata)
     return KeyframedClip(

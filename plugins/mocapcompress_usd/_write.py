@@ -285,6 +285,10 @@ def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: st
     for anim, take in zip(anims, takes, strict=True):
         anim.CreateJointsAttr(tokens)
         _author_samples(px, st, anim, take, kclip.fps / take.fps)
+        method = take.metadata.get("compress:method") or (take.metadata.get("compress:stats") or {}).get("method")
+        if method:
+            # Says the samples are a key selection: a later convert keeps them instead of compressing again.
+            anim.GetPrim().SetCustomDataByKey("mocapcompress:method", str(method))
     if mesh:
         _add_figure(px, st, root, skel, world_rest[:, 3, :3], sk.parents)
     return st
