@@ -38,12 +38,13 @@ def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float6
     if clip.scales is not None:
         world, pos = _scaled(clip.skeleton.parents, clip.rotations, clip.translations, clip.scales)
         return _rotation_part(world), pos
-    return _unscaled(clip.skeleton.parents, clip.rotations, clip.translations)
+    world_r, world_p = _unscaled(clip.skeleton.parents, clip.rotations, clip.translations)
+    return np.ascontiguousarray(world_r), world_p
 
 
 def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64],
               translations: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """World rotations ``(F, J, 4)`` and positions ``(F, J, 3)`` of unscaled joints.
+    """World rotations ``(F, J, 4)`` (a strided view) and positions ``(F, J, 3)`` of unscaled joints.
 
     Works component-major, ``(J, 4, F)`` and ``(J, 3, F)``: every quaternion and vector component
     of a joint is one contiguous row, so each arithmetic step is a plain 1-D ufunc call. The
@@ -65,8 +66,9 @@ def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64],
         world_p[j] += world_p[p]
         rot.multiply_rows(world_r[p], local_r[j], out=world_r[j])
     # p + rotate(...) and rotate(...) + p are the same sum: IEEE addition commutes exactly.
-    # C order out, as before: reductions downstream sum in memory order.
-    return np.ascontiguousarray(world_r.transpose(2, 0, 1)), np.ascontiguousarray(world_p.transpose(2, 0, 1))
+    # Positions in C order, as before (reductions downstream sum in memory order); the rotations as a
+    # view, made C-ordered by world_transforms only, since pose_positions drops them.
+    return world_r.transpose(2, 0, 1), np.ascontiguousarray(world_p.transpose(2, 0, 1))
 
 
 def _scaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], translations: NDArray[np.float64],

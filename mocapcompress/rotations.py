@@ -176,8 +176,21 @@ def slerp(a: ArrayLike, b: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
     return from_rows(out, (*shape, 4))
 
 
+#: Quaternions per block in slerp_rows: its dozen temporaries stay in cache (the arithmetic is per column).
+_SLERP_BLOCK = 8192
+
+
 def slerp_rows(a: NDArray[np.float64], b: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
     """:func:`slerp` on component rows ``(4, N)`` with ``t (N,)``; ``b`` is flipped in place (pass a copy)."""
+    N = a.shape[1]
+    out = np.empty((4, N))
+    for lo in range(0, N, _SLERP_BLOCK):
+        hi = min(N, lo + _SLERP_BLOCK)
+        out[:, lo:hi] = _slerp_block(a[:, lo:hi], b[:, lo:hi], t[lo:hi])
+    return out
+
+
+def _slerp_block(a: NDArray[np.float64], b: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
     dot = a[0] * b[0]
     for i in (1, 2, 3):
         dot += a[i] * b[i]

@@ -41,6 +41,9 @@ if TYPE_CHECKING:
 
 __all__ = ["segment_positions", "linear_basis", "solve_normal", "fit_linear", "quat_log", "quat_exp"]
 
+#: Frame-joint columns per block of the rotation residual.
+_BLOCK = 8192
+
 _GN_STEPS = 3  # Gauss-Newton steps on the rotations; the third changes errors by < 1e-4 of the first
 
 
@@ -254,6 +257,15 @@ def quat_exp(r: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.concatenate([r * k, np.cos(half)], axis=-1)
 
 
+def _gather_rows(keyed: NDArray[np.float64], index: NDArray[np.int64]) -> NDArray[np.float64]:
+    """``keyed[:, index]`` of component rows ``(4, K, J)`` as ``(4, len(index) * J)``, one whole-row gather per
+    component (fancy indexing on the middle axis gathers element by element and need not be C-ordered)."""
+    out = np.empty((4, index.size, keyed.shape[2]))
+    for c in range(4):
+        np.take(keyed[c], index, axis=0, out=out[c])
+    return out.reshape(4, -1)
+
+
 def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int) -> NDArray[np.float64]:
     """Key quaternions ``(K, J, 4)`` whose slerp best matches the clip's rotations (see module notes)."""
     F, J = clip.num_frames, clip.num_joints
@@ -272,9 +284,14 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int) ->
     def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
         """``log(recon^-1 original)`` per frame and joint, ``(F, J, 3)`` in the body frame."""
         keyed = rot.to_rows(q).reshape(4, K, J)
-        recon = rot.slerp_rows(keyed[:, i0].reshape(4, -1), keyed[:, i0 + 1].reshape(4, -1), t_rows)
-        recon[:3] *= -1.0  # conjugate
-        return rot.from_rows(_log_rows(rot.multiply_rows(recon, original)), (F, J, 3))
+        a, b = _gather_rows(keyed, i0), _gather_rows(keyed, i0 + 1)
+        out = np.empty((3, a.shape[1]))
+        for lo in range(0, a.shape[1], _BLOCK):  # per column arithmetic: blocks keep the temporaries in cache
+            hi = lo + _BLOCK
+            recon = rot.slerp_rows(a[:, lo:hi], b[:, lo:hi], t_rows[lo:hi])
+            recon[:3] *= -1.0  # conjugate
+            out[:, lo:hi] = _log_rows(rot.multiply_rows(recon, original[:, lo:hi]))
+        return rot.from_rows(out, (F, J, 3))
 
     resid = residual(q)
     cost = np.einsum("fjc,fjc->j", resid, resid)
