@@ -196,7 +196,10 @@ def _write(path: Path, clip: Clip | KeyframedClip, format: str | None, inputs: t
     opts = resolve_options(f"writer {writer.name!r}", writer.options, options)
     if not path.parent.is_dir():
         raise MocapError(f"{path}: the folder {path.parent} does not exist")
-    takes = [_for_writer(k, writer.up_axis) for k in (clip, *others)]
+    try:
+        takes = [_for_writer(k, writer.up_axis) for k in (clip, *others)]
+    except ValueError as exc:  # an up axis in the metadata that no format knows
+        raise MocapError(f"{path}: {exc}") from exc
     if len(takes) > 1:
         if not writer.many_animations:
             raise MocapError(f"{path}: writer {writer.name!r} holds one animation, {len(takes)} were given")

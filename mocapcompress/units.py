@@ -183,5 +183,6 @@ def settle_unit(clip: Clip | KeyframedClip) -> Clip | KeyframedClip:
         if clip.metadata.get("unit:source") in UNIT_SOURCES:
             return clip
         return replace(clip, metadata={**clip.metadata, "unit:source": "file"})
-    scale, how = guess_unit(clip)
+    with np.errstate(invalid="ignore"):  # a clip with NaN values gets a guess here and its refusal from the writer
+        scale, how = guess_unit(clip)
     return replace(clip, metadata={**clip.metadata, "unit": scale, "unit:source": "guess", "unit:how": how})

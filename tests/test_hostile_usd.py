@@ -145,14 +145,17 @@ def test_usd_diagnostics_do_not_reach_stderr(tmp_path: Path, capfd: pytest.Captu
     assert capfd.readouterr().err == ""
 
 
-def test_an_x_up_axis_from_the_input_names_the_input_not_an_option(tmp_path: Path) -> None:
+def test_an_x_up_axis_is_read_as_usds_fallback_y_with_a_warning_naming_the_input(tmp_path: Path) -> None:
     src = _usda(tmp_path)
     src.write_text(src.read_text().replace('upAxis = "Y"', 'upAxis = "X"'))
-    with pytest.raises(MocapError) as info:
-        mc.convert(src, tmp_path / "out.usda")
-    text = str(info.value)
-    assert "option up_axis=''" not in text and "up axis 'X' (from clip.usda)" in text and "-o up_axis=Y" in text
-    mc.convert(src, tmp_path / "out.usda", write_options={"up_axis": "Z"})
+    for out in (tmp_path / "out.usda", tmp_path / "out.glb"):
+        with pytest.warns(UserWarning, match=r"clip\.usda: stage upAxis 'X' is not one USD allows.*read as Y"):
+            mc.convert(src, out)
+    back = mc.read(tmp_path / "out.usda")
+    assert back.metadata["up_axis"] == "Y" and back.metadata["up_axis:source"] == "file"
+    with pytest.warns(UserWarning, match="upAxis 'X'"):
+        clip = mc.read(src)
+    assert (clip.metadata["up_axis"], clip.metadata["up_axis:source"], clip.metadata["usd:upAxis"]) == ("Y", "guess", "X")
 
 
 @pytest.mark.parametrize("ext", [".usda", ".usdc"])

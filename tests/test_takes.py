@@ -195,3 +195,10 @@ def test_a_compression_this_tool_wrote_keeps_its_keys_in_the_next_conversion(tmp
     again = mc.convert(first, tmp_path / "again.usda")
     assert again.stats is None  # passed through, not compressed a second time
     assert np.array_equal(mc.read(tmp_path / "again.usda").keys, kept.keys)
+
+
+def test_an_up_axis_no_format_knows_is_one_error_naming_the_output(tmp_path: Path) -> None:
+    pytest.importorskip("pygltflib")
+    with pytest.raises(mc.MocapError, match=r"x\.glb: up axis 'X' is not one of Y, Z"):
+        mc.write(tmp_path / "x.glb", make_clip(frames=5).with_metadata(up_axis="X"))
+    assert list(tmp_path.iterdir()) == []

@@ -467,14 +467,20 @@ def _read_skeleton(
         is_end=_end_flags(skel, joint_paths),
     )
     up_axis = str(px["UsdGeom"].GetStageUpAxis(stage))
+    up, up_source = up_axis.upper(), "file"
+    if up not in ("Y", "Z"):
+        # UsdGeom allows Y or Z only; Y is its fallback, as for a stage that authors none.
+        warnings.warn(f"{path}: stage upAxis {up_axis!r} is not one USD allows (Y or Z); read as Y, USD's "
+                      "fallback", UserWarning, stacklevel=2)
+        up, up_source = "Y", "guess"
     metadata = {
         "unit": float(px["UsdGeom"].GetStageMetersPerUnit(stage)),
         # USD declares both (metersPerUnit falls back to its documented 0.01 when unauthored: still the file's).
         "unit:source": "file",
-        "up_axis": up_axis,
-        "up_axis:source": "file",
+        "up_axis": up,
+        "up_axis:source": up_source,
         "source": Path(path).name,
-        "usd:upAxis": up_axis,  # kept for readers of older metadata
+        "usd:upAxis": up_axis,  # as authored, kept for readers of older metadata
         "usd:metersPerUnitAuthored": bool(stage.HasAuthoredMetadata("metersPerUnit")),
         "usd:skeleton": str(skel.GetPath()),
         "usd:animation": str(anim.GetPrim().GetPath()),
