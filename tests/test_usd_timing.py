@@ -191,3 +191,30 @@ def test_shared_files_span_their_stage_range(shared_data: Path, name: str) -> No
     ref = usdskel_positions(path, meta["usd:skeleton"], [start, end])
     np.testing.assert_allclose(kinematics.world_positions(dense)[[0, -1]], ref,
                                atol=1e-5 * kinematics.body_height(dense))
+
+
+def test_usd_to_usd_keeps_the_stage_start_and_a_trim_moves_it(tmp_path: Path) -> None:
+    # Samples 5..12 on a stage from 5: the output stage starts at 5 too, its samples at the same time codes.
+    path = _stage(tmp_path / "late.usda", [5, 6, 7, 8, 9, 10, 11, 12], start=5, end=12)
+    out = tmp_path / "out.usda"
+    mc.convert(path, out, method="none")
+    st = Usd.Stage.Open(str(out))
+    assert (st.GetStartTimeCode(), st.GetEndTimeCode()) == (5.0, 12.0)
+    anim = UsdSkel.Animation(st.GetPrimAtPath(f"{st.GetDefaultPrim().GetPath()}/Skeleton/Animation"))
+    assert anim.GetTranslationsAttr().GetTimeSamples() == [5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0]
+    assert anim.GetTranslationsAttr().Get(Usd.TimeCode(9))[0][0] == pytest.approx(9.0)
+    # --frames 2:5 keeps source frames 2..5, which are time codes 7..10 of the source stage.
+    cut = tmp_path / "cut.usda"
+    mc.convert(path, cut, method="none", frames=(2, 5))
+    st = Usd.Stage.Open(str(cut))
+    assert (st.GetStartTimeCode(), st.GetEndTimeCode()) == (7.0, 10.0)
+    anim = UsdSkel.Animation(st.GetPrimAtPath(f"{st.GetDefaultPrim().GetPath()}/Skeleton/Animation"))
+    assert anim.GetTranslationsAttr().Get(Usd.TimeCode(7))[0][0] == pytest.approx(7.0)
+
+
+def test_a_clip_from_elsewhere_starts_at_time_code_zero(tmp_path: Path) -> None:
+    from mocapcompress.testing import make_clip
+
+    out = tmp_path / "synthetic.usda"
+    mc.write(out, make_clip(frames=12))
+    assert Usd.Stage.Open(str(out)).GetStartTimeCode() == 0.0

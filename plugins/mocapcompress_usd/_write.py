@@ -259,8 +259,9 @@ def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: st
     st.SetTimeCodesPerSecond(kclip.fps)
     st.SetFramesPerSecond(kclip.fps)
     takes = [kclip, *others]
-    st.SetStartTimeCode(0)
-    st.SetEndTimeCode(max((t.num_frames - 1) * kclip.fps / t.fps for t in takes))
+    start = start_time_code(kclip)
+    st.SetStartTimeCode(start)
+    st.SetEndTimeCode(start + max((t.num_frames - 1) * kclip.fps / t.fps for t in takes))
     st.GetRootLayer().documentation = "Written by mocapcompress: " + "; ".join(
         f"{t.num_keys} key frames of {t.num_frames}" for t in takes)
 
@@ -284,7 +285,7 @@ def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: st
 
     for anim, take in zip(anims, takes, strict=True):
         anim.CreateJointsAttr(tokens)
-        _author_samples(px, st, anim, take, kclip.fps / take.fps)
+        _author_samples(px, st, anim, take, kclip.fps / take.fps, start)
         method = take.metadata.get("compress:method") or (take.metadata.get("compress:stats") or {}).get("method")
         if method:
             # Says the samples are a key selection: a later convert keeps them instead of compressing again.
@@ -294,10 +295,29 @@ def build_stage(px: dict[str, Any], kclip: KeyframedClip, stem: str, up_axis: st
     return st
 
 
-def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip, codes_per_frame: float = 1.0
-                    ) -> None:
-    """Time samples at the key frames only (time code ``key * codes_per_frame``), written at the Sdf level
-    inside one change block."""
+def start_time_code(kclip: KeyframedClip) -> float:
+    """The stage's startTimeCode for ``kclip`` (time codes are frames here: timeCodesPerSecond is the fps).
+
+    A clip read from USD keeps its stage's start (``usd:startTimeCode``, converted from that stage's
+    timeCodesPerSecond), moved by the frames trimming cut from its front (``trim:first_frame``), so a
+    USD -> USD conversion stays in sync with the source stage and its soundtrack. Otherwise 0.
+    """
+    meta = kclip.metadata
+    start, tcps = meta.get("usd:startTimeCode"), meta.get("usd:timeCodesPerSecond")
+    frames = 0.0
+    if isinstance(start, int | float) and np.isfinite(start):
+        per_frame = kclip.fps / float(tcps) if isinstance(tcps, int | float) and tcps > 0 else 1.0
+        frames = float(start) * per_frame
+    first = meta.get("trim:first_frame")
+    if isinstance(first, int | float) and np.isfinite(first):
+        frames += float(first)
+    return frames
+
+
+def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip, codes_per_frame: float = 1.0,
+                    start: float = 0.0) -> None:
+    """Time samples at the key frames only (time code ``start + key * codes_per_frame``), written at the Sdf
+    level inside one change block."""
     Sdf, Vt = px["Sdf"], px["Vt"]
     t_attr = anim.CreateTranslationsAttr()
     r_attr = anim.CreateRotationsAttr()
@@ -312,7 +332,7 @@ def _author_samples(px: dict[str, Any], st: Any, anim: Any, kclip: KeyframedClip
     else:
         scales = kclip.scales.astype(np.float16)  # the schema's half3; exact for scales like 1, 0.5, 2
     with Sdf.ChangeBlock():
-        codes = kclip.keys.astype(np.float64) if codes_per_frame == 1.0 else kclip.keys * codes_per_frame
+        codes = start + (kclip.keys.astype(np.float64) if codes_per_frame == 1.0 else kclip.keys * codes_per_frame)
         for i, k in enumerate(codes.tolist()):
             layer.SetTimeSample(t_path, k, Vt.Vec3fArray.FromNumpy(translations[i]))
             layer.SetTimeSample(r_path, k, Vt.QuatfArray.FromNumpy(rotations[i]))
