@@ -18,6 +18,14 @@ far as they can:
   clip's float64 rotation + translation arrays, F * J * (4 + 3) * 8 bytes.
 
 Prints a Markdown table with the targets of the speed issue.
+
+``--baseline TREE`` also runs the ``help``, ``convert`` and ``read`` rows (and ``compress``: a warm
+``compress()`` of CLIP with the defaults) on another source tree, e.g. a ``git archive`` of an
+earlier commit unpacked in a temporary folder (``PYTHONPATH=TREE:TREE/plugins``, run outside the
+checkout), interleaved with this tree's runs, and prints both with the ratio now / baseline:
+
+    git archive 9f37c6c | tar -x -C /tmp/base
+    python benchmarks/bench_speed.py --rows help,convert,read,compress --baseline /tmp/base
 """
 
 from __future__ import annotations
@@ -46,6 +54,25 @@ TARGETS = {
     "memory": ("peak RSS of that conversion / the clip's float64 rotations + translations", 2.5),
 }
 
+#: A warm read and compress() in a fresh process of the tree on PYTHONPATH: best seconds of each, printed.
+_WARM = """
+import sys, time
+import mocapcompress as mc
+from mocapcompress.compression.pipeline import compress
+path, repeats = sys.argv[1], int(sys.argv[2])
+clip = mc.read(path)
+compress(clip)
+best_read = best_compress = float("inf")
+for _ in range(repeats):
+    t0 = time.perf_counter()
+    clip = mc.read(path)
+    t1 = time.perf_counter()
+    compress(clip)
+    t2 = time.perf_counter()
+    best_read, best_compress = min(best_read, t1 - t0), min(best_compress, t2 - t1)
+print(best_read, best_compress)
+"""
+
 
 def best(fn: Callable[[], object], repeats: int) -> float:
     """The shortest wall time of ``repeats`` runs of ``fn``, in seconds."""
@@ -57,9 +84,21 @@ def best(fn: Callable[[], object], repeats: int) -> float:
     return min(times)
 
 
-def run(argv: list[str], cwd: Path) -> int:
+def tree_env(tree: Path | None) -> dict[str, str] | None:
+    """The environment that imports mocapcompress and its plugins from ``tree`` (None: this checkout)."""
+    return None if tree is None else {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{tree / 'plugins'}"}
+
+
+def warm(tree: Path | None, path: Path, repeats: int, cwd: Path) -> tuple[float, float]:
+    """Best warm ``mc.read`` and ``compress()`` seconds of ``path`` in a fresh process of ``tree``."""
+    out = subprocess.run([sys.executable, "-c", _WARM, str(path), str(repeats)], cwd=cwd, env=tree_env(tree),
+                         check=True, capture_output=True, text=True).stdout.split()
+    return float(out[0]), float(out[1])
+
+
+def run(argv: list[str], cwd: Path, env: dict[str, str] | None = None) -> int:
     """Run ``argv`` to completion (output discarded); returns its peak RSS in bytes."""
-    proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(argv, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     # wait4 gives this child's own rusage; RUSAGE_CHILDREN would be the largest child so far.
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
@@ -104,9 +143,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--frames", type=int, default=200_000, help="frames of the large file")
     ap.add_argument("--rows", default="help,convert,read,large", help="which rows (large gives memory too)")
+    ap.add_argument("--baseline", type=Path, help="another source tree to measure beside this one")
     args = ap.parse_args(argv)
     rows = args.rows.split(",")
     n = args.repeats
+    if args.baseline is not None:
+        compare(args.baseline.resolve(), [r for r in rows if r in ("help", "convert", "read", "compress")], n)
+        return
     ratios: dict[str, tuple[float, str]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -153,6 +196,46 @@ def main(argv: list[str] | None = None) -> None:
         what, target = TARGETS[key]
         print(f"| {what.format(frames=args.frames)} | {ratio:.2f}x | <= {target:g}x | "
               f"{'yes' if ratio <= target else 'no'} | {detail} |")
+
+
+def compare(baseline: Path, rows: list[str], n: int) -> None:
+    """The rows on ``baseline`` and on this checkout, interleaved run by run, best of ``n`` each."""
+    here = ROOT
+    trees = {"baseline": baseline, "now": here}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)  # outside the checkout: the current folder would come first on sys.path
+        cmds = {"numpy": IMPORT_NUMPY, "help": cli("--help"),
+                "convert": cli("convert", str(CLIP), str(folder / "out.glb"))}
+        wanted = ["numpy"] + [r for r in rows if r in ("help", "convert")]
+        times = {(r, t): float("inf") for r in wanted for t in trees}
+        for _ in range(n):
+            for r in wanted:
+                for t, tree in trees.items():
+                    start = time.perf_counter()
+                    run(cmds[r], folder, tree_env(tree))
+                    times[(r, t)] = min(times[(r, t)], time.perf_counter() - start)
+        if "read" in rows or "compress" in rows:  # three rounds per tree, alternating: load spikes hit both
+            got = {t: (float("inf"), float("inf")) for t in trees}
+            for _ in range(3):
+                for t, tree in trees.items():
+                    t_read, t_compress = warm(tree, CLIP, n, folder)
+                    got[t] = (min(got[t][0], t_read), min(got[t][1], t_compress))
+    load = os.getloadavg()
+    print(f"best of {n}, runs interleaved; baseline {baseline}; load average {load[0]:.2f} {load[1]:.2f} "
+          f"{load[2]:.2f} at the end\n")
+    print("| row | baseline | now | now / baseline |")
+    print("|-----|---------:|----:|---------------:|")
+    for r in wanted:
+        b, a = times[(r, "baseline")], times[(r, "now")]
+        what = "`python -c \"import numpy\"`" if r == "numpy" else TARGETS[r][0]
+        extra = "" if r == "numpy" else (f" ({b / times[('numpy', 'baseline')]:.2f}x and "
+                                         f"{a / times[('numpy', 'now')]:.2f}x `import numpy`)")
+        print(f"| {what} | {b:.3f} s | {a:.3f} s | {a / b:.2f}{extra} |")
+    for r, i, what in (("read", 0, f"warm `mc.read` of {CLIP.name}"), ("compress", 1, f"warm `compress()` of "
+                                                                                         f"{CLIP.name}, defaults")):
+        if r in rows:
+            b, a = got["baseline"][i], got["now"][i]
+            print(f"| {what} | {1e3 * b:.0f} ms | {1e3 * a:.0f} ms | {a / b:.2f} |")
 
 
 if __name__ == "__main__":
