@@ -54,12 +54,27 @@ def gaussian_filter1d(values: NDArray[np.float64], sigma: float) -> NDArray[np.f
         return np.asarray(ndimage.gaussian_filter1d(values, sigma, axis=-1, mode="nearest"))
     w = gaussian_kernel(sigma)
     F = values.shape[-1]
-    padded = np.concatenate([np.repeat(values[..., :1], r, axis=-1), values,
-                             np.repeat(values[..., -1:], r, axis=-1)], axis=-1)
-    out = padded[..., r:r + F] * w[r]
+    flat = values.reshape(-1, F)
+    out = np.empty_like(flat)
+    rows = max(1, _BLOCK // (F + 2 * r))  # rows are independent: blocks keep the passes in cache (2x)
+    for lo in range(0, flat.shape[0], rows):
+        out[lo:lo + rows] = _smooth_rows(flat[lo:lo + rows], w, r)
+    return out.reshape(values.shape)
+
+
+#: Samples per block of rows in gaussian_filter1d.
+_BLOCK = 32768
+
+
+def _smooth_rows(values: NDArray[np.float64], w: NDArray[np.float64], r: int) -> NDArray[np.float64]:
+    """The Gaussian of each row of ``values`` ``(M, F)`` with weights ``w`` of radius ``r``."""
+    F = values.shape[-1]
+    padded = np.concatenate([np.repeat(values[:, :1], r, axis=-1), values,
+                             np.repeat(values[:, -1:], r, axis=-1)], axis=-1)
+    out = padded[:, r:r + F] * w[r]
     pair = np.empty_like(out)
     for j in range(r, 0, -1):  # symmetric taps: (left + right) * weight, the outermost pair first
-        np.add(padded[..., r - j:r - j + F], padded[..., r + j:r + j + F], out=pair)
+        np.add(padded[:, r - j:r - j + F], padded[:, r + j:r + j + F], out=pair)
         pair *= w[r + j]
         out += pair
     return out
