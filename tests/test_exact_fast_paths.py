@@ -140,3 +140,14 @@ def test_the_numpy_filters_equal_scipy_ndimage_to_the_bit() -> None:
                 expected = ndimage.maximum_filter1d(v, size=size, mode="constant", cval=0)
                 got = filters.maximum_filter1d(v, size)
                 assert got.dtype == expected.dtype and np.array_equal(got, expected)
+
+
+def test_long_segments_take_the_sparse_product() -> None:
+    # Two keys 3,000 frames apart: 3,000 sequential steps in the hat product, so the sparse one is used.
+    rng = np.random.default_rng(17)
+    Y = rng.normal(size=(3000, 4))
+    for keys in ([0, 2999], [0, 10, 2999]):
+        hats = fit._Hats(np.array(keys), 3000)
+        assert hats.sparse is not None
+        assert np.array_equal(fit._solve_hats(hats, Y), fit.solve_normal(fit.linear_basis(np.array(keys), 3000), Y))
+    assert fit._Hats(np.array([0, 500, 1000, 1500, 2000, 2500, 2999]), 3000).sparse is None

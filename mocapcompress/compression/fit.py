@@ -124,6 +124,13 @@ class _Hats:
         self.num_keys = int(keys.size)
         self.i0, self.t = segment_positions(keys, np.arange(num_frames, dtype=np.float64))
         self.w0 = 1.0 - self.t
+        # Two long neighbouring segments mean as many steps in transpose_times: beyond _STEPS_MAX frames
+        # the sparse product (same bits) is faster, and scipy's import is paid back.
+        gaps = np.diff(keys)
+        self.sparse = linear_basis(keys, num_frames) if (
+            gaps.size > 0 and int((gaps[:-1] + gaps[1:]).max(initial=gaps.max())) + 1 > _STEPS_MAX) else None
+        if self.sparse is not None:
+            return
         self._order: NDArray[np.int64] | None = None
         self._by_count = self._counts = self._starts = np.zeros(0, np.int64)
         # Per step s: how many keys (in _by_count order) have an s-th term, where it is, and its frame.
@@ -172,6 +179,8 @@ class _Hats:
 def _solve_hats(B: _Hats, Y: NDArray[np.float64]) -> NDArray[np.float64]:
     """:func:`solve_normal` of :func:`linear_basis` (no ridge), to the bit, without building sparse matrices
     (scipy.sparse costs ~0.1 s to import, more than the solve)."""
+    if B.sparse is not None:
+        return solve_normal(B.sparse, Y)
     n = B.num_keys
     rhs = B.transpose_times(Y)
     reg = np.zeros(n) + 1e-12 * (1.0 + B.diag.max(initial=0.0))
@@ -187,6 +196,9 @@ def _solve_hats(B: _Hats, Y: NDArray[np.float64]) -> NDArray[np.float64]:
 
     return np.asarray(solveh_banded(ab, rhs, check_finite=False))
 
+
+#: Most terms one key may sum in _Hats.transpose_times (its two segments' frames) before the sparse product.
+_STEPS_MAX = 1024
 
 #: Up to this many keys the tridiagonal solve runs as a NumPy loop over the keys (vectorised over the
 #: channels); beyond, scipy's LAPACK call is faster than its import. Both give the same bits.
