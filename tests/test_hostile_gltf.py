@@ -21,6 +21,7 @@ import pytest
 from mocapcompress import conversion
 from mocapcompress.cli import main
 from mocapcompress.errors import FormatError, MocapError
+from mocapcompress.model import KeyframedClip
 
 pytest.importorskip("pygltflib")
 
@@ -329,3 +330,123 @@ def test_a_conversion_never_overwrites_the_bin(tmp_path: Path) -> None:
     assert not (tmp_path / "n" / "out.gltf").exists()
     assert main(["-q", "convert", str(path), str(bin_file), "--to", "gltf"]) == 1
     assert bin_file.read_bytes() == before
+
+
+# ----------------------------------------------------------------------------------------------
+# A .gltf and its .bin under kill -9 (issue 17, item 4): the .gltf records its .bin's SHA-256.
+
+
+def _walk() -> Any:
+    import mocapcompress as mc
+
+    return mc.read(Path(__file__).resolve().parents[1] / "fixtures" / "walk.bvh")
+
+
+def test_a_torn_pair_is_refused_naming_both_files(tmp_path: Path) -> None:
+    """Pair A, then pair B over it; A's .bin beside B's .gltf (and B's .bin beside A's .gltf) is refused."""
+    import mocapcompress as mc
+
+    clip = _walk()
+    out = tmp_path / "x.gltf"
+    mc.write(out, clip)
+    a_gltf, a_bin = out.read_bytes(), out.with_suffix(".bin").read_bytes()
+    mc.write(out, clip.keyframed(list(range(0, clip.num_frames - 1, 9)) + [clip.num_frames - 1]))
+    b_gltf, b_bin = out.read_bytes(), out.with_suffix(".bin").read_bytes()
+    assert a_bin != b_bin
+    assert mc.read(out).num_frames == clip.num_frames  # the pair as written reads
+    for main_bytes, bin_bytes in ((b_gltf, a_bin), (a_gltf, b_bin)):
+        out.write_bytes(main_bytes)
+        out.with_suffix(".bin").write_bytes(bin_bytes)
+        with pytest.raises(FormatError) as info:
+            mc.read(out)
+        text = str(info.value)
+        assert "\n" not in text
+        # A .bin shorter than the .gltf's byteLength is also said to be truncated.
+        assert text.startswith(f"{out}: buffers[0]"), text
+        assert f"{out.with_suffix('.bin')} is not the buffer file written with this .gltf" in text, text
+        assert "interrupted write" in text
+    out.write_bytes(b_gltf)
+    out.with_suffix(".bin").write_bytes(b_bin)
+    back = mc.read(out)
+    assert isinstance(back, KeyframedClip) and back.num_keys == len(range(0, clip.num_frames - 1, 9)) + 1
+
+
+def test_only_the_side_buffer_carries_a_digest(tmp_path: Path) -> None:
+    """.glb and embedded .gltf hold their buffer; a .glb written from a tool-written .gltf drops its record."""
+    import mocapcompress as mc
+    from mocapcompress_gltf._container import BIN_DIGEST
+    from mocapcompress_gltf._write import summary  # noqa: F401 - the module loads
+
+    clip = _walk()
+    mc.write(tmp_path / "p.gltf", clip)
+    doc = json.loads((tmp_path / "p.gltf").read_text())
+    assert len(doc["buffers"][0]["extras"][BIN_DIGEST]) == 64
+    mc.write(tmp_path / "e.gltf", clip, embed=True)
+    assert "extras" not in json.loads((tmp_path / "e.gltf").read_text())["buffers"][0]
+    # Rewriting the tool-written .gltf as its source asset: as .glb and embedded, no stale record.
+    again = mc.read(tmp_path / "p.gltf")
+    for name, embed in (("r.glb", False), ("r2.gltf", True)):
+        mc.write(tmp_path / name, again, embed=embed)
+        text = (tmp_path / name).read_bytes()
+        assert BIN_DIGEST.encode() not in text
+        assert mc.read(tmp_path / name).num_frames == clip.num_frames
+    mc.write(tmp_path / "r3.gltf", again)
+    rec = json.loads((tmp_path / "r3.gltf").read_text())["buffers"][0]["extras"][BIN_DIGEST]
+    import hashlib
+
+    assert rec == hashlib.sha256((tmp_path / "r3.bin").read_bytes()).hexdigest()
+
+
+def test_other_producers_pairs_and_a_bad_record(tmp_path: Path) -> None:
+    path = _model(tmp_path / "m")  # no record: read as it is
+    assert conversion.read(path).num_frames > 0
+    doc = json.loads(path.read_text())
+    doc["buffers"][0]["extras"] = {"mocapcompress:sha256": 12}
+    path.write_text(json.dumps(doc))
+    with pytest.raises(FormatError, match=r"buffers\[0\]\.extras\['mocapcompress:sha256'\] must be a hex string"):
+        conversion.read(path)
+
+
+# ----------------------------------------------------------------------------------------------
+# Timelines the conversion cannot hold (issue 17, item 6)
+
+
+def _last_key_at(tmp_path: Path, seconds: float) -> Path:
+    import struct
+
+    doc, blob = _doc()
+    data = bytearray(blob)
+    data[4:8] = struct.pack("<f", seconds)  # the second (last) key time
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(bytes(data)).decode()
+    doc["accessors"][0]["max"] = [seconds]
+    path = tmp_path / "long.gltf"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_a_huge_timeline_is_refused_before_allocating(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import tracemalloc
+
+    path = _last_key_at(tmp_path, 1e6)  # 1e6 s at 120 fps: 1.2e8 frames, under the 10^9-frame format limit
+    monkeypatch.setenv("MOCAPCOMPRESS_MEMORY_LIMIT", str(8 << 30))
+    tracemalloc.start()
+    try:
+        with pytest.raises(FormatError) as info:
+            conversion.read(path, fps=120)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    text = str(info.value)
+    assert text.startswith(f"{path}: animations[0] lasts 1e+06 s at 120 fps: a timeline of 120000001 frames x 2 "
+                           "joints would need about 123 GB to convert, more than the 8.59 GB available"), text
+    assert "\n" not in text
+    assert peak < 64 << 20, peak  # refused before any array of the timeline's size
+    monkeypatch.setenv("MOCAPCOMPRESS_MEMORY_LIMIT", str(1 << 40))
+    assert conversion.read(path, fps=120).num_frames == 120_000_001  # sparse: the keys alone fit
+
+
+def test_absurd_key_times_are_refused(tmp_path: Path) -> None:
+    path = _last_key_at(tmp_path, 1e9)
+    with pytest.raises(FormatError, match=r"animations\[0\] lasts 1e\+09 s: at 120 fps that is more than "
+                                          r"1000000000 frames"):
+        conversion.read(path, fps=120)

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from mocapcompress.errors import FormatError, MissingDependencyError, UnsupportedFeatureError
 
-__all__ = ["Asset", "load", "buffer_files", "digest_of"]
+__all__ = ["Asset", "load", "buffer_files", "digest_of", "BIN_DIGEST", "read_regular"]
 
 _GLB_MAGIC = b"glTF"
 _CHUNK_JSON, _CHUNK_BIN = 0x4E4F534A, 0x004E4942
@@ -36,6 +36,9 @@ _BUFFER_EXTENSIONS = {"EXT_meshopt_compression", "KHR_meshopt_compression"}
 _MESHOPT = "EXT_meshopt_compression"
 _MAX_DECODED = 1 << 31  # bytes one compressed buffer view may decode to
 _MAX_IMPLICIT = 1 << 24  # elements of an accessor that has no bufferView (the spec's zero-filled accessor)
+#: ``buffers[i].extras`` key of the SHA-256 (hex) of the buffer file this writer wrote beside its .gltf: the
+#: .gltf is renamed into place after its .bin, so a kill between the renames leaves a pair the reader refuses.
+BIN_DIGEST = "mocapcompress:sha256"
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
@@ -409,10 +412,34 @@ def _resolve_buffers(doc: dict[str, Any], bin_chunk: bytes | None, path: Path,
             data = _data_uri(uri, need, where, path)
         else:
             data = _buffer_file(uri, need, where, path, allow_external)
+        torn = _torn_pair(buf, data, uri, where, path) if uri is not None and uri[:5].lower() != "data:" else None
         if len(data) < need:
-            raise FormatError(f"buffers[{i}] is truncated: byteLength {need}, but {len(data)} bytes are there", path)
+            also = f" ({torn}" + ")" if torn else ""
+            raise FormatError(f"buffers[{i}] is truncated: byteLength {need}, but {len(data)} bytes are there{also}",
+                              path)
+        if torn:
+            raise FormatError(f"{where}: {torn}", path)
         out.append(data)
     return out
+
+
+def _torn_pair(buf: dict[str, Any], data: bytes, uri: str, where: str, path: Path) -> str | None:
+    """Why the buffer file is not the one this tool wrote with ``path`` (its recorded SHA-256 differs), or None.
+
+    Only files this writer wrote carry the record (``buffers[i].extras``); other producers' files have
+    none and are read as they are.
+    """
+    extras = buf.get("extras")
+    recorded = extras.get(BIN_DIGEST) if isinstance(extras, dict) else None
+    if recorded is None:
+        return None
+    if not isinstance(recorded, str):
+        raise FormatError(f"{where}.extras[{BIN_DIGEST!r}] must be a hex string, got {json.dumps(recorded)[:40]}",
+                          path)
+    if hashlib.sha256(data).hexdigest() == recorded.lower():
+        return None
+    return (f"{path.parent / unquote(uri)} is not the buffer file written with this .gltf (its SHA-256 differs "
+            f"from the one {path.name} records): an interrupted write or an edited file; write the pair again")
 
 
 def digest_of(raw: bytes, doc: dict[str, Any], buffers: list[bytes]) -> str:
@@ -450,6 +477,36 @@ def buffer_files(path: Path) -> list[Path]:
         return []
 
 
+def read_regular(path: Path) -> bytes:
+    """The bytes of ``path``, refused unless it is a regular file when opened (never blocks on a FIFO).
+
+    The glTF writer re-reads a clip's source file at write time; the file may have been swapped for a
+    FIFO or device since it was read, so the type is checked on the open descriptor.
+    """
+    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        raise FormatError(f"cannot read the file ({exc.strerror or exc})", path) from None
+    except ValueError:  # a NUL byte in the name
+        raise FormatError("not a file name", path) from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise FormatError(f"refusing to read {_kind(st.st_mode)}: only regular files are read", path)
+        chunks: list[bytes] = []
+        while True:
+            chunk = os.read(fd, _CHUNK)
+            if not chunk:
+                break
+            chunks.append(chunk)
+    except OSError as exc:
+        raise FormatError(f"cannot read the file ({exc.strerror or exc})", path) from None
+    finally:
+        os.close(fd)
+    return b"".join(chunks)
+
+
 @functools.lru_cache(maxsize=4)
 def _typed(text: str) -> Any:
     """pygltflib's document for the JSON ``text``, parsed once per text.
@@ -473,7 +530,7 @@ def load(path: Path, allow_external: bool = False) -> Asset:
         import pygltflib  # noqa: F401 - the dependency check, before any work
     except ImportError:  # pragma: no cover - depends on the environment
         raise MissingDependencyError("pygltflib", "gltf", "glTF input") from None
-    raw = path.read_bytes()
+    raw = read_regular(path)
     if raw[:4] == _GLB_MAGIC:
         doc, bin_chunk = _split_glb(raw, path)
     else:

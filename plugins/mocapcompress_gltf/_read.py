@@ -21,21 +21,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
+from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError, UnsupportedFeatureError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
 
 from ._container import Asset, load
 from ._sampler import INTERPOLATIONS, evaluate
 
-__all__ = ["read", "infer_fps", "animations", "animation_label", "skin_layout"]
+__all__ = ["read", "infer_fps", "animations", "animation_label", "skin_layout", "MAX_FRAMES", "MAX_DENSE"]
 
 _PATHS = {"translation": 3, "rotation": 4, "scale": 3}
 _COMMON_FPS = (24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 72.0, 90.0, 100.0, 120.0, 240.0)
 _MIN_FPS, _FALLBACK_FPS, _GRID_TOL = 24.0, 30.0, 1e-3
 _SCALE_TOL = 1e-5
 _MIN_QUAT_NORM = 1e-6
-_MAX_FRAMES = 10**9  # longest timeline (a sparse clip of a few keys may span it)
-_MAX_DENSE = 1 << 27  # frames x joints evaluated when the keys are off the frame grid (~10 GB of arrays)
+MAX_FRAMES = 10**9  # longest timeline (a sparse clip of a few keys may span it)
+MAX_DENSE = 1 << 27  # frames x joints evaluated when the keys are off the frame grid (~10 GB of arrays)
 _F32_STEP = 2.0**-22  # twice float32's relative spacing: how far a stored key time may sit from its frame
 
 
@@ -318,16 +319,20 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
     rate = _clip_fps(asset, chans, fps, anim_i)
     t_end = max(float(ch[0][-1]) for node in chans.values() for ch in node.values())
     last = t_end * rate
-    if not last < _MAX_FRAMES:
+    if not last < MAX_FRAMES:
         raise asset.error(
-            f"animations[{anim_i}] lasts {t_end:g} s: at {rate:g} fps that is more than {_MAX_FRAMES} frames"
+            f"animations[{anim_i}] lasts {t_end:g} s: at {rate:g} fps that is more than {MAX_FRAMES} frames"
         )
     F = (int(math.floor(last)) if _off_grid(last) else int(round(last))) + 1
+    # A few-KB file may claim a huge timeline (a last key at 1e6 s): refuse before anything that size exists.
+    too_large = timeline_too_large(F, len(joints))
+    if too_large is not None:
+        raise asset.error(f"animations[{anim_i}] lasts {t_end:g} s at {rate:g} fps: {too_large}")
     # Sparse-exact files are evaluated at their keys only; others at every frame.
     keys = _grid_keys(asset, chans, local_chain, rate, F) if sparse else None
-    if keys is None and F * len(joints) > _MAX_DENSE:
+    if keys is None and F * len(joints) > MAX_DENSE:
         raise asset.error(f"animations[{anim_i}] would sample to {F} frames x {len(joints)} joints "
-                          f"(at most {_MAX_DENSE} joint-frames are evaluated densely)")
+                          f"(at most {MAX_DENSE} joint-frames are evaluated densely)")
     frames = np.arange(F) if keys is None else keys
     times = frames / rate
     if keys is not None:

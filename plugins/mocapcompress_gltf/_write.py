@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import base64
 import functools
+import hashlib
 import importlib
 import json
 import os
@@ -40,11 +41,14 @@ from numpy.typing import NDArray
 
 from mocapcompress import kinematics
 from mocapcompress import rotations as rot
-from mocapcompress.errors import MissingDependencyError, MocapError, OptionError, UnsupportedFeatureError
+from mocapcompress.atomic import timeline_too_large
+from mocapcompress.errors import FormatError, MissingDependencyError, MocapError, OptionError, UnsupportedFeatureError
 from mocapcompress.figure import BoneStyle, bone_figure, octahedron, skeleton_extent
 from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import Clip, KeyframedClip
 
+from ._container import BIN_DIGEST
+from ._read import MAX_DENSE, MAX_FRAMES, _off_grid
 from ._units import resolve_unit_scale
 
 __all__ = ["write", "encode", "GENERATOR"]
@@ -476,6 +480,67 @@ def _check_finite(kclip: KeyframedClip, scale: float = 1.0) -> None:
             raise MocapError(f"cannot write glTF: {what} has {kind} at {at}joint {name!r}")
 
 
+def _check_tangents(kclip: KeyframedClip, scale: float) -> None:
+    """CUBICSPLINE tangents (2, K, J, C) within :data:`_MAX_FLOAT` too (the reader refuses non-finite outputs)."""
+    for what, arr, factor in (("rotation tangents", kclip.rotation_tangents, 1.0),
+                              ("translation tangents", kclip.translation_tangents, scale),
+                              ("scale tangents", kclip.scale_tangents, 1.0)):
+        if arr is None:
+            continue
+        bad = ~(np.abs(arr * factor) <= _MAX_FLOAT)
+        if bad.any():
+            _, k, j = np.argwhere(bad)[0][:3]
+            raise MocapError(f"cannot write glTF: {what} have a value beyond {_MAX_FLOAT:g} at key {k}, joint "
+                             f"{kclip.skeleton.names[j]!r}")
+
+
+def _check_float32(kclip: KeyframedClip, arrays: dict[str, NDArray[np.float32] | None], tangents: bool = False
+                   ) -> None:
+    """The values as stored (node space, float32) are finite: the reader refuses a non-finite output.
+
+    Values within :data:`_MAX_FLOAT` can still overflow when a rewritten asset's folded-in parent
+    scale is undone (a 1e-30 scale above a joint).
+    """
+    for what, arr in arrays.items():
+        if arr is None:
+            continue
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            at = np.argwhere(bad)[0]
+            k, j = (at[1], at[2]) if tangents else (at[0], at[1])
+            raise MocapError(f"cannot write glTF: the {what} of joint {kclip.skeleton.names[j]!r} at key {k} do not "
+                             "fit float32 in the node's own space")
+
+
+def key_times(kclip: KeyframedClip) -> NDArray[np.float32]:
+    """Key times in seconds as float32 (K,), refused unless the reader maps each back to its own frame."""
+    times = (kclip.keys / kclip.fps).astype(np.float32)
+    frames = times.astype(np.float64) * kclip.fps  # what the reader computes, with the recorded fps
+    wrong = (np.round(frames) != kclip.keys) | _off_grid(frames)
+    if np.any(wrong) or np.any(np.diff(times) <= 0):
+        k = int(np.argmax(wrong)) if np.any(wrong) else int(np.argmax(np.diff(times) <= 0)) + 1
+        raise UnsupportedFeatureError(
+            f"the clip is too long for float32 key times at {kclip.fps:g} fps: key {k} (frame {int(kclip.keys[k])}) "
+            f"would read back as frame {frames[k]:.10g}"
+        )
+    return times
+
+
+def check_timeline(kclip: KeyframedClip) -> None:
+    """Refuse a take the glTF reader would refuse for its length (before anything is built)."""
+    F, J = int(kclip.keys[-1]) + 1, kclip.num_joints
+    if F > MAX_FRAMES:
+        raise UnsupportedFeatureError(f"the clip's last key is frame {F - 1}: the glTF reader reads at most "
+                                      f"{MAX_FRAMES} frames")
+    key_times(kclip)
+    if kclip.interpolation == "cubic" and kclip.num_keys > 1 and F * J > MAX_DENSE:
+        raise UnsupportedFeatureError(f"a CUBICSPLINE animation of {F} frames x {J} joints: the glTF reader "
+                                      f"evaluates at most {MAX_DENSE} joint-frames of off-grid or cubic keys")
+    too_large = timeline_too_large(F, J)
+    if too_large is not None:
+        raise UnsupportedFeatureError(f"the glTF reader would refuse the file here: {too_large}")
+
+
 def _continuous(q: NDArray[np.float64], kept: NDArray[np.bool_] | None) -> NDArray[np.float64]:
     """Quaternions (K, J, 4) with each track's kept keys in one hemisphere from key to key (signs flipped)."""
     if kept is None:
@@ -688,11 +753,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     sk = kclip.skeleton
     J = sk.num_joints
     force = force or {}
-    times = (kclip.keys / kclip.fps).astype(np.float32)
-    if np.any(np.diff(times) <= 0):
-        raise UnsupportedFeatureError(
-            f"the clip is too long for float32 key times at {kclip.fps:g} fps: two keys get the same time"
-        )
+    key_times(kclip)  # refused unless the reader maps every key back to its frame
     rq = kclip.rotations / np.linalg.norm(kclip.rotations, axis=-1, keepdims=True)
     tr = kclip.translations * scale
     sc = kclip.scales
@@ -703,6 +764,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     tr32 = to_node(prefix, "translation", tr).astype(np.float32)
     sc32 = None if sc is None else to_node(prefix, "scale", sc).astype(np.float32)
     rt32 = tt32 = st32 = None
+    _check_float32(kclip, {"rotations": rq32, "translations": tr32, "scales": sc32})
     if cubic:
         # KeyframedClip gives a cubic clip every tangent (the scale ones exactly when it has scales).
         r_tan, t_tan, s_tan = kclip.rotation_tangents, kclip.translation_tangents, kclip.scale_tangents
@@ -714,6 +776,8 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         if sc32 is not None:
             s_t = np.zeros((2, *sc32.shape)) if s_tan is None else s_tan
             st32 = to_node(prefix, "scale", s_t, tangent=True).astype(np.float32)
+        _check_float32(kclip, {"rotation tangents": rt32, "translation tangents": tt32, "scale tangents": st32},
+                       tangents=True)
 
     def animated(path: str, values: NDArray[np.float32], tangents: NDArray[np.float32] | None) -> list[int]:
         moving = _varies(values) | np.any(np.abs(values[0] - static[path]) > _STATIC_TOL, axis=-1)
@@ -829,6 +893,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     scale, how = resolve_unit_scale(kclip, unit_scale)
     for k in takes:
         _check_finite(k, scale)
+        _check_tangents(k, scale)
     gltf = lib.GLTF2(asset=lib.Asset(version="2.0", generator=GENERATOR))
     blob = _Blob(gltf, lib, meshopt=meshopt and not dry, dry=dry)
 
@@ -894,11 +959,22 @@ def _glb(text: bytes, data: bytes) -> bytes:
     return head + text + struct.pack("<II", len(data), _CHUNK_BIN) + data
 
 
+def _bin_digest(data: bytes | None) -> dict[str, Any]:
+    """``buffers[0].extras`` of a .gltf whose buffer is the side file ``data`` (None: embedded or GLB: nothing).
+
+    The host renames the .bin into place first and the .gltf last; a kill between the two renames
+    pairs a new .bin with the old .gltf (or the reverse for a kill during the rollback), which the
+    reader detects by this SHA-256 (:data:`._container.BIN_DIGEST`).
+    """
+    return {} if data is None else {BIN_DIGEST: hashlib.sha256(data).hexdigest()}
+
+
 def _serialise(gltf: Any, data: bytes, suffix: str, embed: bool, bin_name: str) -> tuple[bytes, bytes | None]:
     """Bytes of the main file and of the side ``.bin`` (None when there is none)."""
     if suffix == ".glb":
         # Packed here, not by pygltflib, which drops every buffer but the first (meshopt's fallback buffer).
         gltf.buffers[0].uri = None
+        gltf.buffers[0].extras = {}
         return _glb(gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8"), data), None
     if embed:
         gltf.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(data).decode("ascii")
@@ -906,6 +982,7 @@ def _serialise(gltf: Any, data: bytes, suffix: str, embed: bool, bin_name: str) 
     else:
         gltf.buffers[0].uri = quote(bin_name)  # a URI: spaces and the like percent-encoded
         side = data
+    gltf.buffers[0].extras = _bin_digest(side)
     text = gltf.gltf_to_json(separators=(",", ":"), indent=None)
     return text.encode("utf-8"), side
 
@@ -915,6 +992,7 @@ def _serialise_doc(doc: dict[str, Any], data: bytes, suffix: str, embed: bool,
     """:func:`_serialise` for a JSON document kept as dicts (a rewritten source asset)."""
     buf = doc["buffers"][0]
     buf.pop("uri", None)
+    _set_bin_digest(buf, None)  # the source's own record (a file this writer wrote) names another .bin
     if suffix == ".glb":
         return _glb(json.dumps(doc, separators=(",", ":")).encode("utf-8"), data), None
     side = None
@@ -922,19 +1000,35 @@ def _serialise_doc(doc: dict[str, Any], data: bytes, suffix: str, embed: bool,
         buf["uri"] = "data:application/octet-stream;base64," + base64.b64encode(data).decode("ascii")
     else:
         buf["uri"], side = quote(bin_name), data
+        _set_bin_digest(buf, side)
     doc["buffers"][0] = {"uri": buf.pop("uri"), **buf}
     return json.dumps(doc, separators=(",", ":")).encode("utf-8"), side
+
+
+def _set_bin_digest(buf: dict[str, Any], side: bytes | None) -> None:
+    """Put :func:`_bin_digest` of ``side`` into a buffer object's extras (or take an old one out)."""
+    extras = buf.get("extras")
+    if isinstance(extras, dict):
+        extras = {k: v for k, v in extras.items() if k != BIN_DIGEST}
+    if side is not None:
+        extras = {**(extras if isinstance(extras, dict) else {}), **_bin_digest(side)}
+    if extras or (extras is not None and not isinstance(extras, dict)):
+        buf["extras"] = extras
+    else:
+        buf.pop("extras", None)
 
 
 def _doc_size(doc: dict[str, Any], length: int, suffix: str, embed: bool, bin_name: str) -> int:
     """Bytes :func:`_serialise_doc` writes for ``doc`` with a buffer of ``length`` bytes, without the data."""
     doc = {**doc, "buffers": [dict(b) for b in doc["buffers"]]}
     doc["buffers"][0].pop("uri", None)
+    _set_bin_digest(doc["buffers"][0], None)
     if suffix == ".glb":
         text = json.dumps(doc, separators=(",", ":")).encode("utf-8")
         return 28 + len(text) + (-len(text) % 4) + length
     doc["buffers"][0]["uri"] = ("data:application/octet-stream;base64," + "A" * (4 * ((length + 2) // 3))) \
         if embed else quote(bin_name)
+    _set_bin_digest(doc["buffers"][0], None if embed else b"")  # a digest is as long whatever the data
     return len(json.dumps(doc, separators=(",", ":")).encode("utf-8")) + (0 if embed else length)
 
 
@@ -994,6 +1088,8 @@ def encode(
     takes = [kclip, *others]
     for k in takes:
         _check_finite(k)
+        _check_tangents(k, 1.0)
+        check_timeline(k)
     if not (channel_tolerance >= 0 and np.isfinite(channel_tolerance)):
         raise OptionError(f"writer 'gltf': option channel_tolerance={channel_tolerance!r} must be a number >= 0")
     from ._asset import _Refused, find_source
@@ -1075,6 +1171,7 @@ def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, 
         return 28 + len(text) + (-len(text) % 4) + n
     g.buffers[0].uri = ("data:application/octet-stream;base64," + "A" * (4 * ((n + 2) // 3))) if embed else \
         quote(bin_name)
+    g.buffers[0].extras = _bin_digest(None if embed else b"")  # a digest is as long whatever the data
     text = g.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
     return len(text) + (0 if embed else n)
 
@@ -1090,9 +1187,20 @@ def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, uni
     if suffix not in (".glb", ".gltf"):
         suffix = ".glb"  # an explicit --to gltf with another extension: binary, the single-file form
     bin_path = path.with_suffix(".bin")
-    main, side, _ = encode(kclip, suffix, unit_scale=unit_scale, mesh=mesh, embed=embed, size_ratio=size_ratio,
-                           quantize=quantize, channel_tolerance=channel_tolerance, meshopt=meshopt,
-                           bin_name=bin_path.name, others=others, out_path=path)
+    try:
+        main, side, _ = encode(kclip, suffix, unit_scale=unit_scale, mesh=mesh, embed=embed, size_ratio=size_ratio,
+                               quantize=quantize, channel_tolerance=channel_tolerance, meshopt=meshopt,
+                               bin_name=bin_path.name, others=others, out_path=path)
+    except FormatError as exc:
+        if exc.path is not None:
+            raise
+        raise type(exc)(exc.message, path) from None  # one line naming the output
+    except (OptionError, MissingDependencyError):
+        raise
+    except MocapError as exc:
+        if str(exc).startswith(f"{path}:"):
+            raise
+        raise MocapError(f"{path}: {exc}") from None
     if side is not None:
         stage(bin_path).write_bytes(side)
     stage(path).write_bytes(main)
