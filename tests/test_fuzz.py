@@ -24,6 +24,7 @@ the long run.
 from __future__ import annotations
 
 import base64
+import json
 import os
 import re
 import shutil
@@ -152,6 +153,19 @@ HOSTILE_ASSETS = [b"./pipe.usda", b"pipe.usda", b"../outside/pipe.usda", b"../ou
 HOSTILE_ARCS = [b"subLayers = [@{}@]", b"references = @{}@</X>", b"payload = @{}@", b"prepend references = @{}@",
                 b"clips = {{ dictionary d = {{ asset[] assetPaths = [@{}@] }} }}"]
 
+#: Buffer and image URIs a mutated glTF may name (``@OUTSIDE@`` becomes the sibling folder's absolute
+#: path): FIFOs inside and outside the model's folder (and a link to one), reached by plain, percent-encoded
+#: and dotted paths; devices; other schemes; broken, odd and huge data URIs. run_example makes the FIFOs.
+HOSTILE_URIS = ["pipe.bin", "./pipe.bin", "link.bin", "../outside/pipe.bin", "@OUTSIDE@/pipe.bin",
+                "%2e%2e%2foutside%2fpipe.bin", "..%2Foutside%2Fpipe.bin", "sub/../../outside/pipe.bin",
+                "sub%2F..%2F..%2Foutside%2Fpipe.bin", "/dev/zero", "/dev/stdin", "/proc/self/fd/0", "/etc/passwd",
+                "file:///etc/passwd", "file:pipe.bin", "FILE://@OUTSIDE@/pipe.bin", "http://x.invalid/a.bin",
+                "c:/a.bin", "//x.invalid/share/a.bin", "", ".", "..", "pipe.bin\u0000.txt", "pipe.bin?x=1",
+                "data:application/octet-stream;base64,@@@@", "data:application/octet-stream;base64,AAA",
+                "data:application/octet-stream;base64,QUJD=QUJD", "data:;base64,", "data:text/plain,hello",
+                "data:application/octet-stream;base64," + "A" * (1 << 22), "DATA:application/gltf-buffer;base64,AAAA"]
+_URI = re.compile(rb'"uri"\s*:\s*"(?:[^"\\]|\\.)*"')
+
 # Positions favour the first few KB (the header: hierarchy, skeleton, JSON), where most structure is.
 position = st.one_of(st.integers(0, 4096), st.integers(0, 2**31 - 1))
 mutation = st.tuples(st.sampled_from(OPS), position, st.integers(0, 2**16))
@@ -249,8 +263,43 @@ def mutate(data: bytes, ops: list[tuple[str, int, int]], hostile: bool = True) -
     return data
 
 
+def _gltf_json(data: bytes, edit: Callable[[bytes], bytes]) -> bytes:
+    """``edit`` applied to a glTF's JSON: the whole .gltf, or a GLB's JSON chunk (the header's sizes redone)."""
+    if data[:4] != b"glTF":
+        return edit(data)
+    if len(data) < 20:
+        return data
+    (jlen,) = struct.unpack_from("<I", data, 12)
+    text, rest = edit(data[20:20 + jlen]), data[20 + jlen:]
+    text += b" " * (-len(text) % 4)
+    return data[:8] + struct.pack("<III", 20 + len(text) + len(rest), len(text), 0x4E4F534A) + text + rest
+
+
+def _hostile_uri(data: bytes, a: int, b: int) -> bytes:
+    """A hostile buffer or image URI in a glTF: an existing uri replaced, a buffer put first, or an image."""
+    uri = json.dumps(HOSTILE_URIS[a % len(HOSTILE_URIS)]).encode()
+
+    def edit(text: bytes) -> bytes:
+        kind = b % 3
+        if kind == 0:
+            found = list(_URI.finditer(text))
+            if found:
+                return _splice(text, found[(b // 3) % len(found)], b'"uri":' + uri)
+            kind = 1
+        at = text.find(b'"buffers"')
+        at = text.find(b"[", at) if at >= 0 else -1
+        if kind == 1 and at >= 0:  # buffer 0 from now on: the views read from it
+            return text[:at + 1] + b'{"byteLength":64,"uri":' + uri + b"}," + text[at + 1:]
+        at = text.find(b"{")
+        return text if at < 0 else text[:at + 1] + b'"images":[{"uri":' + uri + b"}]," + text[at + 1:]
+
+    return _gltf_json(data, edit)
+
+
 def _hostile_path(data: bytes, a: int, b: int) -> bytes:
-    """A composition arc to a hostile asset, in the layer's metadata or on a prim (USD text layers)."""
+    """A composition arc to a hostile asset (USD text layers); a hostile buffer or image URI (glTF)."""
+    if data[:4] == b"glTF" or (data.lstrip()[:1] == b"{" and b'"asset"' in data):
+        return _hostile_uri(data, a, b)
     arc = HOSTILE_ARCS[b % len(HOSTILE_ARCS)].replace(b"{}", b"%s") % HOSTILE_ASSETS[a % len(HOSTILE_ASSETS)]
     if not data.startswith(b"#usda"):
         return data
@@ -327,10 +376,14 @@ def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
             os.mkfifo(outside / "pipe.usda")
             (outside / "layer.usda").write_bytes(b"#usda 1.0\n")
             os.mkfifo(folder / "pipe.usda")
+            os.mkfifo(outside / "pipe.bin")  # glTF buffers
+            os.mkfifo(folder / "pipe.bin")
+            (folder / "link.bin").symlink_to(outside / "pipe.bin")
         for c in seed.companions:
             shutil.copyfile(c, folder / c.name)
         target = folder / seed.path.name
-        target.write_bytes(mutate(seed.path.read_bytes(), ops))
+        mutated = mutate(seed.path.read_bytes(), ops)
+        target.write_bytes(mutated.replace(b"@OUTSIDE@", str(Path(tmp) / "outside").encode()))
         primary = folder / seed.reads if seed.reads else target
         before = sorted(os.listdir(folder))
         outside_before = sorted(os.listdir(Path(tmp)))
@@ -352,7 +405,9 @@ def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
 
 
 #: Formats a clip that read is written to and read back from (the project's writers and readers).
-WRITE_BACK = {"bvh": (".bvh",), "usd": (".bvh", ".usda"), "amc": (".bvh",), "asf": (".bvh",)}
+WRITE_BACK = {"bvh": (".bvh",), "usd": (".bvh", ".usda"), "amc": (".bvh",), "asf": (".bvh",),
+              # a clip read from glTF is written into its (mutated) source asset when it can be
+              "gltf": (".glb", ".gltf", ".bvh")}
 
 
 def _check_write_back(seed: Seed, clip: Clip | KeyframedClip) -> None:
@@ -409,7 +464,8 @@ def test_mutations_are_deterministic_and_change_the_data() -> None:
     assert mutate(data, ops) == mutate(data, ops) != data
     assert b"nan" in mutate(data, [("number", 0, 0)])
     assert mutate(data, [("truncate", 10, 0)]) == data[:10]
-    glb = b"glTF" + struct.pack("<II", 2, 0) + struct.pack("<I", 4) + b"JSON{}  " + struct.pack("<I", 8) + b"BIN\0" + bytes(8)
+    glb = (b"glTF" + struct.pack("<II", 2, 0) + struct.pack("<I", 4) + b"JSON{}  " + struct.pack("<I", 8) + b"BIN\0"
+           + bytes(8))
     assert np.isnan(struct.unpack_from("<f", mutate(glb, [("float32", 0, 0)]), 32)[0])
 
 
@@ -435,6 +491,7 @@ def test_fuzz_sparse_bvh_and_sidecar(tmp_path_factory: pytest.TempPathFactory) -
     """A sparse BVH written by the project, with its sidecar; either file is mutated."""
     src = tmp_path_factory.mktemp("sparse")
     clip = mc.read(FIXTURES / "walk.bvh")
+    assert isinstance(clip, Clip)
     bvh, keys = mc.write(src / "sparse.bvh", clip.keyframed(np.r_[0:clip.num_frames - 1:15, clip.num_frames - 1]))
     seeds = [Seed("bvh", bvh, (keys,)), Seed("bvh", keys, (bvh,), reads=bvh.name)]
     _fuzz(seeds)()
@@ -450,3 +507,22 @@ def test_fuzz_real_files(fmt: str) -> None:
     seeds = [s for s in _real_seeds()[fmt] if s.path.is_file()]
     assert seeds, f"no real {fmt} seed files under {SHARED}"
     _fuzz(seeds)()
+
+
+def test_hostile_uris_reach_gltf_buffers_and_images() -> None:
+    """The glTF hostile-URI mutation replaces a uri, puts a buffer first or adds an image; a GLB stays a GLB."""
+    gltf = (FIXTURES / "gltf_two_joints.gltf").read_bytes()
+    for b, where in ((0, "buffers"), (1, "buffers"), (2, "images")):
+        doc = json.loads(mutate(gltf, [("hostile_path", 0, b)]))
+        assert doc[where][0]["uri"] == "pipe.bin"
+    assert len(json.loads(mutate(gltf, [("hostile_path", 1, 1)]))["buffers"]) == 2
+    assert "/dev/zero" in mutate(gltf, [("hostile_path", HOSTILE_URIS.index("/dev/zero"), 0)]).decode()
+    head = b'{"asset":{"version":"2.0"},"buffers":[{"byteLength":8}]}'
+    head += b" " * (-len(head) % 4)
+    glb = (b"glTF" + struct.pack("<III", 2, 28 + len(head) + 8, len(head)) + b"JSON" + head
+           + struct.pack("<I", 8) + b"BIN\0" + bytes(8))
+    out = mutate(glb, [("hostile_path", 3, 0)])  # no uri to replace: a buffer goes first
+    (total, jlen) = struct.unpack_from("<I", out, 8)[0], struct.unpack_from("<I", out, 12)[0]
+    assert total == len(out) and jlen % 4 == 0
+    doc = json.loads(out[20:20 + jlen])
+    assert doc["buffers"][0]["uri"] == "../outside/pipe.bin" and out.endswith(b"BIN\0" + bytes(8))
