@@ -45,6 +45,17 @@ def test_cli_parsing_and_help_load_nothing_heavy(argv: list[str]) -> None:
     assert _loaded_after(code) == []
 
 
+def test_a_bvh_to_glb_conversion_loads_only_what_it_uses(tmp_path: Path) -> None:
+    # No scipy (the default compression is NumPy only), no USD, no ASF/AMC parser: each costs start-up time.
+    out = tmp_path / "w.glb"
+    code = (f"import io\nfrom mocapcompress.cli import main\n"
+            f"assert main(['convert', {str(ROOT / 'fixtures' / 'walk.bvh')!r}, {str(out)!r}], io.StringIO(), "
+            "io.StringIO()) == 0")
+    loaded = _loaded_after(code)
+    assert out.exists()
+    assert "scipy" not in loaded and "pxr" not in loaded and "matplotlib" not in loaded, loaded
+
+
 def test_the_console_script_path_loads_nothing_heavy_for_help() -> None:
     # ``python -m mocapcompress`` runs the same main() the console script does; -X importtime lists every import.
     done = subprocess.run([sys.executable, "-X", "importtime", "-m", "mocapcompress", "--help"],

@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, Skeleton
@@ -61,6 +60,10 @@ def _fixed_axes(letters: str, angles: NDArray[np.float64], degrees: bool) -> NDA
         return np.broadcast_to(rot.IDENTITY, (*angles.shape[:-1], 4)).copy()
     shape = angles.shape[:-1]
     flat = angles.reshape(-1, len(letters))
+    # Imported here: the plugin loads with the registry on every run, and scipy.spatial costs 0.2-0.45 s
+    # to import, which a BVH -> glTF conversion should not pay.
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_euler(letters.lower(), flat, degrees=degrees).as_quat().reshape(*shape, 4)
 
 
