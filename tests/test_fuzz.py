@@ -44,7 +44,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import mocapcompress as mc
-from mocapcompress.errors import MocapError
+from mocapcompress.errors import MocapError, PluginError
 from mocapcompress.model import Clip, KeyframedClip
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -419,8 +419,14 @@ def _check_write_back(seed: Seed, clip: Clip | KeyframedClip) -> None:
                 with _alarm(TIME_LIMIT), warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     mc.write(out, clip)
-            except MocapError:
-                continue  # refused before writing: allowed
+            except PluginError:  # a MocapError too, but the host's wrapping of an exception that escaped
+                pytest.fail(f"{seed!r}: an exception escaped the {ext} writer:\n{traceback.format_exc()}")
+            except MocapError as exc:
+                # refused before writing: allowed, in one line naming the output
+                assert str(exc).startswith(f"{out}:") or seed.fmt != "gltf", f"the refusal names no output: {exc}"
+                assert "\n" not in str(exc), f"a refusal of more than one line: {exc!r}"
+                assert not any(Path(tmp).iterdir()), "a refused write left a file"
+                continue
             try:
                 with _alarm(TIME_LIMIT), warnings.catch_warnings():
                     warnings.simplefilter("ignore")

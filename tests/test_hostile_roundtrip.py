@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 import mocapcompress as mc
 from mocapcompress import rotations as rot
-from mocapcompress.errors import MocapError
+from mocapcompress.errors import MocapError, PluginError
 from mocapcompress.model import KeyframedClip, Skeleton
 
 EXTREME = [0.0, 1.0, -1.0, 1e-30, 1e6, 1e11, 1e12, 1.0000001e12, 1e13, 1e30, -1e30, 1e300, 3.4e38, 3.5e38, 65504.0,
@@ -69,8 +69,13 @@ def test_every_written_output_reads_back(ext: str, kclip: KeyframedClip) -> None
         out = Path(tmp) / f"clip{ext}"
         try:
             written = mc.write(out, kclip)
-        except MocapError:
+        except PluginError:  # a MocapError too: the host's wrapping of an exception that escaped the writer
+            raise
+        except MocapError as exc:
             assert sorted(Path(tmp).iterdir()) == [], "a refused write left a file"
+            assert "\n" not in str(exc)
+            if ext in (".glb", ".gltf"):
+                assert str(exc).startswith(f"{out}: "), exc
             return
         assert out in written
         back = mc.read(out)  # must not raise: the writer refuses what its reader would refuse

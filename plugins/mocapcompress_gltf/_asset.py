@@ -86,6 +86,9 @@ def _why_not(takes: list[KeyframedClip], unit_scale: float | None) -> tuple[str,
         return f"the source {path} cannot be read again ({exc})", None
     if asset.digest != metas[0].get("gltf:digest"):
         return f"the source {path} changed since it was read", None
+    broken = _broken_refs(asset, [m["gltf:animation_index"] for m in metas])
+    if broken:
+        return f"the source {path} cannot be rewritten: {broken}", None
     skin = metas[0].get("gltf:skin_index")
     if not isinstance(skin, int) or not 0 <= skin < len(asset.gltf.skins or []):
         return f"the source {path} has no skin {skin!r}", None
@@ -110,6 +113,55 @@ def _why_not(takes: list[KeyframedClip], unit_scale: float | None) -> tuple[str,
         static["rotation"].append(r)
         static["scale"].append(s)
     return "", Source(asset, skin, joints, prefix, {p: np.array(v) for p, v in static.items()})
+
+
+def _index_ok(value: Any, n: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < n
+
+
+def _broken_refs(asset: Asset, anims: list[int]) -> str:
+    """What the rewrite would follow that the reader never checked (indices out of range, wrong types), or ''.
+
+    The reader checks only what the chosen skin and animation use; the rewrite also renumbers the
+    meshes', images' and skins' references and copies every kept buffer view, so a hostile source
+    must not reach it with an index out of range (an IndexError, or a negative index silently
+    naming the last accessor) or a view outside its buffer.
+    """
+    doc = asset.doc
+    used = doc.get("extensionsUsed", [])
+    if not isinstance(used, list) or not all(isinstance(e, str) for e in used):
+        return "extensionsUsed must be a list of names"
+    refs, _ = _walk_refs(doc, True)
+    n_acc, n_view = len(doc.get("accessors", [])), len(doc.get("bufferViews", []))
+    for holder, key, kind in refs:
+        idx, n = holder.get(key), n_acc if kind == "accessor" else n_view
+        if isinstance(idx, (int, float)) and not _index_ok(idx, n):
+            return f"{'an' if kind == 'accessor' else 'a'} {kind} index {idx!r} is out of range (the file has {n})"
+    for i, acc in enumerate(doc.get("accessors", [])):
+        sparse = acc.get("sparse", {})
+        for holder in (acc, sparse.get("indices", {}), sparse.get("values", {})):
+            if "bufferView" in holder and not _index_ok(holder["bufferView"], n_view):
+                return f"accessors[{i}] refers to bufferView {holder['bufferView']!r}, but there are {n_view}"
+    for v, view in enumerate(doc.get("bufferViews", [])):
+        if v in asset.decoded:
+            continue
+        b = view.get("buffer")
+        if not _index_ok(b, len(asset.buffers)):
+            return f"bufferViews[{v}] refers to buffer {b!r}, but there are {len(asset.buffers)}"
+        end = int(view.get("byteOffset", 0)) + int(view["byteLength"])
+        if end > len(asset.buffers[b]):
+            return f"bufferViews[{v}] ends at byte {end} of buffer {b}, which holds {len(asset.buffers[b])}"
+    for a in anims:
+        src = doc.get("animations", [])[a]
+        samplers = src.get("samplers", [])
+        for c, ch in enumerate(src.get("channels", [])):
+            if not _index_ok(ch.get("sampler"), len(samplers)):
+                return f"animations[{a}].channels[{c}] refers to sampler {ch.get('sampler')!r}, but there are " \
+                       f"{len(samplers)}"
+        for k, smp in enumerate(samplers):
+            if not (_index_ok(smp.get("input"), n_acc) and _index_ok(smp.get("output"), n_acc)):
+                return f"animations[{a}].samplers[{k}] refers to an accessor out of range (the file has {n_acc})"
+    return ""
 
 
 def _prefix(asset: Asset, chains: list[list[int]]) -> Prefix | None | str:
@@ -137,6 +189,7 @@ def find_source(takes: list[KeyframedClip], unit_scale: float | None) -> Source 
         return None
     why, source = _why_not(takes, unit_scale)
     if source is None:
+        why = " ".join(why.splitlines())  # a reason quoting another message stays one line
         warnings.warn(f"glTF writer: {why}; writing a new skinned figure with the animation instead of the "
                       "source asset", UserWarning, stacklevel=4)
     return source
@@ -149,26 +202,27 @@ def _walk_refs(doc: dict[str, Any], renumber: bool) -> tuple[list[tuple[Any, Any
     whether every extension in use is one whose references are known.
     """
     refs: list[tuple[Any, Any, str]] = []
-    for mesh in doc.get("meshes", []):
-        for prim in mesh.get("primitives", []):
+    # The reader checks none of these: objects of the wrong type are skipped (they hold no index to renumber).
+    for mesh in _objects(doc.get("meshes")):
+        for prim in _objects(mesh.get("primitives")):
             attrs = prim.get("attributes", {})
-            refs += [(attrs, k, "accessor") for k in attrs]
+            refs += [(attrs, k, "accessor") for k in (attrs if isinstance(attrs, dict) else ())]
             if "indices" in prim:
                 refs.append((prim, "indices", "accessor"))
-            for target in prim.get("targets", []):
+            for target in _objects(prim.get("targets")):
                 refs += [(target, k, "accessor") for k in target]
-            draco = (prim.get("extensions") or {}).get("KHR_draco_mesh_compression")
-            if isinstance(draco, dict) and "bufferView" in draco:
+            draco = _extension(prim, "KHR_draco_mesh_compression")
+            if draco is not None and "bufferView" in draco:
                 refs.append((draco, "bufferView", "bufferView"))
-    for skin in doc.get("skins", []):
+    for skin in _objects(doc.get("skins")):
         if "inverseBindMatrices" in skin:
             refs.append((skin, "inverseBindMatrices", "accessor"))
-    for node in doc.get("nodes", []):
-        inst = (node.get("extensions") or {}).get("EXT_mesh_gpu_instancing")
-        if isinstance(inst, dict):
+    for node in _objects(doc.get("nodes")):
+        inst = _extension(node, "EXT_mesh_gpu_instancing")
+        if inst is not None:
             attrs = inst.get("attributes", {})
-            refs += [(attrs, k, "accessor") for k in attrs]
-    for image in doc.get("images", []):
+            refs += [(attrs, k, "accessor") for k in (attrs if isinstance(attrs, dict) else ())]
+    for image in _objects(doc.get("images")):
         if "bufferView" in image:
             refs.append((image, "bufferView", "bufferView"))
     used = set(doc.get("extensionsUsed", [])) | set(doc.get("extensionsRequired", []))
@@ -176,16 +230,34 @@ def _walk_refs(doc: dict[str, Any], renumber: bool) -> tuple[list[tuple[Any, Any
     return refs, known and renumber
 
 
+def _objects(value: Any) -> list[dict[str, Any]]:
+    """The JSON objects of an array (a missing or mistyped array has none)."""
+    return [v for v in value if isinstance(v, dict)] if isinstance(value, list) else []
+
+
+def _extension(obj: dict[str, Any], name: str) -> dict[str, Any] | None:
+    exts = obj.get("extensions")
+    ext = exts.get(name) if isinstance(exts, dict) else None
+    return ext if isinstance(ext, dict) else None
+
+
 def _image_uris(doc: dict[str, Any], src_dir: Path, out_dir: Path) -> None:
-    """Relative image URIs rewritten to name the same files from the output's folder."""
+    """Relative image URIs rewritten to name the same files from the output's folder.
+
+    Only the names change: no image is opened (the link is resolved to place it, never followed to
+    read). A uri that is not a file name (a NUL byte, too long to resolve) is kept as it is.
+    """
     if os.path.realpath(src_dir) == os.path.realpath(out_dir):
         return
-    for image in doc.get("images", []):
+    for image in _objects(doc.get("images")):
         uri = image.get("uri")
         if not isinstance(uri, str) or uri[:5].lower() == "data:" or _SCHEME.match(uri) or uri.startswith("/"):
             continue
-        target = (src_dir / unquote(uri)).resolve()
-        rel = os.path.relpath(target, out_dir.resolve())
+        try:
+            target = (src_dir / unquote(uri)).resolve()
+            rel = os.path.relpath(target, out_dir.resolve())
+        except (OSError, ValueError):
+            continue
         image["uri"] = quote(Path(rel).as_posix())
 
 
@@ -265,6 +337,7 @@ def build_asset(source: Source, takes: list[KeyframedClip], out_path: Path, *, q
         kept_samplers.append(samplers)
     if not renumber:
         keep_acc[:] = True  # an extension may name accessors or views by index: keep all, in place
+    if not renumber and not dry:  # (the dry every-frame estimate builds the same document: one warning)
         unknown = sorted(set(doc.get("extensionsUsed", [])) - set(_RENUMBERED))
         warnings.warn(f"glTF writer: {out_path.name}: the source uses {', '.join(unknown)}, which may refer to "
                       "accessors or buffer views by index; the old animation data is kept in the file",
