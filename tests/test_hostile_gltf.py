@@ -450,3 +450,143 @@ def test_absurd_key_times_are_refused(tmp_path: Path) -> None:
     with pytest.raises(FormatError, match=r"animations\[0\] lasts 1e\+09 s: at 120 fps that is more than "
                                           r"1000000000 frames"):
         conversion.read(path, fps=120)
+
+
+# ----------------------------------------------------------------------------------------------
+# The writer re-reads a clip's source asset (gltf:source): the reader's rules, no internal errors.
+
+
+def _rewrite(clip: Any, out: Path, seconds: float = 20.0) -> list[str]:
+    """Write ``clip`` to ``out`` in a thread (a blocked open fails the test); the warnings' texts."""
+    import warnings
+
+    import mocapcompress as mc
+
+    outcome: list[Any] = []
+
+    def run() -> None:
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                mc.write(out, clip)
+            outcome.append([str(w.message) for w in caught])
+        except BaseException as exc:  # noqa: BLE001 - handed to the test
+            outcome.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        for fifo in out.parent.parent.rglob("*"):
+            if fifo.is_fifo():
+                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        pytest.fail(f"writing {out} blocked for more than {seconds} s")
+    if isinstance(outcome[0], BaseException):
+        raise outcome[0]
+    return list(outcome[0])
+
+
+def _fell_back(out: Path, warned: list[str], reason: str) -> None:
+    import mocapcompress as mc
+    from mocapcompress_gltf import asset_extras
+
+    assert any(reason in w and "writing a new skinned figure" in w for w in warned), warned
+    assert all("\n" not in w for w in warned)
+    assert "mocapcompress:rewritten_by" not in asset_extras(out)  # a new figure, not the source asset
+    assert mc.read(out).skeleton.names == ("hip", "knee")
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="os.mkfifo is not available on this platform")
+def test_a_source_swapped_for_a_fifo_never_blocks_the_writer(tmp_path: Path) -> None:
+    from mocapcompress_gltf._container import read_regular
+
+    src = _model(tmp_path / "m")
+    clip = conversion.read(src)
+    src.unlink()
+    os.mkfifo(src)
+    out = tmp_path / "o" / "out.glb"
+    out.parent.mkdir()
+    _fell_back(out, _rewrite(clip, out), "is no longer there")
+    # The race the is_file() check leaves: the open itself refuses a FIFO without blocking on it.
+    with pytest.raises(FormatError, match=r"refusing to read a FIFO: only regular files are read"):
+        read_regular(src)
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="os.mkfifo is not available on this platform")
+def test_a_source_edited_to_name_an_outside_buffer_is_not_followed(tmp_path: Path) -> None:
+    """Between read and write the source's buffer uri is pointed at a FIFO outside: refused, never opened."""
+    src = _model(tmp_path / "m")
+    clip = conversion.read(src)
+    os.mkfifo(tmp_path / "pipe.bin")
+    (tmp_path / "secret.bin").write_bytes(_doc()[1])
+    for uri in ("../pipe.bin", "../secret.bin", str(tmp_path / "secret.bin")):
+        doc = json.loads(src.read_text())
+        doc["buffers"][0]["uri"] = uri
+        src.write_text(json.dumps(doc))
+        out = tmp_path / "o" / "out.gltf"
+        out.parent.mkdir(exist_ok=True)
+        _fell_back(out, _rewrite(clip, out), "cannot be read again")
+
+
+def test_allow_external_carries_to_the_rewrite(tmp_path: Path) -> None:
+    """A clip read with allow_external=true is rewritten into its source, whose buffer is outside its folder."""
+    from mocapcompress_gltf import asset_extras
+
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "buffer.bin").write_bytes(_doc()[1])
+    src = _model(tmp_path / "m", "../shared/buffer.bin")
+    out = tmp_path / "o" / "out.glb"
+    out.parent.mkdir()
+    assert _rewrite(conversion.read(src, allow_external=True), out) == []
+    assert asset_extras(out)["mocapcompress:rewritten_by"]
+    assert conversion.read(out).skeleton.names == ("hip", "knee")
+
+
+@pytest.mark.parametrize(("edit", "reason"), [
+    (lambda d: d.update(meshes=[{"primitives": [{"attributes": {"POSITION": 99}}]}]), "an accessor index 99 is out"),
+    (lambda d: d.update(meshes=[{"primitives": [{"attributes": {"POSITION": -1}}]}]), "an accessor index -1 is out"),
+    (lambda d: d["skins"][0].update(inverseBindMatrices=77), "an accessor index 77 is out of range"),
+    (lambda d: d.update(images=[{"bufferView": 9}]), "a bufferView index 9 is out of range"),
+    (lambda d: d["nodes"][0].update(extensions={"EXT_mesh_gpu_instancing": {"attributes": {"T": 99}}}),
+     "an accessor index 99"),
+    (lambda d: d["bufferViews"].append({"buffer": 7, "byteLength": 4}), "bufferViews[1] refers to buffer 7"),
+    (lambda d: d["bufferViews"].append({"buffer": 0, "byteLength": 4000}), "bufferViews[1] ends at byte 4000"),
+    (lambda d: (d["animations"][0]["samplers"].append({"input": 90, "output": 91}),
+                d["animations"][0]["channels"].append({"sampler": 1, "target": {"path": "weights", "node": 0}})),
+     "animations[0].samplers[1] refers to an accessor out of range"),
+    (lambda d: d["animations"][0]["channels"].append({"sampler": 5, "target": {"path": "weights", "node": 0}}),
+     "animations[0].channels[1] refers to sampler 5"),
+])
+def test_a_hostile_source_falls_back_to_a_new_figure(tmp_path: Path, edit: Any, reason: str) -> None:
+    """What the reader does not check (it reads one skin and animation) but the rewrite follows."""
+    doc, _ = _doc()
+    edit(doc)
+    src = tmp_path / "m" / "src.gltf"
+    src.parent.mkdir()
+    src.write_text(json.dumps(doc))
+    clip = conversion.read(src)
+    for name in ("out.glb", "out.gltf"):
+        out = tmp_path / "o" / name
+        out.parent.mkdir(exist_ok=True)
+        _fell_back(out, _rewrite(clip, out), reason)
+
+
+@pytest.mark.parametrize("edit", [
+    lambda d: d.update(images=[{"uri": "a\u0000b.png"}]),
+    lambda d: d.update(images=[{"uri": "x" * 5000 + ".png"}]),
+    lambda d: d.update(meshes=[{"primitives": [{"attributes": {}, "targets": [3]}]}]),
+    lambda d: d.update(meshes=[{"primitives": [{"attributes": {"POSITION": "x"}}]}]),
+])
+def test_odd_but_harmless_source_parts_are_kept(tmp_path: Path, edit: Any) -> None:
+    from mocapcompress_gltf import asset_extras
+
+    doc, _ = _doc()
+    edit(doc)
+    src = tmp_path / "m" / "src.gltf"
+    src.parent.mkdir()
+    src.write_text(json.dumps(doc))
+    out = tmp_path / "o" / "out.glb"
+    out.parent.mkdir()
+    assert _rewrite(conversion.read(src), out) == []
+    assert asset_extras(out)["mocapcompress:rewritten_by"]
+    assert conversion.read(out).skeleton.names == ("hip", "knee")
