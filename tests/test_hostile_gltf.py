@@ -590,3 +590,46 @@ def test_odd_but_harmless_source_parts_are_kept(tmp_path: Path, edit: Any) -> No
     assert _rewrite(conversion.read(src), out) == []
     assert asset_extras(out)["mocapcompress:rewritten_by"]
     assert conversion.read(out).skeleton.names == ("hip", "knee")
+
+
+# ----------------------------------------------------------------------------------------------
+# Found by the long fuzz runs (each: the reproducer, then the fix's rule)
+
+
+@pytest.mark.parametrize("rotation", [[1e308, 0, 0, 1], [0, 1e308, 1e308, 0], [1e-320, 0, 0, 0]])
+def test_a_node_rotation_of_extreme_components_is_a_unit_rest_rotation(tmp_path: Path, rotation: list[float]) -> None:
+    """SimpleSkin.gltf with a node rotation of 1e308: its norm overflowed, the rest rotation became NaN
+    (the Skeleton does not check it) and the glTF writer failed with an internal error on write-back."""
+    import warnings
+
+    import numpy as np
+
+    import mocapcompress as mc
+
+    doc, _ = _doc()
+    doc["nodes"][1]["rotation"] = rotation
+    path = tmp_path / "m.gltf"
+    path.write_text(json.dumps(doc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning either
+        clip = conversion.read(path)
+    big = np.asarray(rotation) / np.max(np.abs(rotation))
+    assert np.allclose(np.abs(clip.skeleton.rest_rotations[1]), np.abs(big / np.linalg.norm(big)))
+    for name in ("back.glb", "back.gltf"):
+        mc.write(tmp_path / name, clip)
+        assert np.all(np.isfinite(mc.read(tmp_path / name).skeleton.rest_rotations))
+
+
+def test_animated_rotations_of_extreme_components_read_as_their_direction(tmp_path: Path) -> None:
+    import struct
+
+    doc, blob = _doc()
+    data = bytearray(blob)
+    data[8:24] = struct.pack("<4f", 3e38, 0, 0, 3e38)  # first key's output: a 90-degree turn about x, huge
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(bytes(data)).decode()
+    path = tmp_path / "m.gltf"
+    path.write_text(json.dumps(doc))
+    clip = conversion.read(path, sparse=False, fps=4)
+    import numpy as np
+
+    assert np.allclose(np.abs(clip.rotations[0, 1]), [2**-0.5, 0, 0, 2**-0.5])

@@ -129,6 +129,8 @@ def _channels(asset: Asset, anim_index: int) -> dict[int, dict[str, Channel]]:
                 raise asset.error(
                     f"{where}: rotation output has a zero-length quaternion at key {int(np.argmax(short))}"
                 )
+        if path == "rotation" and interp != "CUBICSPLINE":
+            outputs = _tame(outputs)  # players normalise; huge components would overflow the norm
         out.setdefault(node, {})[path] = (inputs, outputs, interp)
     if not out:
         raise UnsupportedFeatureError(f"animations[{anim_index}] animates no node translation, rotation or scale",
@@ -144,13 +146,26 @@ def _static_trs(node: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], ND
     t = np.asarray(node.translation if node.translation is not None else [0.0, 0.0, 0.0], np.float64)
     r = np.asarray(node.rotation if node.rotation is not None else rot.IDENTITY, np.float64)
     s = np.asarray(node.scale if node.scale is not None else [1.0, 1.0, 1.0], np.float64)
-    if t.shape != (3,) or r.shape != (4,) or s.shape != (3,) or not np.linalg.norm(r) > 0 or not (
+    if t.shape != (3,) or r.shape != (4,) or s.shape != (3,) or not np.any(r != 0) or not (
         np.all(np.isfinite(t)) and np.all(np.isfinite(r)) and np.all(np.isfinite(s))
     ):
         raise FormatError(
             f"node {node.name!r}: translation/rotation/scale must be 3/4/3 finite numbers, rotation non-zero"
         )
-    return t, rot.normalize(r), s
+    return t, _unit(r), s
+
+
+def _tame(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Non-zero finite quaternions ``(..., 4)`` whose squares would overflow or underflow, scaled to a largest
+    component of 1 (the same rotation); ordinary ones untouched, so they normalise to the same bits."""
+    m = np.max(np.abs(q), axis=-1, keepdims=True)
+    extreme = (m > 1e150) | (m < 1e-150)
+    return np.where(extreme, q / np.where(extreme, m, 1.0), q) if np.any(extreme) else q
+
+
+def _unit(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Non-zero finite quaternions ``(..., 4)`` normalised without overflow (a component of 1e308 squares to inf)."""
+    return rot.normalize(_tame(q))
 
 
 def _node_trs(asset: Asset, n: int, chans: dict[int, dict[str, Channel]], times: NDArray[np.float64]
@@ -364,6 +379,9 @@ def _read(path: Path, skin: str, animation: str, fps: float, sparse: bool,
     has_children = {p for p in joint_parent if p >= 0}
     animated_nodes = set(chans)
     is_end = [j not in has_children and not (set(local_chain[j]) & animated_nodes) for j in range(J)]
+    if not (np.all(np.isfinite(rest_t)) and np.all(np.isfinite(rest_r))):  # the Skeleton does not check
+        j = int(np.argwhere(~np.isfinite(np.hstack([rest_t, rest_r])))[0][0])
+        raise asset.error(f"the rest pose of joint node {joints[j]} is not finite once its nodes are composed")
     skeleton = Skeleton(_unique_names(asset, joints), np.array(joint_parent), rest_t, rot.normalize(rest_r),
                         is_end=np.array(is_end))
     extras = asset.doc.get("asset", {}).get("extras")

@@ -468,7 +468,8 @@ _MAX_FLOAT = 1e30
 
 def _check_finite(kclip: KeyframedClip, scale: float = 1.0) -> None:
     for what, arr, factor in (("rotations", kclip.rotations, 1.0), ("translations", kclip.translations, scale),
-                              ("scales", kclip.scales, 1.0), ("offsets", kclip.skeleton.offsets[None], scale)):
+                              ("scales", kclip.scales, 1.0), ("offsets", kclip.skeleton.offsets[None], scale),
+                              ("rest rotations", kclip.skeleton.rest_rotations[None], 1.0)):
         if arr is None:
             continue
         bad = ~(np.abs(arr * factor) <= _MAX_FLOAT)  # NaN, inf, or beyond float32's range
@@ -476,7 +477,7 @@ def _check_finite(kclip: KeyframedClip, scale: float = 1.0) -> None:
             k, j = np.argwhere(bad)[0][:2]
             name = kclip.skeleton.names[j]
             kind = "a non-finite value" if not np.isfinite(arr[k, j]).all() else f"a value beyond {_MAX_FLOAT:g}"
-            at = "" if what == "offsets" else f"key {k}, "
+            at = "" if what in ("offsets", "rest rotations") else f"key {k}, "
             raise MocapError(f"cannot write glTF: {what} has {kind} at {at}joint {name!r}")
 
 
