@@ -363,8 +363,8 @@ def _check_clip(clip: object) -> None:
     assert np.all(np.abs(norms - 1) < 1e-6), "rotations are not unit quaternions"
 
 
-def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
-    """Mutate ``seed``, read it, and fail unless the outcome is one of the allowed ones."""
+def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> bool:
+    """Mutate ``seed``, read it, and fail unless the outcome is one of the allowed ones; True when it gave a clip."""
     with tempfile.TemporaryDirectory(prefix="mc-fuzz-") as tmp:
         folder = Path(tmp) / "model"
         folder.mkdir()
@@ -385,6 +385,7 @@ def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
         mutated = mutate(seed.path.read_bytes(), ops)
         target.write_bytes(mutated.replace(b"@OUTSIDE@", str(Path(tmp) / "outside").encode()))
         primary = folder / seed.reads if seed.reads else target
+        got_clip = False
         before = sorted(os.listdir(folder))
         outside_before = sorted(os.listdir(Path(tmp)))
         try:
@@ -400,8 +401,10 @@ def run_example(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
         else:
             _check_clip(clip)
             _check_write_back(seed, clip)
+            got_clip = True
         assert sorted(os.listdir(folder)) == before, "reading created or removed a file"
         assert sorted(os.listdir(Path(tmp))) == outside_before, "reading created a file outside the model's folder"
+    return got_clip
 
 
 #: Formats a clip that read is written to and read back from (the project's writers and readers).
@@ -451,13 +454,29 @@ def _check_error(seed: Seed, folder: Path, target: Path, exc: MocapError) -> Non
     assert has_line, f"no line number: {text!r}"
 
 
+#: Where a run appends one line per fuzz test: its name, the examples run and the reads that gave a clip.
+REPORT = os.environ.get("MOCAPCOMPRESS_FUZZ_REPORT", "")
+
+
 def _fuzz(seeds: list[Seed]) -> Callable[..., None]:
+    counts = {"examples": 0, "clips": 0}
+
     @FUZZ
     @given(seed=st.sampled_from(seeds), ops=mutations)
     def check(seed: Seed, ops: list[tuple[str, int, int]]) -> None:
-        run_example(seed, ops)
+        counts["examples"] += 1
+        counts["clips"] += run_example(seed, ops)
 
-    return check
+    def run() -> None:
+        check()
+        # Every example ran (hypothesis stops early only when it runs out of distinct inputs).
+        assert counts["examples"] >= EXAMPLES, counts
+        if REPORT:
+            with open(REPORT, "a", encoding="utf-8") as fh:
+                fh.write(f"{os.environ.get('PYTEST_CURRENT_TEST', '?').split(' ')[0]}\t{counts['examples']} examples"
+                         f"\t{counts['clips']} read to a clip (and written back)\n")
+
+    return run
 
 
 # ----------------------------------------------------------------------------------------------
