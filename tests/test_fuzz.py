@@ -522,6 +522,16 @@ def test_fuzz_sparse_bvh_and_sidecar(tmp_path_factory: pytest.TempPathFactory) -
     _fuzz(seeds)()
 
 
+def test_fuzz_gltf_pair_written_by_the_project(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """A .gltf and .bin the project wrote (the .gltf records the .bin's SHA-256); either file is mutated."""
+    pytest.importorskip("pygltflib")
+    src = tmp_path_factory.mktemp("pair")
+    clip = mc.read(FIXTURES / "gltf_two_joints.gltf", fps=8)
+    bin_, gltf = mc.write(src / "pair.gltf", clip)
+    seeds = [Seed("gltf", gltf, (bin_,), lines=False), Seed("gltf", bin_, (gltf,), lines=False, reads=gltf.name)]
+    _fuzz(seeds)()
+
+
 @pytest.mark.realdata
 @pytest.mark.parametrize("fmt", ["bvh", "asf", "amc", "gltf", "usd"])
 def test_fuzz_real_files(fmt: str) -> None:
