@@ -10,11 +10,25 @@ Python scan whose only job is to find the first offending token and report its
 line and column), so every error message and every accepted oddity (old Mac
 ``\r`` line ends, all frames on one line) stays exactly what it was.
 
+A reader that builds its clip as the values arrive passes a :class:`FrameSink`:
+each chunk's values go to it and are dropped, so the ``(F, C)`` block never
+exists (at 200,000 frames that is 146 MiB less, and as many fresh pages fewer
+to fault in, which on this machine costs about 2.5 ms per MiB). Streaming is
+all or nothing: anything unusual (a chunk that fails, a count that disagrees
+with ``Frames:``) drops what was streamed and takes the paths above, messages
+and warnings included.
+
 Why ``loadtxt`` and not a tokeniser of our own: measured on a 10,000-frame,
 96-channel block (CPU time, 2-core machine), ``np.fromstring(sep=" ")`` is
 1.35x slower, a vectorised NumPy decimal parser (SWAR on 8-byte words, exact by
 Clinger's fast path) 1.1x slower, ``float`` over ``bytes.split`` 1.9x and
 ``json.loads`` 3.9x; ``loadtxt`` also rounds exactly as before by construction.
+Measured again for issue 18 (wall time, same run): a tokeniser on 16-byte
+windows gathered at each token's end (dot removed by byte masks, two 8-digit
+SWAR halves, one correctly rounded division by a power of ten; bit-identical
+to ``loadtxt`` on all 50 shared files) is 1.4x slower on the generated
+10,000-frame file and 2x slower on the CMU clips: some 45 NumPy passes over
+the tokens cost more than ``loadtxt``'s one C loop.
 """
 
 from __future__ import annotations
@@ -22,8 +36,9 @@ from __future__ import annotations
 import io
 import re
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +47,7 @@ from mocapcompress.model import FPS_RANGE
 
 from ._hierarchy import MAX_VALUE, Source, show
 
-__all__ = ["Motion", "parse_motion"]
+__all__ = ["FrameSink", "Motion", "parse_motion"]
 
 _FRAMES = re.compile(rb"\s*Frames\s*:[ \t]*(\S*)", re.IGNORECASE)
 _FRAME_TIME = re.compile(rb"\s*Frame\s+Time\s*:[ \t]*(\S*)", re.IGNORECASE)
@@ -45,11 +60,25 @@ CHUNK_BYTES = 1 << 22
 
 @dataclass(frozen=True)
 class Motion:
-    """Parsed motion: ``values (F, C)``, the frame time as written and as a number."""
+    """Parsed motion: ``values (F, C)`` (None when they went to a sink), the frame time as written and
+    as a number, and F."""
 
-    values: NDArray[np.float64]
+    values: NDArray[np.float64] | None
     frame_time_text: str
     frame_time: float
+    num_frames: int
+
+
+class FrameSink(Protocol):
+    """Takes the value block chunk by chunk, in order (see :func:`parse_motion`)."""
+
+    def begin(self, frames: int) -> bool:
+        """Get ready for ``frames`` rows (the ``Frames:`` count); False declines streaming."""
+        ...
+
+    def feed(self, values: NDArray[np.float64]) -> None:
+        """The next rows, ``(n, C)``; a view into a chunk that is dropped after the call."""
+        ...
 
 
 def _header_value(src: Source, pattern: re.Pattern[bytes], pos: int, label: str) -> tuple[bytes, int, int]:
@@ -65,7 +94,8 @@ def _header_value(src: Source, pattern: re.Pattern[bytes], pos: int, label: str)
 
 
 def parse_motion(
-    src: Source, pos: int, num_channels: int, labels: Sequence[str], lenient: bool = False
+    src: Source, pos: int, num_channels: int, labels: Sequence[str], lenient: bool = False,
+    sink: FrameSink | None = None,
 ) -> Motion:
     """Parse the MOTION section starting at byte ``pos`` (just after the MOTION keyword).
 
@@ -79,6 +109,11 @@ def parse_motion(
         ``"Joint Xrotation"`` per channel, for messages.
     lenient : bool
         Accept a ``Frames:`` count that disagrees with the data, with a warning.
+    sink : FrameSink, optional
+        Stream the values to it instead of returning them, when the block is
+        regular and holds exactly ``Frames:`` rows (``Motion.values`` is then
+        None). Otherwise what it was fed is to be dropped: the values come
+        back in ``Motion.values`` as without a sink.
 
     Returns
     -------
@@ -103,6 +138,8 @@ def parse_motion(
         raise src.error(f"Frame Time {show(tok)} s is {1.0 / frame_time:.6g} fps, outside "
                         f"{FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} fps", ft_off)
 
+    if sink is not None and num_channels and _streamed(src.data, pos, num_channels, declared, sink):
+        return Motion(None, tok.decode("ascii", "replace"), frame_time, declared)
     values = _values(src, pos, num_channels, labels, declared)
     found = values.shape[0]
     if found == 0:
@@ -113,7 +150,7 @@ def parse_motion(
             raise src.error(message + " (the reader option lenient=true accepts the data as it is)", frames_off)
         line, column = src.where(frames_off)
         warnings.warn(f"{src.path}:{line}:{column}: {message}; reading {found} frames", UserWarning, stacklevel=4)
-    return Motion(values, tok.decode("ascii", "replace"), frame_time)
+    return Motion(values, tok.decode("ascii", "replace"), frame_time, found)
 
 
 def _values(src: Source, pos: int, C: int, labels: Sequence[str], declared: int = 0) -> NDArray[np.float64]:
@@ -139,19 +176,20 @@ def _loadtxt(text: bytes) -> NDArray[np.float64]:
         return np.loadtxt(io.BytesIO(text), dtype=np.float64, comments=None, ndmin=2)
 
 
-def _chunked(data: bytes, pos: int, C: int, declared: int) -> NDArray[np.float64] | None:
-    """The block parsed chunk by chunk into one preallocated ``(F, C)`` array; None when it is not regular.
+def _capacity(data: bytes, pos: int, C: int, declared: int) -> int:
+    """Rows to allocate for ``declared`` frames: each value takes at least two bytes (a digit and a
+    separator), which caps a wild ``Frames:`` count."""
+    return max(0, min(declared, (len(data) - pos) // (2 * C) + 1))
+
+
+def _chunks(data: bytes, pos: int, C: int) -> Iterator[NDArray[np.float64] | None]:
+    """The block's values, ``(n, C)`` per chunk of whole lines; a final None when it is not regular.
 
     Regular means: every chunk parses, every non-blank line holds exactly ``C``
-    values, and every value is within ``+-MAX_VALUE`` (so finite). Anything else
-    returns None without raising, for :func:`_whole_block` to report or accept.
+    values, and every value is within ``+-MAX_VALUE`` (so finite). Blank chunks
+    yield nothing.
     """
     end = len(data)
-    # Each value takes at least two bytes (a digit and a separator): this caps a wild Frames: count.
-    capacity = max(0, min(declared, (end - pos) // (2 * C) + 1))
-    out = np.empty((capacity, C))
-    extra: list[NDArray[np.float64]] = []  # frames beyond the declared count (a lenient read)
-    rows = 0
     while pos < end:
         stop = data.rfind(b"\n", pos, pos + CHUNK_BYTES) + 1 if pos + CHUNK_BYTES < end else end
         if stop <= pos:  # one line longer than a chunk: take it whole
@@ -159,11 +197,30 @@ def _chunked(data: bytes, pos: int, C: int, declared: int) -> NDArray[np.float64
         try:
             chunk = _loadtxt(data[pos:stop])
         except ValueError:
-            return None
+            yield None
+            return
         pos = stop
         if chunk.size == 0:
             continue
-        if chunk.shape[1] != C or not (np.abs(chunk) <= MAX_VALUE).all():  # also catches NaN and inf
+        # max/min rather than abs: no temporary; NaN fails both comparisons, inf the bound
+        if chunk.shape[1] != C or not (chunk.max() <= MAX_VALUE and chunk.min() >= -MAX_VALUE):
+            yield None
+            return
+        yield chunk
+
+
+def _chunked(data: bytes, pos: int, C: int, declared: int) -> NDArray[np.float64] | None:
+    """The block parsed chunk by chunk into one preallocated ``(F, C)`` array; None when it is not regular.
+
+    See :func:`_chunks`. Anything irregular returns None without raising, for
+    :func:`_whole_block` to report or accept.
+    """
+    capacity = _capacity(data, pos, C, declared)
+    out = np.empty((capacity, C))
+    extra: list[NDArray[np.float64]] = []  # frames beyond the declared count (a lenient read)
+    rows = 0
+    for chunk in _chunks(data, pos, C):
+        if chunk is None:
             return None
         room = min(len(chunk), capacity - rows)
         out[rows : rows + room] = chunk[:room]
@@ -173,6 +230,19 @@ def _chunked(data: bytes, pos: int, C: int, declared: int) -> NDArray[np.float64
     if extra:
         return np.concatenate([out, *extra])
     return out if rows == capacity else out[:rows].copy()
+
+
+def _streamed(data: bytes, pos: int, C: int, declared: int, sink: FrameSink) -> bool:
+    """Feed the block to ``sink``; True when it was regular and held exactly ``declared`` (> 0) rows."""
+    if declared == 0 or _capacity(data, pos, C, declared) < declared or not sink.begin(declared):
+        return False
+    rows = 0
+    for chunk in _chunks(data, pos, C):
+        if chunk is None or rows + len(chunk) > declared:
+            return False
+        sink.feed(chunk)
+        rows += len(chunk)
+    return rows == declared
 
 
 def _whole_block(src: Source, pos: int, C: int, labels: Sequence[str]) -> NDArray[np.float64]:

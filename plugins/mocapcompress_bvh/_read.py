@@ -122,11 +122,14 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     end = motion_offset(data)
     h = parse_hierarchy(src, end)
     labels = [f"{h.names[j]} {c}" for j in range(len(h.names)) for c in h.channels[j]]
-    motion = parse_motion(src, end, h.num_channels, labels, lenient=lenient)
-    too_large = timeline_too_large(motion.values.shape[0], len(h.names))
+    frames = _Frames(h)  # the clip's arrays, filled chunk by chunk as the motion block is parsed
+    motion = parse_motion(src, end, h.num_channels, labels, lenient=lenient, sink=frames)
+    del src, data  # the text is done with: the Clip's checks below run without it in memory
+    too_large = timeline_too_large(motion.num_frames, len(h.names))
     if too_large is not None:
         raise FormatError(too_large, path)
-    clip = _build_clip(h, motion.values, snap_fps(motion.frame_time), motion.frame_time_text)
+    clip = _build_clip(h, motion.values, snap_fps(motion.frame_time), motion.frame_time_text,
+                       frames if motion.values is None else None)
 
     side = Path(keys) if keys else _sidecar.sidecar_path(path)
     present = False
@@ -231,43 +234,100 @@ def _as_slice(index: list[int]) -> slice | list[int]:
     return index
 
 
-def _build_clip(h: Hierarchy, values: NDArray[np.float64], fps: float, frame_time: str) -> Clip:
-    """Turn the parsed hierarchy and ``values (F, C)`` into local rotations and translations."""
-    J = len(h.names)
-    F = values.shape[0]
-    offsets = h.offsets_array()
-    skeleton = Skeleton(tuple(h.names), np.array(h.parents), offsets, is_end=np.array(h.is_end))
-    rotations = np.empty((F, J, 4))
-    translations = np.empty((F, J, 3))
-    translations[:] = offsets
-    orders = [rotation_order(ch) for ch in h.channels]
-    # Only joints without rotation channels need the identity: the others are all written below.
-    still = [j for j, o in enumerate(orders) if not o]
-    rotations[:, still] = rot.IDENTITY
-    # Joints sharing an order (and three rotation channels) go through scipy in one call.
-    groups: dict[str, list[tuple[int, list[int]]]] = defaultdict(list)
-    for j, channels in enumerate(h.channels):
-        base = h.columns[j]
-        rot_cols = [base + i for i, c in enumerate(channels) if c.endswith("rotation")]
-        for i, c in enumerate(channels):
-            if c.endswith("position"):
-                translations[:, j, "XYZ".index(c[0])] = values[:, base + i]
-        if len(rot_cols) == 3:
-            groups[orders[j]].append((j, rot_cols))
-        elif rot_cols:
-            angles = np.zeros((F, 3))
-            angles[:, : len(rot_cols)] = values[:, rot_cols]
-            rotations[:, j] = euler_to_quat(angles, orders[j])
-    for order, members in groups.items():
-        joints = _as_slice([j for j, _ in members])
-        cols = _as_slice([c for _, cs in members for c in cs])  # 3 n columns, joint-major
-        n = len(members)
-        for b in range(0, F, BLOCK):  # blocks of frames, each vectorised over frames and joints
-            block = values[b : b + BLOCK, cols].reshape(-1, n, 3)
-            rotations[b : b + BLOCK, joints] = euler_to_quat(block, order)
+class _Frames:
+    """The clip's rotations and translations, filled from the motion block's rows in order.
+
+    Rows are converted in blocks of :data:`BLOCK` frames per group of joints
+    sharing a rotation order, at the same block boundaries however the rows
+    arrive (a remainder waits for the next rows): the angle reduction in
+    :func:`euler_to_quat` is decided per block, and this keeps every bit of
+    the result, signed zeros included, the same as converting the whole block
+    at once. Also a :class:`~._motion.FrameSink`.
+    """
+
+    def __init__(self, h: Hierarchy) -> None:
+        self.h = h
+        self.orders = [rotation_order(ch) for ch in h.channels]
+        self.positions: list[tuple[int, int, int]] = []  # (joint, axis, column)
+        self.partial: list[tuple[int, list[int]]] = []  # joints with one or two rotation channels
+        groups: dict[str, list[tuple[int, list[int]]]] = defaultdict(list)
+        for j, channels in enumerate(h.channels):
+            base = h.columns[j]
+            rot_cols = [base + i for i, c in enumerate(channels) if c.endswith("rotation")]
+            self.positions += [(j, "XYZ".index(c[0]), base + i) for i, c in enumerate(channels)
+                               if c.endswith("position")]
+            if len(rot_cols) == 3:
+                groups[self.orders[j]].append((j, rot_cols))
+            elif rot_cols:
+                self.partial.append((j, rot_cols))
+        # Joints sharing an order (and three rotation channels) are converted together.
+        self.groups = [(order, _as_slice([j for j, _ in members]), _as_slice([c for _, cs in members for c in cs]),
+                        len(members)) for order, members in groups.items()]
+        self.rows = 0
+        self.carry: NDArray[np.float64] | None = None
+
+    def begin(self, frames: int) -> bool:
+        """Allocate for ``frames`` rows; False (nothing streamed) when the timeline is too large to hold,
+        or a joint has one or two rotation channels (those are converted over all frames at once)."""
+        if self.partial or timeline_too_large(frames, len(self.h.names)) is not None:
+            return False
+        self.allocate(frames)
+        return True
+
+    def allocate(self, frames: int) -> None:
+        J = len(self.h.names)
+        self.rotations = np.empty((frames, J, 4))
+        self.translations = np.empty((frames, J, 3))
+        self.translations[:] = self.h.offsets_array()
+        # Only joints without rotation channels need the identity: the others are all written.
+        self.rotations[:, [j for j, o in enumerate(self.orders) if not o]] = rot.IDENTITY
+        self.rows, self.carry = 0, None
+
+    def feed(self, values: NDArray[np.float64]) -> None:
+        """The next rows ``(n, C)``: positions at once, rotations in whole blocks (the rest waits)."""
+        r0, n = self.rows, len(values)
+        for j, axis, col in self.positions:
+            self.translations[r0 : r0 + n, j, axis] = values[:, col]
+        for j, cols in self.partial:  # only fed all frames at once (begin declines streaming)
+            angles = np.zeros((n, 3))
+            angles[:, : len(cols)] = values[:, cols]
+            self.rotations[r0 : r0 + n, j] = euler_to_quat(angles, self.orders[j])
+        self.rows += n
+        if self.carry is not None:
+            values, r0 = np.concatenate([self.carry, values]), r0 - len(self.carry)
+        whole = r0 + (self.rows - r0) // BLOCK * BLOCK  # block boundaries are multiples of BLOCK
+        self._rotate(values[: whole - r0], r0)
+        self.carry = values[whole - r0 :].copy() if whole < self.rows else None
+
+    def finish(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The filled ``rotations (F, J, 4)`` and ``translations (F, J, 3)``."""
+        if self.carry is not None:
+            self._rotate(self.carry, self.rows - len(self.carry))
+            self.carry = None
+        return self.rotations, self.translations
+
+    def _rotate(self, values: NDArray[np.float64], r0: int) -> None:
+        """Rotations of rows ``r0 ...`` from ``values``, which start on a block boundary."""
+        for order, joints, cols, n in self.groups:
+            for b in range(0, len(values), BLOCK):  # blocks of frames, each vectorised over frames and joints
+                block = values[b : b + BLOCK, cols].reshape(-1, n, 3)
+                self.rotations[r0 + b : r0 + b + BLOCK, joints] = euler_to_quat(block, order)
+
+
+def _build_clip(h: Hierarchy, values: NDArray[np.float64] | None, fps: float, frame_time: str,
+                frames: _Frames | None = None) -> Clip:
+    """Turn the parsed hierarchy and ``values (F, C)`` (or ``frames`` streamed by the parse) into a Clip."""
+    if frames is None:
+        if values is None:
+            raise ValueError("_build_clip needs the values or the frames streamed from them")
+        frames = _Frames(h)
+        frames.allocate(values.shape[0])
+        frames.feed(values)
+    rotations, translations = frames.finish()
+    skeleton = Skeleton(tuple(h.names), np.array(h.parents), h.offsets_array(), is_end=np.array(h.is_end))
     metadata = {
         "bvh:channels": tuple(h.channels),
-        "bvh:orders": tuple(orders),
+        "bvh:orders": tuple(frames.orders),
         "bvh:frame_time": frame_time,
     }
     return Clip(skeleton, fps, rotations, translations, metadata=metadata)
