@@ -25,6 +25,11 @@ FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 WALK = FIXTURES / "walk.bvh"
 
 
+@pytest.fixture(autouse=True)
+def stream_everything(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(_read, "STREAM_BYTES", 0)  # the fixtures are small: stream them all the same
+
+
 def _read_both(path: Path, monkeypatch: pytest.MonkeyPatch, lenient: bool = False) -> tuple[Clip, Clip, int]:
     """(streamed clip, plain clip, rows the streamed read fed to its sink while parsing)."""
     fed = 0
@@ -158,6 +163,16 @@ def test_a_joint_with_two_rotation_channels_is_not_streamed(tmp_path: Path, monk
     streamed, plain, fed = _read_both(path, monkeypatch)
     assert fed == 0  # declined: converted over all frames at once, as before
     _same(streamed, plain)
+
+
+@pytest.mark.realdata
+def test_small_blocks_take_the_plain_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(_read, "STREAM_BYTES", 180 * 48 * 8 + 1)  # walk.bvh: 180 frames of 48 values, one byte short
+    streamed, plain, fed = _read_both(WALK, monkeypatch)
+    assert fed == 0
+    _same(streamed, plain)
+    monkeypatch.setattr(_read, "STREAM_BYTES", 180 * 48 * 8)
+    assert _read_both(WALK, monkeypatch)[2] == 180
 
 
 @pytest.mark.realdata

@@ -234,6 +234,13 @@ def _as_slice(index: list[int]) -> slice | list[int]:
     return index
 
 
+#: Stream the motion block (see :class:`_Frames`) when its ``(F, C)`` float64 values would take at
+#: least this much. Above glibc's largest mmap threshold (32 MiB) every such array is fresh pages,
+#: which cost about 2.5 ms per MiB to fault in here; below it the allocator hands back warm memory
+#: and the plain path measured as fast or faster (10,000 frames: 145 ms plain, 160 ms streamed).
+STREAM_BYTES = 32 << 20
+
+
 class _Frames:
     """The clip's rotations and translations, filled from the motion block's rows in order.
 
@@ -267,9 +274,11 @@ class _Frames:
         self.carry: NDArray[np.float64] | None = None
 
     def begin(self, frames: int) -> bool:
-        """Allocate for ``frames`` rows; False (nothing streamed) when the timeline is too large to hold,
-        or a joint has one or two rotation channels (those are converted over all frames at once)."""
-        if self.partial or timeline_too_large(frames, len(self.h.names)) is not None:
+        """Allocate for ``frames`` rows; False (nothing streamed) when the block is small (below
+        :data:`STREAM_BYTES`), the timeline too large to hold, or a joint has one or two rotation
+        channels (those are converted over all frames at once)."""
+        if (frames * self.h.num_channels * 8 < STREAM_BYTES or self.partial
+                or timeline_too_large(frames, len(self.h.names)) is not None):
             return False
         self.allocate(frames)
         return True
@@ -293,11 +302,17 @@ class _Frames:
             angles[:, : len(cols)] = values[:, cols]
             self.rotations[r0 : r0 + n, j] = euler_to_quat(angles, self.orders[j])
         self.rows += n
-        if self.carry is not None:
-            values, r0 = np.concatenate([self.carry, values]), r0 - len(self.carry)
-        whole = r0 + (self.rows - r0) // BLOCK * BLOCK  # block boundaries are multiples of BLOCK
-        self._rotate(values[: whole - r0], r0)
-        self.carry = values[whole - r0 :].copy() if whole < self.rows else None
+        if self.carry is not None:  # complete the waiting block with the first rows (a small copy)
+            need = BLOCK - len(self.carry)
+            head = np.concatenate([self.carry, values[:need]])
+            if len(head) < BLOCK:
+                self.carry = head
+                return
+            self._rotate(head, r0 - len(self.carry))
+            values, r0 = values[need:], r0 + need
+        whole = len(values) // BLOCK * BLOCK  # r0 is on a block boundary: so is r0 + whole
+        self._rotate(values[:whole], r0)
+        self.carry = values[whole:].copy() if whole < len(values) else None
 
     def finish(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The filled ``rotations (F, J, 4)`` and ``translations (F, J, 3)``."""
