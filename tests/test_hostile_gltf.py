@@ -633,3 +633,27 @@ def test_animated_rotations_of_extreme_components_read_as_their_direction(tmp_pa
     import numpy as np
 
     assert np.allclose(np.abs(clip.rotations[0, 1]), [2**-0.5, 0, 0, 2**-0.5])
+
+
+@pytest.mark.parametrize("extras", [{}, {"tool": "x"}])
+def test_a_source_buffers_own_extras_are_kept(tmp_path: Path, extras: Any) -> None:
+    """The digest goes into buffer 0's extras beside what the source had there (an empty object stays one)."""
+    import mocapcompress as mc
+    from mocapcompress_gltf._container import BIN_DIGEST
+
+    doc, _ = _doc()
+    doc["buffers"][0]["extras"] = extras
+    src = tmp_path / "m" / "src.gltf"
+    src.parent.mkdir()
+    src.write_text(json.dumps(doc))
+    clip = conversion.read(src)
+    for name in ("out.glb", "out.gltf"):
+        mc.write(tmp_path / name, clip)
+        raw = (tmp_path / name).read_bytes()
+        out = json.loads(raw[20:20 + int.from_bytes(raw[12:16], "little")] if name.endswith(".glb") else raw)
+        got = out["buffers"][0].get("extras")
+        if name.endswith(".glb"):
+            assert got == extras
+        else:
+            assert {k: v for k, v in got.items() if k != BIN_DIGEST} == extras and len(got[BIN_DIGEST]) == 64
+        assert mc.read(tmp_path / name).skeleton.names == ("hip", "knee")

@@ -1007,16 +1007,22 @@ def _serialise_doc(doc: dict[str, Any], data: bytes, suffix: str, embed: bool,
 
 
 def _set_bin_digest(buf: dict[str, Any], side: bytes | None) -> None:
-    """Put :func:`_bin_digest` of ``side`` into a buffer object's extras (or take an old one out)."""
+    """Put :func:`_bin_digest` of ``side`` into a buffer object's extras (or take an old one out).
+
+    A source's other extras stay as they were (an empty object too); extras that are not an object
+    (a string, say) are kept, and then no digest is recorded rather than the source's value lost.
+    """
     extras = buf.get("extras")
-    if isinstance(extras, dict):
-        extras = {k: v for k, v in extras.items() if k != BIN_DIGEST}
+    if extras is not None and not isinstance(extras, dict):
+        return
+    rest = {k: v for k, v in (extras or {}).items() if k != BIN_DIGEST}
     if side is not None:
-        extras = {**(extras if isinstance(extras, dict) else {}), **_bin_digest(side)}
-    if extras or (extras is not None and not isinstance(extras, dict)):
-        buf["extras"] = extras
-    else:
-        buf.pop("extras", None)
+        buf["extras"] = {**rest, **_bin_digest(side)}
+    elif extras is not None and BIN_DIGEST in extras:
+        if rest:
+            buf["extras"] = rest
+        else:
+            del buf["extras"]
 
 
 def _doc_size(doc: dict[str, Any], length: int, suffix: str, embed: bool, bin_name: str) -> int:
