@@ -27,8 +27,10 @@ downstream can mutate a clip it was handed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from typing import Any
+import copy
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -253,8 +255,8 @@ class Clip:
         return (self.num_frames - 1) / self.fps
 
     def with_metadata(self, **entries: Any) -> Clip:
-        """A copy with ``metadata`` updated by ``entries``."""
-        return replace(self, metadata={**self.metadata, **entries})
+        """A copy with ``metadata`` updated by ``entries`` (the arrays are shared, not checked again)."""
+        return with_metadata(self, entries)
 
     def keyframed(self, keys: ArrayLike, **metadata: Any) -> KeyframedClip:
         """The sparse clip holding this clip's own poses at frame indices ``keys``."""
@@ -369,6 +371,10 @@ class KeyframedClip:
     def num_keys(self) -> int:
         return self.keys.shape[0]
 
+    def with_metadata(self, **entries: Any) -> KeyframedClip:
+        """A copy with ``metadata`` updated by ``entries`` (the arrays are shared, not checked again)."""
+        return with_metadata(self, entries)
+
     @property
     def num_joints(self) -> int:
         return self.skeleton.num_joints
@@ -437,6 +443,21 @@ class KeyframedClip:
             assert self.scale_tangents is not None
             scales = curve(self.scales, self.scale_tangents)
         return Clip(self.skeleton, self.fps, q, translations, scales, dict(self.metadata))
+
+
+C = TypeVar("C", Clip, KeyframedClip)
+
+
+def with_metadata(clip: C, entries: Mapping[str, Any]) -> C:
+    """``clip`` with ``metadata`` updated by ``entries``, without checking its arrays again.
+
+    ``dataclasses.replace`` would run ``__post_init__``: the unit-norm, finiteness and continuity
+    checks over every frame (about 1 s at 200,000 frames), for arrays that are read-only views
+    already checked and shared unchanged. A shallow copy keeps them as they are.
+    """
+    new = copy.copy(clip)
+    object.__setattr__(new, "metadata", {**clip.metadata, **entries})
+    return new
 
 
 def hermite_basis(t: ArrayLike) -> NDArray[np.float64]:

@@ -176,13 +176,12 @@ def settle_unit(clip: Clip | KeyframedClip) -> Clip | KeyframedClip:
     (one of :data:`UNIT_SOURCES`) and ``metadata["unit:how"]`` (a sentence).
     A clip that has a unit keeps it; ``unit:source`` defaults to ``"file"``.
     """
-    from dataclasses import replace
 
     unit = known_unit(clip)
     if unit is not None:
         if clip.metadata.get("unit:source") in UNIT_SOURCES:
             return clip
-        return replace(clip, metadata={**clip.metadata, "unit:source": "file"})
+        return clip.with_metadata(**{"unit:source": "file"})
     with np.errstate(invalid="ignore"):  # a clip with NaN values gets a guess here and its refusal from the writer
         scale, how = guess_unit(clip)
-    return replace(clip, metadata={**clip.metadata, "unit": scale, "unit:source": "guess", "unit:how": how})
+    return clip.with_metadata(**{"unit": scale, "unit:source": "guess", "unit:how": how})

@@ -156,3 +156,17 @@ def test_a_sparse_clip_and_its_dense_playback_agree_on_validity() -> None:
     k = KeyframedClip(clip.skeleton, clip.fps, 12, [0, 5, 11], r, clip.translations[[0, 5, 11]])
     dense = k.sample()
     assert np.allclose(np.linalg.norm(dense.rotations, axis=-1), 1.0, atol=1e-12)
+
+
+def test_with_metadata_shares_the_checked_arrays_and_leaves_the_original_alone():
+    from mocapcompress.testing import make_clip
+
+    clip = make_clip(frames=20)
+    for c in (clip, clip.keyframed([0, 7, 19])):
+        tagged = c.with_metadata(unit=0.01, **{"unit:source": "user"})
+        assert type(tagged) is type(c) and tagged is not c
+        assert tagged.metadata == {**c.metadata, "unit": 0.01, "unit:source": "user"}
+        assert "unit:source" not in c.metadata
+        assert tagged.rotations is c.rotations and not tagged.rotations.flags.writeable
+        tagged.metadata["x"] = 1  # its own dict: the original's metadata is not shared
+        assert "x" not in c.metadata

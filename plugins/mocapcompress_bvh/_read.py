@@ -21,7 +21,6 @@ from __future__ import annotations
 import hashlib
 import re
 from collections import defaultdict
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -113,7 +112,15 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     """
     declared = declared_scene(unit, up, "reader 'bvh'")  # a bad option fails before the file is read
     data = Path(path).read_bytes()
-    digest = hashlib.sha256(data).hexdigest()  # a sidecar names the BVH it was written with
+    side = Path(keys) if keys else _sidecar.sidecar_path(path)
+    present = False
+    if sparse:
+        try:
+            present = side.is_file()
+        except OSError:  # a name the file system cannot hold (a 250-byte BVH name + .keys.json) is no sidecar
+            present = False
+    # A sidecar names the BVH it was written with; without one the hash is not needed (0.2 s at 200k frames).
+    digest = hashlib.sha256(data).hexdigest() if present else ""
     # A BOM is blanked rather than cut so reported columns stay byte columns of the file.
     if data.startswith(_BOM):
         data = b"   " + data[3:]
@@ -131,15 +138,8 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     clip = _build_clip(h, motion.values, snap_fps(motion.frame_time), motion.frame_time_text,
                        frames if motion.values is None else None)
 
-    side = Path(keys) if keys else _sidecar.sidecar_path(path)
-    present = False
-    if sparse:
-        try:
-            present = side.is_file()
-        except OSError:  # a name the file system cannot hold (a 250-byte BVH name + .keys.json) is no sidecar
-            present = False
-        if not present and keys:
-            raise FormatError("sidecar not found (reader option keys=...)", side)
+    if not present and keys and sparse:
+        raise FormatError("sidecar not found (reader option keys=...)", side)
     if not present:
         return _with_scene(clip, {}, declared)
     sc = _sidecar.load(side, clip.num_frames, motion.frame_time, digest, clip.num_joints, bvh_fps=clip.fps)
@@ -169,7 +169,7 @@ def _with_scene(clip: Clip, stored: dict[str, object], declared: dict[str, objec
     if "up_axis" not in meta:
         axis, how = guess_clip_up_axis(clip)
         meta.update({"up_axis": axis, "up_axis:source": "guess", "up_axis:how": how})
-    return replace(clip, metadata=meta)
+    return clip.with_metadata(**meta)
 
 
 def rotation_order(channels: tuple[str, ...]) -> str:
