@@ -177,6 +177,7 @@ class OutputStage:
     def __init__(self) -> None:
         self._staged: dict[Path, Path] = {}
         self._removals: list[Path] = []
+        self._first: set[Path] = set()
 
     def __call__(self, final: str | os.PathLike[str]) -> Path:
         target = Path(final).absolute()
@@ -204,6 +205,16 @@ class OutputStage:
         if target not in self._removals and target not in self._staged:
             self._removals.append(target)
 
+    def first(self, final: str | os.PathLike[str]) -> None:
+        """Move ``final`` into place before every other file at commit time.
+
+        For a file that records the digests of the others (a ``.gltf`` naming its
+        ``.bin``'s SHA-256): a kill between the renames then leaves the new file
+        beside an old side file, which its reader detects, rather than an old
+        file that may carry no digest beside a new side file.
+        """
+        self._first.add(Path(final).absolute())
+
     @property
     def targets(self) -> list[Path]:
         """The final paths staged so far."""
@@ -216,9 +227,11 @@ class OutputStage:
         ----------
         last : path, optional
             The target to move last (the main file, so side files it refers to
-            are already in place when it appears).
+            are already in place when it appears), unless the writer asked for
+            it :meth:`first`.
         """
-        order = sorted(self._staged, key=lambda t: last is not None and t == Path(last).absolute())
+        final = None if last is None else Path(last).absolute()
+        order = sorted(self._staged, key=lambda t: 0 if t in self._first else 2 if t == final else 1)
         removals = [t for t in self._removals if t.exists()]
         for target in [*order, *removals]:
             if target.is_dir():

@@ -86,3 +86,23 @@ def test_a_folder_in_the_way_fails_before_anything_moves(tmp_path: Path) -> None
     stage.discard()
     assert main.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.bvh", "out.keys.json"]
+
+
+def test_a_file_asked_first_is_moved_before_the_main_file_and_the_others(tmp_path, monkeypatch):
+    from mocapcompress import atomic
+
+    moved = []
+    real = atomic.os.replace
+    monkeypatch.setattr(atomic.os, "replace", lambda src, dst: (moved.append(Path(dst).name), real(src, dst)))
+    stage = atomic.OutputStage()
+    for name in ("a.bin", "main.gltf", "z.txt"):
+        stage(tmp_path / name).write_text(name)
+    stage.first(tmp_path / "main.gltf")
+    stage.commit(last=tmp_path / "main.gltf")
+    assert moved[0] == "main.gltf" and sorted(moved) == ["a.bin", "main.gltf", "z.txt"]
+    moved.clear()
+    stage = atomic.OutputStage()
+    for name in ("main.gltf", "a.bin"):
+        stage(tmp_path / name).write_text(name)
+    stage.commit(last=tmp_path / "main.gltf")
+    assert moved == ["a.bin", "main.gltf"]  # without it, the main file goes last

@@ -278,6 +278,9 @@ def test_non_finite_key_values(good_gltf: Path) -> None:
     data = bytearray(side.read_bytes())
     data[offset : offset + 4] = np.float32(np.nan).tobytes()
     side.write_bytes(bytes(data))
+    # As another program would write it: no digest record, so the edited .bin is not refused as a torn pair.
+    del doc["buffers"][0]["extras"]
+    good_gltf.write_text(json.dumps(doc))
     message = r"g\.gltf: animations\[0\]\.channels\[\d+\]: translation output has a non-finite value at element 0"
     with pytest.raises(FormatError, match=message):
         conversion.read(good_gltf)

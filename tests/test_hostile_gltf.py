@@ -657,3 +657,40 @@ def test_a_source_buffers_own_extras_are_kept(tmp_path: Path, extras: Any) -> No
         else:
             assert {k: v for k, v in got.items() if k != BIN_DIGEST} == extras and len(got[BIN_DIGEST]) == 64
         assert mc.read(tmp_path / name).skeleton.names == ("hip", "knee")
+
+
+KILL_BETWEEN_RENAMES = """
+import os, sys
+from mocapcompress import atomic
+import mocapcompress as mc
+
+real, calls = os.replace, []
+def replace_then_die(src, dst):
+    real(src, dst)
+    calls.append(dst)
+    if len(calls) == 1:
+        os._exit(9)  # like kill -9 right after the first rename: no cleanup, no rollback
+atomic.os.replace = replace_then_die
+mc.write(sys.argv[1], mc.read(sys.argv[2]))
+"""
+
+
+def test_a_kill_between_the_renames_leaves_a_pair_the_reader_refuses(tmp_path: Path) -> None:
+    """Over another program's pair (no digest record), the new .gltf lands first: the torn state is detected."""
+    import mocapcompress as mc
+
+    out = tmp_path / "x.gltf"
+    clip = _walk()
+    mc.write(out, clip.keyframed(list(range(0, clip.num_frames - 1, 9)) + [clip.num_frames - 1]))
+    doc = json.loads(out.read_text())
+    del doc["buffers"][0]["extras"]  # as another producer writes it: nothing to check a .bin against
+    out.write_text(json.dumps(doc))
+    old_bin = out.with_suffix(".bin").read_bytes()
+    walk = Path(__file__).resolve().parents[1] / "fixtures" / "walk.bvh"
+    done = subprocess.run([sys.executable, "-c", KILL_BETWEEN_RENAMES, str(out), str(walk)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 9, done.stderr
+    assert out.with_suffix(".bin").read_bytes() == old_bin  # the kill came before the .bin's rename
+    assert "extras" in json.loads(out.read_text())["buffers"][0]  # the new .gltf, with its record
+    with pytest.raises(FormatError, match="is not the buffer file written with this .gltf"):
+        mc.read(out)

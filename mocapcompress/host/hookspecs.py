@@ -106,7 +106,10 @@ class Writer:
     place only once ``write`` has returned, or removes them all if it raised.
     So a failed write never leaves a partial file, and an existing output is
     only ever replaced by a complete one. Content that names a side file
-    (a glTF buffer URI) uses the final name.
+    (a glTF buffer URI) uses the final name. The main file is moved into place
+    last, unless the writer calls ``stage.first(final_path)`` for a file that
+    records the digests of the others (a ``.gltf`` naming its ``.bin``'s
+    SHA-256), so a kill between the renames leaves a pair its reader detects.
 
     ``up_axis`` is the axis the format is up along by definition (glTF:
     ``"Y"``); the host turns every clip to it (rotating the roots, see

@@ -1210,6 +1210,10 @@ def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, uni
         raise MocapError(f"{path}: {exc}") from None
     if side is not None:
         stage(bin_path).write_bytes(side)
+        # The .gltf records the .bin's SHA-256: renamed first, a kill between the two renames leaves a
+        # pair the reader refuses, also where the old .gltf was another program's, with no record.
+        if hasattr(stage, "first"):
+            stage.first(path)
     stage(path).write_bytes(main)
 
 
