@@ -1,8 +1,9 @@
-"""Shared fixtures: the real-data folder and a clean plugin state per test."""
+"""Shared fixtures: the real-data folder, a clean plugin state per test, and Node.js for the glTF client checks."""
 
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ from mocapcompress.host import manager as plugins
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = ROOT / "fixtures"
+JS = Path(__file__).resolve().parent / "js"
 SHARED_DATA = ROOT.parent / "shared" / "data"
 
 
@@ -68,3 +70,15 @@ def _fresh_plugins(monkeypatch: pytest.MonkeyPatch):
     plugins.reset()
     yield
     plugins.reset()
+
+
+@pytest.fixture(scope="session")
+def node() -> str:
+    """The ``node`` executable, with tests/js's glTF-Validator and three.js installed (else the test skips)."""
+    exe = shutil.which("node")
+    if exe is None:
+        pytest.skip("Node.js is not installed: the glTF-Validator and three.js checks need `node` on PATH")
+    for pkg in ("gltf-validator", "three"):
+        if not (JS / "node_modules" / pkg).is_dir():
+            pytest.skip(f"tests/js/node_modules/{pkg} is missing: run `npm ci` in tests/js")
+    return exe

@@ -154,20 +154,9 @@ def test_each_animation_has_fewer_keys(converted: list) -> None:
     print("\n".join(map(str, rows)))
 
 
-def _node() -> str:
-    exe = shutil.which("node")
-    if exe is None:
-        pytest.skip("Node.js is not installed")
-    for pkg in ("gltf-validator", "three"):
-        if not (JS / "node_modules" / pkg).is_dir():
-            pytest.skip(f"tests/js/node_modules/{pkg} is missing: run `npm ci` in tests/js")
-    return exe
-
-
 @pytest.mark.node
 @pytest.mark.realdata
-def test_validator_reports_no_errors(converted: list) -> None:
-    node = _node()
+def test_validator_reports_no_errors(converted: list, node: str) -> None:
     files = [str(dst) for _, dst, _ in converted] + [str(src) for src, _, _ in converted]
     run = subprocess.run([node, str(JS / "validate.mjs"), *files], capture_output=True, text=True, timeout=600,
                          check=False)
@@ -188,8 +177,7 @@ def test_validator_reports_no_errors(converted: list) -> None:
 
 @pytest.mark.node
 @pytest.mark.realdata
-def test_three_plays_every_animation_like_the_input(converted: list, tmp_path: Path) -> None:
-    node = _node()
+def test_three_plays_every_animation_like_the_input(converted: list, tmp_path: Path, node: str) -> None:
     jobs = []
     for i, (src, dst, _) in enumerate(converted):
         names = _names(src)
@@ -305,7 +293,7 @@ def _fox_as_gltf_with_image_file(shared_data: Path, folder: Path) -> Path:
 
 
 @pytest.mark.realdata
-def test_image_files_stay_files_named_from_the_output_folder(shared_data: Path, tmp_path: Path) -> None:
+def test_image_files_stay_files_named_from_the_output_folder(shared_data: Path, tmp_path: Path, node: str) -> None:
     (tmp_path / "src").mkdir()
     (tmp_path / "out" / "deeper").mkdir(parents=True)
     src = _fox_as_gltf_with_image_file(shared_data, tmp_path / "src")
@@ -316,7 +304,6 @@ def test_image_files_stay_files_named_from_the_output_folder(shared_data: Path, 
         assert doc["images"] == [{"uri": uri}], dst
         assert (dst.parent / uri).read_bytes() == (tmp_path / "src" / "fox.png").read_bytes()
         assert [a["name"] for a in doc["animations"]] == ["Survey", "Walk", "Run"]
-    node = _node()
     run = subprocess.run([node, str(JS / "validate.mjs"), str(tmp_path / "out" / "deeper" / "fox.glb")],
                          capture_output=True, text=True, timeout=600, check=False)
     report = json.loads(run.stdout)

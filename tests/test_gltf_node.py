@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 from dataclasses import replace
 from pathlib import Path
@@ -28,17 +27,6 @@ pytest.importorskip("pygltflib")
 
 JS = Path(__file__).resolve().parent / "js"
 CMU = re.compile(r"^\d+_\d+")  # CMU trial names: 05_06.bvh, 02_01_daz.bvh, 16_01_30fps.bvh, ...
-
-
-@pytest.fixture(scope="module")
-def node() -> str:
-    exe = shutil.which("node")
-    if exe is None:
-        pytest.skip("Node.js is not installed: the glTF-Validator and three.js checks need `node` on PATH")
-    for pkg in ("gltf-validator", "three"):
-        if not (JS / "node_modules" / pkg).is_dir():
-            pytest.skip(f"tests/js/node_modules/{pkg} is missing: run `npm ci` in tests/js")
-    return exe
 
 
 def _validate(node: str, files: list[Path]) -> list[dict]:
