@@ -118,14 +118,14 @@ def test_a_nul_byte_is_refused(tmp_path: Path) -> None:
     _refused(_model(tmp_path / "m", "model.bin\u0000x"), "not a file name")
 
 
-def _read_with_timeout(path: Path, seconds: float = 10.0, **options: Any) -> BaseException | None:
-    """Read ``path`` in a thread; fail if it has not finished in ``seconds`` (a blocked open or read)."""
-    outcome: list[BaseException | None] = []
+def _within(seconds: float, action: Any, what: str, fifos: Path) -> Any:
+    """``action()`` in a thread: its result, or the exception it raised; the test fails if it has not
+    finished in ``seconds`` (a blocked open or read of a FIFO under ``fifos``, unblocked before failing)."""
+    outcome: list[Any] = []
 
     def run() -> None:
         try:
-            conversion.read(path, **options)
-            outcome.append(None)
+            outcome.append(action())
         except BaseException as exc:  # noqa: BLE001 - handed to the test
             outcome.append(exc)
 
@@ -134,12 +134,17 @@ def _read_with_timeout(path: Path, seconds: float = 10.0, **options: Any) -> Bas
     thread.join(seconds)
     if thread.is_alive():
         # Unblock the thread (open a writer on every FIFO) so the test process can exit.
-        for fifo in path.parent.parent.rglob("*.bin"):
+        for fifo in fifos.rglob("*"):
             if fifo.is_fifo():
-                fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
-                os.close(fd)
-        pytest.fail(f"reading {path} blocked for more than {seconds} s")
+                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        pytest.fail(f"{what} blocked for more than {seconds} s")
     return outcome[0]
+
+
+def _read_with_timeout(path: Path, seconds: float = 10.0, **options: Any) -> BaseException | None:
+    """Read ``path`` in a thread; fail if it has not finished in ``seconds``. The exception, or None."""
+    result = _within(seconds, lambda: conversion.read(path, **options), f"reading {path}", path.parent.parent)
+    return result if isinstance(result, BaseException) else None
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="os.mkfifo is not available on this platform")
@@ -462,28 +467,16 @@ def _rewrite(clip: Any, out: Path, seconds: float = 20.0) -> list[str]:
 
     import mocapcompress as mc
 
-    outcome: list[Any] = []
+    def write() -> list[str]:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            mc.write(out, clip)
+        return [str(w.message) for w in caught]
 
-    def run() -> None:
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                mc.write(out, clip)
-            outcome.append([str(w.message) for w in caught])
-        except BaseException as exc:  # noqa: BLE001 - handed to the test
-            outcome.append(exc)
-
-    thread = threading.Thread(target=run, daemon=True)
-    thread.start()
-    thread.join(seconds)
-    if thread.is_alive():
-        for fifo in out.parent.parent.rglob("*"):
-            if fifo.is_fifo():
-                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
-        pytest.fail(f"writing {out} blocked for more than {seconds} s")
-    if isinstance(outcome[0], BaseException):
-        raise outcome[0]
-    return list(outcome[0])
+    result = _within(seconds, write, f"writing {out}", out.parent.parent)
+    if isinstance(result, BaseException):
+        raise result
+    return list(result)
 
 
 def _fell_back(out: Path, warned: list[str], reason: str) -> None:
