@@ -202,3 +202,11 @@ def test_an_up_axis_no_format_knows_is_one_error_naming_the_output(tmp_path: Pat
     with pytest.raises(mc.MocapError, match=r"x\.glb: up axis 'X' is not one of Y, Z"):
         mc.write(tmp_path / "x.glb", make_clip(frames=5).with_metadata(up_axis="X"))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_info_names_the_animations_and_the_one_it_describes(takes: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", str(takes)]) == 0
+    out = capsys.readouterr().out
+    assert "animation 'Survey' of 3: 'Survey', 'Walk', 'Run' (choose with -o animation=NAME)" in out
+    assert main(["info", str(takes), "-o", "animation=2"]) == 0
+    assert "animation 'Run' of 3" in capsys.readouterr().out

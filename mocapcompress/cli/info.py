@@ -47,6 +47,17 @@ def _source(meta: dict[str, Any], key: str) -> str:
     return f"{source}: {how}" if how else source
 
 
+def _animations(args: argparse.Namespace) -> list[str]:
+    """The animation names the input's reader lists ([] for a reader that lists none)."""
+    from mocapcompress.host.registry import get_registry
+
+    reader = get_registry().reader_for(args.input, args.from_format).item
+    if reader.animations is None:
+        return []
+    options = {k: v for k, v in reader_options(args).items() if k != "animation" and k in reader.options}
+    return list(reader.animations(args.input, **options))
+
+
 def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Run a parsed ``info`` command; the description goes to ``out``."""
     from mocapcompress import conversion
@@ -62,6 +73,11 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     joints = int((~clip.skeleton.is_end).sum())
     ends = clip.skeleton.num_joints - joints
     print(f"file      {args.input}", file=out)
+    names = _animations(args)
+    if len(names) > 1:  # the lines below describe the one read: the first, or the one -o animation= chose
+        chosen = clip.metadata.get("animation", names[0])
+        listed = ", ".join(repr(n) for n in names)
+        print(f"animation {chosen!r} of {len(names)}: {listed} (choose with -o animation=NAME)", file=out)
     print(f"frames    {frames} at {clip.fps:.6g} fps ({duration:.3f} s)", file=out)
     if isinstance(clip, KeyframedClip):
         print(f"keys      {clip.num_keys} ({100 * clip.num_keys / frames:.2f}% of frames)", file=out)
