@@ -210,3 +210,10 @@ def test_info_names_the_animations_and_the_one_it_describes(takes: Path, capsys:
     assert "animation 'Survey' of 3: 'Survey', 'Walk', 'Run' (choose with -o animation=NAME)" in out
     assert main(["info", str(takes), "-o", "animation=2"]) == 0
     assert "animation 'Run' of 3" in capsys.readouterr().out
+
+
+def test_verbose_convert_says_what_became_of_each_animation(takes: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["convert", "-v", str(takes), str(takes.with_suffix(".many"))]) == 0
+    err = capsys.readouterr().err
+    for name in ("Survey", "Walk", "Run"):
+        assert f"animation {name!r}: compressed with saliency: " in err

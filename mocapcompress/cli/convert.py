@@ -245,13 +245,15 @@ def _tell(args: argparse.Namespace, err: TextIO, done: Conversion, seconds: floa
     for path in done.inputs[1:]:
         detail(args, err, f"also read {path}")
     compressing = None
-    if done.stats is None:
-        detail(args, err, "kept the input's own keys (a sparse input, no --method or budget given)")
-    else:
-        s = done.stats
-        compressing = s.seconds  # filled in only where the pipeline times the selection
-        took = "" if compressing is None else f" in {compressing:.3f} s"
-        detail(args, err, f"compressed with {s.method}: {s.num_keys} of {s.num_frames} frames kept{took}")
+    for name, s in done.animations or (("", done.stats),):
+        what = f"animation {name!r}: " if name else ""
+        if s is None:
+            detail(args, err, f"{what}kept the input's own keys (a key selection, no --method or budget given)")
+            continue
+        if s.seconds is not None:  # filled in only where the pipeline times the selection
+            compressing = (compressing or 0.0) + s.seconds
+        took = "" if s.seconds is None else f" in {s.seconds:.3f} s"
+        detail(args, err, f"{what}compressed with {s.method}: {s.num_keys} of {s.num_frames} frames kept{took}")
     if done.outputs:
         detail(args, err, f"wrote {done.outputs[0]} with writer {writer.item.name!r} (plugin {writer.plugin})")
     for path in done.outputs[1:]:
