@@ -1,6 +1,7 @@
 """Speed of the command line and of reading and converting long BVH captures, each as a ratio in one run.
 
     python benchmarks/bench_speed.py [--repeats 5] [--frames 200000] [--rows help,convert,read,large]
+                                     [--large-repeats N]
 
 Every row is a side-by-side ratio measured in the same run (best of REPEATS
 wall-clock runs of each side), so the machine's speed and load cancel out as
@@ -17,6 +18,15 @@ far as they can:
 - ``memory``: the peak RSS of that conversion (``wait4``'s ``ru_maxrss`` of the child) against the
   clip's float64 rotation + translation arrays, F * J * (4 + 3) * 8 bytes.
 
+BIG is written by a child process, and ``np.loadtxt`` of it runs in a child too (timed inside it,
+alternating with the conversions), so this process never holds anything of BIG's size: a child's
+``ru_maxrss`` starts at its parent's high-water mark (the exec after ``vfork`` records the shared
+memory's peak), which would otherwise be reported as the conversion's. The ``large`` rows run
+before the ``read`` row for the same reason, and the table prints this process's own peak at the
+time. The conversion child times its read, compression and write (``conversion._read_with``,
+``compress`` and ``_write`` wrapped) and the table gives that split; ``--large-repeats`` sets how
+many conversions (default ``--repeats``; one takes minutes).
+
 Prints a Markdown table with the targets of the speed issue.
 
 ``--baseline TREE`` also runs the ``help``, ``convert`` and ``read`` rows (and ``compress``: a warm
@@ -32,7 +42,9 @@ from __future__ import annotations
 
 import argparse
 import io
+import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -127,6 +139,56 @@ def loadtxt(block: bytes) -> np.ndarray:
     return np.loadtxt(io.BytesIO(block), comments=None, ndmin=2)
 
 
+#: Write a dense FRAMES-frame BVH on the 31-joint skeleton (in a child: the parent stays small); prints J.
+_GENERATE = """
+import sys
+import mocapcompress as mc
+from mocapcompress.testing import make_clip, make_skeleton
+sk = make_skeleton(chain=6, branches=5)
+mc.write(sys.argv[1], make_clip(frames=int(sys.argv[2]), fps=120.0, skeleton=sk), dense=True)
+print(sk.num_joints)
+"""
+
+#: ``np.loadtxt`` of a BVH's motion block in a fresh process, timed inside it (the file read excluded).
+_LOADTXT = """
+import io, sys, time
+import numpy as np
+data = open(sys.argv[1], "rb").read()
+at = data.lower().index(b"frame time")
+block = io.BytesIO(data[data.index(b"\\n", at) + 1:])
+del data
+start = time.perf_counter()
+np.loadtxt(block, comments=None, ndmin=2)
+print(time.perf_counter() - start)
+"""
+
+#: The console script's ``main`` with the conversion's read, compression and write timed; the seconds
+#: of each go to the JSON file argv[1] (wrapping three calls costs nothing measurable).
+_TIMED_CLI = """
+import json, sys, time
+from mocapcompress import conversion
+from mocapcompress.cli import main
+spent = {}
+def timed(name, fn):
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            spent[name] = spent.get(name, 0.0) + time.perf_counter() - start
+    return wrapper
+conversion._read_with = timed("read", conversion._read_with)
+conversion.compress = timed("compress", conversion.compress)
+conversion._write = timed("write", conversion._write)
+out = sys.argv[1]
+sys.argv = ["mocapcompress", *sys.argv[2:]]
+code = main()
+with open(out, "w") as fh:
+    json.dump(spent, fh)
+sys.exit(code)
+"""
+
+
 def generated(folder: Path, frames: int) -> tuple[Path, int]:
     """A dense BVH of ``frames`` frames on a 31-joint skeleton; returns it and the clip's joint count."""
     import mocapcompress as mc
@@ -144,6 +206,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--frames", type=int, default=200_000, help="frames of the large file")
     ap.add_argument("--rows", default="help,convert,read,large", help="which rows (large gives memory too)")
     ap.add_argument("--baseline", type=Path, help="another source tree to measure beside this one")
+    ap.add_argument("--large-repeats", type=int, help="conversions of the large file (default: --repeats)")
     args = ap.parse_args(argv)
     rows = args.rows.split(",")
     n = args.repeats
@@ -151,8 +214,11 @@ def main(argv: list[str] | None = None) -> None:
         compare(args.baseline.resolve(), [r for r in rows if r in ("help", "convert", "read", "compress")], n)
         return
     ratios: dict[str, tuple[float, str]] = {}
+    notes: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        if "large" in rows:  # first, while this process is small (see the module docstring)
+            ratios.update(large(folder, args.frames, args.large_repeats or n, notes))
         if "help" in rows or "convert" in rows:
             t_numpy = best(lambda: run(IMPORT_NUMPY, folder), n)
         if "help" in rows:
@@ -171,24 +237,11 @@ def main(argv: list[str] | None = None) -> None:
             t_read = best(lambda: mc.read(path), n)
             t_lt = best(lambda: loadtxt(block), n)
             ratios["read"] = (t_read / t_lt, f"{1e3 * t_read:.1f} ms / {1e3 * t_lt:.1f} ms")
-        if "large" in rows:
-            path, joints = generated(folder, args.frames)
-            block = motion_block(path)
-            t_lt = best(lambda: loadtxt(block), n)
-            del block
-            out = folder / "big.glb"
-            runs = []
-            for _ in range(n):
-                start = time.perf_counter()
-                rss = run(cli("-q", "convert", str(path), str(out)), folder)
-                runs.append((time.perf_counter() - start, rss))
-            t_big = min(t for t, _ in runs)
-            peak = min(r for _, r in runs)
-            arrays = args.frames * joints * (4 + 3) * 8
-            ratios["large"] = (t_big / t_lt, f"{t_big:.2f} s / {t_lt:.2f} s")
-            ratios["memory"] = (peak / arrays, f"{peak / 2**20:.0f} MiB / {arrays / 2**20:.0f} MiB")
+    order = [r for r in ("help", "convert", "read", "large", "memory") if r in ratios]
+    ratios = {r: ratios[r] for r in order}
     load = os.getloadavg()
-    print(f"best of {n}; Python {sys.version.split()[0]}, NumPy {np.__version__}; {os.cpu_count()} cores; "
+    large_n = f" ({args.large_repeats or n} of the large file)" if "large" in rows else ""
+    print(f"best of {n}{large_n}; Python {sys.version.split()[0]}, NumPy {np.__version__}; {os.cpu_count()} cores; "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end\n")
     print("| row | ratio | target | meets | measured |")
     print("|-----|------:|-------:|:-----:|----------|")
@@ -196,6 +249,43 @@ def main(argv: list[str] | None = None) -> None:
         what, target = TARGETS[key]
         print(f"| {what.format(frames=args.frames)} | {ratio:.2f}x | <= {target:g}x | "
               f"{'yes' if ratio <= target else 'no'} | {detail} |")
+    for note in notes:
+        print(f"\n{note}")
+
+
+def large(folder: Path, frames: int, repeats: int, notes: list[str]) -> dict[str, tuple[float, str]]:
+    """The ``large`` and ``memory`` rows: ``repeats`` conversions of a generated ``frames``-frame BVH.
+
+    Each conversion is followed by an ``np.loadtxt`` of the file's motion block, both in fresh
+    children of this (small) process, so load changes hit both sides. Appends the conversion's
+    read / compress / write split and this process's own peak RSS to ``notes``.
+    """
+    path = folder / f"generated_{frames}.bvh"
+    joints = int(subprocess.run([sys.executable, "-c", _GENERATE, str(path), str(frames)], cwd=folder,
+                                check=True, capture_output=True, text=True).stdout)
+    parent = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # what a child's ru_maxrss starts at
+    out, split_file = folder / "big.glb", folder / "split.json"
+    runs: list[tuple[float, int, dict[str, float]]] = []
+    t_lt = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        rss = run([sys.executable, "-c", _TIMED_CLI, str(split_file), "-q", "convert", str(path), str(out)], folder)
+        runs.append((time.perf_counter() - start, rss, json.loads(split_file.read_text())))
+        t_one = float(subprocess.run([sys.executable, "-c", _LOADTXT, str(path)], cwd=folder, check=True,
+                                     capture_output=True, text=True).stdout)
+        t_lt = min(t_lt, t_one)
+        # each pair as it comes, so a run cut short (one conversion can take minutes) still tells something
+        print(f"large run {len(runs)}: convert {runs[-1][0]:.2f} s, peak RSS {rss / 2**20:.0f} MiB, "
+              f"{runs[-1][2]}; np.loadtxt {t_one:.2f} s", file=sys.stderr, flush=True)
+    t_big, _, split = min(runs, key=lambda r: r[0])
+    peak = min(r for _, r, _ in runs)
+    arrays = frames * joints * (4 + 3) * 8
+    notes.append(f"{frames:,}-frame conversion, fastest of {repeats} ({path.stat().st_size / 2**20:.0f} MiB file, "
+                 f"{joints} joints in the clip): " + ", ".join(f"{k} {v:.2f} s" for k, v in split.items())
+                 + "; every run: " + ", ".join(f"{t:.1f} s / {r / 2**20:.0f} MiB" for t, r, _ in runs)
+                 + f"; this process's peak RSS when it spawned them: {parent / 2**20:.0f} MiB")
+    return {"large": (t_big / t_lt, f"{t_big:.2f} s / {t_lt:.2f} s"),
+            "memory": (peak / arrays, f"{peak / 2**20:.0f} MiB / {arrays / 2**20:.0f} MiB")}
 
 
 def compare(baseline: Path, rows: list[str], n: int) -> None:
