@@ -353,11 +353,8 @@ _ONLY_WHEN_SET = frozenset({"rest_pose_dropped", "rest_pose"})
 
 
 def _with_stats(kclip: KeyframedClip, stats: CompressionStats, src: Path) -> KeyframedClip:
-    from dataclasses import replace
-
     # Timings differ run to run, and the sizes are not known until the file is written: leaving them
     # out keeps a conversion byte-for-byte reproducible. Trimming fields are recorded only when asked.
     embedded = {k: v for k, v in stats.as_dict().items()
                 if k not in _NOT_EMBEDDED and not (k in _ONLY_WHEN_SET and v is None)}
-    meta = {**kclip.metadata, "source": str(src.name), "compress:stats": embedded}
-    return replace(kclip, metadata=meta)
+    return kclip.with_metadata(**{"source": str(src.name), "compress:stats": embedded})

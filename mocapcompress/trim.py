@@ -165,7 +165,7 @@ def trim(clip: Clip | KeyframedClip, *, frames: tuple[int, int] | None = None,
     meta.update({"trim:first_frame": start, "trim:last_frame": end, "trim:source_frames": F})
     if isinstance(clip, KeyframedClip):
         if frames is None and start == 0:  # tested, nothing to drop: the keys stay
-            return replace(clip, metadata={**clip.metadata, **meta})
+            return clip.with_metadata(**meta)
         if dense is None:  # only the kept span: a long sparse clip never exists dense at full length
             clip = clip.sample(np.arange(start, end + 1))
             start, end = 0, clip.num_frames - 1

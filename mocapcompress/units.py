@@ -10,6 +10,8 @@ and says so in ``metadata["unit:source"] = "guess"``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import TypeVar
 
 import numpy as np
 
@@ -17,6 +19,7 @@ from mocapcompress.errors import OptionError
 from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.orientation import (
     SAMPLE_FRAMES,
+    guess_clip_up_axis,
     parse_up_axis,
     reference_joints,
     rest_figure,
@@ -25,7 +28,7 @@ from mocapcompress.orientation import (
 )
 
 __all__ = ["HUMAN_HEIGHT_M", "COMMON_UNITS", "UNIT_NAMES", "UNIT_SOURCES", "known_unit", "parse_unit",
-           "declared_scene", "standing_height", "guess_unit", "settle_unit"]
+           "declared_scene", "with_scene", "standing_height", "guess_unit", "settle_unit"]
 
 #: Height assumed for a skeleton whose unit is unknown (an adult human).
 HUMAN_HEIGHT_M = 1.7
@@ -33,6 +36,8 @@ HUMAN_HEIGHT_M = 1.7
 #: Units capture files are commonly in, metres per unit, tried before an exact fit.
 #: "CMU units" is the CMU database's (ASF ``length 0.45``: 1/0.45 inch), which its BVH conversions keep.
 COMMON_UNITS = {"m": 1.0, "cm": 0.01, "in": 0.0254, "mm": 0.001, "CMU units (1/0.45 in)": 0.0254 / 0.45}
+
+C = TypeVar("C", Clip, KeyframedClip)
 
 # A candidate unit is accepted when it makes the figure this tall (metres).
 _PLAUSIBLE = (1.0, 2.5)
@@ -93,6 +98,22 @@ def declared_scene(unit: str, up: str, owner: str) -> dict[str, object]:
             raise OptionError(str(exc)) from None
         meta.update({"up_axis": axis, "up_axis:source": "user", "up_axis:how": f"declared with -o up={axis}"})
     return meta
+
+
+def with_scene(clip: C, *declared: Mapping[str, object]) -> C:
+    """``clip`` with the unit and up axis ``declared`` (later mappings win: a sidecar's record, then the
+    reader's options, :func:`declared_scene`), the up axis guessed from the rest pose as the clip stands
+    it when none declares one; the unit is left to :func:`settle_unit`.
+
+    For readers of formats that store neither (BVH, ASF/AMC).
+    """
+    meta: dict[str, object] = {}
+    for entries in declared:
+        meta.update(entries)
+    if "up_axis" not in meta and "up_axis" not in clip.metadata:
+        axis, how = guess_clip_up_axis(clip)
+        meta.update({"up_axis": axis, "up_axis:source": "guess", "up_axis:how": how})
+    return clip.with_metadata(**meta)
 
 
 def standing_height(clip: Clip | KeyframedClip) -> tuple[float, str]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +10,7 @@ import numpy as np
 from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip
-from mocapcompress.orientation import guess_clip_up_axis
-from mocapcompress.units import declared_scene
+from mocapcompress.units import declared_scene, with_scene
 
 from ._amc import parse_amc
 from ._asf import Asf, parse_asf
@@ -105,7 +103,7 @@ def read_amc(path: str | os.PathLike[str], skeleton: str = "", fps: float = CMU_
         "amc:fully_specified": amc.fully_specified,
         "amc:angle": "deg" if degrees else "rad",
     })
-    return _with_scene(_to_clip(path, asf, amc.values, fps, degrees, meta), declared)
+    return with_scene(_to_clip(path, asf, amc.values, fps, degrees, meta), declared)
 
 
 def read_asf(path: str | os.PathLike[str], fps: float = CMU_FPS, unit: str = "", up: str = "") -> Clip:
@@ -117,16 +115,7 @@ def read_asf(path: str | os.PathLike[str], fps: float = CMU_FPS, unit: str = "",
     values = {"root": np.zeros((1, len(asf.root.order)))}
     values.update({name: np.zeros((1, len(b.dof))) for name, b in asf.bones.items()})
     meta = {**_metadata(asf), "source": path.name}
-    return _with_scene(_to_clip(path, asf, values, fps, asf.degrees, meta), declared)
-
-
-def _with_scene(clip: Clip, declared: dict[str, object]) -> Clip:
-    """``clip`` with the options' unit and up axis, the up axis guessed from the rest pose when not declared."""
-    meta = {**clip.metadata, **declared}
-    if "up_axis" not in meta:
-        axis, how = guess_clip_up_axis(clip)
-        meta.update({"up_axis": axis, "up_axis:source": "guess", "up_axis:how": how})
-    return replace(clip, metadata=meta)
+    return with_scene(_to_clip(path, asf, values, fps, asf.degrees, meta), declared)
 
 
 def _to_clip(path: Path, asf: Asf, *args: object) -> Clip:

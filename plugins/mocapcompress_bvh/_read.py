@@ -30,8 +30,7 @@ from mocapcompress import rotations as rot
 from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
-from mocapcompress.orientation import guess_clip_up_axis
-from mocapcompress.units import declared_scene
+from mocapcompress.units import declared_scene, with_scene
 
 from . import _sidecar
 from ._hierarchy import Hierarchy, Source, parse_hierarchy
@@ -141,9 +140,9 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     if not present and keys and sparse:
         raise FormatError("sidecar not found (reader option keys=...)", side)
     if not present:
-        return _with_scene(clip, {}, declared)
+        return with_scene(clip, declared)
     sc = _sidecar.load(side, clip.num_frames, motion.frame_time, digest, clip.num_joints, bvh_fps=clip.fps)
-    meta = {**_with_scene(clip, sc.scene, declared).metadata, "bvh:sidecar": str(side)}
+    meta = {**with_scene(clip, sc.scene, declared).metadata, "bvh:sidecar": str(side)}
     if sc.method is not None:
         meta["compress:method"] = sc.method
     if sc.stats is not None:
@@ -160,16 +159,6 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
         interpolation=sc.interpolation,
         metadata=meta,
     )
-
-
-def _with_scene(clip: Clip, stored: dict[str, object], declared: dict[str, object]) -> Clip:
-    """``clip`` with its unit and up axis: declared by options, else stored in the sidecar, else the up axis
-    guessed from the rest pose as the clip stands it (the unit is left to the host's guess)."""
-    meta = {**clip.metadata, **stored, **declared}
-    if "up_axis" not in meta:
-        axis, how = guess_clip_up_axis(clip)
-        meta.update({"up_axis": axis, "up_axis:source": "guess", "up_axis:how": how})
-    return clip.with_metadata(**meta)
 
 
 def rotation_order(channels: tuple[str, ...]) -> str:
