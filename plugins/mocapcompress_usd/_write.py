@@ -26,7 +26,6 @@ import os
 import tempfile
 import warnings
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -100,7 +99,7 @@ def write_usd(
         if source_axis not in ("Y", "Z"):
             raise UnsupportedFeatureError(f"the clip's up axis {source_axis!r} cannot be converted to {axis}", path)
         # Convert, not relabel: the roots turn so the figure stands along the stage's up axis.
-        takes = [reorient(replace(t, metadata={**t.metadata, "up_axis": source_axis}), axis) for t in takes]
+        takes = [reorient(t.with_metadata(up_axis=source_axis), axis) for t in takes]
         kclip = takes[0]
     mpu = float(meters_per_unit) or float(kclip.metadata.get("unit") or DEFAULT_METERS_PER_UNIT)
     if not np.isfinite(mpu) or mpu <= 0:
@@ -133,12 +132,16 @@ def _linear(path: Path, kclip: KeyframedClip) -> KeyframedClip:
 
 
 def _export(px: dict[str, Any], usd_stage: Any, out: Path, path: Path, what: str) -> None:
-    """Export the root layer to ``out``, usd-core's diagnostics (a full disk: six lines of C++ messages on
-    stderr) captured into one MocapError naming the final ``path``."""
+    """Export the root layer to ``out`` (see :func:`_usd_call`)."""
+    _usd_call(px, lambda: usd_stage.GetRootLayer().Export(str(out)), out, path, what)
+
+
+def _usd_call(px: dict[str, Any], call: Callable[[], Any], out: Path, path: Path, what: str) -> None:
+    """``call()``, a usd-core write to ``out`` returning success; usd-core's diagnostics (a full disk: six
+    lines of C++ messages on stderr) captured into one MocapError naming the final ``path``."""
     delegate = px["UsdUtils"].CoalescingDiagnosticDelegate()
     try:
-        ok = usd_stage.GetRootLayer().Export(str(out))
-        error = ""
+        ok, error = bool(call()), ""
     except px["Tf"].ErrorException as exc:
         ok, error = False, str(exc)
     notes = [str(d.commentary) for d in delegate.TakeUncoalescedDiagnostics()]
@@ -192,15 +195,8 @@ def _write_usdz(px: dict[str, Any], usd_stage: Any, path: Path, stage: Callable[
     with tempfile.TemporaryDirectory(prefix="mocapcompress-usdz-") as tmp:
         inner = Path(tmp) / (_identifier(px, path.stem) + ".usdc")
         _export(px, usd_stage, inner, path, "write the layer")
-        delegate = px["UsdUtils"].CoalescingDiagnosticDelegate()
-        try:
-            ok, error = px["UsdUtils"].CreateNewUsdzPackage(px["Sdf"].AssetPath(str(inner)), str(out)), ""
-        except px["Tf"].ErrorException as exc:
-            ok, error = False, str(exc)
-        notes = [str(d.commentary) for d in delegate.TakeUncoalescedDiagnostics()]
-        del delegate
-        if not ok:
-            raise MocapError(f"{path}: usd-core could not create the usdz package{_reason(error, notes, out, path)}")
+        _usd_call(px, lambda: px["UsdUtils"].CreateNewUsdzPackage(px["Sdf"].AssetPath(str(inner)), str(out)),
+                  out, path, "create the usdz package")
 
 
 def _identifier(px: dict[str, Any], text: str) -> str:
