@@ -46,9 +46,10 @@ with ``-cc`` for ``meshopt=true``); the ratio ``ours / gltfpack`` for the
 mean and the max error. A size outside the curve is reported, not
 extrapolated.
 
-    python benchmarks/bench_rate_distortion.py [--clips N] [--head] [--results] [--json out.json]
+    python benchmarks/bench_rate_distortion.py [--clips N] [--only A.bvh,B.bvh] [--head] [--results]
+                                               [--json out.json]
 
-``--clips N`` runs the first N clips (default all 27); ``--head`` measures
+``--clips N`` runs the first N clips (default all 27), ``--only`` the named ones; ``--head`` measures
 the committed HEAD (a ``git archive`` put first on PYTHONPATH) instead of the
 working tree, which other engineers may be half-way through editing;
 ``--results`` writes the tables into benchmarks/RESULTS.md (this script's
@@ -341,6 +342,7 @@ def targets(results: dict[str, list[Row]]) -> list[str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", type=int, default=0, help="first N clips only (default: all)")
+    ap.add_argument("--only", default="", help="comma-separated clip names (e.g. 02_01_daz.bvh,01_01.bvh)")
     ap.add_argument("--results", action="store_true", help="write the tables into benchmarks/RESULTS.md")
     ap.add_argument("--json", type=Path, help="also write every row as JSON")
     ap.add_argument("--head", action="store_true", help="measure the committed HEAD, not the working tree")
@@ -351,6 +353,11 @@ def main() -> None:
     print(f"mocapcompress from {Path(mc.__file__).parent} ({code})", flush=True)
 
     clips = cmu_clips()[: args.clips or None]
+    if args.only:
+        wanted = set(args.only.split(","))
+        clips = [c for c in clips if c.name in wanted]
+        if args.results or not clips:
+            sys.exit("--only is for quick looks: it cannot be combined with --results and must name shared clips")
     have = writer_options()
     start = time.perf_counter()
     results: dict[str, list[Row]] = {}

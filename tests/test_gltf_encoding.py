@@ -4,6 +4,7 @@ decoding of every accessor form the specification allows (normalized integers, b
 from __future__ import annotations
 
 import base64
+import dataclasses
 import importlib.util
 import json
 from pathlib import Path
@@ -109,6 +110,45 @@ def test_per_channel_keys_within_tolerance(tmp_path: Path, dense: KeyframedClip)
     depth = 1 + max(_depth(dense.skeleton.parents, j) for j in range(dense.num_joints))
     assert err.max() <= tol * _height(dense) * depth
     assert err.mean() <= tol * _height(dense)
+
+
+def _targets(doc: dict) -> set[tuple[int, str]]:
+    return {(c["target"]["node"], c["target"]["path"]) for c in doc["animations"][0]["channels"]}
+
+
+def test_tracks_within_tolerance_of_the_node_get_no_channel(tmp_path: Path, dense: KeyframedClip) -> None:
+    """A joint that barely moves (far below the channel tolerance) plays from its node's own value, as
+    gltfpack drops it; one that moves past the tolerance keeps its channel; tolerance 0 keeps both."""
+    q = dense.rotations.copy()
+    wobble = np.linspace(0.0, 1e-3, dense.num_keys)[:, None] * [0, 0, 1]  # degrees: far below tolerance
+    q[:, 3] = rot.multiply(q[:1, 3], rot.from_euler(wobble, "XYZ"))
+    swing = np.linspace(0.0, 30.0, dense.num_keys)[:, None] * [0, 0, 1]
+    q[:, 4] = rot.multiply(q[:1, 4], rot.from_euler(swing, "XYZ"))
+    kclip = dataclasses.replace(dense, rotations=q)
+    thin_out, full = tmp_path / "held.glb", tmp_path / "full.glb"
+    conversion.write(thin_out, kclip)
+    conversion.write(full, kclip, channel_tolerance=0)
+    held, every = _targets(_doc(thin_out)), _targets(_doc(full))
+    assert (3, "rotation") in every and (3, "rotation") not in held
+    assert (4, "rotation") in held
+    assert held < every
+    back = conversion.read(thin_out)
+    assert isinstance(back, KeyframedClip)
+    np.testing.assert_array_equal(back.keys, kclip.keys)
+    err = np.linalg.norm(_world(back) - _world(kclip, 0.01), axis=-1)
+    depth = 1 + max(_depth(kclip.skeleton.parents, j) for j in range(kclip.num_joints))
+    assert err.max() <= 1e-3 * _height(kclip) * depth
+
+
+def test_asset_extras_record_compact_stats(tmp_path: Path, sparse: KeyframedClip) -> None:
+    stats = {"method": "saliency", "unit": 0.01, "body_height": 170.123456, "mean_error": 1.23456789,
+             "mean_error_cm": 1.23456789, "mean_error_pct": 0.72571, "num_keys": 7, "worst_joint": "lFoot"}
+    out = tmp_path / "s.glb"
+    conversion.write(out, sparse.with_metadata(**{"compress:stats": stats}))
+    recorded = _doc(out)["asset"]["extras"]["compress:stats"]
+    # the cm and percent forms follow from unit and body height; errors are estimates: 4 digits
+    assert recorded == {"method": "saliency", "unit": 0.01, "body_height": 170.1, "mean_error": 1.235,
+                        "num_keys": 7, "worst_joint": "lFoot"}
 
 
 def _depth(parents: np.ndarray, j: int) -> int:

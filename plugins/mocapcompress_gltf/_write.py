@@ -442,15 +442,17 @@ def _extras(kclip: KeyframedClip, scale: float, how: str, fmt_extra: dict[str, A
     rate, length, keys, unit) and, for several animations, ``mocapcompress:clips`` (one per animation)."""
     meta = kclip.metadata
     out: dict[str, Any] = {}
-    for key in ("source", "compress:method", "compress:stats"):
+    for key in ("source", "compress:method"):
         if key in meta:
             out[key] = meta[key]
+    if "compress:stats" in meta:
+        out["compress:stats"] = compact_stats(meta["compress:stats"])
     out["mocapcompress:clip"] = {
         "fps": kclip.fps,
         "num_frames": kclip.num_frames,
         "keys": kclip.num_keys,
         "metres_per_unit": scale,
-        "unit_from": how,
+        "unit_from": how.split(":", 1)[0],  # the kind of decision; `info` on the source says how
         "source_unit": meta.get("unit"),
     }
     if takes is not None:
@@ -460,6 +462,30 @@ def _extras(kclip: KeyframedClip, scale: float, how: str, fmt_extra: dict[str, A
         ]
     out.update(fmt_extra)
     return json_value(out)
+
+
+#: Significant digits of the statistics ``asset.extras`` records: errors are estimates, not data.
+_STATS_DIGITS = 4
+
+
+def compact_stats(stats: Any) -> Any:
+    """``compress:stats`` as ``asset.extras`` records it: without the fields other fields give (the
+    ``*_cm`` and ``*_pct`` forms of errors, when ``unit`` and ``body_height`` are recorded) and with
+    floats rounded to 4 significant digits; about a third of the full record's 1 KB."""
+    if not isinstance(stats, dict):
+        return stats
+    derivable = isinstance(stats.get("unit"), (int, float)) and isinstance(stats.get("body_height"), (int, float))
+
+    def short(v: Any) -> Any:
+        if isinstance(v, float) and np.isfinite(v) and v != 0.0:
+            return float(f"{v:.{_STATS_DIGITS}g}")
+        return v
+
+    def derived(k: str) -> bool:
+        base = k.removesuffix("_cm").removesuffix("_pct")
+        return derivable and base != k and base in stats
+
+    return {k: short(v) for k, v in stats.items() if not derived(k)}
 
 
 #: Largest magnitude written (metres or scale factors): float32 holds 3.4e38, JSON min/max must stay finite.
@@ -614,24 +640,53 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
             kept[path][:, j] = M[g]
 
 
-def channel_keys(kclip: KeyframedClip, scale: float, tolerance: float, values: dict[str, NDArray[np.float64]],
-                 stored: dict[str, NDArray[np.float64]], joints: dict[str, list[int]],
-                 elem_bytes: dict[str, int]) -> dict[str, NDArray[np.bool_]]:
-    """Per path, which keys each joint's track keeps (K, J) within ``tolerance`` x body height of displacement.
+def track_budgets(kclip: KeyframedClip, scale: float, tolerance: float) -> dict[str, NDArray[np.float64]]:
+    """Per path, each joint's largest track error, shape (J,), in the unit of :func:`_error`.
 
     A rotation error theta of joint j moves its descendants by at most ``2 reach_j sin(theta / 2)``
     (``reach_j``: farthest descendant in the rest pose, at least 5% of body height); a translation
-    error by its length; a scale error ``ds`` by ``|ds| reach_j``. Every pose key stays in some
+    error by its length; a scale error ``ds`` by ``|ds| reach_j``: each budget is the error that
+    moves a point ``tolerance`` x body height.
+    """
+    height = kinematics.body_height(Clip(kclip.skeleton, kclip.fps, kclip.rotations[:1],
+                                         kclip.translations[:1])) * scale
+    tol = tolerance * height
+    lever = np.maximum(reach(kclip, scale), _MIN_REACH * height)
+    return {"rotation": tol / (2 * lever), "translation": np.full(kclip.num_joints, tol), "scale": tol / lever}
+
+
+def held_tracks(values: dict[str, NDArray[np.float64]], held: dict[str, NDArray[np.float64]],
+                budgets: dict[str, NDArray[np.float64]], joints: dict[str, list[int]]) -> dict[str, list[int]]:
+    """Per path, the joints of ``joints`` whose track needs a channel: the others stay within their
+    budget of the value the node shows without one (``held``, shape (J, C), in the clip's joint space)
+    at every key (``values``, shape (K, J, C)).
+
+    gltfpack drops tracks the same way (a constant track equal to the node's own transform); a
+    channel costs about 170 bytes of JSON (channel, sampler, output accessor) before its data,
+    which on a 57-joint figure whose fingers barely move is a tenth of a 4% file.
+    """
+    out: dict[str, list[int]] = {}
+    for path, js in joints.items():
+        if not js:
+            out[path] = []
+            continue
+        idx = np.asarray(js)
+        err = _error(values[path][:, idx], held[path][idx][None], path == "rotation").max(axis=0)
+        out[path] = [j for j, e in zip(js, err) if not e <= budgets[path][j]]
+    return out
+
+
+def channel_keys(kclip: KeyframedClip, scale: float, tolerance: float, values: dict[str, NDArray[np.float64]],
+                 stored: dict[str, NDArray[np.float64]], joints: dict[str, list[int]],
+                 elem_bytes: dict[str, int]) -> dict[str, NDArray[np.bool_]]:
+    """Per path, which keys each joint's track keeps (K, J) within ``tolerance`` x body height of
+    displacement (:func:`track_budgets`). Every pose key stays in some
     track (so the keys read back are the pose keys): a key no track kept goes back into the first
     animated one.
     """
     K, J = kclip.num_keys, kclip.num_joints
     frames = kclip.keys.astype(np.float64)
-    height = kinematics.body_height(Clip(kclip.skeleton, kclip.fps, kclip.rotations[:1],
-                                         kclip.translations[:1])) * scale
-    tol = tolerance * height
-    lever = np.maximum(reach(kclip, scale), _MIN_REACH * height)
-    budgets = {"rotation": tol / (2 * lever), "translation": np.full(J, tol), "scale": tol / lever}
+    budgets = track_budgets(kclip, scale, tolerance)
     out: dict[str, NDArray[np.bool_]] = {}
     for path, ref in values.items():
         only = np.zeros(J, bool)
@@ -807,6 +862,13 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         stored["scale"] = from_node(prefix, "scale", sc32.astype(np.float64))
     kept: dict[str, NDArray[np.bool_] | None] = dict.fromkeys(values)
     if not cubic and channel_tolerance > 0 and not dry:
+        held = {p: from_node(prefix, p, static[p]) for p in values}
+        needed = held_tracks(values, held, track_budgets(kclip, scale, channel_tolerance), joints)
+        for path in joints:
+            forced = set(force.get(path, ()))
+            joints[path] = [j for j in joints[path] if j in forced or j in needed[path]]
+        if need_channel and not any(joints.values()):
+            joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
         elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
         kept.update(channel_keys(kclip, scale, channel_tolerance, values, stored, joints, elem))
     if lead > 0 and not cubic and not dry and kclip.num_keys > 2 and kclip.keys[1] <= lead:
@@ -1048,7 +1110,7 @@ def _fixed_point(make: Any, dense_bytes: int) -> tuple[bytes, bytes | None, int]
     size = 0
     main, side = make({"bytes": 0, "dense_bytes": dense_bytes, "ratio": None})
     for _ in range(_MAX_SIZE_ITERATIONS):
-        main, side = make({"bytes": size, "dense_bytes": dense_bytes, "ratio": dense_bytes / size if size else None})
+        main, side = make({"bytes": size, "dense_bytes": dense_bytes, "ratio": round(dense_bytes / size, 3) if size else None})
         new = len(main) + (len(side) if side is not None else 0)
         if new == size:
             break
