@@ -36,8 +36,9 @@ def _validate(node: str, files: list[Path]) -> list[dict]:
     return [json.loads(line) for line in run.stdout.splitlines()]
 
 
-def _three(node: str, tmp: Path, jobs: list[tuple[Path, np.ndarray]]) -> list[dict]:
-    spec = [{"file": str(f), "times": t.tolist(), "out": str(tmp / f"{f.stem}.three.json")} for f, t in jobs]
+def _three(node: str, tmp: Path, jobs: list[tuple[Path, np.ndarray]], skinned: bool = False) -> list[dict]:
+    spec = [{"file": str(f), "times": t.tolist(), "out": str(tmp / f"{f.stem}.three.json"), "skinned": skinned}
+            for f, t in jobs]
     (tmp / "jobs.json").write_text(json.dumps(spec))
     run = subprocess.run([node, str(JS / "three_sample.mjs"), str(tmp / "jobs.json")], capture_output=True,
                          text=True, timeout=900, check=False)
@@ -128,6 +129,33 @@ def test_three_plays_synthetic_clips(node: str, tmp_path: Path, options: dict) -
         expect = kinematics.world_positions(kclip.sample()) * scale
         height = kinematics.body_height(kclip.sample()) * scale
         _assert_world_like(played, expect, height, 1e-4 if options.get("quantize", True) else 1e-5, name)
+
+
+def test_quantized_figure_mesh_skins_like_the_float_one(node: str, tmp_path: Path) -> None:
+    """KHR_mesh_quantization's dequantization lives in the inverse bind matrices (a skinned mesh's node
+    transform is ignored): three.js must put every skinned vertex where the float32 mesh puts it."""
+    kclip = make_clip(frames=90).keyframed([0, 10, 11, 40, 89])
+    files = {}
+    for name, opts in (("float", {}), ("quantized", {"mesh_quantization": True}), ("meshopt", {"meshopt": True})):
+        files[name] = tmp_path / f"{name}.glb"
+        conversion.write(files[name], kclip, **opts)
+    for report in _validate(node, list(files.values())):
+        _clean(report)
+    doc = json.loads(files["quantized"].read_bytes()[20:20 + int.from_bytes(files["quantized"].read_bytes()[12:16],
+                                                                             "little")])
+    assert doc["extensionsRequired"] == ["KHR_mesh_quantization"]
+    assert doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]["componentType"] == 5123
+    assert files["quantized"].stat().st_size < files["float"].stat().st_size
+    times = np.array([0.0, 0.2, 0.6, (kclip.num_frames - 1) / kclip.fps])
+    played = _three(node, tmp_path, [(f, times) for f in files.values()], skinned=True)
+    ref = np.asarray(played[0]["skinned"])
+    height = kinematics.body_height(kclip.sample()) * kclip.metadata["unit"]
+    assert ref.shape[0] == len(times) and ref.shape[1] > 0
+    for name, p in zip(list(files)[1:], played[1:]):
+        got = np.asarray(p["skinned"])
+        assert got.shape == ref.shape, name
+        err = np.linalg.norm(got - ref, axis=-1).max()
+        assert err <= 1e-4 * height, f"{name}: skinned vertices {err:.3g} m from the float32 mesh's"
 
 
 @pytest.fixture(scope="module")

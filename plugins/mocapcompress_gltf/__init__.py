@@ -27,7 +27,11 @@ WRITER_OPTIONS = {
     ),
     "meshopt": Option(
         bool, False, "compress the buffers with EXT_meshopt_compression (a required extension: players need its "
-        "decoder)"
+        "decoder); the figure mesh is then quantized too"
+    ),
+    "mesh_quantization": Option(
+        bool, False, "figure mesh positions as 16-bit integers (KHR_mesh_quantization, a required extension): "
+        "4 bytes less a vertex"
     ),
 }
 

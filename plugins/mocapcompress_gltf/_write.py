@@ -222,14 +222,22 @@ def _rest_world(kclip: KeyframedClip, scale: float) -> tuple[NDArray[np.float64]
     return rot.to_matrix(world_rot[0]), world_pos[0]
 
 
-def _inverse_bind_matrices(rmat: NDArray[np.float64], pos: NDArray[np.float64]) -> NDArray[np.float32]:
-    """Column-major 4x4 inverses of rigid transforms ``[R | p]``, shape (J, 16), exact last row."""
+def _inverse_bind_matrices(rmat: NDArray[np.float64], pos: NDArray[np.float64],
+                           dequantize: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
+    """Column-major 4x4 inverses of rigid transforms ``[R | p]``, shape (J, 16), exact last row.
+
+    ``dequantize`` (4, 4), the quantized mesh's integer-to-metres transform, is folded in on the
+    right: a skinned mesh's own node transform is ignored (glTF 2.0, skins), so this is where
+    KHR_mesh_quantization's dequantization of a skinned mesh goes.
+    """
     J = rmat.shape[0]
     inv = np.zeros((J, 4, 4))
     rt = np.swapaxes(rmat, 1, 2)
     inv[:, :3, :3] = rt
     inv[:, :3, 3] = -np.einsum("jab,jb->ja", rt, pos)
     inv[:, 3, 3] = 1.0
+    if dequantize is not None:
+        inv = inv @ dequantize
     return np.swapaxes(inv, 1, 2).reshape(J, 16).astype(np.float32)
 
 
@@ -396,9 +404,12 @@ def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, st
         )
 
 
-def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, rmat: NDArray[np.float64], pos: NDArray[np.float64]) -> int:
-    """The figure mesh in the bind pose; returns the mesh index."""
-    lib = blob.lib
+#: KHR_mesh_quantization: integer vertex attributes (a required extension).
+_MESH_QUANTIZATION = "KHR_mesh_quantization"
+
+
+def _figure(kclip: KeyframedClip, pos: NDArray[np.float64]) -> Any:
+    """The figure mesh in the bind pose (:func:`mocapcompress.figure.bone_figure`)."""
     parents = kclip.skeleton.parents
     min_length = max(skeleton_extent(pos) * 5e-3, 1e-6)
     figure = bone_figure(parents, pos, BoneStyle.SLIM, min_length)
@@ -406,8 +417,37 @@ def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, rmat: NDArray[np.flo
         # glTF accessors cannot be empty: a skeleton with no bone long enough gets a marker at its first root.
         root = int(np.nonzero(parents < 0)[0][0])
         figure = octahedron(pos[root], max(min_length, 0.05), root, BoneStyle.SLIM)
-    verts, owners, tris = figure.points.astype(np.float32), figure.joints, figure.triangles
-    V = len(verts)
+    return figure
+
+
+def quantize_positions(points: NDArray[np.float64]) -> tuple[NDArray[np.uint16], NDArray[np.float64]]:
+    """Vertex positions ``(V, 3)`` as unsigned shorts on one grid for all axes, and the (4, 4) matrix
+    taking them back to metres (``p = scale q + origin``): within ``extent / 131070`` of each point
+    (0.013 mm on a 1.7 m figure)."""
+    lo = points.min(axis=0)
+    extent = float((points.max(axis=0) - lo).max())
+    step = extent / 65535.0 if extent > 0 else 1.0
+    q = np.round((points - lo) / step).astype(np.uint16)
+    m = np.diag([step, step, step, 1.0])
+    m[:3, 3] = lo
+    return q, m
+
+
+def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, figure: Any, qpos: NDArray[np.uint16] | None) -> int:
+    """The figure mesh, positions float32 or (KHR_mesh_quantization) ``qpos``, the unsigned shorts
+    of :func:`quantize_positions` (V, 3); returns the mesh index."""
+    lib = blob.lib
+    owners, tris = figure.joints, figure.triangles
+    V = len(figure.points)
+    if qpos is not None:
+        # 6 bytes padded to 8: vertex attribute elements start on 4-byte boundaries
+        pos_bytes = np.zeros((V, 8), np.uint8)
+        pos_bytes[:, :6] = qpos.astype("<u2").view(np.uint8).reshape(V, 6)
+        pos_type, lo, hi = _USHORT, [int(v) for v in qpos.min(axis=0)], [int(v) for v in qpos.max(axis=0)]
+    else:
+        verts = figure.points.astype(np.float32)
+        pos_bytes = verts.astype("<f4").view(np.uint8).reshape(V, 12)
+        pos_type, lo, hi = _FLOAT, _short(verts.min(axis=0)), _short(verts.max(axis=0))
     jtype, jdt = (_UBYTE, np.uint8) if kclip.num_joints <= 256 else (_USHORT, np.uint16)
     joints = np.zeros((V, 4), jdt)
     joints[:, 0] = owners
@@ -418,16 +458,17 @@ def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, rmat: NDArray[np.flo
     itype, idt = (_UBYTE, np.uint8) if small else ((_USHORT, np.uint16) if V <= 65535 else (_UINT, np.uint32))
     # One interleaved vertex view (byteStride set, as glTF requires for shared vertex views): one bufferView
     # (and one meshopt stream) instead of three.
-    rows = np.concatenate([verts.astype("<f4").view(np.uint8).reshape(V, 12),
+    rows = np.concatenate([pos_bytes,
                            joints.astype(joints.dtype.newbyteorder("<")).view(np.uint8).reshape(V, -1),
                            weights], axis=1)
     view, _ = blob.add("vertex", rows)
+    at = pos_bytes.shape[1]
     # None leaves pygltflib's defaults (byteOffset 0, normalized false) out of the JSON
     acc = functools.partial(lib.Accessor, bufferView=view, count=V, type="VEC4", byteOffset=None, normalized=None)
     gltf.accessors += [
-        acc(componentType=_FLOAT, type="VEC3", min=_short(verts.min(axis=0)), max=_short(verts.max(axis=0))),
-        acc(byteOffset=12, componentType=jtype),
-        acc(byteOffset=12 + joints.itemsize * 4, componentType=_UBYTE, normalized=True),
+        acc(componentType=pos_type, type="VEC3", min=lo, max=hi),
+        acc(byteOffset=at, componentType=jtype),
+        acc(byteOffset=at + joints.itemsize * 4, componentType=_UBYTE, normalized=True),
     ]
     p_acc, j_acc, w_acc = range(len(gltf.accessors) - 3, len(gltf.accessors))
     i_acc = blob.accessor("indices", tris.astype(idt).ravel(), itype, tris.size, "SCALAR")
@@ -914,7 +955,8 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
 
 
 def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool = True, quantize: bool = True,
-          channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False, dry: bool = False,
+          channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False,
+          mesh_quantization: bool = False, dry: bool = False,
           extra: dict[str, Any] | None = None, others: tuple[KeyframedClip, ...] = ()
           ) -> tuple[Any, bytes, dict[str, Any]]:
     """The glTF document and its binary buffer for ``kclip`` (and ``others``, one animation each).
@@ -928,6 +970,10 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
         every pose key in every animated track.
     meshopt : bool
         Every buffer view compressed with ``EXT_meshopt_compression`` (a required extension).
+    mesh_quantization : bool
+        The figure's positions as unsigned shorts (``KHR_mesh_quantization``, a required
+        extension; 16 instead of 20 bytes a vertex). Always with ``meshopt``, which a player
+        must support anyway.
     dry : bool
         The same file with every frame a key in every animated track, sizes only (no data): the
         buffer is zeros. For the every-frame size estimate.
@@ -982,10 +1028,13 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     common_root = scene_nodes[0]
 
     rmat, pos = _rest_world(kclip, scale)
-    ibm = blob.accessor("ibm", _inverse_bind_matrices(rmat, pos), _FLOAT, J, "MAT4")
+    figure = _figure(kclip, pos) if mesh else None
+    quantized = mesh and (meshopt or mesh_quantization)
+    qpos, dequant = quantize_positions(figure.points) if quantized else (None, None)
+    ibm = blob.accessor("ibm", _inverse_bind_matrices(rmat, pos, dequant), _FLOAT, J, "MAT4")
     gltf.skins.append(lib.Skin(name="skeleton", joints=list(range(J)), inverseBindMatrices=ibm, skeleton=common_root))
     if mesh:
-        m = _add_mesh(blob, gltf, kclip, rmat, pos)
+        m = _add_mesh(blob, gltf, kclip, figure, qpos)
         gltf.nodes.append(lib.Node(name="figure", mesh=m, skin=0))
         scene_nodes = scene_nodes + [len(gltf.nodes) - 1]
     gltf.scenes.append(lib.Scene(nodes=scene_nodes))
@@ -1007,10 +1056,13 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     gltf.asset.extras = _extras(kclip, scale, how, extra or {}, takes if len(takes) > 1 else None)
     data = blob.finish()
     gltf.buffers.append(lib.Buffer(byteLength=blob.length))
+    required = [_MESH_QUANTIZATION] if quantized else []
     if blob.meshopt:
         gltf.buffers.append(lib.Buffer(byteLength=blob.fallback_length, extensions={_MESHOPT: {"fallback": True}}))
-        gltf.extensionsUsed = [_MESHOPT]
-        gltf.extensionsRequired = [_MESHOPT]
+        required.append(_MESHOPT)
+    if required:
+        gltf.extensionsUsed = list(required)
+        gltf.extensionsRequired = list(required)
     return gltf, data, info
 
 
@@ -1129,6 +1181,7 @@ def encode(
     quantize: bool = True,
     channel_tolerance: float = CHANNEL_TOLERANCE,
     meshopt: bool = False,
+    mesh_quantization: bool = False,
     bin_name: str = "clip.bin",
     others: tuple[KeyframedClip, ...] = (),
     out_path: Path | None = None,
@@ -1173,9 +1226,11 @@ def encode(
             warnings.warn(f"glTF writer: {exc}; writing a new skinned figure with the animation instead of the "
                           "source asset", UserWarning, stacklevel=3)
     build_clip = functools.partial(build, kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize,
-                                   channel_tolerance=channel_tolerance, meshopt=meshopt, others=others)
+                                   channel_tolerance=channel_tolerance, meshopt=meshopt,
+                                   mesh_quantization=mesh_quantization, others=others)
     if size_ratio:
-        dense_bytes = _dense_estimate(kclip, unit_scale, mesh, quantize, suffix, embed, bin_name, others)
+        dense_bytes = _dense_estimate(kclip, unit_scale, mesh, quantize, suffix, embed, bin_name, others,
+                                      mesh_quantization=mesh_quantization)
         # Only asset.extras changes between rounds, so the file is built once (key thinning is the costly part).
         g, d, info = build_clip(extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": dense_bytes, "ratio": None}})
 
@@ -1221,7 +1276,8 @@ def _encode_asset(source: Any, takes: list[KeyframedClip], suffix: str, *, embed
 
 
 def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, quantize: bool, suffix: str,
-                    embed: bool, bin_name: str, others: tuple[KeyframedClip, ...] = ()) -> int:
+                    embed: bool, bin_name: str, others: tuple[KeyframedClip, ...] = (), *,
+                    mesh_quantization: bool = False) -> int:
     """Bytes this writer writes for ``kclip.sample()`` with every frame a key in every animated track.
 
     The same options but no per-channel key removal and no meshopt (whose size is only known by
@@ -1232,7 +1288,7 @@ def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, 
     record itself: tens of bytes).
     """
     g, _, _ = build(kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize, channel_tolerance=0.0, dry=True,
-                    extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}}, others=others)
+                    mesh_quantization=mesh_quantization, extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}}, others=others)
     n = g.buffers[0].byteLength
     if suffix == ".glb":
         # header 12, two chunk headers 8 each, the JSON padded to 4, the buffer (already padded)
@@ -1247,7 +1303,7 @@ def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, 
 
 def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, unit_scale: float | None = None,
           mesh: bool = True, embed: bool = False, size_ratio: bool = True, quantize: bool = True,
-          channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False,
+          channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False, mesh_quantization: bool = False,
           others: tuple[KeyframedClip, ...] = ()) -> None:
     """Write ``kclip`` (and ``others``) as ``.glb`` (binary, one file) or ``.gltf`` (JSON, with ``NAME.bin``
     or embedded); into its source asset when it came from one (see :func:`encode`)."""
@@ -1259,7 +1315,7 @@ def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, uni
     try:
         main, side, _ = encode(kclip, suffix, unit_scale=unit_scale, mesh=mesh, embed=embed, size_ratio=size_ratio,
                                quantize=quantize, channel_tolerance=channel_tolerance, meshopt=meshopt,
-                               bin_name=bin_path.name, others=others, out_path=path)
+                               mesh_quantization=mesh_quantization, bin_name=bin_path.name, others=others, out_path=path)
     except FormatError as exc:
         if exc.path is not None:
             raise

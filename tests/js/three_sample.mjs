@@ -6,6 +6,8 @@
 //   each out:  {"joints": [node index per skin joint], "names": [...], "duration": seconds,
 //               "rotations": [time][joint][x, y, z, w], "translations": [time][joint][x, y, z],
 //               "world": [time][joint][x, y, z]}
+//   with "skinned": true in a job, also "skinned": [time][vertex][x, y, z], the first skinned mesh's
+//   vertices in world space as three.js skins them (SkinnedMesh.getVertexPosition)
 import { readFile, writeFile } from "node:fs/promises";
 import * as THREE from "three";
 import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
@@ -21,7 +23,7 @@ globalThis.ProgressEvent ??= class ProgressEvent extends Event {
   }
 };
 
-async function sample(file, times) {
+async function sample(file, times, skinned) {
   const bytes = await readFile(file);
   const buffer = bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength);
   const gltf = await new Promise((resolve, reject) => new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parse(buffer, "", resolve, reject));
@@ -39,18 +41,33 @@ async function sample(file, times) {
   const rotations = [];
   const translations = [];
   const world = [];
+  const vertices = [];
   const p = new THREE.Vector3();
+  let mesh = null;
+  gltf.scene.traverse((o) => { if (!mesh && o.isSkinnedMesh) mesh = o; });
   for (const t of times) {
     mixer.setTime(t);
     gltf.scene.updateMatrixWorld(true);
     rotations.push(objects.map((o) => [o.quaternion.x, o.quaternion.y, o.quaternion.z, o.quaternion.w]));
     translations.push(objects.map((o) => [o.position.x, o.position.y, o.position.z]));
     world.push(objects.map((o) => p.setFromMatrixPosition(o.matrixWorld).toArray()));
+    if (skinned && mesh) {
+      mesh.skeleton.update();
+      const n = mesh.geometry.attributes.position.count;
+      const row = [];
+      for (let i = 0; i < n; i++) {
+        mesh.getVertexPosition(i, p); // a SkinnedMesh's applies the bone transform
+        row.push(p.applyMatrix4(mesh.matrixWorld).toArray());
+      }
+      vertices.push(row);
+    }
   }
-  return { joints: jointNodes, names: objects.map((o) => o.name), duration: clip.duration, rotations, translations, world };
+  const out = { joints: jointNodes, names: objects.map((o) => o.name), duration: clip.duration, rotations, translations, world };
+  if (skinned) out.skinned = vertices;
+  return out;
 }
 
 const jobs = JSON.parse(await readFile(process.argv[2], "utf8"));
 for (const job of jobs) {
-  await writeFile(job.out, JSON.stringify(await sample(job.file, job.times)));
+  await writeFile(job.out, JSON.stringify(await sample(job.file, job.times, job.skinned === true)));
 }
