@@ -19,7 +19,8 @@ For every 120 fps CMU clip (``cmu_clips()``; 16_01_30fps.bvh is the one
   ``-af 60`` are added to the curve only to widen it: they add segments
   beyond its 5 and 30 Hz ends and change no interpolated value inside.
 - **ours**: the default conversion, and (where the writer has the option)
-  ``-o quantize=false``, ``-o meshopt=true``, plus the compressor options
+  ``-o quantize=false``, ``-o mesh_quantization=true`` (the figure quantised as gltfpack's is,
+  a required extension), ``-o meshopt=true`` (which quantises the figure too), plus the compressor options
   ``interpolation=cubic`` and ``fit=true``. Every file is written as
   ``mocapcompress convert`` writes it (:func:`mocapcompress.convert`), mesh and
   asset extras included, as is gltfpack's (it keeps the mesh, quantised).
@@ -111,6 +112,7 @@ class Ours:
 OURS = (
     Ours("default"),
     Ours("quantize=false", write={"quantize": False}),
+    Ours("mesh_quantization=true", write={"mesh_quantization": True}),
     Ours("meshopt=true", write={"meshopt": True}, against="gltfpack -cc"),
     Ours("interpolation=cubic", compress={"interpolation": "cubic"}),
     Ours("fit=true", compress={"fit": True}),
@@ -311,8 +313,11 @@ def summary_table(results: dict[str, list[Row]]) -> str:
 def targets(results: dict[str, list[Row]]) -> list[str]:
     """Whether the issue's targets are met, on every clip."""
     out = []
-    for label, mean_t, max_t in (("default", 0.5, 1.0), ("meshopt=true", 0.5, None)):
-        rows = [next(r for r in rs if r.label == label) for rs in results.values()]
+    for label, mean_t, max_t in (("default", 0.5, 1.0), ("meshopt=true", 0.5, None),
+                                 ("mesh_quantization=true", 0.5, 1.0)):
+        rows = [r for rs in results.values() for r in rs if r.label == label]
+        if not rows:
+            continue
         if not any(r.bytes for r in rows):
             out.append(f"- `{label}`: not measured (writer option missing)")
             continue
@@ -324,6 +329,9 @@ def targets(results: dict[str, list[Row]]) -> list[str]:
             met = len(ok_mean) == len(ok_max) == len(rows)
         else:
             met = len(ok_mean) == len(rows)
+        if label == "mesh_quantization=true":  # for comparison: the default's target, with gltfpack's extension
+            out.append(line + " (for comparison, not a target: KHR_mesh_quantization is a required extension)")
+            continue
         out.append(line + (" -- **met**" if met else " -- **missed**"))
     pairs = [(next(r for r in rs if r.label == "default"), next(r for r in rs if r.label == "fit=true"))
              for rs in results.values()]

@@ -187,7 +187,8 @@ def test_meshopt_layout_and_round_trip(tmp_path: Path, dense: KeyframedClip, suf
     conversion.write(out, dense, meshopt=True)
     conversion.write(plain, dense)
     doc = _doc(out)
-    assert doc["extensionsUsed"] == doc["extensionsRequired"] == ["EXT_meshopt_compression"]
+    # the figure is quantized too: a player that decodes meshopt must read KHR_mesh_quantization anyway
+    assert doc["extensionsUsed"] == doc["extensionsRequired"] == ["KHR_mesh_quantization", "EXT_meshopt_compression"]
     main, fallback = doc["buffers"]
     assert "uri" not in fallback and fallback["extensions"] == {"EXT_meshopt_compression": {"fallback": True}}
     assert ("uri" in main) == (suffix == ".gltf")

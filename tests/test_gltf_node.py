@@ -92,7 +92,8 @@ def test_validator_on_synthetic_clips(node: str, tmp_path: Path) -> None:
     files = []
     for name, kclip in _synthetic():
         for suffix, opts in ((".glb", {}), (".gltf", {}), ("_embed.gltf", {"embed": True}), ("_nomesh.glb", {"mesh": False}),
-                             ("_float.glb", {"quantize": False}), ("_meshopt.glb", {"meshopt": True}),
+                             ("_float.glb", {"quantize": False}), ("_meshq.glb", {"mesh_quantization": True}),
+                             ("_meshopt.glb", {"meshopt": True}),
                              ("_meshopt.gltf", {"meshopt": True})):
             f = tmp_path / f"{name}{suffix}"
             conversion.write(f, kclip, **opts)
@@ -109,7 +110,8 @@ def test_validator_on_synthetic_clips(node: str, tmp_path: Path) -> None:
         if "_meshopt" in rep["file"]:
             # The validator does not know EXT_meshopt_compression, so it cannot see buffer 0 (the compressed
             # data) used: two infos, no warning.
-            expected = [("UNSUPPORTED_EXTENSION", "/extensionsUsed/0"), ("UNUSED_OBJECT", "/buffers/0")]
+            # (KHR_mesh_quantization, which comes with it, is known: extensionsUsed/0).
+            expected = [("UNSUPPORTED_EXTENSION", "/extensionsUsed/1"), ("UNUSED_OBJECT", "/buffers/0")]
         assert [(m["code"], m["pointer"]) for m in rep["messages"]] == expected, rep["file"]
 
 

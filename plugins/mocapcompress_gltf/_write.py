@@ -205,13 +205,26 @@ class _Blob:
 
     @staticmethod
     def quaternion_filter(values: NDArray[np.float64]) -> NDArray[np.int16]:
-        """Unit quaternions ``(..., 4)`` as the meshopt QUATERNION filter (16 bits) stores them, shape (n, 4).
+        """Unit quaternions ``(..., 4)`` as the meshopt QUATERNION filter stores them
+        (:data:`MESHOPT_ROTATION_BITS`), shape (n, 4).
 
         The rows are the filter's encoding (decoders turn them into normalized shorts), which the
         attribute codec then compresses.
         """
-        rows = _meshopt().encode_filter_quat(np.asarray(values, np.float32).reshape(-1, 4), 8, 16)
+        rows = _meshopt().encode_filter_quat(np.asarray(values, np.float32).reshape(-1, 4), 8,
+                                             MESHOPT_ROTATION_BITS)
         return np.ascontiguousarray(rows).view(np.int16).reshape(-1, 4)
+
+    @staticmethod
+    def quaternion_filter_decoded(values: NDArray[np.float64]) -> NDArray[np.float64]:
+        """What a player gets back from :meth:`quaternion_filter` of ``values`` (..., 4): the decoder's
+        normalized shorts through glTF's decoding, same shape (the filter may flip a sign)."""
+        mo = _meshopt()
+        rows = _Blob.quaternion_filter(values)
+        packed = mo.encode_gltf_buffer(rows.view(np.uint8).reshape(len(rows), 8), "ATTRIBUTES")
+        back = mo.decode_gltf_buffer(packed, len(rows), 8, "ATTRIBUTES", "QUATERNION")
+        shorts = np.ascontiguousarray(back).view("<i2").reshape(values.shape)
+        return dequantize(shorts)
 
 
 def _rest_world(kclip: KeyframedClip, scale: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -403,6 +416,12 @@ def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, st
                                  target=lib.AnimationChannelTarget(node=j if nodes is None else nodes[j], path=path))
         )
 
+
+#: Bits a rotation component keeps in the meshopt QUATERNION filter. Fewer bits compress better
+#: (01_01: 26,492 bytes at 16, 24,892 at 14, 23,484 at gltfpack's 12), but errors add up along a
+#: chain: at 14 a 12-joint chain already plays 1.9e-4 of its height off ``sample()`` in three.js,
+#: beyond the 1e-4 this writer holds every quantized file to.
+MESHOPT_ROTATION_BITS = 16
 
 #: KHR_mesh_quantization: integer vertex attributes (a required extension).
 _MESH_QUANTIZATION = "KHR_mesh_quantization"
@@ -893,7 +912,10 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     # Stored values: quantized rotations for LINEAR (CUBICSPLINE tangents are not unit quaternions: float).
     # Errors are measured in the clip's joint space: the stored node values mapped back through the prefix.
     quant = quantize and not cubic
-    rot_stored = dequantize(quantize_rotations(rq_n)) if quant else rq32.astype(np.float64)
+    if quant and blob.meshopt:
+        rot_stored = _Blob.quaternion_filter_decoded(rq_n)
+    else:
+        rot_stored = dequantize(quantize_rotations(rq_n)) if quant else rq32.astype(np.float64)
     values = {"rotation": rq, "translation": tr if prefix is not None else tr32.astype(np.float64)}
     stored = {"rotation": from_node(prefix, "rotation", rot_stored),
               "translation": from_node(prefix, "translation", tr32.astype(np.float64))}
