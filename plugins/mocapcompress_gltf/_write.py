@@ -736,17 +736,16 @@ def held_tracks(values: dict[str, NDArray[np.float64]], held: dict[str, NDArray[
     return out
 
 
-def channel_keys(kclip: KeyframedClip, scale: float, tolerance: float, values: dict[str, NDArray[np.float64]],
+def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], values: dict[str, NDArray[np.float64]],
                  stored: dict[str, NDArray[np.float64]], joints: dict[str, list[int]],
                  elem_bytes: dict[str, int]) -> dict[str, NDArray[np.bool_]]:
-    """Per path, which keys each joint's track keeps (K, J) within ``tolerance`` x body height of
-    displacement (:func:`track_budgets`). Every pose key stays in some
+    """Per path, which keys each joint's track keeps (K, J) within its ``budgets`` (path -> (J,), from
+    :func:`track_budgets`). Every pose key stays in some
     track (so the keys read back are the pose keys): a key no track kept goes back into the first
     animated one.
     """
     K, J = kclip.num_keys, kclip.num_joints
     frames = kclip.keys.astype(np.float64)
-    budgets = track_budgets(kclip, scale, tolerance)
     out: dict[str, NDArray[np.bool_]] = {}
     for path, ref in values.items():
         only = np.zeros(J, bool)
@@ -926,14 +925,15 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     kept: dict[str, NDArray[np.bool_] | None] = dict.fromkeys(values)
     if not cubic and channel_tolerance > 0 and not dry:
         held = {p: from_node(prefix, p, static[p]) for p in values}
-        needed = held_tracks(values, held, track_budgets(kclip, scale, channel_tolerance), joints)
+        budgets = track_budgets(kclip, scale, channel_tolerance)
+        needed = held_tracks(values, held, budgets, joints)
         for path in joints:
             forced = set(force.get(path, ()))
             joints[path] = [j for j in joints[path] if j in forced or j in needed[path]]
         if need_channel and not any(joints.values()):
             joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
         elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
-        kept.update(channel_keys(kclip, scale, channel_tolerance, values, stored, joints, elem))
+        kept.update(channel_keys(kclip, budgets, values, stored, joints, elem))
     if lead > 0 and not cubic and not dry and kclip.num_keys > 2 and kclip.keys[1] <= lead:
         out_values: dict[str, NDArray[Any] | None] = {"rotation": rot_stored, "translation": tr32, "scale": sc32}
         for path in kept:
@@ -1255,10 +1255,14 @@ def encode(
                                       mesh_quantization=mesh_quantization)
         # Only asset.extras changes between rounds, so the file is built once (key thinning is the costly part).
         g, d, info = build_clip(extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": dense_bytes, "ratio": None}})
+        # pygltflib's serialiser walks every dataclass (25 ms for 31 joints): once, then the rounds patch a dict.
+        main, side = _serialise(g, d, suffix, embed, bin_name)
+        doc = json.loads(main[20:20 + int.from_bytes(main[12:16], "little")] if suffix == ".glb" else main)
 
         def make(record: dict[str, Any]) -> tuple[bytes, bytes | None]:
-            g.asset.extras["mocapcompress:size"] = record
-            return _serialise(g, d, suffix, embed, bin_name)
+            doc["asset"]["extras"]["mocapcompress:size"] = record
+            text = json.dumps(doc, separators=(",", ":")).encode("utf-8")
+            return (_glb(text, d), None) if suffix == ".glb" else (text, side)
 
         main, side, size = _fixed_point(make, dense_bytes)
         info.update(bytes=size, dense_bytes=dense_bytes, size_ratio=dense_bytes / size, asset=False)
