@@ -932,8 +932,12 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             joints[path] = [j for j in joints[path] if j in forced or j in needed[path]]
         if need_channel and not any(joints.values()):
             joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
-        elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
-        kept.update(channel_keys(kclip, budgets, values, stored, joints, elem))
+        if not blob.meshopt:
+            # Under meshopt a key dropped from a track saves little (the codec stores deltas), while each
+            # key set of its own costs a time accessor: every track on the pose keys came out smaller
+            # on all six clips tried (01_01: 25,952 against 26,012 bytes), and exact.
+            elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
+            kept.update(channel_keys(kclip, budgets, values, stored, joints, elem))
     if lead > 0 and not cubic and not dry and kclip.num_keys > 2 and kclip.keys[1] <= lead:
         out_values: dict[str, NDArray[Any] | None] = {"rotation": rot_stored, "translation": tr32, "scale": sc32}
         for path in kept:
