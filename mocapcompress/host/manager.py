@@ -125,7 +125,11 @@ def get_plugin_manager() -> pluggy.PluginManager:
         pm.register(importlib.import_module(modname), name=modname)
         targets[modname] = modname
     seen: set[str] = set()
-    for ep in metadata.entry_points(group=PROJECT):
+    found = metadata.entry_points(group=PROJECT)
+    # (name, version) per distribution: every built-in plugin is an entry point of the host's one
+    # distribution, and each read of a distribution's metadata parses its METADATA file again.
+    dist_ids: dict[int, tuple[str, str]] = {}
+    for ep in found:
         if ep.name in seen or pm.is_blocked(ep.name):
             continue  # the same distribution can be visible twice on sys.path
         seen.add(ep.name)
@@ -137,9 +141,13 @@ def get_plugin_manager() -> pluggy.PluginManager:
             continue
         targets[ep.name] = ep.value
         if ep.dist is not None:
-            _dists[ep.name] = (ep.dist.metadata["Name"], ep.dist.version)
+            if id(ep.dist) not in dist_ids:
+                meta = ep.dist.metadata
+                dist_ids[id(ep.dist)] = (meta["Name"], meta["Version"])
+            _dists[ep.name] = dist_ids[id(ep.dist)]
     _drop_unknown_hooks(pm, targets)
-    _warn_unknown_disabled(set(targets) | {ep.name for ep in metadata.entry_points(group=PROJECT)})
+    if disabled_plugins():
+        _warn_unknown_disabled(set(targets) | {ep.name for ep in found})
     return pm
 
 

@@ -15,17 +15,9 @@ from mocapcompress.units import declared_scene, with_scene
 from ._amc import parse_amc
 from ._asf import Asf, parse_asf
 from ._convert import INCH, to_clip
+from ._sniff import CMU_FPS, default_skeleton, sniff_amc, sniff_asf
 
 __all__ = ["read_amc", "read_asf", "find_skeleton", "sniff_amc", "sniff_asf", "CMU_FPS"]
-
-CMU_FPS = 120.0
-
-
-def default_skeleton(amc: str | os.PathLike[str]) -> Path:
-    """``SUBJECT.asf`` beside ``SUBJECT_TRIAL.amc`` (CMU naming: ``02_01.amc`` uses ``02.asf``)."""
-    amc = Path(amc)
-    return amc.with_name(amc.stem.split("_", 1)[0] + ".asf")
-
 
 def find_skeleton(amc: Path, skeleton: str = "") -> Path:
     """The ASF for ``amc``: ``skeleton`` if given, else ``SUBJECT.asf`` beside ``SUBJECT_TRIAL.amc``.
@@ -124,26 +116,3 @@ def _to_clip(path: Path, asf: Asf, *args: object) -> Clip:
         return to_clip(asf, *args)  # type: ignore[arg-type]
     except ValueError as exc:
         raise FormatError(f"the motion does not make a valid clip: {exc}", path) from None
-
-
-def _head_lines(head: bytes) -> list[str]:
-    text = head.decode("latin-1", errors="replace")
-    return [line.strip() for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-
-
-def sniff_amc(head: bytes) -> bool:
-    """True when the first non-comment line is an AMC header keyword."""
-    try:
-        lines = _head_lines(head)
-        return bool(lines) and lines[0].upper() in (":FULLY-SPECIFIED", ":DEGREES", ":RADIANS")
-    except Exception:  # sniff must never raise
-        return False
-
-
-def sniff_asf(head: bytes) -> bool:
-    """True when the head holds ASF section keywords (``:version``/``:units``/``:root``/``:bonedata``)."""
-    try:
-        keys = {line.split()[0].lower() for line in _head_lines(head) if line.startswith(":")}
-        return len(keys & {":version", ":name", ":units", ":root", ":bonedata"}) >= 2
-    except Exception:  # sniff must never raise
-        return False

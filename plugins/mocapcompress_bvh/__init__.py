@@ -1,18 +1,44 @@
 """BVH (Biovision Hierarchy) reader and writer, registered like any third-party plugin.
 
-Hook implementations only; the work is in ``_read.py``, ``_write.py`` and the modules they use.
+Hook implementations only; the work is in ``_read.py``, ``_write.py`` and the modules they use,
+imported when a BVH file is read or written: registering the format (every command does) costs
+no NumPy parsing code, and a BVH -> glTF conversion never loads the BVH writer.
 See ``docs/formats/bvh.md`` for conventions, options and the sparse-BVH sidecar.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
 from mocapcompress.host.hookspecs import Option, Reader, Writer, hookimpl
 
-from ._read import read_bvh, sniff
-from ._sidecar import sidecar_path
-from ._write import write_bvh
+from ._sniff import sniff
 
-__all__ = ["mocap_readers", "mocap_writers"]
+if TYPE_CHECKING:
+    from mocapcompress.model import Clip, KeyframedClip
+
+__all__ = ["mocap_readers", "mocap_writers", "read_bvh", "write_bvh", "sniff"]
+
+
+def read_bvh(path: Path, **options: Any) -> Clip | KeyframedClip:
+    """:func:`._read.read_bvh`, imported on the first read."""
+    from ._read import read_bvh as read
+
+    return read(path, **options)
+
+
+def write_bvh(path: Path, kclip: Any, *, stage: Any, **options: Any) -> None:
+    """:func:`._write.write_bvh`, imported on the first write."""
+    from ._write import write_bvh as write
+
+    write(path, kclip, stage=stage, **options)
+
+
+def _side_files(path: Path) -> list[Path]:
+    from ._sidecar import sidecar_path
+
+    return [sidecar_path(path)]
 
 
 @hookimpl
@@ -23,7 +49,7 @@ def mocap_readers() -> list[Reader]:
             extensions=(".bvh",),
             read=read_bvh,
             sniff=sniff,
-            side_files=lambda path: [sidecar_path(path)],
+            side_files=_side_files,
             options={
                 "lenient": Option(bool, False, "accept a 'Frames:' count that disagrees with the data (warns)"),
                 "keys": Option(str, "", "sidecar path (default: NAME.keys.json beside the file, if present)"),
