@@ -106,7 +106,12 @@ def check_rotations(r: NDArray[np.float64], names: tuple[str, ...], index: str =
             i, j = np.argwhere(bad)[0][:2]
             raise ValueError(f"rotations has a non-finite value at {index} {i}, joint {names[j]!r}")
     # |norm - 1| <= tol  <=>  |norm^2 - 1| <= tol * (2 + tol), without a square root per element
-    off = ~(np.abs(squared - 1.0) <= UNIT_TOLERANCE * (2.0 + UNIT_TOLERANCE))
+    bound = UNIT_TOLERANCE * (2.0 + UNIT_TOLERANCE)
+    # Rounding x - 1 is monotonic in x, so the extremes decide for every element: two reductions
+    # and no (N, J) temporaries for the usual all-good case; the element-wise test finds the culprit.
+    if squared.size and squared.max() - 1.0 <= bound and 1.0 - squared.min() <= bound:
+        return squared
+    off = ~(np.abs(squared - 1.0) <= bound)
     if off.any():
         i, j = np.argwhere(off)[0]
         raise ValueError(

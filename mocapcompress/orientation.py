@@ -24,6 +24,7 @@ with a root rotation that stands it along Z) is judged as it is seen.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import replace
 from typing import NamedTuple, TypeVar
 
@@ -175,12 +176,30 @@ def body_root(skeleton: Skeleton) -> int:
 def sample_frames(num_frames: int, count: int = SAMPLE_FRAMES) -> NDArray[np.int64]:
     """Up to ``count`` frame indices spread evenly over ``num_frames`` (first and last included), shape (n,)."""
     n = max(1, min(int(num_frames), int(count)))
-    return np.unique(np.linspace(0, max(num_frames - 1, 0), n).round().astype(np.int64))
+    idx = np.linspace(0, max(num_frames - 1, 0), n).round().astype(np.int64)
+    # Sorted already: dropping repeats is np.unique's result, without the numpy.ma import it costs (~20 ms).
+    return idx[np.concatenate(([True], idx[1:] != idx[:-1]))]
+
+
+#: World positions of each skeleton's rest pose, kept for as long as the skeleton lives (it is immutable).
+_REST: weakref.WeakKeyDictionary[Skeleton, NDArray[np.float64]] = weakref.WeakKeyDictionary()
+#: :func:`rest_figure` of each skeleton; the guesses of one read ask for it twice (up axis, then unit).
+_FIGURES: weakref.WeakKeyDictionary[Skeleton, Figure | str] = weakref.WeakKeyDictionary()
+
+
+def _read_only(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a.flags.writeable = False
+    return a
 
 
 def rest_positions(skeleton: Skeleton) -> NDArray[np.float64]:
-    """World joint positions of the rest pose (rest rotations and offsets), shape (J, 3)."""
-    return kinematics.pose_positions(skeleton, skeleton.rest_rotations[None], skeleton.offsets[None])[0]
+    """World joint positions of the rest pose (rest rotations and offsets), shape (J, 3), read-only."""
+    pos = _REST.get(skeleton)
+    if pos is None:
+        pos = _read_only(kinematics.pose_positions(skeleton, skeleton.rest_rotations[None],
+                                                   skeleton.offsets[None])[0])
+        _REST[skeleton] = pos
+    return pos
 
 
 def _directions(count: int = 256) -> NDArray[np.float64]:
@@ -244,7 +263,20 @@ def rest_figure(skeleton: Skeleton) -> Figure | str:
     from the side, or the coordinate axis within 26 degrees of it (feet
     reaching forward tilt the principal axis). Needs 8 body joints, a joint with 3 children, a mirror
     misfit under 5% of the size and a side view 2x longer than deep.
+
+    Computed once per skeleton (skeletons are immutable); the arrays of the result are read-only.
     """
+    fig = _FIGURES.get(skeleton)
+    if fig is None:
+        fig = _rest_figure(skeleton)
+        if not isinstance(fig, str):
+            fig = Figure(*(_read_only(a) if isinstance(a, np.ndarray) else a for a in fig))
+        _FIGURES[skeleton] = fig
+    return fig
+
+
+def _rest_figure(skeleton: Skeleton) -> Figure | str:
+    """:func:`rest_figure`, computed."""
     ref = reference_joints(skeleton)
     pos = rest_positions(skeleton)
     body = np.nonzero(~ref)[0]
@@ -313,11 +345,71 @@ def guess_up_axis(skeleton: Skeleton, poses: NDArray[np.float64] | None = None) 
     return axis, f"guessed from {seen}: up along {axis} (|cos| to Y {along[0]:.2f}, to Z {along[1]:.2f})"
 
 
+#: The sample counts the guesses after a read ask for (:func:`guess_clip_up_axis`, then
+#: :func:`mocapcompress.units.standing_height`): one forward-kinematics pass serves both.
+_SHARED_COUNTS = (16, SAMPLE_FRAMES)
+
+
+class _Sampled(NamedTuple):
+    """World positions of a clip's sampled poses, for the arrays they were computed from."""
+
+    rotations: weakref.ref[NDArray[np.float64]]
+    translations: weakref.ref[NDArray[np.float64]]
+    skeleton: weakref.ref[Skeleton]
+    frames: NDArray[np.int64]  # (n,) sorted frame indices
+    positions: NDArray[np.float64]  # (n, J, 3)
+
+
+_last_sampled: _Sampled | None = None
+
+
 def sample_poses(clip: Clip | KeyframedClip, count: int = SAMPLE_FRAMES) -> NDArray[np.float64]:
-    """World joint positions of up to ``count`` stored poses spread over the clip, shape (n, J, 3)."""
+    """World joint positions of up to ``count`` stored poses spread over the clip, shape (n, J, 3).
+
+    The unit and up-axis guesses of one read each sample the same clip (16 and 32 poses) and then
+    take the skeleton's rest pose: for a clip without scales, the first call runs forward kinematics
+    once over all of those poses and the rest pose together, and the next calls on the same arrays
+    (metadata-only copies share them) take their rows. Each pose's positions come from the same
+    operations whatever other poses share the pass, so the values are those of separate passes.
+    """
+    global _last_sampled
     idx = sample_frames(clip.rotations.shape[0], count)
-    scales = None if clip.scales is None else clip.scales[idx]
-    return kinematics.pose_positions(clip.skeleton, clip.rotations[idx], clip.translations[idx], scales)
+    if clip.scales is not None:  # the scaled kinematics (matrix products) is left exactly as it was
+        scales = clip.scales[idx]
+        return kinematics.pose_positions(clip.skeleton, clip.rotations[idx], clip.translations[idx], scales)
+    last = _last_sampled
+    if (last is None or last.rotations() is not clip.rotations or last.translations() is not clip.translations
+            or last.skeleton() is not clip.skeleton):
+        last = None
+    else:
+        rows = np.minimum(np.searchsorted(last.frames, idx), len(last.frames) - 1)
+        if not np.array_equal(last.frames[rows], idx):
+            last = None
+    if last is None:
+        last = _last_sampled = _sample_shared(clip, idx)
+        rows = np.searchsorted(last.frames, idx)
+    return last.positions[rows]
+
+
+def _sample_shared(clip: Clip | KeyframedClip, idx: NDArray[np.int64]) -> _Sampled:
+    """One forward-kinematics pass over the rest pose and the poses of every shared sample count and ``idx``."""
+    F = clip.rotations.shape[0]
+    frames = np.concatenate([idx, *(sample_frames(F, n) for n in _SHARED_COUNTS)])
+    frames = np.sort(frames)
+    frames = frames[np.concatenate(([True], frames[1:] != frames[:-1]))]
+    sk = clip.skeleton
+    fresh = sk not in _REST
+    rotations = clip.rotations[frames]
+    translations = clip.translations[frames]
+    if fresh:  # the rest pose as one more row of the same pass
+        rotations = np.concatenate([rotations, sk.rest_rotations[None]])
+        translations = np.concatenate([translations, sk.offsets[None]])
+    positions = kinematics.pose_positions(sk, rotations, translations)
+    if fresh:
+        _REST[sk] = _read_only(positions[-1].copy())
+        positions = positions[:-1]
+    return _Sampled(weakref.ref(clip.rotations), weakref.ref(clip.translations), weakref.ref(sk), frames,
+                    _read_only(positions))
 
 
 def guess_clip_up_axis(clip: Clip | KeyframedClip, count: int = 16) -> tuple[str, str]:
