@@ -189,3 +189,38 @@ def test_every_shared_bvh_reads_the_same_streamed_and_plain(shared_data: Path,
         streamed_any |= fed > 0
         _same(streamed, plain)
     assert streamed_any
+
+
+@pytest.mark.parametrize("chunk, block", [(300, 8), (2000, 16), (1 << 20, 512)])
+def test_tangents_on_a_thread_give_the_same_bits(tmp_path: Path, chunk: int, block: int,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    # Every chunk's np.tan on a thread of its own (overlapping the next chunk's parse), turns included.
+    started = 0
+    real_start = _read.threading.Thread.start
+
+    def counting_start(self: _read.threading.Thread) -> None:
+        nonlocal started
+        started += 1
+        real_start(self)
+
+    monkeypatch.setattr(_read, "OVERLAP_VALUES", 1)
+    monkeypatch.setattr(_read.threading.Thread, "start", counting_start)
+    monkeypatch.setattr(_motion, "CHUNK_BYTES", chunk)
+    monkeypatch.setattr(_read, "BLOCK", block)
+    for path in (WALK, _with_turns(tmp_path)):
+        started = 0
+        streamed, plain, fed = _read_both(path, monkeypatch)
+        assert fed == 180 and started > 0
+        _same(streamed, plain)
+
+
+@pytest.mark.realdata
+def test_every_shared_bvh_reads_the_same_with_tangents_on_threads(shared_data: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(_read, "OVERLAP_VALUES", 1)
+    monkeypatch.setattr(_motion, "CHUNK_BYTES", 1 << 16)
+    for path in sorted((shared_data / "bvh").glob("*.bvh")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            streamed, plain, _ = _read_both(path, monkeypatch)
+        _same(streamed, plain)

@@ -1,6 +1,6 @@
 """The MOTION section of a BVH file: ``Frames:``, ``Frame Time:`` and the value block.
 
-The value block is parsed in one pass of whole-line chunks (about 4 MiB of
+The value block is parsed in one pass of whole-line chunks (about 1 MiB of
 text each) by :func:`numpy.loadtxt` (C code), each chunk written straight into
 an array sized from the ``Frames:`` count: no copy of the text block, no
 growing result, so a long capture needs its text and its values and little
@@ -53,9 +53,11 @@ _FRAMES = re.compile(rb"\s*Frames\s*:[ \t]*(\S*)", re.IGNORECASE)
 _FRAME_TIME = re.compile(rb"\s*Frame\s+Time\s*:[ \t]*(\S*)", re.IGNORECASE)
 _TOKEN = re.compile(rb"\S+")
 
-#: Text per ``loadtxt`` call in the chunked pass: large enough that the per-call cost vanishes,
-#: small enough that the chunk's copy and its decoded form are noise next to the clip.
-CHUNK_BYTES = 1 << 22
+#: Text per ``loadtxt`` call in the chunked pass: large enough that the per-call cost vanishes
+#: (1 MiB parses as fast as 4 MiB or the whole block), small enough that the chunk's copy and its
+#: decoded form are noise next to the clip, and that a streamed clip's Euler conversion of one chunk
+#: overlaps the parse of the next (see ``_read._Frames``) for all but the last MiB of a file.
+CHUNK_BYTES = 1 << 20
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+import threading
 from collections import defaultdict
 from pathlib import Path
 
@@ -35,10 +36,11 @@ from mocapcompress.units import declared_scene, with_scene
 from . import _sidecar
 from ._hierarchy import Hierarchy, Source, parse_hierarchy
 from ._motion import parse_motion
+from ._sniff import BOM as _BOM
+from ._sniff import sniff
 
 __all__ = ["read_bvh", "sniff", "snap_fps", "SNAP_TOLERANCE", "NTSC_RATES"]
 
-_BOM = b"\xef\xbb\xbf"
 # MOTION opens a line (a joint may be called "Motion"); the loose form is the fallback.
 _MOTION_LINE = re.compile(rb"^[ \t]*MOTION(?!\S)", re.MULTILINE)
 _MOTION = re.compile(rb"(?<!\S)MOTION(?!\S)", re.IGNORECASE)
@@ -64,14 +66,6 @@ def snap_fps(frame_time: float) -> float:
     candidates = [float(round(raw))] if raw >= 0.5 else []
     best = min([*candidates, *NTSC_RATES], key=lambda r: abs(frame_time * r - 1.0))
     return best if abs(frame_time * best - 1.0) <= SNAP_TOLERANCE else raw
-
-
-def sniff(head: bytes) -> bool:
-    """True when ``head`` starts with ``HIERARCHY`` (after a UTF-8 BOM and whitespace)."""
-    h = head.lstrip()
-    if h.startswith(_BOM):
-        h = h[len(_BOM):].lstrip()
-    return h[:9].upper() == b"HIERARCHY"
 
 
 def motion_offset(data: bytes) -> int:
@@ -173,8 +167,12 @@ def rotation_order(channels: tuple[str, ...]) -> str:
     return axes + "".join(a for a in "XYZ" if a not in axes)
 
 
-#: Frames per block in the Euler -> quaternion pass: temporaries stay in cache.
+#: Frames per block in the Euler -> quaternion pass: temporaries stay in cache, and the angle
+#: reduction (:func:`_tan_arguments`) is decided per block.
 BLOCK = 512
+#: Fewest tangents of one chunk worth a thread for their ``np.tan`` (~28 ns each here; starting a
+#: thread costs ~0.1 ms): fewer are computed in line.
+OVERLAP_VALUES = 1 << 15
 
 
 def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64]:
@@ -187,13 +185,27 @@ def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64
     ``c = (1 - t^2) / (1 + t^2)``, exact to rounding for angles within +-360
     degrees, the range they are reduced to): numpy's float64 ``tan`` is vectorised, ``sin`` and ``cos`` are not,
     and this is the hot loop of reading a long file.
+
+    The three steps are :func:`_tan_arguments` (the angle reduction, decided over all of
+    ``angles``), ``np.tan`` and :func:`_from_half_tangents`; :class:`_Frames` runs the ``tan`` of a
+    long file on the second core while the next chunk is parsed.
     """
-    a = np.moveaxis(angles, -1, 0)
-    if a.size and np.abs(a).max() > 360.0:
+    t = _tan_arguments(np.moveaxis(angles, -1, 0))
+    np.tan(t, out=t)
+    return np.moveaxis(_from_half_tangents(t, order), 0, -1)
+
+
+def _tan_arguments(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The quarter angles in radians, ``(3, ...)`` (a new array), of angles ``a (3, ...)`` in degrees."""
+    if a.size and (a.max() > 360.0 or a.min() < -360.0):  # |a| > 360 somewhere, without an abs temporary
         # Two whole turns leave an axis quaternion unchanged (one turn would negate it), so
         # the result stays a continuous function of the angles: no sign flips to repair later.
         a = a - 720.0 * np.rint(a * (1.0 / 720.0))
-    t = np.tan(a * (np.pi / 720.0))
+    return a * (np.pi / 720.0)
+
+
+def _from_half_tangents(t: NDArray[np.float64], order: str) -> NDArray[np.float64]:
+    """Quaternions ``(4, ...)`` (component first) from ``t = tan(angle / 4)``, ``(3, ...)``, of ``order``."""
     t2 = t * t
     inv = 1.0 / (1.0 + t2)
     s = 2.0 * t * inv
@@ -204,7 +216,7 @@ def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64
     # e_i x e_j = eps * e_k; eps = -1 for the "odd" orders flips the cross terms.
     esc, ecc = (sc, cc) if (j - i) % 3 == 1 else (-sc, -cc)
     sa_cb, ca_sb, ca_cb, sa_sb = sa * cb, ca * sb, ca * cb, sa * sb
-    q = np.empty((4,) + a.shape[1:])
+    q = np.empty((4,) + t.shape[1:])
     np.multiply(cc, sa_cb, out=q[i])
     q[i] += esc * ca_sb
     np.multiply(cc, ca_sb, out=q[j])
@@ -213,7 +225,7 @@ def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64
     q[k] += ecc * sa_sb
     np.multiply(cc, ca_cb, out=q[3])
     q[3] -= esc * sa_sb
-    return np.moveaxis(q, 0, -1)
+    return q
 
 
 def _as_slice(index: list[int]) -> slice | list[int]:
@@ -224,10 +236,13 @@ def _as_slice(index: list[int]) -> slice | list[int]:
 
 
 #: Stream the motion block (see :class:`_Frames`) when its ``(F, C)`` float64 values would take at
-#: least this much. Above glibc's largest mmap threshold (32 MiB) every such array is fresh pages,
-#: which cost about 2.5 ms per MiB to fault in here; below it the allocator hands back warm memory
-#: and the plain path measured as fast or faster (10,000 frames: 145 ms plain, 160 ms streamed).
-STREAM_BYTES = 32 << 20
+#: least this much. Streaming never builds that array (above glibc's largest mmap threshold, 32 MiB,
+#: every such array is fresh pages, about 2.5 ms per MiB to fault in here), and it lets the ``tan`` of
+#: one chunk run on the second core while the next chunk is parsed (:meth:`_Frames._rotate`): at
+#: 10,000 frames of 96 channels the main thread spends ~20 ms less than on the plain path (which
+#: measured the same as streaming without that overlap). Below this a block is a few hundred frames
+#: and either path takes about a millisecond.
+STREAM_BYTES = 1 << 20
 
 
 class _Frames:
@@ -261,6 +276,9 @@ class _Frames:
                         len(members)) for order, members in groups.items()]
         self.rows = 0
         self.carry: NDArray[np.float64] | None = None
+        self.streaming = False  # fed by the parse chunk by chunk (begin), not all rows at once
+        # Chunks whose tangents are being (or were) computed: (thread or None, tangents (3, W, n), first row).
+        self.pending: list[tuple[threading.Thread | None, NDArray[np.float64], int]] = []
 
     def begin(self, frames: int) -> bool:
         """Allocate for ``frames`` rows; False (nothing streamed) when the block is small (below
@@ -270,6 +288,7 @@ class _Frames:
                 or timeline_too_large(frames, len(self.h.names)) is not None):
             return False
         self.allocate(frames)
+        self.streaming = True
         return True
 
     def allocate(self, frames: int) -> None:
@@ -280,9 +299,11 @@ class _Frames:
         # Only joints without rotation channels need the identity: the others are all written.
         self.rotations[:, [j for j, o in enumerate(self.orders) if not o]] = rot.IDENTITY
         self.rows, self.carry = 0, None
+        self.pending.clear()
 
     def feed(self, values: NDArray[np.float64]) -> None:
         """The next rows ``(n, C)``: positions at once, rotations in whole blocks (the rest waits)."""
+        self._settle()  # the previous chunk's tangents were computed while this one was parsed
         r0, n = self.rows, len(values)
         for j, axis, col in self.positions:
             self.translations[r0 : r0 + n, j, axis] = values[:, col]
@@ -308,14 +329,51 @@ class _Frames:
         if self.carry is not None:
             self._rotate(self.carry, self.rows - len(self.carry))
             self.carry = None
+        self._settle()
         return self.rotations, self.translations
 
     def _rotate(self, values: NDArray[np.float64], r0: int) -> None:
-        """Rotations of rows ``r0 ...`` from ``values``, which start on a block boundary."""
-        for order, joints, cols, n in self.groups:
-            for b in range(0, len(values), BLOCK):  # blocks of frames, each vectorised over frames and joints
-                block = values[b : b + BLOCK, cols].reshape(-1, n, 3)
-                self.rotations[r0 + b : r0 + b + BLOCK, joints] = euler_to_quat(block, order)
+        """Rotations of rows ``r0 ...`` from ``values``, which start on a block boundary.
+
+        The quarter-angle tangents of every group go into one array and one ``np.tan`` call, which
+        releases the GIL: for a chunk large enough (:data:`OVERLAP_VALUES`) it runs on a thread of
+        its own while the parse goes on with the next chunk (``loadtxt`` holds the GIL, so nothing
+        else of the conversion could overlap it), and the quaternions are formed at the next call.
+        """
+        W = len(values)
+        if W == 0 or not self.groups:
+            return
+        t = np.empty((3, W, sum(n for *_, n in self.groups)))
+        at = 0
+        for _, _, cols, n in self.groups:
+            a = np.moveaxis(values[:, cols].reshape(W, n, 3), -1, 0)  # (3, W, n)
+            part = t[:, :, at : at + n]
+            if a.max() > 360.0 or a.min() < -360.0:  # some block's angles need reducing: block by block
+                for b in range(0, W, BLOCK):
+                    part[:, b : b + BLOCK] = _tan_arguments(a[:, b : b + BLOCK])
+            else:  # no block reduces: the arguments of every block at once, the same values
+                np.multiply(a, np.pi / 720.0, out=part)
+            at += n
+        worker = None
+        if self.streaming and t.size >= OVERLAP_VALUES:  # more chunks follow: their parse hides this
+            worker = threading.Thread(target=np.tan, args=(t,), kwargs={"out": t}, daemon=True)
+            worker.start()  # returns once the thread runs: it holds the GIL until np.tan lets it go
+        else:
+            np.tan(t, out=t)
+        self.pending.append((worker, t, r0))
+
+    def _settle(self) -> None:
+        """Form the quaternions of every chunk whose tangents are under way or done."""
+        for worker, t, r0 in self.pending:
+            if worker is not None:
+                worker.join()
+            at = 0
+            for order, joints, _, n in self.groups:
+                for b in range(0, t.shape[1], BLOCK):  # blocks of frames: the temporaries stay in cache
+                    q = _from_half_tangents(t[:, b : b + BLOCK, at : at + n], order)
+                    self.rotations[r0 + b : r0 + b + q.shape[1], joints] = np.moveaxis(q, 0, -1)
+                at += n
+        self.pending.clear()
 
 
 def _build_clip(h: Hierarchy, values: NDArray[np.float64] | None, fps: float, frame_time: str,
