@@ -188,6 +188,7 @@ _FIGURES: weakref.WeakKeyDictionary[Skeleton, Figure | str] = weakref.WeakKeyDic
 
 
 def _read_only(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a`` itself, made read-only (it is shared from a cache)."""
     a.flags.writeable = False
     return a
 
@@ -269,8 +270,9 @@ def rest_figure(skeleton: Skeleton) -> Figure | str:
     fig = _FIGURES.get(skeleton)
     if fig is None:
         fig = _rest_figure(skeleton)
-        if not isinstance(fig, str):
-            fig = Figure(*(_read_only(a) if isinstance(a, np.ndarray) else a for a in fig))
+        if not isinstance(fig, str):  # shared by every caller from now on: read-only
+            for a in (fig.tall, fig.lateral, fig.top, fig.bottom):
+                a.flags.writeable = False
         _FIGURES[skeleton] = fig
     return fig
 
