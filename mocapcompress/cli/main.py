@@ -18,7 +18,6 @@ import os
 import signal
 import sys
 import threading
-import traceback
 from collections.abc import Sequence
 from contextlib import redirect_stderr, redirect_stdout
 from types import ModuleType
@@ -129,6 +128,8 @@ def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         return SUBCOMMANDS[args.command].run(args, out, err)
     except MocapError as exc:
         if args.traceback:
+            import traceback  # only for --traceback: the module (and linecache) stay out of start-up
+
             traceback.print_exc(file=err)
         print(f"{PROG}: error: {exc}", file=err)
         return 1
@@ -143,6 +144,8 @@ def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         return 141
     except Exception as exc:  # noqa: BLE001 - a bug still gets the one-line contract
         if args.traceback:
+            import traceback
+
             traceback.print_exc(file=err)
         where = f" ({args.input})" if getattr(args, "input", None) else ""
         print(f"{PROG}: internal error{where}: {type(exc).__name__}: {exc} "
