@@ -54,6 +54,16 @@ def test_a_bvh_to_glb_conversion_loads_only_what_it_uses(tmp_path: Path) -> None
     loaded = _loaded_after(code)
     assert out.exists()
     assert "scipy" not in loaded and "pxr" not in loaded and "matplotlib" not in loaded, loaded
+    # Plugins load lazily: registering a format imports its hooks only, a read or write the modules it uses.
+    script = code + "\nimport sys\nprint(' '.join(sorted(m for m in sys.modules if m.startswith('mocapcompress_'))))\n"
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    modules = set(done.stdout.split())
+    assert "mocapcompress_bvh._read" in modules and "mocapcompress_gltf._write" in modules
+    unused = {"mocapcompress_bvh._write", "mocapcompress_bvh._sidecar", "mocapcompress_asfamc._read",
+              "mocapcompress_asfamc._asf", "mocapcompress_asfamc._amc", "mocapcompress_usd._read",
+              "mocapcompress_usd._write"}
+    assert not modules & unused, sorted(modules & unused)
 
 
 def test_the_console_script_path_loads_nothing_heavy_for_help() -> None:

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from mocapcompress.host.hookspecs import Option, Reader, Writer, hookimpl
 
-from ._sniff import sniff
+from ._sniff import sidecar_path, sniff
 
 if TYPE_CHECKING:
     from mocapcompress.model import Clip, KeyframedClip
@@ -36,8 +36,6 @@ def write_bvh(path: Path, kclip: Any, *, stage: Any, **options: Any) -> None:
 
 
 def _side_files(path: Path) -> list[Path]:
-    from ._sidecar import sidecar_path
-
     return [sidecar_path(path)]
 
 

@@ -33,11 +33,10 @@ from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
 from mocapcompress.units import declared_scene, with_scene
 
-from . import _sidecar
 from ._hierarchy import Hierarchy, Source, parse_hierarchy
 from ._motion import parse_motion
 from ._sniff import BOM as _BOM
-from ._sniff import sniff
+from ._sniff import sidecar_path, sniff
 
 __all__ = ["read_bvh", "sniff", "snap_fps", "SNAP_TOLERANCE", "NTSC_RATES"]
 
@@ -105,7 +104,7 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     """
     declared = declared_scene(unit, up, "reader 'bvh'")  # a bad option fails before the file is read
     data = Path(path).read_bytes()
-    side = Path(keys) if keys else _sidecar.sidecar_path(path)
+    side = Path(keys) if keys else sidecar_path(path)
     present = False
     if sparse:
         try:
@@ -135,6 +134,8 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
         raise FormatError("sidecar not found (reader option keys=...)", side)
     if not present:
         return with_scene(clip, declared)
+    from . import _sidecar  # only with a sidecar: its JSON checks are no part of a plain read
+
     sc = _sidecar.load(side, clip.num_frames, motion.frame_time, digest, clip.num_joints, bvh_fps=clip.fps)
     meta = {**with_scene(clip, sc.scene, declared).metadata, "bvh:sidecar": str(side)}
     if sc.method is not None:

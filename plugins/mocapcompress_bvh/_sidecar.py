@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeGuard
@@ -49,23 +48,14 @@ from mocapcompress.errors import FormatError
 from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import INTERPOLATIONS
 
+from ._sniff import sidecar_path  # re-exported: its home before it moved
+
 __all__ = ["FORMAT", "VERSION", "Sidecar", "SCENE_KEYS", "sidecar_path", "scene_of", "dumps", "load"]
 
 FORMAT = "mocapcompress-bvh-keys"
 #: Longest source timeline a sidecar may claim (a KeyframedClip this long samples to ~10^9 poses).
 MAX_FRAMES = 10**9
 VERSION = 1
-
-
-def sidecar_path(bvh: str | os.PathLike[str]) -> Path:
-    """``walk.keys.json`` beside ``walk.bvh``; ``walk.v2.keys.json`` beside ``walk.v2``.
-
-    Only a ``.bvh`` suffix is dropped, so a BVH written under another name never
-    claims the sidecar of the ``walk.bvh`` next to it.
-    """
-    p = Path(bvh)
-    base = p.stem if p.suffix.lower() == ".bvh" else p.name
-    return p.with_name(base + ".keys.json")
 
 
 @dataclass(frozen=True)
