@@ -22,12 +22,14 @@ from mocapcompress.model import Clip
 from mocapcompress_bvh import _motion, _read
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
+SPARE_CPU = _read.spare_cpu  # the real test, before the fixture below replaces it
 WALK = FIXTURES / "walk.bvh"
 
 
 @pytest.fixture(autouse=True)
 def stream_everything(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(_read, "STREAM_BYTES", 0)  # the fixtures are small: stream them all the same
+    monkeypatch.setattr(_read, "spare_cpu", lambda: True)  # the tan thread, whatever the load
 
 
 def _read_both(path: Path, monkeypatch: pytest.MonkeyPatch, lenient: bool = False) -> tuple[Clip, Clip, int]:
@@ -224,3 +226,11 @@ def test_every_shared_bvh_reads_the_same_with_tangents_on_threads(shared_data: P
             warnings.simplefilter("ignore")
             streamed, plain, _ = _read_both(path, monkeypatch)
         _same(streamed, plain)
+
+
+def test_a_busy_machine_reads_serially(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(_read, "spare_cpu", SPARE_CPU)
+    monkeypatch.setattr(_read.os, "getloadavg", lambda: (64.0, 64.0, 64.0))
+    assert not _read.spare_cpu()
+    monkeypatch.setattr(_read.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert _read.spare_cpu() == (len(_read.os.sched_getaffinity(0)) >= 2)

@@ -19,6 +19,7 @@ Conventions (see ``docs/formats/bvh.md``):
 from __future__ import annotations
 
 import hashlib
+import os
 import re
 import threading
 from collections import defaultdict
@@ -38,7 +39,26 @@ from ._motion import parse_motion
 from ._sniff import BOM as _BOM
 from ._sniff import sidecar_path, sniff
 
-__all__ = ["read_bvh", "sniff", "snap_fps", "SNAP_TOLERANCE", "NTSC_RATES"]
+__all__ = ["read_bvh", "sniff", "snap_fps", "spare_cpu", "SNAP_TOLERANCE", "NTSC_RATES"]
+
+
+def spare_cpu() -> bool:
+    """Whether a second CPU is free for the read's ``tan`` thread.
+
+    At least two CPUs to run on, and a 1-minute load average (this process counts) leaving one of
+    them idle, as ``make -l`` judges. On a busy machine the thread waits for a CPU at every hand-over
+    of the GIL: measured, a 10,000-frame read took 255 ms with it and 193 ms without at a load of 3
+    on 2 CPUs, so the read stays serial there.
+    """
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = 0.0
+    return cpus >= 2 and load < cpus - 0.5
 
 # MOTION opens a line (a joint may be called "Motion"); the loose form is the fallback.
 _MOTION_LINE = re.compile(rb"^[ \t]*MOTION(?!\S)", re.MULTILINE)
@@ -278,6 +298,7 @@ class _Frames:
         self.rows = 0
         self.carry: NDArray[np.float64] | None = None
         self.streaming = False  # fed by the parse chunk by chunk (begin), not all rows at once
+        self.overlap = False  # each chunk's tan on a thread of its own (begin, when a CPU is spare)
         # Chunks whose tangents are being (or were) computed: (thread or None, tangents (3, W, n), first row).
         self.pending: list[tuple[threading.Thread | None, NDArray[np.float64], int]] = []
 
@@ -290,6 +311,7 @@ class _Frames:
             return False
         self.allocate(frames)
         self.streaming = True
+        self.overlap = spare_cpu()  # a thread for the tan only where a CPU is free to run it
         return True
 
     def allocate(self, frames: int) -> None:
@@ -356,7 +378,7 @@ class _Frames:
                 np.multiply(a, np.pi / 720.0, out=part)
             at += n
         worker = None
-        if self.streaming and t.size >= OVERLAP_VALUES:  # more chunks follow: their parse hides this
+        if self.streaming and self.overlap and t.size >= OVERLAP_VALUES:  # more chunks follow: their parse hides this
             worker = threading.Thread(target=np.tan, args=(t,), kwargs={"out": t}, daemon=True)
             worker.start()  # returns once the thread runs: it holds the GIL until np.tan lets it go
         else:
