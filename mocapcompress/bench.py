@@ -169,6 +169,11 @@ def format_table(rows: Sequence[BenchRow]) -> str:
     return "\n".join(lines)
 
 
+
+def _mean_known(values: list[float | None]) -> float:
+    """The mean of ``values``, all of them known (not None)."""
+    return float(np.mean([float(v) for v in values if v is not None]))
+
 def summarize(rows: Sequence[BenchRow]) -> list[dict[str, Any]]:
     """Per method: clips, mean of the clips' mean and max errors (% of body height, cm where all known),
     and on how many clips the method had the lowest mean and the lowest max error."""
@@ -188,8 +193,8 @@ def summarize(rows: Sequence[BenchRow]) -> list[dict[str, Any]]:
             "clips": len(mine),
             "mean_error_pct": float(np.mean([r.mean_error_pct for r in mine])),
             "max_error_pct": float(np.mean([r.max_error_pct for r in mine])),
-            "mean_error_cm": float(np.mean([r.mean_error_cm for r in mine])) if cm_known else None,
-            "max_error_cm": float(np.mean([r.max_error_cm for r in mine])) if cm_known else None,
+            "mean_error_cm": _mean_known([r.mean_error_cm for r in mine]) if cm_known else None,
+            "max_error_cm": _mean_known([r.max_error_cm for r in mine]) if cm_known else None,
             "best_mean": best_mean,
             "best_max": best_max,
             "seconds": float(np.sum([r.seconds for r in mine])),

@@ -462,7 +462,9 @@ def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, figure: Any, qpos: N
         # 6 bytes padded to 8: vertex attribute elements start on 4-byte boundaries
         pos_bytes = np.zeros((V, 8), np.uint8)
         pos_bytes[:, :6] = qpos.astype("<u2").view(np.uint8).reshape(V, 6)
-        pos_type, lo, hi = _USHORT, [int(v) for v in qpos.min(axis=0)], [int(v) for v in qpos.max(axis=0)]
+        lo: list[float] | list[int] = [int(v) for v in qpos.min(axis=0)]
+        hi: list[float] | list[int] = [int(v) for v in qpos.max(axis=0)]
+        pos_type = _USHORT
     else:
         verts = figure.points.astype(np.float32)
         pos_bytes = verts.astype("<f4").view(np.uint8).reshape(V, 12)
@@ -732,7 +734,7 @@ def held_tracks(values: dict[str, NDArray[np.float64]], held: dict[str, NDArray[
             continue
         idx = np.asarray(js)
         err = _error(values[path][:, idx], held[path][idx][None], path == "rotation").max(axis=0)
-        out[path] = [j for j, e in zip(js, err) if not e <= budgets[path][j]]
+        out[path] = [j for j, e in zip(js, err, strict=True) if not e <= budgets[path][j]]
     return out
 
 
@@ -1056,7 +1058,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     rmat, pos = _rest_world(kclip, scale)
     figure = _figure(kclip, pos) if mesh else None
     quantized = mesh and (meshopt or mesh_quantization)
-    qpos, dequant = quantize_positions(figure.points) if quantized else (None, None)
+    qpos, dequant = quantize_positions(figure.points) if figure is not None and quantized else (None, None)
     ibm = blob.accessor("ibm", _inverse_bind_matrices(rmat, pos, dequant), _FLOAT, J, "MAT4")
     gltf.skins.append(lib.Skin(name="skeleton", joints=list(range(J)), inverseBindMatrices=ibm, skeleton=common_root))
     if mesh:
@@ -1188,7 +1190,8 @@ def _fixed_point(make: Any, dense_bytes: int) -> tuple[bytes, bytes | None, int]
     size = 0
     main, side = make({"bytes": 0, "dense_bytes": dense_bytes, "ratio": None})
     for _ in range(_MAX_SIZE_ITERATIONS):
-        main, side = make({"bytes": size, "dense_bytes": dense_bytes, "ratio": round(dense_bytes / size, 3) if size else None})
+        ratio = round(dense_bytes / size, 3) if size else None
+        main, side = make({"bytes": size, "dense_bytes": dense_bytes, "ratio": ratio})
         new = len(main) + (len(side) if side is not None else 0)
         if new == size:
             break
@@ -1318,7 +1321,8 @@ def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, 
     record itself: tens of bytes).
     """
     g, _, _ = build(kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize, channel_tolerance=0.0, dry=True,
-                    mesh_quantization=mesh_quantization, extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}}, others=others)
+                    mesh_quantization=mesh_quantization,
+                    extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}}, others=others)
     n = g.buffers[0].byteLength
     if suffix == ".glb":
         # header 12, two chunk headers 8 each, the JSON padded to 4, the buffer (already padded)
@@ -1345,7 +1349,8 @@ def write(path: str | os.PathLike[str], kclip: KeyframedClip, *, stage: Any, uni
     try:
         main, side, _ = encode(kclip, suffix, unit_scale=unit_scale, mesh=mesh, embed=embed, size_ratio=size_ratio,
                                quantize=quantize, channel_tolerance=channel_tolerance, meshopt=meshopt,
-                               mesh_quantization=mesh_quantization, bin_name=bin_path.name, others=others, out_path=path)
+                               mesh_quantization=mesh_quantization, bin_name=bin_path.name, others=others,
+                               out_path=path)
     except FormatError as exc:
         if exc.path is not None:
             raise

@@ -84,7 +84,7 @@ def same_content(got: str, want: str, rtol: float = 1e-6) -> bool:
     """Whether two :func:`fingerprint` sums agree within ``rtol`` (of the larger, or absolutely near 0)."""
     a = [float(x) for x in got.split(",")]
     b = [float(x) for x in want.split(",")]
-    return len(a) == len(b) and all(abs(x - y) <= rtol * max(abs(x), abs(y), 1.0) for x, y in zip(a, b))
+    return len(a) == len(b) and all(abs(x - y) <= rtol * max(abs(x), abs(y), 1.0) for x, y in zip(a, b, strict=True))
 
 
 def _sha(data: bytes) -> str:
