@@ -181,8 +181,12 @@ def _solve_hats(B: _Hats, Y: NDArray[np.float64]) -> NDArray[np.float64]:
     (scipy.sparse costs ~0.1 s to import, more than the solve)."""
     if B.sparse is not None:
         return solve_normal(B.sparse, Y)
+    return _solve_rhs(B, B.transpose_times(Y))
+
+
+def _solve_rhs(B: _Hats, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The hat solve of :func:`_solve_hats` from its right-hand side ``B^T Y`` ``(K, C)`` (non-sparse ``B``)."""
     n = B.num_keys
-    rhs = B.transpose_times(Y)
     reg = np.zeros(n) + 1e-12 * (1.0 + B.diag.max(initial=0.0))
     band = 1 if np.any(B.upper != 0.0) else 0  # the sparse product stores no exact zeros
     ab = np.zeros((band + 1, n))
@@ -249,16 +253,18 @@ def quat_log(q: NDArray[np.float64]) -> NDArray[np.float64]:
 def _log_rows(q: NDArray[np.float64]) -> NDArray[np.float64]:
     """:func:`quat_log` on component rows ``(4, N)`` -> ``(3, N)`` (see :func:`mocapcompress.rotations.to_rows`);
     ``q`` is overwritten."""
-    q *= np.where(q[3] < 0, -1.0, 1.0)  # the w >= 0 half (times -1 is negation, exactly)
+    np.negative(q, out=q, where=q[3] < 0)  # the w >= 0 half
     v = q[:3]
     s = v[0] * v[0]
     s += v[1] * v[1]
     s += v[2] * v[2]
     np.sqrt(s, out=s)  # np.linalg.norm's value: the squares summed in index order
-    angle = 2.0 * np.arctan2(s, q[3])
+    angle = np.arctan2(s, q[3])
+    angle *= 2.0
     # angle / s -> 2 as s -> 0 (first order of 2 atan2(s, w) / s with w -> 1).
-    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
-    return v * scale
+    scale = np.divide(angle, s, out=np.full_like(s, 2.0), where=s > 1e-12)
+    v *= scale
+    return v
 
 
 def quat_exp(r: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -269,56 +275,163 @@ def quat_exp(r: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.concatenate([r * k, np.cos(half)], axis=-1)
 
 
-def _gather_rows(keyed: NDArray[np.float64], index: NDArray[np.int64]) -> NDArray[np.float64]:
-    """``keyed[:, index]`` of component rows ``(4, K, J)`` as ``(4, len(index) * J)``, one whole-row gather per
-    component (fancy indexing on the middle axis gathers element by element and need not be C-ordered)."""
-    out = np.empty((4, index.size, keyed.shape[2]))
-    for c in range(4):
-        np.take(keyed[c], index, axis=0, out=out[c])
-    return out.reshape(4, -1)
+class _Residual:
+    """``log(recon^-1 original)`` of slerped key quaternions, frame block after frame block (see module notes).
+
+    The slerp's angle between two keys is a property of the segment, not of the frame: it is computed
+    once per segment and joint, and only the weights ``sin(t theta) / sin(theta)`` per frame. Every
+    operation is the one :func:`mocapcompress.rotations.slerp_rows` and :func:`_log_rows` apply, on the
+    same values, so the residual is the same to the bit; no full-length temporary but the output.
+
+    Parameters
+    ----------
+    rotations : ndarray, shape (F, J, 4)
+        The original's local rotations.
+    B : _Hats
+        The keys' hat basis (segment and parameter of every frame).
+    """
+
+    def __init__(self, rotations: NDArray[np.float64], B: _Hats) -> None:
+        self.rotations = rotations
+        self.i0, self.t = B.i0, B.t
+
+    def __call__(self, q: NDArray[np.float64], joints: NDArray[np.int64], out: NDArray[np.float64]) -> None:
+        """Write the residual of key quaternions ``q`` ``(K, n, 4)`` of ``joints`` ``(n,)`` into ``out`` ``(F, n, 3)``."""
+        n = joints.size
+        keyed = rot.to_rows(q).reshape(4, q.shape[0], n)  # (4, K, n): components of one key and joint together
+        F = self.t.size
+        step = max(1, _BLOCK // n)
+        every = n == self.rotations.shape[1] and bool(np.all(joints == np.arange(n)))
+        for lo in range(0, F, step):  # blocks of frames: every temporary stays in cache
+            hi = min(F, lo + step)
+            seg = self.i0[lo:hi]
+            s0, s1 = int(seg[0]), int(seg[-1]) + 1
+            local = seg - s0
+            a_seg = keyed[:, s0:s1]
+            b_seg = keyed[:, s0 + 1:s1 + 1].copy()
+            dot = a_seg[0] * b_seg[0]
+            for i in (1, 2, 3):
+                dot += a_seg[i] * b_seg[i]
+            np.negative(b_seg, out=b_seg, where=dot < 0.0)  # the short arc
+            dot = np.abs(dot)
+            near = dot > 1.0 - 1e-9  # nearly parallel: lerp (see rotations.slerp_rows)
+            theta = np.arccos(np.clip(dot, -1.0, 1.0))
+            sin_theta = np.where(near, 1.0, np.sin(theta))
+            a = np.take(a_seg, local, axis=1).reshape(4, -1)
+            b = np.take(b_seg, local, axis=1).reshape(4, -1)
+            th = np.take(theta, local, axis=0).reshape(-1)
+            st = np.take(sin_theta, local, axis=0).reshape(-1)
+            t = np.repeat(self.t[lo:hi], n)
+            u = 1.0 - t
+            wa = u * th
+            np.sin(wa, out=wa)
+            wa /= st
+            wb = t * th
+            np.sin(wb, out=wb)
+            wb /= st
+            if near.any():
+                close = np.take(near, local, axis=0).reshape(-1)
+                np.copyto(wa, u, where=close)
+                np.copyto(wb, t, where=close)
+            recon = a * wa
+            b *= wb
+            recon += b
+            length = recon[0] * recon[0]
+            for i in (1, 2, 3):
+                length += recon[i] * recon[i]
+            np.sqrt(length, out=length)
+            recon /= length
+            recon[:3] *= -1.0  # conjugate
+            original = self.rotations[lo:hi] if every else self.rotations[lo:hi, joints]
+            rows = np.ascontiguousarray(np.moveaxis(original, -1, 0)).reshape(4, -1)
+            res = _log_rows(rot.multiply_rows(recon, rows))
+            out[lo:hi] = res.T.reshape(hi - lo, n, 3)
 
 
-def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int) -> NDArray[np.float64]:
-    """Key quaternions ``(K, J, 4)`` whose slerp best matches the clip's rotations (see module notes)."""
+def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int,
+                   moving: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
+    """Key quaternions ``(K, J, 4)`` whose slerp best matches the clip's rotations (see module notes).
+
+    ``moving`` (J,) marks the joints to fit; the others get the component fit only (the caller
+    overwrites them). Each joint's fit is independent of the others', so leaving joints out, or
+    stopping a joint whose step made it worse (its next step would be the same one), changes no bit
+    of the others.
+    """
     F, J = clip.num_frames, clip.num_joints
     K = keys.size
     q = _solve_hats(B, clip.rotations.reshape(F, J * 4)).reshape(K, J, 4)
     norm = np.linalg.norm(q, axis=-1, keepdims=True)
     q = np.where(norm > 1e-9, q / np.where(norm > 1e-9, norm, 1.0), clip.rotations[keys])
     q = rot.make_continuous(q, axis=0)
-    if K == 1:
+    if K == 1 or steps <= 0:
         return q
-    i0, t = B.i0, B.t
-    # Component rows (see rotations.to_rows), made once: the residual runs 1 + steps times over all frames.
-    original = rot.to_rows(clip.rotations)
-    t_rows = np.repeat(t, J)
+    active = np.arange(J) if moving is None else np.flatnonzero(moving)
+    if active.size == 0:
+        return q
+    residual = _Residual(clip.rotations, B)
+    buffer = np.empty(F * max(active.size, min(2, J)) * 3)
 
-    def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``log(recon^-1 original)`` per frame and joint, ``(F, J, 3)`` in the body frame."""
-        keyed = rot.to_rows(q).reshape(4, K, J)
-        a, b = _gather_rows(keyed, i0), _gather_rows(keyed, i0 + 1)
-        out = np.empty((3, a.shape[1]))
-        for lo in range(0, a.shape[1], _BLOCK):  # per column arithmetic: blocks keep the temporaries in cache
-            hi = lo + _BLOCK
-            recon = rot.slerp_rows(a[:, lo:hi], b[:, lo:hi], t_rows[lo:hi])
-            recon[:3] *= -1.0  # conjugate
-            out[:, lo:hi] = _log_rows(rot.multiply_rows(recon, original[:, lo:hi]))
-        return rot.from_rows(out, (F, J, 3))
+    def evaluate(qa: NDArray[np.float64], joints: NDArray[np.int64]) -> tuple[NDArray[np.float64],
+                                                                               NDArray[np.float64]]:
+        """Residual ``(F, n, 3)`` (in ``buffer``) and its squared sum per joint, ``np.einsum``'s value."""
+        pad = joints.size == 1 and J > 1  # einsum sums one joint in another order than two or more
+        if pad:
+            other = 1 if joints[0] == 0 else 0
+            joints = np.array([joints[0], other])
+            qa = np.concatenate([qa, q[:, [other]]], axis=1)
+        resid = buffer[:F * joints.size * 3].reshape(F, joints.size, 3)
+        residual(qa, joints, resid)
+        cost = np.einsum("fjc,fjc->j", resid, resid)
+        return (resid[:, :1], cost[:1]) if pad else (resid, cost)
 
-    resid = residual(q)
-    cost = np.einsum("fjc,fjc->j", resid, resid)
+    resid, cost = evaluate(q[:, active], active)
     for _ in range(steps):
-        delta = _solve_hats(B, resid.reshape(F, J * 3)).reshape(K, J, 3)
-        trial = rot.make_continuous(rot.normalize(rot.multiply(q, quat_exp(delta))), axis=0)
-        r2 = residual(trial)
-        c2 = np.einsum("fjc,fjc->j", r2, r2)
+        n = active.size
+        delta = _solve_hats(B, np.ascontiguousarray(resid).reshape(F, n * 3)).reshape(K, n, 3)
+        trial = rot.make_continuous(rot.normalize(rot.multiply(q[:, active], quat_exp(delta))), axis=0)
+        resid, c2 = evaluate(trial, active)
         # The step ignores how slerp carries a key's correction across the segment: keep it
         # only for the joints it helps (large turns between keys), so no step makes a joint worse.
+        # A joint it does not help is done: its next step would be this one again.
         better = c2 < cost
-        q = np.where(better[None, :, None], trial, q)
-        resid = np.where(better[None, :, None], r2, resid)
-        cost = np.minimum(c2, cost)
+        q[:, active[better]] = trial[:, better]
+        if not better.any():
+            break
+        if not better.all():
+            active = active[better]
+            resid = _pack(buffer, resid, better)
+        cost = c2[better]
     return q
+
+
+def _pack(buffer: NDArray[np.float64], resid: NDArray[np.float64], keep: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """``resid[:, keep]`` ``(F, n', 3)``, written over the front of ``buffer`` that ``resid`` ``(F, n, 3)`` views.
+
+    Frame block after frame block, in frame order: a block's new place never reaches a later block's
+    old one, so no second full-size array is needed.
+    """
+    F = resid.shape[0]
+    packed = buffer[:F * int(keep.sum()) * 3].reshape(F, -1, 3)
+    step = max(1, _BLOCK // resid.shape[1])
+    for lo in range(0, F, step):
+        packed[lo:lo + step] = resid[lo:lo + step, keep]  # the fancy index reads the block before the write
+    return packed
+
+
+def _still(values: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Joints whose channels ``values`` ``(F, J, C)`` hold one value in every frame, shape (J,).
+
+    ``np.all(values == values[:1], axis=(0, 2))``, a block of frames at a time (no full-size mask).
+    """
+    F, J = values.shape[:2]
+    flat = values.reshape(F, -1)
+    same = np.ones(flat.shape[1], bool)
+    step = max(1, _BLOCK * 8 // max(1, flat.shape[1]))
+    for lo in range(0, F, step):
+        same &= (flat[lo:lo + step] == flat[0]).all(axis=0)
+        if not same.any():
+            break
+    return same.reshape(J, -1).all(axis=1)
 
 
 def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **metadata: object) -> KeyframedClip:
@@ -350,13 +463,13 @@ def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **me
     B = _Hats(keys, F)  # linear_basis's weights; the solves equal solve_normal's to the bit
     tr = _solve_hats(B, clip.translations.reshape(F, J * 3)).reshape(K, J, 3)
     sc = None if clip.scales is None else _solve_hats(B, clip.scales.reshape(F, J * 3)).reshape(K, J, 3)
-    q = _fit_rotations(clip, keys, B, steps)
+    still_r = _still(clip.rotations)
+    q = _fit_rotations(clip, keys, B, steps, moving=~still_r)
     # Channels that do not move stay exactly at their value (writers then skip them, as before).
-    still_t = np.all(clip.translations == clip.translations[:1], axis=(0, 2))
+    still_t = _still(clip.translations)
     tr[:, still_t] = clip.translations[0, still_t]
-    still_r = np.all(clip.rotations == clip.rotations[:1], axis=(0, 2))
     q[:, still_r] = clip.rotations[0, still_r]
     if sc is not None and clip.scales is not None:
-        still_s = np.all(clip.scales == clip.scales[:1], axis=(0, 2))
+        still_s = _still(clip.scales)
         sc[:, still_s] = clip.scales[0, still_s]
     return KeyframedClip(clip.skeleton, clip.fps, F, keys, q, tr, sc, "linear", {**clip.metadata, **metadata})
