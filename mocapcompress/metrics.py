@@ -27,8 +27,9 @@ from mocapcompress import rotations as rot
 from mocapcompress.contacts import Contacts, detect_contacts, foot_slide
 from mocapcompress.model import Clip, KeyframedClip
 
-#: Frames per chunk of the error measurement (bounds its temporaries; a few MB per joint).
-_CHUNK = 1 << 15
+#: Frames per chunk of the error measurement: its temporaries stay a few MB (and in cache) however
+#: long the clip; the values do not depend on it (every step is per frame).
+_CHUNK = 4096
 
 __all__ = [
     "CompressionStats", "ErrorReport", "Reference", "error_report", "joint_errors", "measure", "position_errors",
@@ -143,7 +144,12 @@ def position_errors(positions: NDArray[np.float64], truth: NDArray[np.float64]) 
     positions, truth : ndarray, shape (N, J, 3)
         World positions of a reconstruction and of the original at the same frames.
     """
-    return np.linalg.norm(positions - truth, axis=-1)
+    d = positions - truth
+    # np.linalg.norm's value to the bit (the squares summed in index order), without its generic passes.
+    out = d[..., 0] * d[..., 0]
+    out += d[..., 1] * d[..., 1]
+    out += d[..., 2] * d[..., 2]
+    return np.sqrt(out, out=out)
 
 
 def reconstruction_positions(kclip: KeyframedClip) -> NDArray[np.float64]:
@@ -159,8 +165,15 @@ def reconstruction_positions(kclip: KeyframedClip) -> NDArray[np.float64]:
 
 
 def reconstruction_errors(kclip: KeyframedClip, reference: Reference) -> NDArray[np.float64]:
-    """World joint error of ``kclip``'s playback at every frame and joint, shape (F, J)."""
-    return position_errors(reconstruction_positions(kclip), reference.positions)
+    """World joint error of ``kclip``'s playback at every frame and joint, shape (F, J).
+
+    Chunk by chunk: no full-length positions of the reconstruction.
+    """
+    truth = reference.positions
+    out = np.empty((kclip.num_frames, kclip.num_joints))
+    for lo, hi, recon in _sampled(kclip):
+        out[lo:hi] = position_errors(kinematics.world_positions(recon), truth[lo:hi])
+    return out
 
 
 def _sampled(kclip: KeyframedClip) -> Iterator[tuple[int, int, Clip]]:
@@ -212,14 +225,21 @@ def error_report(clip: Clip, kclip: KeyframedClip, reference: Reference | None =
         raise ValueError(f"the sparse clip spans {kclip.num_frames} frames, the original {clip.num_frames}")
     ref = Reference(clip) if reference is None else reference
     F, J = clip.num_frames, clip.num_joints
-    recon_pos = np.empty((F, J, 3))
+    truth = ref.positions
+    contacts = ref.contacts
+    # Foot slide needs the playback of the contact joints only: those are kept, the rest is measured and dropped.
+    feet = np.unique(contacts.joint)
+    recon_feet = np.empty((F, feet.size, 3))
+    position = np.empty((F, J))
     angle = np.empty((F, J))
     for lo, hi, recon in _sampled(kclip):
-        recon_pos[lo:hi] = kinematics.world_positions(recon)
+        pos = kinematics.world_positions(recon)
+        position[lo:hi] = position_errors(pos, truth[lo:hi])
+        recon_feet[lo:hi] = pos[:, feet]
         angle[lo:hi] = np.degrees(rot.angle_between(clip.rotations[lo:hi], recon.rotations))
     angle[:, clip.skeleton.is_end] = 0.0
-    position = position_errors(recon_pos, ref.positions)
-    slide = foot_slide(ref.contacts, ref.positions, recon_pos)
+    on_feet = Contacts(np.searchsorted(feet, contacts.joint), contacts.start, contacts.end, contacts.up)
+    slide = foot_slide(on_feet, truth[:, feet], recon_feet)
     return ErrorReport(position, angle, ref.body_height, slide)
 
 

@@ -29,9 +29,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from mocapcompress.metrics import Reference
+from mocapcompress.metrics import Reference, position_errors
 
 __all__ = ["step_frames", "step_keys", "STEP_RATIO", "STEP_FLOOR", "SPEED_LIMIT"]
+
+#: Frame steps per block of the scan (its temporaries stay small however long the clip).
+_CHUNK = 4096
 
 #: A frame step this many times larger than both neighbouring steps of the same joint is a jump.
 STEP_RATIO = 4.0
@@ -64,20 +67,33 @@ def step_frames(reference: Reference, ratio: float = STEP_RATIO, floor: float = 
         The largest joint move of each step, scene units.
     """
     P = reference.positions
-    if P.shape[0] < 3:
+    F = P.shape[0]
+    if F < 3:
         return np.zeros(0, np.int64), np.zeros(0)
-    step = np.linalg.norm(P[1:] - P[:-1], axis=-1)  # (F-1, J): each joint's move per frame
-    before = np.empty_like(step)
-    after = np.empty_like(step)
-    before[1:], after[:-1] = step[:-1], step[1:]
-    before[0], after[-1] = after[0], before[-1]  # at the ends, the one neighbour there is
-    around = np.maximum(before, after)
     height = reference.body_height
     tiny = 1e-6 * height  # a still neighbourhood: any clear move out of it is a jump
-    jump = (step > ratio * np.maximum(around, tiny)) & (step > floor * height)
-    jump |= step > speed_limit * height / reference.clip.fps
-    frames = np.flatnonzero(jump.any(axis=1)).astype(np.int64)
-    return frames, step[frames].max(axis=1)
+    fast = speed_limit * height / reference.clip.fps
+    found: list[NDArray[np.int64]] = []
+    sizes: list[NDArray[np.float64]] = []
+    # Blocks of frame steps, each with one step of context either side: every test is per step and joint.
+    for lo in range(0, F - 1, _CHUNK):
+        hi = min(F - 1, lo + _CHUNK)  # steps lo .. hi-1 (step f: frame f -> f + 1)
+        a, b = max(0, lo - 1), min(F - 1, hi + 1)
+        # Each joint's move per frame (F-1, J) over steps a .. b-1: position_errors is the same distance.
+        step = position_errors(P[a + 1:b + 1], P[a:b])
+        before = np.empty_like(step)
+        after = np.empty_like(step)
+        before[1:], after[:-1] = step[:-1], step[1:]
+        # At the clip's ends, the one neighbour there is (inside, these are context steps, not tested).
+        before[0], after[-1] = after[0], before[-1]
+        around = np.maximum(before, after)
+        jump = (step > ratio * np.maximum(around, tiny)) & (step > floor * height)
+        jump |= step > fast
+        own = slice(lo - a, hi - a)
+        at = np.flatnonzero(jump[own].any(axis=1))
+        found.append(at.astype(np.int64) + lo)
+        sizes.append(step[own][at].max(axis=1) if at.size else np.zeros(0))
+    return np.concatenate(found), np.concatenate(sizes)
 
 
 def step_keys(reference: Reference, most: int | None = None, ratio: float = STEP_RATIO,
