@@ -56,21 +56,27 @@ def gaussian_filter1d(values: NDArray[np.float64], sigma: float) -> NDArray[np.f
     F = values.shape[-1]
     flat = values.reshape(-1, F)
     out = np.empty_like(flat)
-    rows = max(1, _BLOCK // (F + 2 * r))  # rows are independent: blocks keep the passes in cache (2x)
+    # Rows are independent, and so are columns given their 2 r neighbours: blocks of a few rows and, for
+    # long rows, a few thousand columns keep every pass in cache (2x, and the per-frame cost stays flat).
+    cols = min(F, max(1, _BLOCK - 2 * r))
+    rows = max(1, _BLOCK // (cols + 2 * r))
     for lo in range(0, flat.shape[0], rows):
-        out[lo:lo + rows] = _smooth_rows(flat[lo:lo + rows], w, r)
+        padded = np.concatenate([np.repeat(flat[lo:lo + rows, :1], r, axis=-1), flat[lo:lo + rows],
+                                 np.repeat(flat[lo:lo + rows, -1:], r, axis=-1)], axis=-1)
+        for c0 in range(0, F, cols):
+            c1 = min(F, c0 + cols)
+            out[lo:lo + rows, c0:c1] = _smooth_padded(padded[:, c0:c1 + 2 * r], w, r)
     return out.reshape(values.shape)
 
 
-#: Samples per block of rows in gaussian_filter1d.
+#: Samples per block of rows and columns in gaussian_filter1d.
 _BLOCK = 32768
 
 
-def _smooth_rows(values: NDArray[np.float64], w: NDArray[np.float64], r: int) -> NDArray[np.float64]:
-    """The Gaussian of each row of ``values`` ``(M, F)`` with weights ``w`` of radius ``r``."""
-    F = values.shape[-1]
-    padded = np.concatenate([np.repeat(values[:, :1], r, axis=-1), values,
-                             np.repeat(values[:, -1:], r, axis=-1)], axis=-1)
+def _smooth_padded(padded: NDArray[np.float64], w: NDArray[np.float64], r: int) -> NDArray[np.float64]:
+    """The Gaussian of each row of ``padded`` ``(M, n + 2 r)`` (``r`` samples of context each side) with
+    weights ``w`` of radius ``r``, shape ``(M, n)``."""
+    F = padded.shape[-1] - 2 * r
     out = padded[:, r:r + F] * w[r]
     pair = np.empty_like(out)
     for j in range(r, 0, -1):  # symmetric taps: (left + right) * weight, the outermost pair first
