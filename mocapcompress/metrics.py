@@ -159,8 +159,8 @@ def reconstruction_positions(kclip: KeyframedClip) -> NDArray[np.float64]:
     the dense reconstruction never exists at full length.
     """
     out = np.empty((kclip.num_frames, kclip.num_joints, 3))
-    for lo, hi, recon in _sampled(kclip):
-        out[lo:hi] = kinematics.world_positions(recon)
+    for block in _sampled(kclip):
+        out[block[0]:block[1]] = _positions(kclip.skeleton, block)
     return out
 
 
@@ -171,20 +171,51 @@ def reconstruction_errors(kclip: KeyframedClip, reference: Reference) -> NDArray
     """
     truth = reference.positions
     out = np.empty((kclip.num_frames, kclip.num_joints))
-    for lo, hi, recon in _sampled(kclip):
-        out[lo:hi] = position_errors(kinematics.world_positions(recon), truth[lo:hi])
+    for block in _sampled(kclip):
+        lo, hi = block[:2]
+        out[lo:hi] = position_errors(_positions(kclip.skeleton, block), truth[lo:hi])
     return out
 
 
-def _sampled(kclip: KeyframedClip) -> Iterator[tuple[int, int, Clip]]:
-    """``(lo, hi, kclip.sample(lo..hi-1))`` over the whole timeline, :data:`_CHUNK` frames at a time."""
-    F = kclip.num_frames
-    if F <= _CHUNK:
-        yield 0, F, kclip.sample()
+#: A block of a playback: first and end frame, rotations, translations and scales (or None) of its frames.
+_Block = tuple[int, int, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]
+
+
+def _sampled(kclip: KeyframedClip) -> Iterator[_Block]:
+    """``kclip.sample()``'s values over the whole timeline, :data:`_CHUNK` frames at a time.
+
+    Linear keys are interpolated here, with each segment's slerp angle computed once
+    (:class:`~mocapcompress.rotations.SegmentSlerp`) and no :class:`Clip` built per block (its
+    checks cost as much as the interpolation): the same values to the bit, up to the sign of a
+    quaternion that ``sample()`` makes continuous, which no position or angle below depends on.
+    """
+    F, K = kclip.num_frames, kclip.num_keys
+    if kclip.interpolation != "linear" or K < 2:
+        for lo in range(0, F, _CHUNK):
+            hi = min(F, lo + _CHUNK)
+            recon = kclip.sample() if (lo, hi) == (0, F) else kclip.sample(np.arange(lo, hi))
+            yield lo, hi, recon.rotations, recon.translations, recon.scales
         return
+    keys = kclip.keys
+    slerp = rot.SegmentSlerp(kclip.rotations[:-1], kclip.rotations[1:])
     for lo in range(0, F, _CHUNK):
         hi = min(F, lo + _CHUNK)
-        yield lo, hi, kclip.sample(np.arange(lo, hi))
+        # As KeyframedClip.sample: segment i spans keys[i]..keys[i+1]; the last frame falls in the last one.
+        f = np.arange(lo, hi, dtype=np.float64)
+        i0 = np.clip(np.searchsorted(keys, f, side="right") - 1, 0, K - 2)
+        i1 = i0 + 1
+        k0 = keys[i0]
+        t = (f - k0) / (keys[i1] - k0)
+        tj = t[:, None, None]
+        tr = kclip.translations[i0] + (kclip.translations[i1] - kclip.translations[i0]) * tj
+        sc = None if kclip.scales is None else kclip.scales[i0] + (kclip.scales[i1] - kclip.scales[i0]) * tj
+        yield lo, hi, slerp.at(i0, t), tr, sc
+
+
+def _positions(skeleton: Any, block: _Block) -> NDArray[np.float64]:
+    """World joint positions of a block of :func:`_sampled`, shape (n, J, 3)."""
+    _, _, rotations, translations, scales = block
+    return kinematics.pose_positions(skeleton, rotations, translations, scales)
 
 
 def joint_errors(clip: Clip, recon: Clip, truth: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
@@ -232,11 +263,12 @@ def error_report(clip: Clip, kclip: KeyframedClip, reference: Reference | None =
     recon_feet = np.empty((F, feet.size, 3))
     position = np.empty((F, J))
     angle = np.empty((F, J))
-    for lo, hi, recon in _sampled(kclip):
-        pos = kinematics.world_positions(recon)
+    for block in _sampled(kclip):
+        lo, hi, rotations = block[:3]
+        pos = _positions(kclip.skeleton, block)
         position[lo:hi] = position_errors(pos, truth[lo:hi])
         recon_feet[lo:hi] = pos[:, feet]
-        angle[lo:hi] = np.degrees(rot.angle_between(clip.rotations[lo:hi], recon.rotations))
+        angle[lo:hi] = np.degrees(rot.angle_between(clip.rotations[lo:hi], rotations))
     angle[:, clip.skeleton.is_end] = 0.0
     on_feet = Contacts(np.searchsorted(feet, contacts.joint), contacts.start, contacts.end, contacts.up)
     slide = foot_slide(on_feet, truth[:, feet], recon_feet)

@@ -31,6 +31,7 @@ __all__ = [
     "multiply_rows",
     "rotate_rows",
     "slerp_rows",
+    "SegmentSlerp",
 ]
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -206,6 +207,77 @@ def _slerp_block(a: NDArray[np.float64], b: NDArray[np.float64], t: NDArray[np.f
     out += wb * b
     out /= _length(out.T)  # normalize(), on the rows
     return out
+
+
+class SegmentSlerp:
+    """:func:`slerp` between the two ends of segments, at many parameters per segment.
+
+    ``SegmentSlerp(a, b).at(seg, t)`` is ``slerp(a[seg], b[seg], t[:, None])`` to the bit, but the
+    angle between the ends (``arccos`` and ``sin``, the short-arc flip) is computed once per segment and
+    joint, not once per frame: the same operations on the same values, with two of the five
+    transcendental functions per sample gone.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (S, J, 4)
+        Unit quaternions at the start and end of each segment.
+    """
+
+    def __init__(self, a: ArrayLike, b: ArrayLike) -> None:
+        a = np.asarray(a, dtype=np.float64)
+        b = np.asarray(b, dtype=np.float64)
+        S, J = a.shape[:2]
+        self.joints = J
+        self.a = to_rows(a).reshape(4, S, J)
+        self.b = to_rows(b).reshape(4, S, J)
+        dot = self.a[0] * self.b[0]
+        for i in (1, 2, 3):
+            dot += self.a[i] * self.b[i]
+        np.negative(self.b, out=self.b, where=dot < 0.0)  # the short arc (what slerp_rows' times -1 does)
+        dot = np.abs(dot)
+        self.near = dot > 1.0 - 1e-9
+        self.theta = np.arccos(np.clip(dot, -1.0, 1.0))
+        self.sin_theta = np.where(self.near, 1.0, np.sin(self.theta))
+        self.any_near = bool(self.near.any())
+
+    def at(self, seg: NDArray[np.int64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The slerp of segment ``seg[i]`` at parameter ``t[i]``, shape ``(N, J, 4)`` (C order)."""
+        J = self.joints
+        N = seg.size
+        out = np.empty((N, J, 4))
+        step = max(1, _SLERP_BLOCK // J)
+        for lo in range(0, N, step):  # blocks: the temporaries stay in cache
+            hi = min(N, lo + step)
+            sg = seg[lo:hi]
+            rows = self.rows(sg, t[lo:hi])
+            out[lo:hi] = rows.T.reshape(hi - lo, J, 4)
+        return out
+
+    def rows(self, seg: NDArray[np.int64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`at` as component rows ``(4, N J)`` (frame-major columns), for a block of samples."""
+        J = self.joints
+        a = np.take(self.a, seg, axis=1).reshape(4, -1)
+        b = np.take(self.b, seg, axis=1).reshape(4, -1)
+        theta = np.take(self.theta, seg, axis=0).reshape(-1)
+        sin_theta = np.take(self.sin_theta, seg, axis=0).reshape(-1)
+        tt = np.repeat(np.asarray(t, np.float64), J)
+        u = 1.0 - tt
+        wa = u * theta
+        np.sin(wa, out=wa)
+        wa /= sin_theta
+        wb = tt * theta
+        np.sin(wb, out=wb)
+        wb /= sin_theta
+        if self.any_near:
+            # Nearly parallel: lerp is exact to float precision and avoids 0/0 (as in _slerp_block).
+            close = np.take(self.near, seg, axis=0).reshape(-1)
+            np.copyto(wa, u, where=close)
+            np.copyto(wb, tt, where=close)
+        out = a * wa
+        b *= wb
+        out += b
+        out /= _length(out.T)  # normalize(), on the rows
+        return out
 
 
 def make_continuous(q: ArrayLike, axis: int = 0) -> NDArray[np.float64]:

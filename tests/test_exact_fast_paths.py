@@ -151,3 +151,38 @@ def test_long_segments_take_the_sparse_product() -> None:
         assert hats.sparse is not None
         assert np.array_equal(fit._solve_hats(hats, Y), fit.solve_normal(fit.linear_basis(np.array(keys), 3000), Y))
     assert fit._Hats(np.array([0, 500, 1000, 1500, 2000, 2500, 2999]), 3000).sparse is None
+
+
+@pytest.mark.parametrize("segments,joints", [(1, 1), (40, 7), (300, 36)])
+def test_segment_slerp_equals_slerp_per_frame(segments: int, joints: int) -> None:
+    rng = np.random.default_rng(18)
+    a, b = _quats(rng, (segments, joints)), _quats(rng, (segments, joints))
+    b[::5] = a[::5] * (1 - 1e-12)  # the lerp branch
+    b[1::7] = -a[1::7]  # the short arc
+    b[2::9] = a[2::9]
+    seg = np.sort(rng.integers(0, segments, 5 * segments))
+    t = rng.random(seg.size)
+    t[::4], t[1::4] = 0.0, 1.0
+    got = rot.SegmentSlerp(a, b).at(seg, t)
+    want = _plain_slerp(a[seg], b[seg], t[:, None])
+    assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))
+
+
+def test_the_error_measurement_does_not_depend_on_its_blocks(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mocapcompress import metrics
+    from mocapcompress.compression.discontinuities import step_frames
+    from mocapcompress.compression.fit import fit_linear
+
+    clip = make_clip(frames=1500, fps=60, skeleton=make_skeleton(chain=4, branches=3), seed=6)
+    kclip = fit_linear(clip, np.r_[0:1500:37, 1499])
+    ref = metrics.Reference(clip)
+    whole = metrics.error_report(clip, kclip, ref)
+    steps = step_frames(ref)
+    monkeypatch.setattr(metrics, "_CHUNK", 97)
+    monkeypatch.setattr("mocapcompress.compression.discontinuities._CHUNK", 50)
+    blocks = metrics.error_report(clip, kclip, ref)
+    assert np.array_equal(whole.position, blocks.position) and np.array_equal(whole.angle, blocks.angle)
+    assert np.array_equal(whole.position, np.linalg.norm(kinematics.world_positions(kclip.sample())
+                                                         - ref.positions, axis=-1))
+    for got, want in zip(step_frames(ref), steps):
+        assert np.array_equal(got, want)

@@ -60,11 +60,13 @@ class _Segments:
         t = (frames - lo) / (hi - lo)
         c = self.clip
         e = np.empty(frames.size)
+        # The slerp angle of each segment once (SegmentSlerp), not once per frame: the same values.
+        slerp = rot.SegmentSlerp(c.rotations[a1], c.rotations[b1])
         # Interpolate and run forward kinematics a few thousand frames at a time (cache-sized).
         for s0 in range(0, frames.size, _CHUNK):
             s1 = min(frames.size, s0 + _CHUNK)
             k0, k1, tt = lo[s0:s1], hi[s0:s1], t[s0:s1]
-            rots = rot.slerp(c.rotations[k0], c.rotations[k1], tt[:, None])
+            rots = slerp.at(seg[s0:s1], tt)
             tr = c.translations[k0] + (c.translations[k1] - c.translations[k0]) * tt[:, None, None]
             sc = None
             if c.scales is not None:
