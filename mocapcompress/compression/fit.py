@@ -418,6 +418,23 @@ def _pack(buffer: NDArray[np.float64], resid: NDArray[np.float64], keep: NDArray
     return packed
 
 
+def _solve_moving(B: _Hats, values: NDArray[np.float64], still: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Fitted key values ``(K, J, C)`` of ``values`` ``(F, J, C)``: the hat solve for the joints that move, the
+    first frame's value for the ones ``still`` ``(J,)``."""
+    F, J, C = values.shape
+    K = B.num_keys
+    out = np.empty((K, J, C))
+    out[:, still] = values[0, still]
+    moving = ~still
+    if moving.all():
+        out[:] = _solve_hats(B, values.reshape(F, J * C)).reshape(K, J, C)
+    elif 2 * int(moving.sum()) <= J:  # a few moving joints (the root, mostly): their columns copied
+        out[:, moving] = _solve_hats(B, values[:, moving].reshape(F, -1)).reshape(K, -1, C)
+    elif moving.any():
+        out[:, moving] = _solve_hats(B, values.reshape(F, J * C)).reshape(K, J, C)[:, moving]
+    return out
+
+
 def _still(values: NDArray[np.float64]) -> NDArray[np.bool_]:
     """Joints whose channels ``values`` ``(F, J, C)`` hold one value in every frame, shape (J,).
 
@@ -461,15 +478,11 @@ def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **me
     if K == F:  # every frame a key: the original poses are the exact fit (a solve would add round-off)
         return clip.keyframed(keys, **metadata)
     B = _Hats(keys, F)  # linear_basis's weights; the solves equal solve_normal's to the bit
-    tr = _solve_hats(B, clip.translations.reshape(F, J * 3)).reshape(K, J, 3)
-    sc = None if clip.scales is None else _solve_hats(B, clip.scales.reshape(F, J * 3)).reshape(K, J, 3)
+    # Channels that do not move stay exactly at their value (writers then skip them, as before), so
+    # only the moving ones are solved: every column's solve is independent of the others'.
+    tr = _solve_moving(B, clip.translations, _still(clip.translations))
+    sc = None if clip.scales is None else _solve_moving(B, clip.scales, _still(clip.scales))
     still_r = _still(clip.rotations)
     q = _fit_rotations(clip, keys, B, steps, moving=~still_r)
-    # Channels that do not move stay exactly at their value (writers then skip them, as before).
-    still_t = _still(clip.translations)
-    tr[:, still_t] = clip.translations[0, still_t]
     q[:, still_r] = clip.rotations[0, still_r]
-    if sc is not None and clip.scales is not None:
-        still_s = _still(clip.scales)
-        sc[:, still_s] = clip.scales[0, still_s]
     return KeyframedClip(clip.skeleton, clip.fps, F, keys, q, tr, sc, "linear", {**clip.metadata, **metadata})
