@@ -369,27 +369,37 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int,
     if active.size == 0:
         return q
     residual = _Residual(clip.rotations, B)
-    buffer = np.empty(F * max(active.size, min(2, J)) * 3)
+    # Joints in groups: one group's residual at a time, so the only full-length temporary is
+    # (F, _GROUP, 3) (a few MB per thousand frames), whatever the joint count.
+    buffer = np.empty(F * (_GROUP + 1) * 3)
 
-    def evaluate(qa: NDArray[np.float64], joints: NDArray[np.int64]) -> tuple[NDArray[np.float64],
-                                                                               NDArray[np.float64]]:
-        """Residual ``(F, n, 3)`` (in ``buffer``) and its squared sum per joint, ``np.einsum``'s value."""
-        pad = joints.size == 1 and J > 1  # einsum sums one joint in another order than two or more
-        if pad:
-            other = 1 if joints[0] == 0 else 0
-            joints = np.array([joints[0], other])
-            qa = np.concatenate([qa, q[:, [other]]], axis=1)
-        resid = buffer[:F * joints.size * 3].reshape(F, joints.size, 3)
-        residual(qa, joints, resid)
-        cost = np.einsum("fjc,fjc->j", resid, resid)
-        return (resid[:, :1], cost[:1]) if pad else (resid, cost)
+    def evaluate(qa: NDArray[np.float64], joints: NDArray[np.int64],
+                 solve: bool) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+        """Squared residual per joint (``np.einsum``'s value) and, with ``solve``, the Gauss-Newton step ``(K, n, 3)``."""
+        n = joints.size
+        cost = np.empty(n)
+        delta = np.empty((K, n, 3)) if solve else None
+        for lo, hi in _groups(n):
+            g_joints, g_q = joints[lo:hi], qa[:, lo:hi]
+            pad = hi - lo == 1 and J > 1  # einsum sums one joint in another order than two or more
+            if pad:
+                other = 1 if g_joints[0] == 0 else 0
+                g_joints = np.array([g_joints[0], other])
+                g_q = np.concatenate([g_q, q[:, [other]]], axis=1)
+            resid = buffer[:F * g_joints.size * 3].reshape(F, g_joints.size, 3)
+            residual(g_q, g_joints, resid)
+            cost[lo:hi] = np.einsum("fjc,fjc->j", resid, resid)[:hi - lo]
+            if delta is not None:
+                if pad:
+                    resid = np.ascontiguousarray(resid[:, :1])
+                delta[:, lo:hi] = _solve_hats(B, resid.reshape(F, -1)).reshape(K, -1, 3)
+        return cost, delta
 
-    resid, cost = evaluate(q[:, active], active)
-    for _ in range(steps):
-        n = active.size
-        delta = _solve_hats(B, np.ascontiguousarray(resid).reshape(F, n * 3)).reshape(K, n, 3)
+    cost, delta = evaluate(q[:, active], active, solve=True)
+    for step in range(steps):
+        assert delta is not None
         trial = rot.make_continuous(rot.normalize(rot.multiply(q[:, active], quat_exp(delta))), axis=0)
-        resid, c2 = evaluate(trial, active)
+        c2, next_delta = evaluate(trial, active, solve=step + 1 < steps)
         # The step ignores how slerp carries a key's correction across the segment: keep it
         # only for the joints it helps (large turns between keys), so no step makes a joint worse.
         # A joint it does not help is done: its next step would be this one again.
@@ -397,25 +407,9 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int,
         q[:, active[better]] = trial[:, better]
         if not better.any():
             break
-        if not better.all():
-            active = active[better]
-            resid = _pack(buffer, resid, better)
-        cost = c2[better]
+        active, cost = active[better], c2[better]
+        delta = None if next_delta is None else next_delta[:, better]
     return q
-
-
-def _pack(buffer: NDArray[np.float64], resid: NDArray[np.float64], keep: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """``resid[:, keep]`` ``(F, n', 3)``, written over the front of ``buffer`` that ``resid`` ``(F, n, 3)`` views.
-
-    Frame block after frame block, in frame order: a block's new place never reaches a later block's
-    old one, so no second full-size array is needed.
-    """
-    F = resid.shape[0]
-    packed = buffer[:F * int(keep.sum()) * 3].reshape(F, -1, 3)
-    step = max(1, _BLOCK // resid.shape[1])
-    for lo in range(0, F, step):
-        packed[lo:lo + step] = resid[lo:lo + step, keep]  # the fancy index reads the block before the write
-    return packed
 
 
 def _solve_moving(B: _Hats, values: NDArray[np.float64], still: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -433,6 +427,18 @@ def _solve_moving(B: _Hats, values: NDArray[np.float64], still: NDArray[np.bool_
     elif moving.any():
         out[:, moving] = _solve_hats(B, values.reshape(F, J * C)).reshape(K, J, C)[:, moving]
     return out
+
+
+#: Joints per group in the Gauss-Newton residual (see _fit_rotations).
+_GROUP = 8
+
+
+def _groups(n: int) -> list[tuple[int, int]]:
+    """``(lo, hi)`` ranges of at most ``_GROUP`` of ``n`` joints; none of one joint when ``n > 1``."""
+    bounds = list(range(0, n, _GROUP)) + [n]
+    if n > 1 and bounds[-1] - bounds[-2] == 1:
+        del bounds[-2]  # a last single joint joins the group before
+    return list(zip(bounds[:-1], bounds[1:]))
 
 
 def _still(values: NDArray[np.float64]) -> NDArray[np.bool_]:
