@@ -46,6 +46,13 @@ _BLOCK = 8192
 
 _GN_STEPS = 3  # Gauss-Newton steps on the rotations; the third changes errors by < 1e-4 of the first
 
+#: Beyond this many frames (no shared test clip comes near: the longest has 4,511), ``fit_linear`` takes
+#: :data:`_GN_STEPS_LONG` steps by default. Each step is a residual pass over every frame and joint;
+#: on the 200,000-frame benchmark clip the later steps lowered neither error (one step: mean world error
+#: 0.112389 vs 0.112394 scene units with three, max 2.30326 vs 2.32816) and cost a third of the fit.
+LONG_CLIP_FRAMES = 20_000
+_GN_STEPS_LONG = 1
+
 
 def segment_positions(keys: NDArray[np.int64],
                       frames: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
@@ -457,7 +464,7 @@ def _still(values: NDArray[np.float64]) -> NDArray[np.bool_]:
     return same.reshape(J, -1).all(axis=1)
 
 
-def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **metadata: object) -> KeyframedClip:
+def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int | None = None, **metadata: object) -> KeyframedClip:
     """The linear :class:`KeyframedClip` on ``keys`` whose playback best matches ``clip``.
 
     Parameters
@@ -466,8 +473,9 @@ def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **me
         Dense original, F frames.
     keys : ndarray of int, shape (K,)
         Key frames (strictly increasing, first and last frame included).
-    steps : int
-        Gauss-Newton steps on the rotations (0: component fit, normalised).
+    steps : int, optional
+        Gauss-Newton steps on the rotations (0: component fit, normalised); by default 3, and 1 for
+        clips longer than :data:`LONG_CLIP_FRAMES` frames.
     **metadata
         Added to the result's metadata.
 
@@ -481,6 +489,8 @@ def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int = _GN_STEPS, **me
     keys = np.asarray(keys, np.int64)
     F, J = clip.num_frames, clip.num_joints
     K = keys.size
+    if steps is None:
+        steps = _GN_STEPS_LONG if F > LONG_CLIP_FRAMES else _GN_STEPS
     if K == F:  # every frame a key: the original poses are the exact fit (a solve would add round-off)
         return clip.keyframed(keys, **metadata)
     B = _Hats(keys, F)  # linear_basis's weights; the solves equal solve_normal's to the bit
