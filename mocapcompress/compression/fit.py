@@ -129,6 +129,8 @@ class _Hats:
 
     def __init__(self, keys: NDArray[np.int64], num_frames: int) -> None:
         self.num_keys = int(keys.size)
+        #: The tridiagonal normal matrix's L D L^T factors, once a solve has made them (see _solve_rhs).
+        self.factors: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self.i0, self.t = segment_positions(keys, np.arange(num_frames, dtype=np.float64))
         self.w0 = 1.0 - self.t
         # Two long neighbouring segments mean as many steps in transpose_times: beyond _STEPS_MAX frames
@@ -202,7 +204,9 @@ def _solve_rhs(B: _Hats, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
     ab[band] = B.diag
     ab[band] += reg
     if band == 1 and n <= _TRIDIAGONAL_LOOP_MAX:
-        return _solve_tridiagonal(ab[1], ab[0, 1:], rhs)
+        if B.factors is None:  # the same matrix for every solve on these keys: factorised once
+            B.factors = _factor_tridiagonal(ab[1], ab[0, 1:])
+        return _substitute(*B.factors, rhs)
     from scipy.linalg import solveh_banded
 
     return np.asarray(solveh_banded(ab, rhs, check_finite=False))
@@ -230,9 +234,14 @@ def _solve_tridiagonal(d: NDArray[np.float64], e: NDArray[np.float64], b: NDArra
     numpy.linalg.LinAlgError
         When ``T`` is not positive definite.
     """
+    return _substitute(*_factor_tridiagonal(d, e), b)
+
+
+def _factor_tridiagonal(d: NDArray[np.float64], e: NDArray[np.float64]) -> tuple[NDArray[np.float64],
+                                                                                 NDArray[np.float64]]:
+    """The ``L D L^T`` factors of :func:`_solve_tridiagonal`'s ``T``: ``D``'s diagonal and ``L``'s sub-diagonal."""
     d = np.array(d, dtype=np.float64)
     e = np.array(e, dtype=np.float64)
-    x = np.array(b, dtype=np.float64)
     n = d.size
     for i in range(n - 1):  # factorisation: sequential by nature, n scalar steps
         if not d[i] > 0.0:
@@ -242,6 +251,13 @@ def _solve_tridiagonal(d: NDArray[np.float64], e: NDArray[np.float64], b: NDArra
         d[i + 1] = d[i + 1] - e[i] * ei
     if n and not d[n - 1] > 0.0:
         raise np.linalg.LinAlgError(f"the fit's normal matrix is not positive definite (pivot {n - 1})")
+    return d, e
+
+
+def _substitute(d: NDArray[np.float64], e: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``x`` ``(n, C)`` from the factors of :func:`_factor_tridiagonal` and ``b``: the two substitutions."""
+    x = np.array(b, dtype=np.float64)
+    n = d.size
     for i in range(1, n):  # L y = b, each step over all channels at once
         x[i] -= x[i - 1] * e[i - 1]
     if n:
@@ -378,7 +394,8 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int,
     residual = _Residual(clip.rotations, B)
     # Joints in groups: one group's residual at a time, so the only full-length temporary is
     # (F, _GROUP, 3) (a few MB per thousand frames), whatever the joint count.
-    buffer = np.empty(F * (_GROUP + 1) * 3)
+    group = max(_GROUP, _GROUP_VALUES // (3 * F))
+    buffer = np.empty(F * (min(group, active.size) + 1) * 3)
 
     def evaluate(qa: NDArray[np.float64], joints: NDArray[np.int64],
                  solve: bool) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
@@ -386,7 +403,7 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int,
         n = joints.size
         cost = np.empty(n)
         delta = np.empty((K, n, 3)) if solve else None
-        for lo, hi in _groups(n):
+        for lo, hi in _groups(n, group):
             g_joints, g_q = joints[lo:hi], qa[:, lo:hi]
             pad = hi - lo == 1 and J > 1  # einsum sums one joint in another order than two or more
             if pad:
@@ -436,13 +453,15 @@ def _solve_moving(B: _Hats, values: NDArray[np.float64], still: NDArray[np.bool_
     return out
 
 
-#: Joints per group in the Gauss-Newton residual (see _fit_rotations).
+#: Joints per group in the Gauss-Newton residual (see _fit_rotations): at least this many, more while
+#: a group's residual holds at most _GROUP_VALUES numbers (short clips: every joint in one group).
 _GROUP = 8
+_GROUP_VALUES = 1 << 22
 
 
-def _groups(n: int) -> list[tuple[int, int]]:
-    """``(lo, hi)`` ranges of at most ``_GROUP`` of ``n`` joints; none of one joint when ``n > 1``."""
-    bounds = list(range(0, n, _GROUP)) + [n]
+def _groups(n: int, size: int) -> list[tuple[int, int]]:
+    """``(lo, hi)`` ranges of at most ``size`` of ``n`` joints; none of one joint when ``n > 1``."""
+    bounds = list(range(0, n, size)) + [n]
     if n > 1 and bounds[-1] - bounds[-2] == 1:
         del bounds[-2]  # a last single joint joins the group before
     return list(zip(bounds[:-1], bounds[1:]))
