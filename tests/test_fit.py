@@ -110,3 +110,33 @@ def test_bad_flag_is_an_option_error() -> None:
         mc.compress(make_clip(frames=20), ratio=0.2, fit="maybe")
     with pytest.raises(OptionError, match="interpolation"):
         mc.compress(make_clip(frames=20), ratio=0.2, interpolation="bezier")
+
+
+def test_long_clips_take_one_gauss_newton_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mocapcompress.compression import fit
+
+    clip = make_clip(frames=300, fps=60)
+    keys = np.r_[0:290:23, 299]
+    three = fit_linear(clip, keys)
+    assert np.array_equal(three.rotations, fit_linear(clip, keys, steps=3).rotations)
+    monkeypatch.setattr(fit, "LONG_CLIP_FRAMES", 299)  # 300 frames is now a long clip
+    assert np.array_equal(fit_linear(clip, keys).rotations, fit_linear(clip, keys, steps=1).rotations)
+    assert np.array_equal(fit_linear(clip, keys, steps=3).rotations, three.rotations)
+
+
+def test_a_fit_of_some_joints_is_their_part_of_the_fit_of_all() -> None:
+    # Joints are fitted independently (in groups, the finished ones dropped): same bits either way.
+    from mocapcompress.compression import fit
+
+    clip = make_clip(frames=400, fps=60)
+    keys = np.r_[0:400:17, 399]
+    B = fit._Hats(keys, clip.num_frames)
+    every = fit._fit_rotations(clip, keys, B, 3)
+    some = np.zeros(clip.num_joints, bool)
+    some[[1, 4]] = True
+    part = fit._fit_rotations(clip, keys, fit._Hats(keys, clip.num_frames), 3, moving=some)
+    assert np.array_equal(part[:, some], every[:, some])
+    one = np.zeros(clip.num_joints, bool)
+    one[2] = True
+    alone = fit._fit_rotations(clip, keys, fit._Hats(keys, clip.num_frames), 3, moving=one)
+    assert np.array_equal(alone[:, one], every[:, one])
