@@ -19,8 +19,14 @@ channel at once (``X`` is ``(F, C)``: all joints' components side by side).
   correction. Keys stay unit by construction and, being small corrections of
   a continuous fit, continuous.
 
-Everything is one sparse factorisation and a few dense products over all
-frames: no loop over frames or channels.
+Everything is one banded factorisation and a few dense products over all
+frames: no Python loop over frames or channels. The rotation residual runs in
+blocks of a few hundred frames (the slerp angle once per segment, the residual
+of a group of joints at a time), so a long clip needs no full-size temporary;
+joints that do not move, and joints a step did not improve (their next step
+would be the same), are not evaluated again. Every joint's fit is independent
+of the others', so none of this changes a bit. Clips longer than
+:data:`LONG_CLIP_FRAMES` take one Gauss-Newton step by default instead of three.
 """
 
 from __future__ import annotations
