@@ -43,19 +43,15 @@ def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float6
 
 
 def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64],
-              translations: NDArray[np.float64],
-              leaves: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+              translations: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """World rotations ``(F, J, 4)`` (a strided view) and positions ``(F, J, 3)`` of unscaled joints.
 
     Works component-major, ``(J, 4, F)`` and ``(J, 3, F)``: every quaternion and vector component
     of a joint is one contiguous row, so each arithmetic step is a plain 1-D ufunc call. The
     operations and their order are those of :func:`mocapcompress.rotations.multiply` and
     :func:`~mocapcompress.rotations.rotate`, so the results are the same to the bit.
-    ``leaves=False`` leaves the world rotations of joints without children unset (only positions wanted).
     """
     F, J = rotations.shape[:2]
-    parent_of_some = np.zeros(J, bool)
-    parent_of_some[parents[parents >= 0]] = True
     local_r = np.ascontiguousarray(np.asarray(rotations, np.float64).transpose(1, 2, 0))  # (J, 4, F)
     local_t = np.ascontiguousarray(np.asarray(translations, np.float64).transpose(1, 2, 0))  # (J, 3, F)
     world_r = np.empty((J, 4, F))
@@ -68,8 +64,7 @@ def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64],
             continue
         rot.rotate_rows(world_r[p], local_t[j], out=world_p[j])
         world_p[j] += world_p[p]
-        if leaves or parent_of_some[j]:
-            rot.multiply_rows(world_r[p], local_r[j], out=world_r[j])
+        rot.multiply_rows(world_r[p], local_r[j], out=world_r[j])
     # p + rotate(...) and rotate(...) + p are the same sum: IEEE addition commutes exactly.
     # Positions in C order, as before (reductions downstream sum in memory order); the rotations as a
     # view, made C-ordered by world_transforms only, since pose_positions drops them.
@@ -132,13 +127,13 @@ def pose_positions(
     step = N if chunk is None else max(1, int(chunk))
     if N <= step:
         if scales is None:
-            return _unscaled(parents, rotations, translations, leaves=False)[1]
+            return _unscaled(parents, rotations, translations)[1]
         return _scaled(parents, rotations, translations, scales)[1]
     out = np.empty((N, skeleton.num_joints, 3))
     for lo in range(0, N, step):
         hi = min(N, lo + step)
         if scales is None:
-            out[lo:hi] = _unscaled(parents, rotations[lo:hi], translations[lo:hi], leaves=False)[1]
+            out[lo:hi] = _unscaled(parents, rotations[lo:hi], translations[lo:hi])[1]
         else:
             out[lo:hi] = _scaled(parents, rotations[lo:hi], translations[lo:hi], scales[lo:hi])[1]
     return out

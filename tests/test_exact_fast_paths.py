@@ -184,5 +184,5 @@ def test_the_error_measurement_does_not_depend_on_its_blocks(monkeypatch: pytest
     assert np.array_equal(whole.position, blocks.position) and np.array_equal(whole.angle, blocks.angle)
     assert np.array_equal(whole.position, np.linalg.norm(kinematics.world_positions(kclip.sample())
                                                          - ref.positions, axis=-1))
-    for got, want in zip(step_frames(ref), steps):
+    for got, want in zip(step_frames(ref), steps, strict=True):
         assert np.array_equal(got, want)

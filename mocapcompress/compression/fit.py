@@ -325,7 +325,8 @@ class _Residual:
         self.i0, self.t = B.i0, B.t
 
     def __call__(self, q: NDArray[np.float64], joints: NDArray[np.int64], out: NDArray[np.float64]) -> None:
-        """Write the residual of key quaternions ``q`` ``(K, n, 4)`` of ``joints`` ``(n,)`` into ``out`` ``(F, n, 3)``."""
+        """Write the residual of key quaternions ``q`` ``(K, n, 4)`` of ``joints`` ``(n,)`` into ``out``
+        ``(F, n, 3)``."""
         n = joints.size
         keyed = rot.to_rows(q).reshape(4, q.shape[0], n)  # (4, K, n): components of one key and joint together
         F = self.t.size
@@ -405,7 +406,8 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int,
 
     def evaluate(qa: NDArray[np.float64], joints: NDArray[np.int64],
                  solve: bool) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-        """Squared residual per joint (``np.einsum``'s value) and, with ``solve``, the Gauss-Newton step ``(K, n, 3)``."""
+        """Squared residual per joint (``np.einsum``'s value) and, with ``solve``, the Gauss-Newton step
+        ``(K, n, 3)``."""
         n = joints.size
         cost = np.empty(n)
         delta = np.empty((K, n, 3)) if solve else None
@@ -470,7 +472,7 @@ def _groups(n: int, size: int) -> list[tuple[int, int]]:
     bounds = list(range(0, n, size)) + [n]
     if n > 1 and bounds[-1] - bounds[-2] == 1:
         del bounds[-2]  # a last single joint joins the group before
-    return list(zip(bounds[:-1], bounds[1:]))
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
 
 
 def _still(values: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -486,7 +488,7 @@ def _still(values: NDArray[np.float64]) -> NDArray[np.bool_]:
         same &= (flat[lo:lo + step] == flat[0]).all(axis=0)
         if not same.any():
             break
-    return same.reshape(J, -1).all(axis=1)
+    return np.asarray(same.reshape(J, -1).all(axis=1))
 
 
 def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int | None = None, **metadata: object) -> KeyframedClip:
@@ -512,7 +514,7 @@ def fit_linear(clip: Clip, keys: NDArray[np.int64], steps: int | None = None, **
         Gauss-Newton convergence in the rotation-vector residual).
     """
     keys = np.asarray(keys, np.int64)
-    F, J = clip.num_frames, clip.num_joints
+    F = clip.num_frames
     K = keys.size
     if steps is None:
         steps = _GN_STEPS_LONG if F > LONG_CLIP_FRAMES else _GN_STEPS
