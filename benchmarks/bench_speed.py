@@ -27,6 +27,10 @@ time. The conversion child times its read, compression and write (``conversion._
 ``compress`` and ``_write`` wrapped) and the table gives that split; ``--large-repeats`` sets how
 many conversions (default ``--repeats``; one takes minutes).
 
+The children run with their bytecode cached (``PYTHONPYCACHEPREFIX`` in a temporary folder, and
+``PYTHONDONTWRITEBYTECODE`` unset), as an installed package runs: best-of-N then excludes the one
+run that compiled our modules, as numpy's own come precompiled.
+
 Prints a Markdown table with the targets of the speed issue.
 
 ``--baseline TREE`` also runs the ``help``, ``convert`` and ``read`` rows (and ``compress``: a warm
@@ -41,10 +45,12 @@ checkout), interleaved with this tree's runs, and prints both with the ratio now
 from __future__ import annotations
 
 import argparse
+import atexit
 import io
 import json
 import os
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -96,9 +102,23 @@ def best(fn: Callable[[], object], repeats: int) -> float:
     return min(times)
 
 
-def tree_env(tree: Path | None) -> dict[str, str] | None:
+#: Compiled modules for the children, kept across their runs: an installed package has its .pyc files
+#: (pip compiles them), but a checkout run with PYTHONDONTWRITEBYTECODE=1 (set on this machine) would
+#: compile every module of ours on every start, ~0.2 s of a convert, while numpy's come precompiled.
+_PYCACHE = tempfile.mkdtemp(prefix="bench-speed-pycache-")
+atexit.register(shutil.rmtree, _PYCACHE, True)
+
+
+def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """The children's environment: bytecode written to and read from :data:`_PYCACHE`, plus ``extra``."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = _PYCACHE
+    return {**env, **(extra or {})}
+
+
+def tree_env(tree: Path | None) -> dict[str, str]:
     """The environment that imports mocapcompress and its plugins from ``tree`` (None: this checkout)."""
-    return None if tree is None else {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{tree / 'plugins'}"}
+    return child_env(None if tree is None else {"PYTHONPATH": f"{tree}{os.pathsep}{tree / 'plugins'}"})
 
 
 def warm(tree: Path | None, path: Path, repeats: int, cwd: Path) -> tuple[float, float]:
@@ -110,7 +130,8 @@ def warm(tree: Path | None, path: Path, repeats: int, cwd: Path) -> tuple[float,
 
 def run(argv: list[str], cwd: Path, env: dict[str, str] | None = None) -> int:
     """Run ``argv`` to completion (output discarded); returns its peak RSS in bytes."""
-    proc = subprocess.Popen(argv, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(argv, cwd=cwd, env=env or child_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
     # wait4 gives this child's own rusage; RUSAGE_CHILDREN would be the largest child so far.
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
