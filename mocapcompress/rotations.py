@@ -31,6 +31,7 @@ __all__ = [
     "multiply_rows",
     "rotate_rows",
     "slerp_rows",
+    "slerp_weights",
     "SegmentSlerp",
 ]
 
@@ -261,23 +262,33 @@ class SegmentSlerp:
         theta = np.take(self.theta, seg, axis=0).reshape(-1)
         sin_theta = np.take(self.sin_theta, seg, axis=0).reshape(-1)
         tt = np.repeat(np.asarray(t, np.float64), J)
-        u = 1.0 - tt
-        wa = u * theta
-        np.sin(wa, out=wa)
-        wa /= sin_theta
-        wb = tt * theta
-        np.sin(wb, out=wb)
-        wb /= sin_theta
-        if self.any_near:
-            # Nearly parallel: lerp is exact to float precision and avoids 0/0 (as in _slerp_block).
-            close = np.take(self.near, seg, axis=0).reshape(-1)
-            np.copyto(wa, u, where=close)
-            np.copyto(wb, tt, where=close)
+        close = np.take(self.near, seg, axis=0).reshape(-1) if self.any_near else None
+        wa, wb = slerp_weights(tt, theta, sin_theta, close)
         out = a * wa
         b *= wb
         out += b
         out /= _length(out.T)  # normalize(), on the rows
         return out
+
+
+def slerp_weights(t: NDArray[np.float64], theta: NDArray[np.float64], sin_theta: NDArray[np.float64],
+                  close: NDArray[np.bool_] | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Slerp's weights ``sin((1 - t) theta) / sin theta`` and ``sin(t theta) / sin theta``, all shape (N,).
+
+    ``theta`` is each pair's angle and ``sin_theta`` its sine (1 where ``close``); where ``close``
+    (nearly parallel) the weights are lerp's, ``1 - t`` and ``t``: exact to float precision and no 0/0.
+    """
+    u = 1.0 - t
+    wa = u * theta
+    np.sin(wa, out=wa)
+    wa /= sin_theta
+    wb = t * theta
+    np.sin(wb, out=wb)
+    wb /= sin_theta
+    if close is not None:
+        np.copyto(wa, u, where=close)
+        np.copyto(wb, t, where=close)
+    return wa, wb
 
 
 def make_continuous(q: ArrayLike, axis: int = 0) -> NDArray[np.float64]:

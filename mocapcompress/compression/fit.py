@@ -352,17 +352,8 @@ class _Residual:
             th = np.take(theta, local, axis=0).reshape(-1)
             st = np.take(sin_theta, local, axis=0).reshape(-1)
             t = np.repeat(self.t[lo:hi], n)
-            u = 1.0 - t
-            wa = u * th
-            np.sin(wa, out=wa)
-            wa /= st
-            wb = t * th
-            np.sin(wb, out=wb)
-            wb /= st
-            if near.any():
-                close = np.take(near, local, axis=0).reshape(-1)
-                np.copyto(wa, u, where=close)
-                np.copyto(wb, t, where=close)
+            close = np.take(near, local, axis=0).reshape(-1) if near.any() else None
+            wa, wb = rot.slerp_weights(t, th, st, close)
             recon = a * wa
             b *= wb
             recon += b
