@@ -332,42 +332,59 @@ def thin(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[
     kept = np.ones((K, J), bool)
     if K <= 2 or not np.any(budget > 0):
         return kept
+    # Each joint's track is thinned on its own (costs and ties look only along its column), so a round
+    # works on the columns still losing keys: a column that lost none would lose none again.
+    active = np.nonzero(budget > 0)[0]
+    for _ in range(_MAX_ROUNDS):
+        if not len(active):
+            break
+        sub = kept[:, active]
+        lost = _thin_round(frames, ref[:, active], stored[:, active], budget[active], sub, rotation)
+        kept[:, active] = sub
+        active = active[lost]
+    return kept
+
+
+def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
+                budget: NDArray[np.float64], kept: NDArray[np.bool_], rotation: bool) -> NDArray[np.bool_]:
+    """One round of :func:`thin` on tracks ``(K, n)``: drops keys from ``kept`` in place; which tracks lost one."""
+    K, J = kept.shape
     idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
-    for _ in range(_MAX_ROUNDS):
-        at_or_before = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
-        at_or_after = np.minimum.accumulate(np.where(kept, idx, K)[::-1], axis=0)[::-1]
-        prev = np.vstack([np.full((1, J), -1), at_or_before[:-1]])  # kept key strictly before
-        nxt = np.vstack([at_or_after[1:], np.full((1, J), K)])  # kept key strictly after
-        cost = np.zeros((K, J))
-        # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
-        a, b = at_or_before, at_or_after
-        lo_a, hi_b = prev[a, cols], nxt[b, cols]
-        lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
-        # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
-        b_for_a = np.where(kept, nxt, b)
-        e_a = _error(ref, _interp(frames, stored, np.maximum(lo_a, 0), np.minimum(b_for_a, K - 1), rotation),
-                     rotation)
-        np.maximum.at(cost, (a[lo_a_ok & (b_for_a < K)], cols[lo_a_ok & (b_for_a < K)]),
-                      e_a[lo_a_ok & (b_for_a < K)])
-        # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
-        drop = ~kept & hi_b_ok
-        e_b = _error(ref, _interp(frames, stored, a, np.minimum(hi_b, K - 1), rotation), rotation)
-        np.maximum.at(cost, (b[drop], cols[drop]), e_b[drop])
-        interior = kept & (prev >= 0) & (nxt < K)
-        ok = interior & (cost <= budget[None, :]) & (budget[None, :] > 0)
-        if not ok.any():
-            break
-        # Remove local minima of the cost among kept neighbours. Ties go by the parity of the key's rank
-        # among the kept ones (neighbours differ in it), so a run of equal costs loses every other key.
-        p, n = np.maximum(prev, 0), np.minimum(nxt, K - 1)
-        par = np.cumsum(kept, axis=0) % 2
-        beaten = np.zeros((K, J), bool)
-        for q, valid in ((p, prev >= 0), (n, nxt < K)):
-            cq, pq = cost[q, cols], par[q, cols]
-            beaten |= ok[q, cols] & valid & ((cq < cost) | ((cq == cost) & (pq < par)))
-        kept &= ~(ok & ~beaten)
-    return kept
+    at_or_before = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
+    at_or_after = np.minimum.accumulate(np.where(kept, idx, K)[::-1], axis=0)[::-1]
+    prev = np.vstack([np.full((1, J), -1), at_or_before[:-1]])  # kept key strictly before
+    nxt = np.vstack([at_or_after[1:], np.full((1, J), K)])  # kept key strictly after
+    cost = np.zeros((K, J))
+    # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
+    a, b = at_or_before, at_or_after
+    lo_a, hi_b = prev[a, cols], nxt[b, cols]
+    lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
+    # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
+    b_for_a = np.where(kept, nxt, b)
+    e_a = _error(ref, _interp(frames, stored, np.maximum(lo_a, 0), np.minimum(b_for_a, K - 1), rotation),
+                 rotation)
+    np.maximum.at(cost, (a[lo_a_ok & (b_for_a < K)], cols[lo_a_ok & (b_for_a < K)]),
+                  e_a[lo_a_ok & (b_for_a < K)])
+    # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
+    drop = ~kept & hi_b_ok
+    e_b = _error(ref, _interp(frames, stored, a, np.minimum(hi_b, K - 1), rotation), rotation)
+    np.maximum.at(cost, (b[drop], cols[drop]), e_b[drop])
+    interior = kept & (prev >= 0) & (nxt < K)
+    ok = interior & (cost <= budget[None, :]) & (budget[None, :] > 0)
+    if not ok.any():
+        return np.zeros(J, bool)
+    # Remove local minima of the cost among kept neighbours. Ties go by the parity of the key's rank
+    # among the kept ones (neighbours differ in it), so a run of equal costs loses every other key.
+    p, n = np.maximum(prev, 0), np.minimum(nxt, K - 1)
+    par = np.cumsum(kept, axis=0) % 2
+    beaten = np.zeros((K, J), bool)
+    for q, valid in ((p, prev >= 0), (n, nxt < K)):
+        cq, pq = cost[q, cols], par[q, cols]
+        beaten |= ok[q, cols] & valid & ((cq < cost) | ((cq == cost) & (pq < par)))
+    gone = ok & ~beaten
+    kept &= ~gone
+    return gone.any(axis=0)
 
 
 def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, stored: NDArray[Any],
