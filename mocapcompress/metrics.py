@@ -196,16 +196,10 @@ def _sampled(kclip: KeyframedClip) -> Iterator[_Block]:
             recon = kclip.sample() if (lo, hi) == (0, F) else kclip.sample(np.arange(lo, hi))
             yield lo, hi, recon.rotations, recon.translations, recon.scales
         return
-    keys = kclip.keys
     slerp = rot.SegmentSlerp(kclip.rotations[:-1], kclip.rotations[1:])
     for lo in range(0, F, _CHUNK):
         hi = min(F, lo + _CHUNK)
-        # As KeyframedClip.sample: segment i spans keys[i]..keys[i+1]; the last frame falls in the last one.
-        f = np.arange(lo, hi, dtype=np.float64)
-        i0 = np.clip(np.searchsorted(keys, f, side="right") - 1, 0, K - 2)
-        i1 = i0 + 1
-        k0 = keys[i0]
-        t = (f - k0) / (keys[i1] - k0)
+        i0, i1, t = kclip.segments(np.arange(lo, hi, dtype=np.float64))
         tj = t[:, None, None]
         tr = kclip.translations[i0] + (kclip.translations[i1] - kclip.translations[i0]) * tj
         sc = None if kclip.scales is None else kclip.scales[i0] + (kclip.scales[i1] - kclip.scales[i0]) * tj

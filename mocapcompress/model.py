@@ -408,15 +408,7 @@ class KeyframedClip:
             raise ValueError("frames must be a non-empty 1-D array")
         if f.min() < 0 or f.max() > self.num_frames - 1:
             raise ValueError(f"frames must lie within [0, {self.num_frames - 1}]")
-        if self.num_keys == 1:
-            i0 = np.zeros(f.size, np.int64)
-            i1, t = i0, np.zeros(f.size)
-        else:
-            # Segment i spans keys[i]..keys[i+1]; the last frame falls in the last segment.
-            i0 = np.clip(np.searchsorted(self.keys, f, side="right") - 1, 0, self.num_keys - 2)
-            i1 = i0 + 1
-            k0 = self.keys[i0]
-            t = (f - k0) / (self.keys[i1] - k0)
+        i0, i1, t = self.segments(f)
         if self.interpolation == "cubic":
             return self._sample_cubic(i0, i1, t)
         tj = t[:, None]
@@ -424,6 +416,19 @@ class KeyframedClip:
         translations = _lerp(self.translations[i0], self.translations[i1], tj)
         scales = None if self.scales is None else _lerp(self.scales[i0], self.scales[i1], tj)
         return Clip(self.skeleton, self.fps, rotations, translations, scales, dict(self.metadata))
+
+    def segments(self, frames: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """For frame positions ``frames`` (N,) within the timeline: the keys ``i0``, ``i1`` (N,) around each
+        and the fraction ``t`` (N,) of the way from one to the other (one key: ``i0 = i1``, ``t = 0``)."""
+        if self.num_keys == 1:
+            i0 = np.zeros(frames.size, np.int64)
+            return i0, i0, np.zeros(frames.size)
+        # Segment i spans keys[i]..keys[i+1]; the last frame falls in the last segment.
+        i0 = np.clip(np.searchsorted(self.keys, frames, side="right") - 1, 0, self.num_keys - 2)
+        i1 = i0 + 1
+        k0 = self.keys[i0]
+        return i0, i1, (frames - k0) / (self.keys[i1] - k0)
 
     def _sample_cubic(self, i0: NDArray[np.int64], i1: NDArray[np.int64], t: NDArray[np.float64]) -> Clip:
         """glTF ``CUBICSPLINE``: ``p = h00 v0 + h10 d b0 + h01 v1 + h11 d a1``, ``d`` the interval in seconds."""

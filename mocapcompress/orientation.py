@@ -176,8 +176,11 @@ def body_root(skeleton: Skeleton) -> int:
 def sample_frames(num_frames: int, count: int = SAMPLE_FRAMES) -> NDArray[np.int64]:
     """Up to ``count`` frame indices spread evenly over ``num_frames`` (first and last included), shape (n,)."""
     n = max(1, min(int(num_frames), int(count)))
-    idx = np.linspace(0, max(num_frames - 1, 0), n).round().astype(np.int64)
-    # Sorted already: dropping repeats is np.unique's result, without the numpy.ma import it costs (~20 ms).
+    return _distinct(np.linspace(0, max(num_frames - 1, 0), n).round().astype(np.int64))
+
+
+def _distinct(idx: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Sorted ``idx`` (n,) without repeats: np.unique's result, without the numpy.ma import it costs (~20 ms)."""
     return idx[np.concatenate(([True], idx[1:] != idx[:-1]))]
 
 
@@ -397,8 +400,7 @@ def _sample_shared(clip: Clip | KeyframedClip, idx: NDArray[np.int64]) -> _Sampl
     """One forward-kinematics pass over the rest pose and the poses of every shared sample count and ``idx``."""
     F = clip.rotations.shape[0]
     frames = np.concatenate([idx, *(sample_frames(F, n) for n in _SHARED_COUNTS)])
-    frames = np.sort(frames)
-    frames = frames[np.concatenate(([True], frames[1:] != frames[:-1]))]
+    frames = _distinct(np.sort(frames))
     sk = clip.skeleton
     fresh = sk not in _REST
     rotations = clip.rotations[frames]
