@@ -140,8 +140,15 @@ def test_constant_channels_are_written_on_the_node(tmp_path: Path) -> None:
     doc, _ = _doc(out)
     animated = {(c["target"]["node"], c["target"]["path"]) for c in doc["animations"][0]["channels"]}
     assert (2, "rotation") not in animated
-    np.testing.assert_allclose(doc["nodes"][2]["rotation"], fixed * np.sign(fixed[3] * kclip.rotations[0, 2, 3]),
-                               atol=1e-7)
+    want = fixed * np.sign(fixed[3] * kclip.rotations[0, 2, 3])
+    # Beside quantized channels the node's rotation is rounded to 6 places (a 60th of the channels' step,
+    # shorter JSON); quantize=false keeps float32.
+    np.testing.assert_allclose(doc["nodes"][2]["rotation"], want, atol=5e-7 + 1e-9)
+    assert all(len(repr(c).split(".")[-1]) <= 6 for c in doc["nodes"][2]["rotation"])
+    exact = tmp_path / "exact.gltf"
+    conversion.write(exact, kclip, quantize=False)
+    np.testing.assert_allclose(_doc(exact)[0]["nodes"][2]["rotation"], want, atol=1e-7)
+    assert any(len(repr(c).split(".")[-1]) > 6 for c in _doc(exact)[0]["nodes"][2]["rotation"])
     # Non-root translations are the constant offsets, on the nodes, in metres.
     np.testing.assert_allclose(doc["nodes"][3]["translation"], clip.skeleton.offsets[3] * 0.01, rtol=1e-6)
     assert (3, "translation") not in animated

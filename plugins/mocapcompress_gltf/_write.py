@@ -4,7 +4,7 @@ Layout of what is written (see ``docs/formats/gltf.md``):
 
 - nodes ``0..J-1``: one per joint, named after it, in the skeleton's order;
   node TRS is the first key pose (so a constant channel is exactly the node's
-  value), in metres. A skeleton with several roots gets one extra untransformed
+  value), in metres; beside quantized channels its rotation is rounded to 6 places. A skeleton with several roots gets one extra untransformed
   node holding them, as glTF skins need a common root.
 - a node with the figure mesh and the skin, at the scene root, untransformed
   (glTF ignores a skinned mesh node's own transform).
@@ -454,6 +454,19 @@ def _figure(kclip: KeyframedClip, pos: NDArray[np.float64]) -> Any:
         root = int(np.nonzero(parents < 0)[0][0])
         figure = octahedron(pos[root], max(min_length, 0.05), root, BoneStyle.SLIM)
     return figure
+
+
+#: Decimal places of a node's rotation beside quantized channels: within 5e-7 a component, a 60th of the
+#: normalized-short step (1 / 32767) the channels store, where the shortest float32 form takes up to 12
+#: characters (``0.00033833238``); on a 57-joint figure the nodes' JSON is 0.9 KB smaller.
+NODE_ROTATION_DECIMALS = 6
+
+
+def node_rotations(q: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Unit quaternions ``(J, 4)`` rounded to :data:`NODE_ROTATION_DECIMALS` places, as float32 (whose
+    shortest decimal form is then the rounded one). The norm moves by at most 1e-6, far inside
+    what players and the validator accept (0.00769)."""
+    return np.round(q.astype(np.float64), NODE_ROTATION_DECIMALS).astype(np.float32)
 
 
 def quantize_positions(points: NDArray[np.float64]) -> tuple[NDArray[np.uint16], NDArray[np.float64]]:
@@ -1052,6 +1065,8 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     blob = _Blob(gltf, lib, meshopt=meshopt and not dry, dry=dry)
 
     rq32 = (kclip.rotations[0] / np.linalg.norm(kclip.rotations[0], axis=-1, keepdims=True)).astype(np.float32)
+    if quantize and (dry or kclip.interpolation != "cubic"):  # the dry file is the LINEAR reconstruction
+        rq32 = node_rotations(rq32)
     tr32 = (kclip.translations[0] * scale).astype(np.float32)
     sc32 = None if kclip.scales is None else kclip.scales[0].astype(np.float32)
 
