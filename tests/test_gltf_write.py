@@ -288,11 +288,16 @@ def test_single_frame_clip(tmp_path: Path) -> None:
 
 
 def test_missing_pygltflib(tmp_path: Path, kclip: KeyframedClip, monkeypatch: pytest.MonkeyPatch) -> None:
+    with_lib = tmp_path / "with.glb"
+    conversion.write(with_lib, kclip)
+    # The writer builds its JSON itself (plugins/mocapcompress_gltf/_document.py): the same bytes without
+    # pygltflib; reading needs it and says how to install it.
     monkeypatch.setitem(sys.modules, "pygltflib", None)
     out = tmp_path / "x.glb"
+    conversion.write(out, kclip)
+    assert out.read_bytes() == with_lib.read_bytes()
     with pytest.raises(MissingDependencyError, match=r"pip install 'mocapcompress\[gltf\]'"):
-        conversion.write(out, kclip)
-    assert not out.exists()
+        conversion.read(out)
 
 
 def test_non_finite_values_are_refused(tmp_path: Path, kclip: KeyframedClip) -> None:

@@ -54,6 +54,7 @@ def test_a_bvh_to_glb_conversion_loads_only_what_it_uses(tmp_path: Path) -> None
     loaded = _loaded_after(code)
     assert out.exists()
     assert "scipy" not in loaded and "pxr" not in loaded and "matplotlib" not in loaded, loaded
+    assert "pygltflib" not in loaded, loaded  # the writer prints its own JSON; only the reader parses with it
     # Plugins load lazily: registering a format imports its hooks only, a read or write the modules it uses.
     script = code + "\nimport sys\nprint(' '.join(sorted(m for m in sys.modules if m.startswith('mocapcompress_'))))\n"
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)

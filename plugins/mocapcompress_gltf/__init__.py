@@ -2,7 +2,7 @@
 
 The work is in :mod:`._write` (writer; the figure's geometry is :mod:`mocapcompress.figure`),
 :mod:`._read` (reader), :mod:`._units` (metres per scene unit). pygltflib is imported
-only when a glTF file is actually written or read.
+only when a glTF file is actually read; the writer prints its JSON with :mod:`._document`.
 """
 
 from __future__ import annotations

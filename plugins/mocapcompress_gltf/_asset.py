@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from mocapcompress import rotations as rot
 from mocapcompress.model import KeyframedClip
 
+from . import _document
 from ._container import _SCHEME, Asset, load
 from ._read import _decompose, _matrix, _static_trs, _unique_names, skin_layout
 from ._write import (
@@ -37,7 +38,6 @@ from ._write import (
     _Blob,
     _check_finite,
     _extras,
-    _pygltflib,
     add_animation,
     check_takes,
 )
@@ -283,9 +283,8 @@ def build_asset(source: Source, takes: list[KeyframedClip], out_path: Path, *, q
         _check_finite(k)
     asset = source.asset
     doc = copy.deepcopy(asset.doc)
-    lib = _pygltflib()
-    scratch = lib.GLTF2()
-    blob = _Blob(scratch, lib, meshopt=meshopt and not dry, dry=dry)
+    scratch = _document.GLTF2()
+    blob = _Blob(scratch, meshopt=meshopt and not dry, dry=dry)
     src_anims = doc.get("animations", [])
     joint_nodes = set(source.nodes)
     joint_of = {n: j for j, n in enumerate(source.nodes)}

@@ -4,8 +4,9 @@ Layout of what is written (see ``docs/formats/gltf.md``):
 
 - nodes ``0..J-1``: one per joint, named after it, in the skeleton's order;
   node TRS is the first key pose (so a constant channel is exactly the node's
-  value), in metres; beside quantized channels its rotation is rounded to 6 places. A skeleton with several roots gets one extra untransformed
-  node holding them, as glTF skins need a common root.
+  value), in metres; beside quantized channels its rotation is rounded to 6
+  places. A skeleton with several roots gets one extra untransformed node
+  holding them, as glTF skins need a common root.
 - a node with the figure mesh and the skin, at the scene root, untransformed
   (glTF ignores a skinned mesh node's own transform).
 - the skin: every joint, inverse bind matrices of the skeleton's rest pose
@@ -47,6 +48,7 @@ from mocapcompress.figure import BoneStyle, bone_figure, octahedron, skeleton_ex
 from mocapcompress.jsonvalue import json_value
 from mocapcompress.model import Clip, KeyframedClip
 
+from . import _document
 from ._container import BIN_DIGEST
 from ._read import MAX_DENSE, MAX_FRAMES, _off_grid
 from ._units import resolve_unit_scale
@@ -67,14 +69,6 @@ _MIN_REACH = 0.05
 _MAX_ROUNDS = 256
 #: JSON bytes of one more key-time accessor (with its min/max), against which dropped keys are weighed.
 _TIME_ACCESSOR_JSON = 100
-
-
-def _pygltflib() -> Any:
-    try:
-        import pygltflib
-    except ImportError:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError("pygltflib", "gltf", "glTF output") from None
-    return pygltflib
 
 
 def _meshopt() -> Any:
@@ -112,9 +106,9 @@ class _Blob:
     With ``dry`` only sizes are kept (the every-frame size estimate).
     """
 
-    def __init__(self, gltf: Any, pygltflib: Any, *, meshopt: bool = False, dry: bool = False) -> None:
+    def __init__(self, gltf: _document.GLTF2, *, meshopt: bool = False, dry: bool = False) -> None:
         self.gltf = gltf
-        self.lib = pygltflib
+        self.lib = _document
         self.meshopt = meshopt
         self.dry = dry
         self.parts: dict[str, list[NDArray[Any]]] = {}
@@ -143,7 +137,7 @@ class _Blob:
     def accessor(self, kind: str, array: NDArray[Any] | tuple[int, int], ctype: int, count: int, type_: str,
                  **extra: Any) -> int:
         view, offset = self.add(kind, array)
-        # None leaves a default out of the JSON (pygltflib drops None): byteOffset 0, normalized false.
+        # None leaves a default out of the JSON (:func:`._document.drop_empty`): byteOffset 0, normalized false.
         extra.setdefault("normalized", None)
         self.gltf.accessors.append(
             self.lib.Accessor(bufferView=view, byteOffset=offset or None, componentType=ctype, count=count,
@@ -514,7 +508,7 @@ def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, figure: Any, qpos: N
                            weights], axis=1)
     view, _ = blob.add("vertex", rows)
     at = pos_bytes.shape[1]
-    # None leaves pygltflib's defaults (byteOffset 0, normalized false) out of the JSON
+    # None leaves the defaults (byteOffset 0, normalized false) out of the JSON
     acc = functools.partial(lib.Accessor, bufferView=view, count=V, type="VEC4", byteOffset=None, normalized=None)
     gltf.accessors += [
         acc(componentType=pos_type, type="VEC3", min=lo, max=hi),
@@ -889,7 +883,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
 
     Returns
     -------
-    anim : pygltflib.Animation
+    anim : _document.Animation
         Not yet appended to the document.
     info : dict
         The channel counts and ``channel_keys`` (keys over all tracks).
@@ -1040,7 +1034,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
 
     Returns
     -------
-    gltf : pygltflib.GLTF2
+    gltf : _document.GLTF2
         With one buffer whose ``uri`` is unset (the caller sets it or writes a GLB), plus the
         fallback buffer with ``meshopt``.
     blob : bytes
@@ -1054,7 +1048,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     takes = [_prepare(k) for k in (kclip, *others)]
     check_takes(takes)
     kclip = takes[0]
-    lib = _pygltflib()
+    lib = _document
     sk = kclip.skeleton
     J = sk.num_joints
     scale, how = resolve_unit_scale(kclip, unit_scale)
@@ -1062,7 +1056,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
         _check_finite(k, scale)
         _check_tangents(k, scale)
     gltf = lib.GLTF2(asset=lib.Asset(version="2.0", generator=GENERATOR))
-    blob = _Blob(gltf, lib, meshopt=meshopt and not dry, dry=dry)
+    blob = _Blob(gltf, meshopt=meshopt and not dry, dry=dry)
 
     rq32 = (kclip.rotations[0] / np.linalg.norm(kclip.rotations[0], axis=-1, keepdims=True)).astype(np.float32)
     if quantize and (dry or kclip.interpolation != "cubic"):  # the dry file is the LINEAR reconstruction
@@ -1147,7 +1141,6 @@ def _bin_digest(data: bytes | None) -> dict[str, Any]:
 def _serialise(gltf: Any, data: bytes, suffix: str, embed: bool, bin_name: str) -> tuple[bytes, bytes | None]:
     """Bytes of the main file and of the side ``.bin`` (None when there is none)."""
     if suffix == ".glb":
-        # Packed here, not by pygltflib, which drops every buffer but the first (meshopt's fallback buffer).
         gltf.buffers[0].uri = None
         gltf.buffers[0].extras = {}
         return _glb(gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8"), data), None
@@ -1294,7 +1287,7 @@ def encode(
                                       mesh_quantization=mesh_quantization)
         # Only asset.extras changes between rounds, so the file is built once (key thinning is the costly part).
         g, d, info = build_clip(extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": dense_bytes, "ratio": None}})
-        # pygltflib's serialiser walks every dataclass (25 ms for 31 joints): once, then the rounds patch a dict.
+        # Serialised once; the rounds patch the parsed dict.
         main, side = _serialise(g, d, suffix, embed, bin_name)
         doc = json.loads(main[20:20 + int.from_bytes(main[12:16], "little")] if suffix == ".glb" else main)
 
