@@ -18,25 +18,27 @@ Stages, in order (each a function ``stage(work, keys) -> keys``):
    tolerance held again (:mod:`~mocapcompress.compression.contacts`).
 
 The key values are then built as the settings ask (original poses, ``fit``, cubic
-tangents) and measured.
+tangents) and, unless ``measure=False``, measured (:func:`~mocapcompress.metrics.measure`,
+about a fifth of a compression's time on a CMU clip).
 """
 
 from __future__ import annotations
 
 import warnings
 from dataclasses import replace
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mocapcompress import metrics
 from mocapcompress.compression.budget import select_under_budget
 from mocapcompress.compression.contacts import hold_contacts
 from mocapcompress.compression.refine import hold_bound, refine_stage
 from mocapcompress.compression.settings import CompressionSettings
 from mocapcompress.compression.stage import Stage, Work
 from mocapcompress.host.registry import get_registry
-from mocapcompress.metrics import CompressionStats, Reference, measure
+from mocapcompress.metrics import CompressionStats, Reference
 from mocapcompress.model import Clip, KeyframedClip
 
 __all__ = ["compress", "select", "STAGES", "settings_of"]
@@ -86,12 +88,29 @@ def select(
     return keys, settings.method, settings.params(stages=False)
 
 
+@overload
+def compress(clip: Clip | KeyframedClip, method: str | CompressionSettings | None = None, *,
+             measure: Literal[True] = True, **options: Any) -> tuple[KeyframedClip, CompressionStats]: ...
+
+
+@overload
+def compress(clip: Clip | KeyframedClip, method: str | CompressionSettings | None = None, *,
+             measure: Literal[False], **options: Any) -> tuple[KeyframedClip, None]: ...
+
+
+@overload
+def compress(clip: Clip | KeyframedClip, method: str | CompressionSettings | None = None, *,
+             measure: bool, **options: Any) -> tuple[KeyframedClip, CompressionStats | None]: ...
+
+
 def compress(
     clip: Clip | KeyframedClip,
     method: str | CompressionSettings | None = None,
+    *,
+    measure: bool = True,
     **options: Any,
-) -> tuple[KeyframedClip, CompressionStats]:
-    """Select key frames of ``clip`` and measure the result.
+) -> tuple[KeyframedClip, CompressionStats | None]:
+    """Select key frames of ``clip`` and, unless told not to, measure the result.
 
     Parameters
     ----------
@@ -122,6 +141,12 @@ def compress(
     contacts : bool, optional
         Add keys so planted feet slide at most ``slide_tolerance`` (same forms
         as ``tolerance``; default ``0.5%`` of body height).
+    measure : bool
+        Measure the result against the original (:func:`~mocapcompress.metrics.measure`):
+        True by default. False skips the error report and returns None for the stats;
+        what is known without measuring is in ``kclip`` (``num_keys``, ``num_frames``,
+        ``fps``, ``metadata["compress:method"]`` and ``["compress:params"]``). With
+        ``contacts=true`` the result is still measured for the foot-slide warning.
     **options
         The compressor's own options (text values are converted).
 
@@ -129,8 +154,9 @@ def compress(
     -------
     kclip : KeyframedClip
         The key values; ``metadata`` gains ``"compress:method"`` and ``"compress:params"``.
-    stats : CompressionStats
-        Deterministic (no timings), so outputs that embed it are reproducible.
+    stats : CompressionStats or None
+        Deterministic (no timings), so outputs that embed it are reproducible;
+        None with ``measure=False``.
     """
     settings = settings_of(method, options)
     dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
@@ -143,10 +169,13 @@ def compress(
         kclip = replace(work.build(dense, keys), metadata={**dense.metadata, **meta})
     else:
         kclip = dense.keyframed(keys, **meta)
-    stats = measure(dense, kclip, method=settings.method, reference=work.reference)
+    if not (measure or settings.contacts):
+        return kclip, None
+    # The contacts stage promises a slide bound it cannot always hold (fitted values): the measurement says.
+    stats = metrics.measure(dense, kclip, method=settings.method, reference=work.reference)
     if settings.contacts:
         _warn_if_sliding(work, stats, kclip.num_keys)
-    return kclip, stats
+    return kclip, stats if measure else None
 
 
 def _warn_if_sliding(work: Work, stats: CompressionStats, num_keys: int) -> None:
