@@ -10,6 +10,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from mocapcompress import metrics
 from mocapcompress.atomic import OutputStage
 from mocapcompress.compression.pipeline import compress, settings_of
 from mocapcompress.compression.settings import CompressionSettings
@@ -17,28 +18,49 @@ from mocapcompress.errors import MocapError
 from mocapcompress.host.hookspecs import Reader
 from mocapcompress.host.options import resolve_options
 from mocapcompress.host.registry import get_registry
-from mocapcompress.metrics import CompressionStats, measure
+from mocapcompress.metrics import CompressionStats
 from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.orientation import reorient
 from mocapcompress.trim import trim
 from mocapcompress.units import settle_unit
 
-__all__ = ["read", "write", "convert", "Conversion", "to_keyframed", "is_a_compression"]
+__all__ = ["read", "write", "convert", "Conversion", "Written", "to_keyframed", "is_a_compression"]
 
 PathLike = str | os.PathLike[str]
+
+
+class Written(NamedTuple):
+    """One animation as :func:`convert` wrote it: what is known without measuring it.
+
+    ``method`` is None when the input's own keys were kept (a sparse input
+    passed through); ``rest_pose`` is what the rest pose test found (None when
+    ``skip_rest_pose`` was not asked).
+    """
+
+    name: str
+    method: str | None
+    num_keys: int
+    num_frames: int
+    fps: float
+    rest_pose: str | None = None
 
 
 class Conversion(NamedTuple):
     """What :func:`convert` did: its stats, the files it wrote and the files it read.
 
-    ``animations`` has one ``(name, stats)`` pair per animation written, in
-    file order, when the input held several (``stats`` is the first's).
+    ``stats`` is the first animation's measurement, None when nothing was
+    measured (``measure=False`` and no tolerance, contacts or report asked) or
+    the input's own keys were passed through. ``animations`` has one
+    ``(name, stats)`` pair per animation written, in file order, when the input
+    held several (``stats`` is the first's). ``written`` has one
+    :class:`Written` per animation, always, measured or not.
     """
 
     stats: CompressionStats | None
     outputs: tuple[Path, ...]
     inputs: tuple[Path, ...]
     animations: tuple[tuple[str, CompressionStats | None], ...] = ()
+    written: tuple[Written, ...] = ()
 
 
 def read(path: PathLike, format: str | None = None, **options: Any) -> Clip | KeyframedClip:
@@ -238,6 +260,7 @@ def convert(
     report: PathLike | None = None,
     frames: tuple[int, int] | None = None,
     skip_rest_pose: bool = False,
+    measure: bool = False,
     **compress_options: Any,
 ) -> Conversion:
     """Read ``src``, compress it and write ``dst``.
@@ -264,13 +287,22 @@ def convert(
         Keep frames ``START..END`` only (inclusive, 0-based), see :func:`mocapcompress.trim.trim`.
     skip_rest_pose : bool
         Drop a leading rest (T-) pose frame when the clip has one.
+    measure : bool
+        Measure each compression against its original (the error report,
+        :func:`mocapcompress.metrics.measure`) and record the stats in the
+        output (``compress:stats``). Off by default: the output then records
+        what is known without measuring (``compress:method``,
+        ``compress:params``, its keys and frames). A ``tolerance``, ``contacts``
+        or a ``report`` measure anyway (the compression or the report needs the
+        errors), once, and the stats are recorded and returned.
 
     Returns
     -------
     Conversion
-        ``stats`` (None when a sparse input was passed through), ``outputs``
-        (the target first, then side files) and ``inputs`` (``src`` and the
-        side files its reader names that exist, e.g. a sidecar or a skeleton).
+        ``stats`` (None when nothing was measured or a sparse input was passed
+        through), ``outputs`` (the target first, then side files), ``inputs``
+        (``src`` and the side files its reader names that exist, e.g. a sidecar
+        or a skeleton) and ``written`` (method, keys, frames per animation).
     """
     src, dst = Path(src), Path(dst)
     if dst.exists() and src.exists() and os.path.samefile(src, dst):
@@ -285,16 +317,20 @@ def convert(
     read_opts = dict(read_options or {})
     takes = _takes(reader, src, read_opts, writer.many_animations)
     keep_keys = method is None and not compress_options
+    # A tolerance or contacts stage holds its bound by measuring: the file then records the errors it holds.
+    measure = measure or report is not None or settings.budget == "tolerance" or settings.contacts
     done: list[tuple[str, Clip | KeyframedClip, KeyframedClip, CompressionStats | None]] = []
+    written: list[Written] = []
     for name, opts in takes:
         clip = trim(_read_with(reader, src, opts), frames=frames, skip_rest_pose=skip_rest_pose, source=src)
         stats: CompressionStats | None = None
         if isinstance(clip, KeyframedClip) and keep_keys and is_a_compression(clip):
             kclip = clip
         else:
-            kclip, stats = compress(clip, settings)
+            kclip, stats = compress(clip, settings, measure=measure)
             kclip = _with_stats(kclip, stats, src)
         done.append((name, clip, kclip, stats))
+        written.append(_written(name, kclip, None if kclip is clip else settings.method))
     inputs = _input_files(src, reader, read_opts)
     _, clip, kclip, stats = done[0]
     others = tuple(k for _, _, k, _ in done[1:])
@@ -303,10 +339,17 @@ def convert(
         from mocapcompress.plot.report import write_report
 
         if stats is None:  # a sparse input passed through: measure it against its own reconstruction
-            stats = measure(kclip.sample(), kclip, method=str(kclip.metadata.get("compress:method", "input keys")))
+            used = str(kclip.metadata.get("compress:method", "input keys"))
+            stats = metrics.measure(kclip.sample(), kclip, method=used)
         write_report(report, clip, kclip, stats)
     animations = tuple((name, s) for name, _, _, s in done) if len(done) > 1 else ()
-    return Conversion(stats, tuple(outputs), tuple(p for p in inputs if p.exists()), animations)
+    return Conversion(stats, tuple(outputs), tuple(p for p in inputs if p.exists()), animations, tuple(written))
+
+
+def _written(name: str, kclip: KeyframedClip, method: str | None) -> Written:
+    rest = kclip.metadata.get("trim:rest_pose")
+    return Written(name, method, kclip.num_keys, kclip.num_frames, float(kclip.fps),
+                   None if rest is None else str(rest))
 
 
 def is_a_compression(kclip: KeyframedClip) -> bool:
@@ -352,7 +395,15 @@ _NOT_EMBEDDED = frozenset({"seconds", "bytes", "every_frame_bytes"})
 _ONLY_WHEN_SET = frozenset({"rest_pose_dropped", "rest_pose"})
 
 
-def _with_stats(kclip: KeyframedClip, stats: CompressionStats, src: Path) -> KeyframedClip:
+def _with_stats(kclip: KeyframedClip, stats: CompressionStats | None, src: Path) -> KeyframedClip:
+    """``kclip`` with its source's name and, when it was measured, its stats (``compress:stats``).
+
+    Unmeasured, the file records what the compression put in the metadata (``compress:method``,
+    ``compress:params``) and the writer what the clip holds (its keys and frames): no stats key at all,
+    rather than one without errors that a reader could take for a measurement.
+    """
+    if stats is None:
+        return kclip.with_metadata(source=str(src.name))
     # Timings differ run to run, and the sizes are not known until the file is written: leaving them
     # out keeps a conversion byte-for-byte reproducible. Trimming fields are recorded only when asked.
     embedded = {k: v for k, v in stats.as_dict().items()

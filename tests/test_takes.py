@@ -92,12 +92,14 @@ def takes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 def test_every_animation_is_compressed_on_its_own_for_a_writer_that_holds_several(takes: Path) -> None:
     out = takes.with_suffix(".many")
-    done = mc.convert(takes, out)
+    done = mc.convert(takes, out, measure=True)
     written = json.loads(out.read_text())
     assert [w["name"] for w in written] == ["Survey", "Walk", "Run"]
     assert [name for name, _ in done.animations] == ["Survey", "Walk", "Run"]
-    for w, (_, stats), seed in zip(written, done.animations, (1, 2, 3), strict=True):
+    assert [w.name for w in done.written] == ["Survey", "Walk", "Run"]
+    for w, (_, stats), known, seed in zip(written, done.animations, done.written, (1, 2, 3), strict=True):
         assert stats is not None and stats.num_keys == len(w["keys"]) < w["frames"] == 90
+        assert known.method == stats.method and known.num_keys == stats.num_keys  # known without measuring too
         # each is its own compression: the keys are what compressing that animation alone gives
         alone, _ = mc.compress(make_clip(frames=90, fps=30, seed=seed).with_metadata(unit=0.01))
         assert w["keys"] == alone.keys.tolist()
@@ -131,7 +133,7 @@ def test_keys_on_every_frame_are_a_dense_input_and_get_compressed(takes: Path) -
     out = takes.with_suffix(".many")
     done = mc.convert(takes, out, read_options={"animation": "0", "keyed": True})
     (w,) = json.loads(out.read_text())
-    assert done.stats is not None and len(w["keys"]) < 90
+    assert done.written[0].method == "saliency" and len(w["keys"]) == done.written[0].num_keys < 90
 
 
 def test_a_fixed_up_axis_writer_gets_the_clip_turned_at_its_roots(takes: Path) -> None:

@@ -134,11 +134,12 @@ def test_fox_gives_three_skel_animations_that_play_like_the_glb(shared_data: Pat
     assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0 and UsdGeom.GetStageUpAxis(stage) == "Y"
     # Each animation's time samples are its keys, in the first animation's time codes (Run is at 120 fps).
     fps = stage.GetTimeCodesPerSecond()
-    for prim, (name, stats) in zip(anims, result.animations, strict=True):
+    assert not result.animations or all(stats is None for _, stats in result.animations)  # nothing measured
+    for prim, w in zip(anims, result.written, strict=True):
+        name = w.name
         take = conversion.read(src, animation=name)
         codes = UsdSkel.Animation(prim).GetRotationsAttr().GetTimeSamples()
         assert codes[-1] == pytest.approx((take.num_frames - 1) * fps / take.fps), name
-        if stats is not None:
-            assert len(codes) == stats.num_keys, name
+        assert len(codes) == w.num_keys, name  # known without measuring
     first = conversion.read(src)
     assert isinstance(first, KeyframedClip) and kinematics.body_height(first.sample()) > 0

@@ -59,6 +59,7 @@ def run_job(job: Job) -> BatchResult:
             write_options=dict(job.write_options),
             frames=job.frames,
             skip_rest_pose=job.skip_rest_pose,
+            measure=True,  # the per-file summary reports the errors (metrics measures in blocks of frames)
             **dict(job.compress_options),
         )
     except Exception as exc:  # noqa: BLE001 - one bad file must not stop the batch

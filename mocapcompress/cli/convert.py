@@ -44,6 +44,10 @@ __all__ = ["add_parser", "run", "format_stats", "stats_document", "STATS_SCHEMA"
 STATS_SCHEMA = 1
 
 _EPILOG = f"""\
+Without --stats, --report, --tolerance or contacts=true, convert does
+not measure the errors of its compression: OUT records the method, its options,
+the keys and frames, and no error stats.
+
 --stats prints the stats as a table on stderr; --stats json prints one JSON
 object on stdout instead (nothing else goes to stdout), with stable keys:
 
@@ -86,8 +90,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_trim_arguments(p)
     add_compression_arguments(p)
     p.add_argument("--stats", nargs="?", const="text", choices=("text", "json"), metavar="text|json",
-                   help="print the compression stats (even with -q): a table on stderr, or with 'json' one JSON "
-                        "object on stdout (its keys are listed below)")
+                   help="measure the compression and print its stats (even with -q): a table on stderr, or with "
+                        "'json' one JSON object on stdout (its keys are listed below); the stats are then "
+                        "recorded in OUT too")
     add_report_argument(p, CONVERT_REPORTS, "saliency and error plots of this conversion")
     return p
 
@@ -129,17 +134,18 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             read_options=read_opts,
             write_options=write_opts,
             report=args.report,
+            measure=bool(args.stats),  # the error report only when it is printed (a --report measures anyway)
             **trimming,
             **compress_options(args),
         )
     if is_verbose(args):
         _tell(args, err, done, time.perf_counter() - start, writer)
-    measured = _measured(args, done, read_opts, trimming) if args.stats or args.skip_rest_pose else []
     if args.skip_rest_pose and not is_quiet(args) and args.stats != "text":  # the table has a row for it
-        for name, stats, _ in measured:  # said even when nothing was dropped: the flag asked a question
-            what = f" (animation {name!r})" if name else ""
-            print(f"{PROG}: {args.input}{what}: {stats.rest_pose}", file=err)
+        for w in done.written:  # said even when nothing was dropped: the flag asked a question
+            what = f" (animation {w.name!r})" if w.name else ""
+            print(f"{PROG}: {args.input}{what}: {w.rest_pose}", file=err)
     if args.stats:
+        measured = _measured(args, done, read_opts, trimming)
         size = sum(path.stat().st_size for path in done.outputs)
         every = _every_frame_bytes(args, writer.item.name, read_opts, write_opts, trimming)
         if args.stats == "json":
@@ -245,15 +251,18 @@ def _tell(args: argparse.Namespace, err: TextIO, done: Conversion, seconds: floa
     for path in done.inputs[1:]:
         detail(args, err, f"also read {path}")
     compressing = None
-    for name, s in done.animations or (("", done.stats),):
-        what = f"animation {name!r}: " if name else ""
-        if s is None:
+    measured = dict(done.animations) if done.animations else {"": done.stats}
+    for w in done.written:
+        what = f"animation {w.name!r}: " if w.name else ""
+        if w.method is None:
             detail(args, err, f"{what}kept the input's own keys (a key selection, no --method or budget given)")
             continue
-        if s.seconds is not None:  # filled in only where the pipeline times the selection
-            compressing = (compressing or 0.0) + s.seconds
-        took = "" if s.seconds is None else f" in {s.seconds:.3f} s"
-        detail(args, err, f"{what}compressed with {s.method}: {s.num_keys} of {s.num_frames} frames kept{took}")
+        s = measured.get(w.name)
+        spent = None if s is None else s.seconds  # filled in only where the pipeline times the selection
+        if spent is not None:
+            compressing = (compressing or 0.0) + spent
+        took = "" if spent is None else f" in {spent:.3f} s"
+        detail(args, err, f"{what}compressed with {w.method}: {w.num_keys} of {w.num_frames} frames kept{took}")
     if done.outputs:
         detail(args, err, f"wrote {done.outputs[0]} with writer {writer.item.name!r} (plugin {writer.plugin})")
     for path in done.outputs[1:]:

@@ -14,7 +14,7 @@ restores the original timing::
       "interpolation": "linear",
       "method": "saliency",
       "params": {"sigma": 0.05, ...},
-      "stats": {...},
+      "stats": {...},             (null unless the conversion measured: --stats, a tolerance, batch)
       "bvh_sha256": "9f2c...",
       "scene": {"unit": 0.0564, "unit_source": "guess", "unit_how": "...",
                 "up_axis": "Z", "up_axis_source": "user"},
