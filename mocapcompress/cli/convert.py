@@ -251,13 +251,12 @@ def _tell(args: argparse.Namespace, err: TextIO, done: Conversion, seconds: floa
     for path in done.inputs[1:]:
         detail(args, err, f"also read {path}")
     compressing = None
-    measured = dict(done.animations) if done.animations else {"": done.stats}
-    for w in done.written:
+    measured = [s for _, s in done.animations] if done.animations else [done.stats]
+    for w, s in zip(done.written, measured, strict=True):
         what = f"animation {w.name!r}: " if w.name else ""
         if w.method is None:
             detail(args, err, f"{what}kept the input's own keys (a key selection, no --method or budget given)")
             continue
-        s = measured.get(w.name)
         spent = None if s is None else s.seconds  # filled in only where the pipeline times the selection
         if spent is not None:
             compressing = (compressing or 0.0) + spent
