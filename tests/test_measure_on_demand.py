@@ -155,3 +155,13 @@ def test_batch_keeps_its_per_file_summary(src: Path, tmp_path: Path, monkeypatch
     assert result.status == "ok" and calls == [120]
     assert result.keys is not None and result.frames == 120
     assert result.max_error is not None and result.mean_error is not None and result.error_unit == "cm"
+
+
+def test_a_report_measures_once_and_the_file_records_it(src: Path, tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("matplotlib")
+    calls = _counting(monkeypatch)
+    done = conversion.convert(src, tmp_path / "out.glb", report=tmp_path / "report.png")
+    assert calls == [120] and (tmp_path / "report.png").stat().st_size > 0
+    assert done.stats is not None
+    assert _glb_extras(tmp_path / "out.glb")["compress:stats"]["num_keys"] == done.stats.num_keys
