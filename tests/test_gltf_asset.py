@@ -90,10 +90,10 @@ def converted(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[Path, Path
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # the asset is rewritten: no fallback warning
             dst = out_dir / (Path(name).stem + src.suffix.replace(".", "_") + ".glb")  # two RiggedSimple inputs
-            done.append((src, dst, conversion.convert(src, dst)))
+            done.append((src, dst, conversion.convert(src, dst, measure=True)))  # the stats bound the tests
             if src.suffix == ".gltf":
                 dst = other / (Path(name).stem + ".gltf")
-                done.append((src, dst, conversion.convert(src, dst)))
+                done.append((src, dst, conversion.convert(src, dst, measure=True)))
     return done
 
 

@@ -53,7 +53,7 @@ def test_convert_05_06_is_ten_times_smaller_than_every_frame(shared_data: Path, 
     exporter without key reduction writes); the recorded ratio is against every frame at the same encoding."""
     src = shared_data / "bvh" / "05_06.bvh"
     sparse, dense, plain = tmp_path / "05_06.glb", tmp_path / "05_06_none.glb", tmp_path / "05_06_float.glb"
-    conversion.convert(src, sparse)
+    done = conversion.convert(src, sparse)
     conversion.convert(src, dense, method="none", write_options={"channel_tolerance": 0})
     conversion.convert(src, plain, method="none", write_options={"channel_tolerance": 0, "quantize": False})
     ratio = plain.stat().st_size / sparse.stat().st_size
@@ -66,7 +66,9 @@ def test_convert_05_06_is_ten_times_smaller_than_every_frame(shared_data: Path, 
     assert abs(size["dense_bytes"] - dense.stat().st_size) < 200
     assert size["ratio"] == pytest.approx(dense.stat().st_size / sparse.stat().st_size, rel=1e-3)
     assert extras["source"] == "05_06.bvh" and extras["compress:method"] == "saliency"
-    assert extras["compress:stats"]["num_keys"] == json.loads(json.dumps(extras))["mocapcompress:clip"]["keys"]
+    # A default conversion measures nothing (issue 18): the file records the keys, not error stats.
+    assert "compress:stats" not in extras
+    assert done.written[0].num_keys == json.loads(json.dumps(extras))["mocapcompress:clip"]["keys"]
 
 
 def test_unknown_unit_is_recorded(shared_data: Path, tmp_path: Path) -> None:

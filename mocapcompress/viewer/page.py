@@ -330,9 +330,10 @@ def prepare(
     for i, clip in enumerate(originals):
         name = _clip_name(clip, original.stem, i, len(originals))
         if compressions is None:
-            kclip, stats = compress(clip, method, **compress_options)
-            info: dict[str, Any] = {"source": str(original), "method": stats.method,
-                                    "keys": stats.num_keys, "frames": stats.num_frames}
+            # the page computes its own per-frame errors: the compression's report is not needed
+            kclip, _ = compress(clip, method, measure=False, **compress_options)
+            info: dict[str, Any] = {"source": str(original), "method": kclip.metadata["compress:method"],
+                                    "keys": kclip.num_keys, "frames": kclip.num_frames}
         else:
             kclip = to_keyframed(compressions[i])
             info = {"source": str(original), "compressed": str(compressed), "method": kclip.metadata.get(
