@@ -209,6 +209,28 @@ def test_meshopt_layout_and_round_trip(tmp_path: Path, dense: KeyframedClip, suf
 
 
 @needs_meshopt
+def test_meshopt_rotation_bits_spend_half_the_channel_budget(tmp_path: Path, dense: KeyframedClip) -> None:
+    from mocapcompress_gltf import resolve_unit_scale
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, MESHOPT_ROTATION_BITS, _error, encode, track_budgets
+
+    # Every pose key kept exactly (channel_tolerance=0): 16 bits. Under the default tolerance the filter
+    # rounds as coarsely as half of each track's budget allows (gltfpack's 12 bits at the coarsest).
+    assert encode(dense, ".glb", meshopt=True, channel_tolerance=0)[2]["rotation_bits"] == MESHOPT_ROTATION_BITS
+    loose, _, info = encode(dense, ".glb", meshopt=True)
+    assert 12 <= info["rotation_bits"] < MESHOPT_ROTATION_BITS
+    assert len(loose) < len(encode(dense, ".glb", meshopt=True, channel_tolerance=1e-9)[0])
+    out = tmp_path / "m.glb"
+    out.write_bytes(loose)
+    back = conversion.read(out)
+    animated = sorted(n for n, path in _targets(_doc(out)) if path == "rotation")
+    budget = track_budgets(dense, resolve_unit_scale(dense)[0], CHANNEL_TOLERANCE)["rotation"][animated]
+    exact = dense.rotations / np.linalg.norm(dense.rotations, axis=-1, keepdims=True)
+    err = _error(exact[:, animated], back.rotations[:, animated], True).max(axis=0)
+    assert np.all(err <= 0.5 * budget * (1 + 1e-6)), (err / budget).max()
+    assert (err / budget).max() > 0.05  # the budget is used, not left idle
+
+
+@needs_meshopt
 def test_meshopt_float_rotations_have_no_filter(tmp_path: Path, sparse: KeyframedClip) -> None:
     out = tmp_path / "f.glb"
     conversion.write(out, sparse, meshopt=True, quantize=False, channel_tolerance=0)
@@ -320,6 +342,16 @@ def test_strided_sparse_and_implicit_accessors(tmp_path: Path, sparse: Keyframed
     zeros = np.zeros((4, 3))
     zeros[[1, 3]] = sub
     np.testing.assert_array_equal(asset.accessor(a0 + 3, "t"), zeros)
+
+
+def test_rotation_error_is_the_angle_whatever_the_norm() -> None:
+    from mocapcompress_gltf._write import _error
+
+    q = rot.from_euler(np.array([[10.0, -20.0, 30.0]]), "ZYX")
+    turned = rot.multiply(q, rot.from_euler(np.array([[0.0, 0.0, 0.5]]), "ZYX"))
+    # a decoded short is unit to ~2e-5: that is no turn (the dot product alone would say 0.4 degrees)
+    assert _error(q, q * (1 - 2e-5), True)[0] < 1e-7
+    np.testing.assert_allclose(_error(q, turned * (1 + 3e-5), True), np.sin(np.radians(0.5) / 2), rtol=1e-6)
 
 
 def test_thin_drops_every_key_a_straight_track_does_not_need() -> None:

@@ -138,9 +138,10 @@ def test_quantized_figure_mesh_skins_like_the_float_one(node: str, tmp_path: Pat
     transform is ignored): three.js must put every skinned vertex where the float32 mesh puts it."""
     kclip = make_clip(frames=90).keyframed([0, 10, 11, 40, 89])
     files = {}
+    # every pose key in every track (meshopt's rotations then at 16 bits): the files differ in the mesh only
     for name, opts in (("float", {}), ("quantized", {"mesh_quantization": True}), ("meshopt", {"meshopt": True})):
         files[name] = tmp_path / f"{name}.glb"
-        conversion.write(files[name], kclip, **opts)
+        conversion.write(files[name], kclip, channel_tolerance=0, **opts)
     for report in _validate(node, list(files.values())):
         _clean(report)
     doc = json.loads(files["quantized"].read_bytes()[20:20 + int.from_bytes(files["quantized"].read_bytes()[12:16],

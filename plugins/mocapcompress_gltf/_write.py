@@ -198,23 +198,22 @@ class _Blob:
         return bytes(data)
 
     @staticmethod
-    def quaternion_filter(values: NDArray[np.float64]) -> NDArray[np.int16]:
-        """Unit quaternions ``(..., 4)`` as the meshopt QUATERNION filter stores them
-        (:data:`MESHOPT_ROTATION_BITS`), shape (n, 4).
+    def quaternion_filter(values: NDArray[np.float64], bits: int = 16) -> NDArray[np.int16]:
+        """Unit quaternions ``(..., 4)`` as the meshopt QUATERNION filter stores them with ``bits``
+        bits a component (:func:`meshopt_rotation_bits`), shape (n, 4).
 
         The rows are the filter's encoding (decoders turn them into normalized shorts), which the
         attribute codec then compresses.
         """
-        rows = _meshopt().encode_filter_quat(np.asarray(values, np.float32).reshape(-1, 4), 8,
-                                             MESHOPT_ROTATION_BITS)
+        rows = _meshopt().encode_filter_quat(np.asarray(values, np.float32).reshape(-1, 4), 8, bits)
         return np.ascontiguousarray(rows).view(np.int16).reshape(-1, 4)
 
     @staticmethod
-    def quaternion_filter_decoded(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    def quaternion_filter_decoded(values: NDArray[np.float64], bits: int = 16) -> NDArray[np.float64]:
         """What a player gets back from :meth:`quaternion_filter` of ``values`` (..., 4): the decoder's
         normalized shorts through glTF's decoding, same shape (the filter may flip a sign)."""
         mo = _meshopt()
-        rows = _Blob.quaternion_filter(values)
+        rows = _Blob.quaternion_filter(values, bits)
         packed = mo.encode_gltf_buffer(rows.view(np.uint8).reshape(len(rows), 8), "ATTRIBUTES")
         back = mo.decode_gltf_buffer(packed, len(rows), 8, "ATTRIBUTES", "QUATERNION")
         shorts = np.ascontiguousarray(back).view("<i2").reshape(values.shape)
@@ -291,9 +290,14 @@ def _interp(frames: NDArray[np.float64], values: NDArray[np.float64], lo: NDArra
 
 
 def _error(ref: NDArray[np.float64], got: NDArray[np.float64], rotation: bool) -> NDArray[np.float64]:
-    """Rotation: ``sin(theta/2)`` of the angle between; else the distance; shape ``ref.shape[:-1]``."""
+    """Rotation: ``sin(theta/2)`` of the angle between; else the distance; shape ``ref.shape[:-1]``.
+
+    Quaternions are compared by direction: a decoded short or a rounded node value is unit only to
+    ~2e-5, and an unnormalized dot product would count that as a 0.4-degree turn.
+    """
     if rotation:
         dot = np.abs(np.sum(ref * got, axis=-1))
+        dot /= np.linalg.norm(ref, axis=-1) * np.linalg.norm(got, axis=-1)
         return np.sqrt(np.maximum(0.0, 1.0 - np.minimum(dot, 1.0) ** 2))
     return np.linalg.norm(ref - got, axis=-1)
 
@@ -428,11 +432,40 @@ def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, st
         )
 
 
-#: Bits a rotation component keeps in the meshopt QUATERNION filter. Fewer bits compress better
-#: (01_01: 26,492 bytes at 16, 24,892 at 14, 23,484 at gltfpack's 12), but errors add up along a
-#: chain: at 14 a 12-joint chain already plays 1.9e-4 of its height off ``sample()`` in three.js,
-#: beyond the 1e-4 this writer holds every quantized file to.
+#: Bits a rotation component keeps in the meshopt QUATERNION filter when every pose key is kept exactly
+#: (``channel_tolerance=0``). Fewer bits compress better (01_01: 26,492 bytes at 16, 24,892 at 14, 23,484
+#: at gltfpack's 12), but errors add up along a chain: at 14 a 12-joint chain already plays 1.9e-4 of its
+#: height off ``sample()`` in three.js, beyond the 1e-4 this writer holds such files to.
 MESHOPT_ROTATION_BITS = 16
+#: Fewest bits :func:`meshopt_rotation_bits` tries (gltfpack's default, ``-ar 12``).
+MESHOPT_MIN_ROTATION_BITS = 12
+#: Share of a track's ``channel_tolerance`` budget the filter's rounding may take (the rest is left
+#: for the errors of the other joints along the chain).
+_MESHOPT_BUDGET_SHARE = 0.5
+
+
+def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.float64], budget: NDArray[np.float64],
+                          joints: list[int], prefix: Prefix | None) -> tuple[int, NDArray[np.float64]]:
+    """The fewest QUATERNION filter bits (12 to 16) at which every track of ``joints`` stays within
+    :data:`_MESHOPT_BUDGET_SHARE` of its ``budget`` (J,) at every key, and the values a player
+    decodes at those bits, shape of ``node_values``.
+
+    Parameters
+    ----------
+    ref : ndarray, shape (K, J, 4)
+        The exact rotations, in the clip's joint space.
+    node_values : ndarray, shape (K, J, 4)
+        The same as the nodes store them (:func:`to_node`).
+    """
+    idx = np.asarray(joints, np.int64)
+    for bits in range(MESHOPT_MIN_ROTATION_BITS, MESHOPT_ROTATION_BITS):
+        decoded = _Blob.quaternion_filter_decoded(node_values, bits)
+        if not len(idx):
+            return bits, decoded
+        err = _error(ref[:, idx], from_node(prefix, "rotation", decoded)[:, idx], True).max(axis=0)
+        if np.all(err <= _MESHOPT_BUDGET_SHARE * budget[idx]):
+            return bits, decoded
+    return MESHOPT_ROTATION_BITS, _Blob.quaternion_filter_decoded(node_values, MESHOPT_ROTATION_BITS)
 
 #: KHR_mesh_quantization: integer vertex attributes (a required extension).
 _MESH_QUANTIZATION = "KHR_mesh_quantization"
@@ -937,8 +970,9 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     # Stored values: quantized rotations for LINEAR (CUBICSPLINE tangents are not unit quaternions: float).
     # Errors are measured in the clip's joint space: the stored node values mapped back through the prefix.
     quant = quantize and not cubic
+    bits = MESHOPT_ROTATION_BITS
     if quant and blob.meshopt:
-        rot_stored = _Blob.quaternion_filter_decoded(rq_n)
+        rot_stored = _Blob.quaternion_filter_decoded(rq_n, bits)
     else:
         rot_stored = dequantize(quantize_rotations(rq_n)) if quant else rq32.astype(np.float64)
     values = {"rotation": rq, "translation": tr if prefix is not None else tr32.astype(np.float64)}
@@ -958,6 +992,10 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             joints[path] = [j for j in joints[path] if j in forced or j in needed[path]]
         if need_channel and not any(joints.values()):
             joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
+        if quant and blob.meshopt:
+            # The filter's rounding is spent from the same budget a dropped key would be.
+            bits, rot_stored = meshopt_rotation_bits(rq, rq_n, budgets["rotation"], joints["rotation"], prefix)
+            stored["rotation"] = from_node(prefix, "rotation", rot_stored)
         if not blob.meshopt:
             # Under meshopt a key dropped from a track saves little (the codec stores deltas), while each
             # key set of its own costs a time accessor: every track on the pose keys came out smaller
@@ -986,7 +1024,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     rq_c = _continuous(rq_n, kept["rotation"])
     rot_out: NDArray[Any] = quantize_rotations(rq_c) if quant else rq_c.astype(np.float32)
     if quant and blob.meshopt:
-        rot_out = _Blob.quaternion_filter(rq_c).reshape(rq_c.shape)
+        rot_out = _Blob.quaternion_filter(rq_c, bits).reshape(rq_c.shape)
     node_of = list(range(J)) if nodes is None else nodes
     _add_channels(blob, anim, time_acc, "rotation", rot_out, joints["rotation"], kept["rotation"],
                   _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, dense, node_of)
@@ -1003,6 +1041,8 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         "scale_channels": len(joints.get("scale", [])),
         "channel_keys": track_keys,
     }
+    if quant and blob.meshopt:
+        info["rotation_bits"] = bits
     return anim, info
 
 
