@@ -45,7 +45,12 @@ At equal bytes: for each of our files, gltfpack's error at the same size,
 interpolated linearly in log-bytes on its curve (without ``-c`` for ours,
 with ``-cc`` for ``meshopt=true``); the ratio ``ours / gltfpack`` for the
 mean and the max error. A size outside the curve is reported, not
-extrapolated.
+extrapolated, with one exception for the mean: a file smaller than the
+curve's smallest file, on a curve whose mean error falls at every step up in
+bytes, gets ``ours / mean of gltfpack's smallest file`` as an upper bound of
+its mean ratio (marked ``<=``), on the assumption that fewer bytes would not
+lower gltfpack's error, as they do not at any step of its measured curve.
+The meshopt files of the 57-joint DAZ clips are such files.
 
     python benchmarks/bench_rate_distortion.py [--clips N] [--only A.bvh,B.bvh] [--head] [--results]
                                                [--json out.json]
@@ -135,6 +140,7 @@ class Row:
     ratio_mean: float | None = None
     ratio_max: float | None = None
     ratio_max2: float | None = None
+    mean_bound: bool = False  # ratio_mean is an upper bound: the file is smaller than the curve's smallest
 
 
 def writer_options() -> set[str]:
@@ -187,6 +193,20 @@ def at_bytes(curve: list[Row], size: int, key: str) -> float | None:
     if not xs[0] <= x <= xs[-1]:
         return None
     return float(np.interp(x, xs, [p[1] for p in pts]))
+
+
+def below_curve(curve: list[Row], size: int) -> float | None:
+    """For a file smaller than every point of ``curve``: the mean error of the curve's smallest file,
+    which bounds the curve's mean error at ``size`` from below, so ours / it bounds the ratio from
+    above. Only when the curve's mean error falls as its bytes grow at every step (then it cannot
+    fall by spending fewer bytes); None otherwise, or when ``size`` is not below the curve."""
+    pts = sorted((r.bytes, r.mean) for r in curve if r.bytes)
+    if not pts or size >= pts[0][0]:
+        return None
+    means = [m for _, m in pts]
+    if any(b > a for a, b in zip(means, means[1:], strict=False)):
+        return None
+    return float(pts[0][1])
 
 
 @dataclass
@@ -260,7 +280,12 @@ def finish(p: Prepared) -> list[Row]:
             continue
         gm, gx, g2 = (at_bytes(curves[v.against], row.bytes, k) for k in ("mean", "max", "max2"))
         if gm is None or gx is None or g2 is None:
-            row.note = f"outside {v.against}'s curve"
+            bound = below_curve(curves[v.against], row.bytes)
+            if bound is None:
+                row.note = f"outside {v.against}'s curve"
+            else:
+                row.ratio_mean, row.mean_bound = row.mean / bound, True
+                row.note = f"below {v.against}'s curve: mean ratio at most this"
             continue
         row.ratio_mean, row.ratio_max, row.ratio_max2 = row.mean / gm, row.max / gx, row.max2 / g2
         row.note = f"vs {v.against}"
@@ -282,7 +307,8 @@ def clip_table(name: str, fps: float, rows: list[Row]) -> str:
         note = r.note + (f"; {r.folded} joints via an ancestor" if r.folded else "")
         lines.append(f"| {r.label} | {r.bytes or ''} | {r.json_bytes or ''} | {fmt(r.mean, 3)} | "
                      f"{fmt(r.worst_frame, 3)} | {fmt(r.max)} | "
-                     f"{fmt(r.max2)} | {fmt(r.ratio_mean)} | {fmt(r.ratio_max)} | {fmt(r.ratio_max2)} | {note} |")
+                     f"{fmt(r.max2)} | {'<= ' if r.mean_bound else ''}{fmt(r.ratio_mean)} | {fmt(r.ratio_max)} | "
+                     f"{fmt(r.ratio_max2)} | {note} |")
     return "\n".join(lines)
 
 
@@ -303,7 +329,9 @@ def summary_table(results: dict[str, list[Row]]) -> str:
         def mmm(xs: list[float]) -> str:
             return f"{min(xs):.2f} / {statistics.median(xs):.2f} / {max(xs):.2f}" if xs else "-"
 
-        lines.append(f"| {v.label} | {v.against} | {len(got)} of {len(rows)} | "
+        bounded = sum(r.mean_bound for r in got)
+        lines.append(f"| {v.label} | {v.against} | {len(got)} of {len(rows)}"
+                     f"{f' ({bounded} bounded)' if bounded else ''} | "
                      f"{mmm([r.ratio_mean for r in got if r.ratio_mean is not None])} | "
                      f"{mmm([r.ratio_max for r in got if r.ratio_max is not None])} | "
                      f"{mmm([r.ratio_max2 for r in got if r.ratio_max2 is not None])} | {100 * share:.1f}% |")
@@ -322,7 +350,10 @@ def targets(results: dict[str, list[Row]]) -> list[str]:
             out.append(f"- `{label}`: not measured (writer option missing)")
             continue
         ok_mean = [r for r in rows if r.ratio_mean is not None and r.ratio_mean <= mean_t]
-        line = f"- `{label}` mean <= {mean_t}x gltfpack at equal bytes: {len(ok_mean)} of {len(rows)} clips"
+        bounded = sum(r.mean_bound for r in ok_mean)
+        line = (f"- `{label}` mean <= {mean_t}x gltfpack at equal bytes: {len(ok_mean)} of {len(rows)} clips"
+                + (f" ({bounded} of them smaller than gltfpack's smallest file, the ratio an upper bound)"
+                   if bounded else ""))
         if max_t is not None:
             ok_max = [r for r in rows if r.ratio_max is not None and r.ratio_max <= max_t]
             line += f"; max no higher: {len(ok_max)} of {len(rows)} clips"
@@ -400,7 +431,9 @@ def main() -> None:
                 "Errors: world joint positions sampled by three.js (tests/js/rd_sample.mjs) at every "
                 "original frame against the original BVH, cm on a 170 cm body; ratios are ours / "
                 "gltfpack at the same bytes (log-bytes interpolation on gltfpack's -af curve; no `-c` "
-                "for ours, `-cc` for `meshopt=true`; a size outside the curve is not extrapolated). "
+                "for ours, `-cc` for `meshopt=true`; a size outside the curve is not extrapolated, except that a "
+                "file smaller than the curve's smallest, on a curve whose mean falls at every step, gets "
+                "ours / that smallest file's mean as an upper bound, marked <=). "
                 "gltfpack flags: `-kn -af N [-cc]`, defaults otherwise (12-bit rotations, constant tracks "
                 "dropped); its input is our every-frame .glb written lossless (`--method none -o quantize=false "
                 "-o channel_tolerance=0`). N = 5, 10, 15, 30 Hz as asked, plus 2 and 60 Hz to widen the curve "
