@@ -372,3 +372,21 @@ def test_values_beyond_float32_are_refused_with_a_message(tmp_path: Path) -> Non
     with pytest.raises(MocapError, match="cannot write glTF: translations has a value beyond 1e"):
         conversion.write(out, huge)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("options", [{}, {"meshopt": True}, {"mesh_quantization": True}, {"quantize": False},
+                                     {"embed": True}], ids=["default", "meshopt", "meshq", "float", "embed"])
+def test_the_writer_prints_its_json_as_pygltflib_did(kclip: KeyframedClip, options: dict,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    # _document.py stands in for pygltflib's objects on the write side (same fields, order, defaults and
+    # empty-value rule): with pygltflib's own classes in its place the writer prints the same bytes.
+    if options.get("meshopt"):
+        pytest.importorskip("meshopt")
+    from mocapcompress_gltf import _write
+
+    takes = (kclip.with_metadata(animation="again"),)
+    ours = [_write.encode(kclip, suffix, others=takes, **options)[:2] for suffix in (".gltf", ".glb")]
+    monkeypatch.setattr(_write, "_document", pygltflib)
+    theirs = [_write.encode(kclip, suffix, others=takes, **options)[:2] for suffix in (".gltf", ".glb")]
+    assert ours == theirs
+    assert ours[0][0].count(b'"channels"') == 2  # both animations, in a document with every kind of object
