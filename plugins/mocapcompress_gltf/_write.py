@@ -467,6 +467,7 @@ def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.floa
             return bits, decoded
     return MESHOPT_ROTATION_BITS, _Blob.quaternion_filter_decoded(node_values, MESHOPT_ROTATION_BITS)
 
+
 #: KHR_mesh_quantization: integer vertex attributes (a required extension).
 _MESH_QUANTIZATION = "KHR_mesh_quantization"
 
@@ -485,7 +486,7 @@ def _figure(kclip: KeyframedClip, pos: NDArray[np.float64]) -> Any:
 
 #: Decimal places of a node's rotation beside quantized channels: within 5e-7 a component, a 60th of the
 #: normalized-short step (1 / 32767) the channels store, where the shortest float32 form takes up to 12
-#: characters (``0.00033833238``); on a 57-joint figure the nodes' JSON is 0.9 KB smaller.
+#: characters (``0.00033833238``); on a 57-joint figure (02_01_daz) the nodes' JSON is 1.3 KB smaller.
 NODE_ROTATION_DECIMALS = 6
 
 
