@@ -34,7 +34,7 @@ import os
 import struct
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 from urllib.parse import quote
 
 import numpy as np
@@ -262,9 +262,13 @@ def dequantize(q: NDArray[np.int16]) -> NDArray[np.float64]:
     return np.maximum(q / 32767.0, -1.0)
 
 
-def reach(kclip: KeyframedClip, scale: float) -> NDArray[np.float64]:
-    """Per joint, the distance (metres) from its origin to its farthest descendant in the rest pose, shape (J,)."""
-    _, pos = _rest_world(kclip, scale)
+def reach(kclip: KeyframedClip, scale: float, rest_pos: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """Per joint, the distance (metres) from its origin to its farthest descendant in the rest pose, shape (J,).
+
+    ``rest_pos`` (J, 3): the rest pose's world positions in metres when the caller has them
+    (:class:`Rig`), else computed.
+    """
+    pos = _rest_world(kclip, scale)[1] if rest_pos is None else rest_pos
     parents = kclip.skeleton.parents
     out = np.zeros(len(parents))
     # Children follow parents: walk up from each joint, charging every ancestor with its distance.
@@ -760,7 +764,8 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
             kept[path][:, j] = M[g]
 
 
-def track_budgets(kclip: KeyframedClip, scale: float, tolerance: float) -> dict[str, NDArray[np.float64]]:
+def track_budgets(kclip: KeyframedClip, scale: float, tolerance: float,
+                  rest_pos: NDArray[np.float64] | None = None) -> dict[str, NDArray[np.float64]]:
     """Per path, each joint's largest track error, shape (J,), in the unit of :func:`_error`.
 
     A rotation error theta of joint j moves its descendants by at most ``2 reach_j sin(theta / 2)``
@@ -771,7 +776,7 @@ def track_budgets(kclip: KeyframedClip, scale: float, tolerance: float) -> dict[
     height = kinematics.body_height(Clip(kclip.skeleton, kclip.fps, kclip.rotations[:1],
                                          kclip.translations[:1])) * scale
     tol = tolerance * height
-    lever = np.maximum(reach(kclip, scale), _MIN_REACH * height)
+    lever = np.maximum(reach(kclip, scale, rest_pos), _MIN_REACH * height)
     return {"rotation": tol / (2 * lever), "translation": np.full(kclip.num_joints, tol), "scale": tol / lever}
 
 
@@ -892,7 +897,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
                   channel_tolerance: float, dry: bool, static: dict[str, NDArray[np.float64]],
                   nodes: list[int] | None = None, prefix: Prefix | None = None,
                   force: dict[str, set[int]] | None = None, lead: int = 0,
-                  need_channel: bool = True) -> tuple[Any, dict[str, Any]]:
+                  need_channel: bool = True, rest_pos: NDArray[np.float64] | None = None) -> tuple[Any, dict[str, Any]]:
     """One glTF animation of ``kclip`` appended to ``blob``'s document.
 
     Parameters
@@ -914,6 +919,8 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     need_channel : bool
         When nothing moves, still write the (constant) root rotation, so the animation has a
         channel and its duration; false when the caller adds other channels.
+    rest_pos : ndarray, shape (J, 3), optional
+        The rest pose's world positions in metres (:class:`Rig`), for the budgets' lever arms.
 
     Returns
     -------
@@ -986,7 +993,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     kept: dict[str, NDArray[np.bool_] | None] = dict.fromkeys(values)
     if not cubic and channel_tolerance > 0 and not dry:
         held = {p: from_node(prefix, p, static[p]) for p in values}
-        budgets = track_budgets(kclip, scale, channel_tolerance)
+        budgets = track_budgets(kclip, scale, channel_tolerance, rest_pos)
         needed = held_tracks(values, held, budgets, joints)
         for path in joints:
             forced = set(force.get(path, ()))
@@ -1047,11 +1054,29 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     return anim, info
 
 
+class Rig(NamedTuple):
+    """What a file's skeleton fixes whatever its animation, computed once per write (the every-frame
+    estimate and the file itself share it): the unit, the bind pose and the figure."""
+
+    scale: float  # metres per scene unit
+    how: str  # how the unit was found (:func:`._units.resolve_unit_scale`)
+    rmat: NDArray[np.float64]  # (J, 3, 3) bind-pose world rotations
+    pos: NDArray[np.float64]  # (J, 3) bind-pose world positions, metres
+    figure: Any  # the figure mesh (:func:`_figure`), None without a mesh
+
+
+def rig(kclip: KeyframedClip, unit_scale: float | None, mesh: bool) -> Rig:
+    """:class:`Rig` of ``kclip`` (its skeleton and first pose) with ``unit_scale`` resolved."""
+    scale, how = resolve_unit_scale(kclip, unit_scale)
+    rmat, pos = _rest_world(kclip, scale)
+    return Rig(scale, how, rmat, pos, _figure(kclip, pos) if mesh else None)
+
+
 def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool = True, quantize: bool = True,
           channel_tolerance: float = CHANNEL_TOLERANCE, meshopt: bool = False,
           mesh_quantization: bool = False, dry: bool = False,
-          extra: dict[str, Any] | None = None, others: tuple[KeyframedClip, ...] = ()
-          ) -> tuple[Any, bytes, dict[str, Any]]:
+          extra: dict[str, Any] | None = None, others: tuple[KeyframedClip, ...] = (),
+          fixed: Rig | None = None) -> tuple[Any, bytes, dict[str, Any]]:
     """The glTF document and its binary buffer for ``kclip`` (and ``others``, one animation each).
 
     Parameters
@@ -1072,6 +1097,8 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
         buffer is zeros. For the every-frame size estimate.
     others : tuple of KeyframedClip
         Further animations of the same skeleton; the figure's nodes hold ``kclip``'s first pose.
+    fixed : Rig, optional
+        :func:`rig` of ``kclip`` with the same ``unit_scale`` and ``mesh``, when the caller has it.
 
     Returns
     -------
@@ -1092,7 +1119,8 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
     lib = _document
     sk = kclip.skeleton
     J = sk.num_joints
-    scale, how = resolve_unit_scale(kclip, unit_scale)
+    fixed = rig(kclip, unit_scale, mesh) if fixed is None else fixed
+    scale, how = fixed.scale, fixed.how
     for k in takes:
         _check_finite(k, scale)
         _check_tangents(k, scale)
@@ -1122,8 +1150,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
         scene_nodes = [len(gltf.nodes) - 1]
     common_root = scene_nodes[0]
 
-    rmat, pos = _rest_world(kclip, scale)
-    figure = _figure(kclip, pos) if mesh else None
+    rmat, pos, figure = fixed.rmat, fixed.pos, fixed.figure
     quantized = mesh and (meshopt or mesh_quantization)
     qpos, dequant = quantize_positions(figure.points) if figure is not None and quantized else (None, None)
     ibm = blob.accessor("ibm", _inverse_bind_matrices(rmat, pos, dequant), _FLOAT, J, "MAT4")
@@ -1143,7 +1170,7 @@ def build(kclip: KeyframedClip, *, unit_scale: float | None = None, mesh: bool =
         name = _take_name(take, i) if len(takes) > 1 or "animation" in take.metadata else \
             (Path(str(take.metadata.get("source", "clip"))).stem or "clip")
         anim, a_info = add_animation(blob, take, scale, name=name, quantize=quantize,
-                                     channel_tolerance=channel_tolerance, dry=dry, static=static)
+                                     channel_tolerance=channel_tolerance, dry=dry, static=static, rest_pos=pos)
         gltf.animations.append(anim)
         infos.append({"name": name, **a_info})
     info: dict[str, Any] = {"metres_per_unit": scale, "unit_from": how,
@@ -1320,12 +1347,13 @@ def encode(
         except _Refused as exc:
             warnings.warn(f"glTF writer: {exc}; writing a new skinned figure with the animation instead of the "
                           "source asset", UserWarning, stacklevel=3)
+    fixed = rig(_prepare(kclip), unit_scale, mesh)  # the unit, bind pose and figure: once for both files
     build_clip = functools.partial(build, kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize,
                                    channel_tolerance=channel_tolerance, meshopt=meshopt,
-                                   mesh_quantization=mesh_quantization, others=others)
+                                   mesh_quantization=mesh_quantization, others=others, fixed=fixed)
     if size_ratio:
         dense_bytes = _dense_estimate(kclip, unit_scale, mesh, quantize, suffix, embed, bin_name, others,
-                                      mesh_quantization=mesh_quantization)
+                                      mesh_quantization=mesh_quantization, fixed=fixed)
         # Only asset.extras changes between rounds, so the file is built once (key thinning is the costly part).
         g, d, info = build_clip(extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": dense_bytes, "ratio": None}})
         # Serialised once; the rounds patch the parsed dict.
@@ -1376,7 +1404,7 @@ def _encode_asset(source: Any, takes: list[KeyframedClip], suffix: str, *, embed
 
 def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, quantize: bool, suffix: str,
                     embed: bool, bin_name: str, others: tuple[KeyframedClip, ...] = (), *,
-                    mesh_quantization: bool = False) -> int:
+                    mesh_quantization: bool = False, fixed: Rig | None = None) -> int:
     """Bytes this writer writes for ``kclip.sample()`` with every frame a key in every animated track.
 
     The same options but no per-channel key removal and no meshopt (whose size is only known by
@@ -1388,7 +1416,8 @@ def _dense_estimate(kclip: KeyframedClip, unit_scale: float | None, mesh: bool, 
     """
     g, _, _ = build(kclip, unit_scale=unit_scale, mesh=mesh, quantize=quantize, channel_tolerance=0.0, dry=True,
                     mesh_quantization=mesh_quantization,
-                    extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}}, others=others)
+                    extra={"mocapcompress:size": {"bytes": 0, "dense_bytes": 0, "ratio": None}}, others=others,
+                    fixed=fixed)
     n = g.buffers[0].byteLength
     if suffix == ".glb":
         # header 12, two chunk headers 8 each, the JSON padded to 4, the buffer (already padded)
