@@ -19,7 +19,7 @@ builds on and that keeps working across minor versions:
   which a reader raises :class:`FormatError`); and the Python API
   (:func:`read`, :func:`write`, :func:`compress`, :func:`convert`,
   :func:`batch`, :func:`to_keyframed`, :class:`CompressionSettings`,
-  :class:`CompressionStats`, :class:`Conversion`).
+  :class:`CompressionStats`, :class:`Conversion` and its :class:`Written`).
 - these modules, whole: :mod:`mocapcompress.model` (also ``FPS_RANGE``,
   ``INTERPOLATIONS``, ``UNIT_TOLERANCE``, ``check_rotations``),
   :mod:`mocapcompress.rotations` (quaternions, scalar-last ``xyzw``),
@@ -62,7 +62,7 @@ if TYPE_CHECKING:  # the real imports, for type checkers and IDEs; at run time _
     from mocapcompress.batching.run import batch
     from mocapcompress.compression.pipeline import compress
     from mocapcompress.compression.settings import CompressionSettings
-    from mocapcompress.conversion import Conversion, convert, read, to_keyframed, write
+    from mocapcompress.conversion import Conversion, Written, convert, read, to_keyframed, write
     from mocapcompress.host.hookspecs import Compressor, Option, Reader, Writer, hookimpl
     from mocapcompress.metrics import CompressionStats
     from mocapcompress.model import Clip, KeyframedClip, Skeleton
@@ -101,6 +101,7 @@ __all__ = [
     "CompressionSettings",
     "CompressionStats",
     "Conversion",
+    "Written",
     "batch",
     "compress",
     "convert",
@@ -120,8 +121,8 @@ _LAZY: dict[str, tuple[str, str | None]] = {
     "CompressionStats": ("mocapcompress.metrics", "CompressionStats"),
     "batch": ("mocapcompress.batching.run", "batch"),
     "compress": ("mocapcompress.compression.pipeline", "compress"),
-    **{name: ("mocapcompress.conversion", name) for name in ("Conversion", "convert", "read", "to_keyframed",
-                                                             "write")},
+    **{name: ("mocapcompress.conversion", name) for name in ("Conversion", "Written", "convert", "read",
+                                                             "to_keyframed", "write")},
 }
 
 
