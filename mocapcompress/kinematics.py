@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, Skeleton
 
-__all__ = ["world_transforms", "world_positions", "pose_positions", "body_height", "CHUNK"]
+__all__ = ["world_transforms", "world_positions", "pose_positions", "forward_rows", "body_height", "CHUNK"]
 
 #: Frames per forward-kinematics block: the handful of temporaries per joint stay in cache, so the
 #: cost per frame does not grow with the clip and memory beyond the output stays bounded.
@@ -38,37 +40,90 @@ def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float6
     if clip.scales is not None:
         world, pos = _scaled(clip.skeleton.parents, clip.rotations, clip.translations, clip.scales)
         return _rotation_part(world), pos
-    world_r, world_p = _unscaled(clip.skeleton.parents, clip.rotations, clip.translations)
+    world_r, world_p = _unscaled(clip.skeleton.parents, clip.rotations, clip.translations, True)
+    assert world_r is not None
     return np.ascontiguousarray(world_r), world_p
 
 
-def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64],
-              translations: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], translations: NDArray[np.float64],
+              leaf_rotations: bool = False) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
     """World rotations ``(F, J, 4)`` (a strided view) and positions ``(F, J, 3)`` of unscaled joints.
 
-    Works component-major, ``(J, 4, F)`` and ``(J, 3, F)``: every quaternion and vector component
-    of a joint is one contiguous row, so each arithmetic step is a plain 1-D ufunc call. The
-    operations and their order are those of :func:`mocapcompress.rotations.multiply` and
-    :func:`~mocapcompress.rotations.rotate`, so the results are the same to the bit.
+    Works component-major (:func:`forward_rows`). Without ``leaf_rotations`` only the positions are
+    wanted: the rotations are None, and the world rotation of a joint without children, which no
+    position depends on, is not computed.
     """
     F, J = rotations.shape[:2]
     local_r = np.ascontiguousarray(np.asarray(rotations, np.float64).transpose(1, 2, 0))  # (J, 4, F)
-    local_t = np.ascontiguousarray(np.asarray(translations, np.float64).transpose(1, 2, 0))  # (J, 3, F)
-    world_r = np.empty((J, 4, F))
-    world_p = np.empty((J, 3, F))
-    for j in range(J):  # J is small (tens); each step is vectorised over all frames
-        p = parents[j]
-        if p < 0:
-            world_r[j] = local_r[j]
-            world_p[j] = local_t[j]
-            continue
-        rot.rotate_rows(world_r[p], local_t[j], out=world_p[j])
-        world_p[j] += world_p[p]
-        rot.multiply_rows(world_r[p], local_r[j], out=world_r[j])
-    # p + rotate(...) and rotate(...) + p are the same sum: IEEE addition commutes exactly.
+    translations = np.asarray(translations, np.float64)
+    # Joints whose translation is one value throughout (every joint below a BVH root: its offset) are that
+    # value broadcast, not a transposed (3, F) copy: the same numbers in every operation.
+    flat = translations.reshape(F, J * 3)
+    still = (flat == flat[:1]).all(axis=0).reshape(J, 3).all(axis=1)  # rows compared: 10x faster than axis=(0, 2)
+    moving = np.flatnonzero(~still)
+    local_t = np.ascontiguousarray(translations[:, moving].transpose(1, 2, 0))  # (moving, 3, F)
+    row_of = np.full(J, -1)
+    row_of[moving] = np.arange(moving.size)
+    first = translations[0] if F else np.zeros((J, 3))  # (flat == flat[:1]) is all True for no frames
+
+    def translation_of(j: int) -> NDArray[np.float64]:
+        return local_t[row_of[j]] if row_of[j] >= 0 else first[j][:, None]
+
+    world_r, world_p = forward_rows(parents, local_r.__getitem__, translation_of, F, leaf_rotations=leaf_rotations)
     # Positions in C order, as before (reductions downstream sum in memory order); the rotations as a
     # view, made C-ordered by world_transforms only, since pose_positions drops them.
-    return world_r.transpose(2, 0, 1), np.ascontiguousarray(world_p.transpose(2, 0, 1))
+    positions = np.empty((F, J, 3))
+    for j in range(J):  # joint by joint: a third faster than one strided transpose of the whole array
+        positions[:, j] = world_p[j].T
+    return (world_r.transpose(2, 0, 1) if leaf_rotations else None), positions
+
+
+def forward_rows(parents: NDArray[np.int64], rotation_of: Callable[[int], NDArray[np.float64]],
+                 translation_of: Callable[[int], NDArray[np.float64]], num: int, *,
+                 leaf_rotations: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Forward kinematics on component rows: world rotations ``(J, 4, N)`` and positions ``(J, 3, N)``.
+
+    Parameters
+    ----------
+    parents : ndarray of int, shape (J,)
+        Topological order, ``-1`` for roots.
+    rotation_of : callable
+        ``rotation_of(j)``: joint ``j``'s local rotations as rows ``(4, N)``, each row contiguous
+        (:func:`mocapcompress.rotations.to_rows`); asked once per joint, in joint order, so a caller
+        may make them on demand (:class:`~mocapcompress.rotations.JointSlerp`).
+    translation_of : callable
+        ``translation_of(j)``: its local translations ``(3, N)``, or ``(3, 1)`` for one value throughout.
+    num : int
+        Frames, ``N``.
+    leaf_rotations : bool
+        False: joints without children get no world rotation (left unset, and ``rotation_of`` is not
+        asked for them), since no position depends on it.
+
+    Notes
+    -----
+    Every quaternion and vector component of a joint is one contiguous row, so each arithmetic step
+    is a plain 1-D ufunc call. The operations and their order are those of
+    :func:`mocapcompress.rotations.multiply` and :func:`~mocapcompress.rotations.rotate`, so the
+    results are the same to the bit whatever the layout the inputs came from.
+    """
+    J = parents.size
+    world_r = np.empty((J, 4, num))
+    world_p = np.empty((J, 3, num))
+    parent = np.zeros(J, bool)
+    parent[parents[parents >= 0]] = True
+    for j in range(J):  # J is small (tens); each step is vectorised over all frames
+        p = parents[j]
+        wanted = leaf_rotations or parent[j]
+        if p < 0:
+            world_p[j] = translation_of(j)
+            if wanted:
+                world_r[j] = rotation_of(j)
+            continue
+        rot.rotate_rows(world_r[p], translation_of(j), out=world_p[j])
+        world_p[j] += world_p[p]  # p + rotate(...) and rotate(...) + p: IEEE addition commutes exactly
+        if wanted:
+            rot.multiply_rows(world_r[p], rotation_of(j), out=world_r[j])
+    return world_r, world_p
 
 
 def _scaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], translations: NDArray[np.float64],

@@ -33,6 +33,7 @@ __all__ = [
     "slerp_rows",
     "slerp_weights",
     "SegmentSlerp",
+    "JointSlerp",
 ]
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -271,14 +272,67 @@ class SegmentSlerp:
         return out
 
 
+class JointSlerp:
+    """:class:`SegmentSlerp` one joint at a time: ``JointSlerp(a, b).rows(j, seg, t)`` is
+    ``SegmentSlerp(a, b).at(seg, t)[:, j]`` as component rows ``(4, N)``, to the bit.
+
+    For forward kinematics, which consumes a joint's local rotations as rows (see
+    :func:`mocapcompress.kinematics.forward_rows`): the slerp of each joint is made where it is used,
+    while its parent's rows are still in cache, and with no ``(N, J, 4)`` array transposed on the way.
+    The ends are stored joint-major, ``(J, 4, S)``, so a joint's samples are one gather per component.
+    The same operations on the same values as :class:`SegmentSlerp`, element by element.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (S, J, 4)
+        Unit quaternions at the start and end of each segment.
+    """
+
+    def __init__(self, a: ArrayLike, b: ArrayLike) -> None:
+        a = np.asarray(a, dtype=np.float64)
+        b = np.asarray(b, dtype=np.float64)
+        self.a = np.ascontiguousarray(a.transpose(1, 2, 0))  # (J, 4, S)
+        self.b = np.ascontiguousarray(b.transpose(1, 2, 0))
+        dot = self.a[:, 0] * self.b[:, 0]  # (J, S)
+        for i in (1, 2, 3):
+            dot += self.a[:, i] * self.b[:, i]
+        np.negative(self.b, out=self.b, where=(dot < 0.0)[:, None, :])  # the short arc
+        dot = np.abs(dot)
+        self.near = dot > 1.0 - 1e-9
+        self.theta = np.arccos(np.clip(dot, -1.0, 1.0))
+        self.sin_theta = np.where(self.near, 1.0, np.sin(self.theta))
+        self.any_near = self.near.any(axis=1)  # (J,): a joint with no nearly parallel segment skips the test
+
+    def rows(self, j: int, seg: NDArray[np.int64], t: NDArray[np.float64],
+             u: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """Joint ``j``'s slerp of segment ``seg[i]`` at ``t[i]``, component rows ``(4, N)``; ``u`` is ``1 - t``."""
+        a = np.take(self.a[j], seg, axis=1)
+        b = np.take(self.b[j], seg, axis=1)
+        close = np.take(self.near[j], seg) if self.any_near[j] else None
+        wa, wb = slerp_weights(t, np.take(self.theta[j], seg), np.take(self.sin_theta[j], seg), close, u)
+        a *= wa
+        b *= wb
+        a += b
+        # normalize(), on the rows: the squares summed in index order, as _length does.
+        length = a[0] * a[0]
+        for i in (1, 2, 3):
+            length += a[i] * a[i]
+        np.sqrt(length, out=length)
+        a /= length
+        return a
+
+
 def slerp_weights(t: NDArray[np.float64], theta: NDArray[np.float64], sin_theta: NDArray[np.float64],
-                  close: NDArray[np.bool_] | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                  close: NDArray[np.bool_] | None = None,
+                  u: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Slerp's weights ``sin((1 - t) theta) / sin theta`` and ``sin(t theta) / sin theta``, all shape (N,).
 
     ``theta`` is each pair's angle and ``sin_theta`` its sine (1 where ``close``); where ``close``
     (nearly parallel) the weights are lerp's, ``1 - t`` and ``t``: exact to float precision and no 0/0.
+    ``u`` is ``1 - t`` when the caller has it already (one subtraction for many joints).
     """
-    u = 1.0 - t
+    if u is None:
+        u = 1.0 - t
     wa = u * theta
     np.sin(wa, out=wa)
     wa /= sin_theta

@@ -186,3 +186,71 @@ def test_the_error_measurement_does_not_depend_on_its_blocks(monkeypatch: pytest
                                                          - ref.positions, axis=-1))
     for got, want in zip(step_frames(ref), steps, strict=True):
         assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("segments,joints", [(1, 1), (40, 7), (300, 36)])
+def test_joint_slerp_equals_segment_slerp_joint_by_joint(segments: int, joints: int) -> None:
+    rng = np.random.default_rng(19)
+    a, b = _quats(rng, (segments, joints)), _quats(rng, (segments, joints))
+    b[::5] = a[::5] * (1 - 1e-12)  # the lerp branch
+    b[1::7] = -a[1::7]  # the short arc
+    b[2::9] = a[2::9]
+    seg = np.sort(rng.integers(0, segments, 5 * segments))
+    t = rng.random(seg.size)
+    t[::4], t[1::4] = 0.0, 1.0
+    want = rot.SegmentSlerp(a, b).at(seg, t)
+    js = rot.JointSlerp(a, b)
+    for j in range(joints):
+        got = js.rows(j, seg, t, 1.0 - t if j % 2 else None)
+        assert np.array_equal(got, want[:, j].T) and np.array_equal(np.signbit(got), np.signbit(want[:, j].T))
+
+
+def _moving_offsets_clip(frames: int = 900, seed: int = 8):
+    """A clip whose translations move on several joints (not only the root), with a few still rotations."""
+    import mocapcompress as mc
+
+    clip = make_clip(frames=frames, fps=60, skeleton=make_skeleton(chain=4, branches=3), seed=seed)
+    tr = clip.translations.copy()
+    rng = np.random.default_rng(seed)
+    tr[:, 3] += np.sin(np.arange(frames) / 17.0)[:, None] * rng.normal(size=3)
+    tr[:, 5, 1] = -0.0  # a signed zero that an interpolation of one value turns into +0.0
+    r = clip.rotations.copy()
+    r[:, 2] = r[0, 2]  # a joint that does not turn: every segment on the lerp branch
+    return mc.Clip(clip.skeleton, clip.fps, r, tr, metadata=clip.metadata)
+
+
+def test_positions_without_leaf_rotations_equal_world_transforms() -> None:
+    clip = _moving_offsets_clip()
+    _, want = kinematics.world_transforms(clip)
+    world_r, got = kinematics._unscaled(clip.skeleton.parents, clip.rotations, clip.translations)
+    assert world_r is None and got.flags.c_contiguous
+    assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))
+    assert np.array_equal(kinematics.world_positions(clip, chunk=128), want)
+
+
+def test_segment_errors_equal_the_plain_playback() -> None:
+    from mocapcompress import metrics
+    from mocapcompress.compression import budget
+
+    clip = _moving_offsets_clip()
+    ref = metrics.Reference(clip)
+    rng = np.random.default_rng(3)
+    keys = np.unique(np.r_[0, rng.choice(clip.num_frames, 60, replace=False), clip.num_frames - 1])
+    a, b = keys[:-1], keys[1:]
+    err, at = budget._Segments(ref).evaluate(a, b)
+    # The plain way: slerp and lerp every frame, forward kinematics of the whole playback, worst joint per segment.
+    f = np.arange(clip.num_frames)
+    i = np.clip(np.searchsorted(keys, f, side="right") - 1, 0, keys.size - 2)
+    t = (f - keys[i]) / (keys[i + 1] - keys[i])
+    rots = _plain_slerp(clip.rotations[keys[i]], clip.rotations[keys[i + 1]], t[:, None])
+    tr = clip.translations[keys[i]] + (clip.translations[keys[i + 1]] - clip.translations[keys[i]]) * t[:, None, None]
+    import mocapcompress as mc
+
+    playback = kinematics.world_positions(mc.Clip(clip.skeleton, clip.fps, rots, tr))
+    e = metrics.position_errors(playback, ref.positions).max(axis=1)
+    for s, (lo, hi) in enumerate(zip(a, b, strict=True)):
+        if hi - lo > 1:
+            inside = e[lo + 1:hi]
+            assert err[s] == inside.max() and at[s] == lo + 1 + int(np.argmax(inside))
+        else:
+            assert err[s] == 0.0 and at[s] == lo

@@ -31,6 +31,7 @@ from mocapcompress.metrics import Reference, position_errors
 __all__ = ["select_under_budget", "budget_count", "refine_to_tolerance", "fill_to_count"]
 
 _CHUNK = 4096  # frames per interpolation + forward-kinematics block
+_ROWS_CHUNK = 8192  # frames per block of the component-major path: a joint's rows are tens of kB
 
 
 class _Segments:
@@ -58,21 +59,8 @@ class _Segments:
         frames = a1[seg] + 1 + (np.arange(seg.size) - offsets[seg])
         lo, hi = a1[seg], b1[seg]
         t = (frames - lo) / (hi - lo)
-        c = self.clip
-        e = np.empty(frames.size)
-        # The slerp angle of each segment once (SegmentSlerp), not once per frame: the same values.
-        slerp = rot.SegmentSlerp(c.rotations[a1], c.rotations[b1])
-        # Interpolate and run forward kinematics a few thousand frames at a time (cache-sized).
-        for s0 in range(0, frames.size, _CHUNK):
-            s1 = min(frames.size, s0 + _CHUNK)
-            k0, k1, tt = lo[s0:s1], hi[s0:s1], t[s0:s1]
-            rots = slerp.at(seg[s0:s1], tt)
-            tr = c.translations[k0] + (c.translations[k1] - c.translations[k0]) * tt[:, None, None]
-            sc = None
-            if c.scales is not None:
-                sc = c.scales[k0] + (c.scales[k1] - c.scales[k0]) * tt[:, None, None]
-            recon = kinematics.pose_positions(c.skeleton, rots, tr, sc, chunk=None)
-            e[s0:s1] = position_errors(recon, self.truth[frames[s0:s1]]).max(axis=1)
+        e = self._worst_unscaled(a1, b1, seg, frames, t) if self.clip.scales is None else \
+            self._worst_scaled(seg, frames, lo, hi, t, rot.SegmentSlerp(self.clip.rotations[a1], self.clip.rotations[b1]))
         seg_max = np.maximum.reduceat(e, offsets)
         hits = np.flatnonzero(e == seg_max[seg])
         # Segments are contiguous and in frame order: the first hit of each is its earliest worst frame.
@@ -83,6 +71,78 @@ class _Segments:
         at_has[hit_seg[first]] = frames[hits[first]]
         at[has] = at_has
         return err, at
+
+    def _worst_scaled(self, seg: NDArray[np.int64], frames: NDArray[np.int64], lo: NDArray[np.int64],
+                      hi: NDArray[np.int64], t: NDArray[np.float64], slerp: rot.SegmentSlerp) -> NDArray[np.float64]:
+        """The largest joint error at each of ``frames`` ``(N,)`` (segment ``seg``, keys ``lo``/``hi``, parameter
+        ``t``) of a clip with scales: interpolated, then forward kinematics with matrices."""
+        c = self.clip
+        assert c.scales is not None
+        e = np.empty(frames.size)
+        # Interpolate and run forward kinematics a few thousand frames at a time (cache-sized).
+        for s0 in range(0, frames.size, _CHUNK):
+            s1 = min(frames.size, s0 + _CHUNK)
+            k0, k1, tt = lo[s0:s1], hi[s0:s1], t[s0:s1]
+            rots = slerp.at(seg[s0:s1], tt)
+            tr = c.translations[k0] + (c.translations[k1] - c.translations[k0]) * tt[:, None, None]
+            sc = c.scales[k0] + (c.scales[k1] - c.scales[k0]) * tt[:, None, None]
+            recon = kinematics.pose_positions(c.skeleton, rots, tr, sc, chunk=None)
+            e[s0:s1] = position_errors(recon, self.truth[frames[s0:s1]]).max(axis=1)
+        return e
+
+    def _worst_unscaled(self, a1: NDArray[np.int64], b1: NDArray[np.int64], seg: NDArray[np.int64],
+                        frames: NDArray[np.int64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The largest joint error at each of ``frames`` ``(N,)`` (segment ``seg`` of keys ``a1``/``b1``,
+        parameter ``t``) of an unscaled clip.
+
+        Component-major from end to end (:func:`~mocapcompress.kinematics.forward_rows`): each joint's
+        slerp is made as the forward kinematics asks for it (:class:`~mocapcompress.rotations.JointSlerp`),
+        joints without children need none, and translations that are one value at every key (a BVH's
+        offsets) are not interpolated: ``v + (v - v) t`` is ``v + 0.0`` for finite ``v``. The errors are
+        :func:`~mocapcompress.metrics.position_errors`' sums, element by element, and the largest over
+        the joints is taken before the square root (monotonic, so the same number).
+        """
+        c = self.clip
+        parents = c.skeleton.parents
+        J = parents.size
+        slerp = rot.JointSlerp(c.rotations[a1], c.rotations[b1])
+        ta = np.ascontiguousarray(c.translations[a1].transpose(1, 2, 0))  # (J, 3, S)
+        tb = np.ascontiguousarray(c.translations[b1].transpose(1, 2, 0))
+        first = ta[:, :, :1]
+        still = ((ta == first) & (tb == first)).all(axis=(1, 2)) & np.isfinite(first).all(axis=(1, 2))
+        fixed = first + 0.0  # (J, 3, 1)
+        e = np.empty(frames.size)
+        for s0 in range(0, frames.size, _ROWS_CHUNK):
+            s1 = min(frames.size, s0 + _ROWS_CHUNK)
+            sg, tt = seg[s0:s1], t[s0:s1]
+            uu = 1.0 - tt
+
+            def rotation_of(j: int) -> NDArray[np.float64]:
+                return slerp.rows(j, sg, tt, uu)
+
+            def translation_of(j: int) -> NDArray[np.float64]:
+                if still[j]:
+                    return fixed[j]
+                v0 = np.take(ta[j], sg, axis=1)
+                v1 = np.take(tb[j], sg, axis=1)
+                v1 -= v0
+                v1 *= tt
+                v1 += v0
+                return v1
+
+            _, world = kinematics.forward_rows(parents, rotation_of, translation_of, s1 - s0, leaf_rotations=False)
+            truth = self.truth[frames[s0:s1]]  # (n, J, 3)
+            d = np.empty((J, s1 - s0))
+            sq = np.empty((J, s1 - s0))
+            for k in range(3):
+                np.subtract(world[:, k], truth[:, :, k].T, out=d)
+                if k == 0:
+                    np.multiply(d, d, out=sq)
+                else:
+                    d *= d
+                    sq += d
+            np.sqrt(sq.max(axis=0), out=e[s0:s1])
+        return e
 
 
 def refine_to_tolerance(reference: Reference, keys: NDArray[np.int64], tolerance: float) -> NDArray[np.int64]:

@@ -183,9 +183,19 @@ class _Hats:
                 self._steps.append((active, at, frames[at]))
         w0, w1 = (self.w0 * self.w0, self.t * self.t) if squared else (self.w0, self.t)
         weights = (np.concatenate([w1, w0]) if self.num_keys > 1 else w0)[self._order]
-        out = np.zeros((self.num_keys, Y.shape[1]))
-        for active, at, frames_at in self._steps:
-            out[:active] += weights[at, None] * Y[frames_at]
+        K = self.num_keys
+        out = np.zeros((K, Y.shape[1]))
+        # Blocks of keys, all the steps of one block before the next: the block's sums stay in cache
+        # (a step over every key at once streams (K, C) through memory, ~50 times). Each key's terms are
+        # still added in the same order.
+        block = max(1, _SUM_BLOCK // max(1, Y.shape[1]))
+        for k0 in range(0, K, block):
+            k1 = min(K, k0 + block)
+            for active, at, frames_at in self._steps:
+                if active <= k0:  # the active keys are a prefix that shrinks step by step
+                    break
+                k = min(active, k1)
+                out[k0:k] += weights[at[k0:k], None] * Y[frames_at[k0:k]]
         result = np.empty_like(out)
         result[self._by_count] = out
         return result
@@ -217,6 +227,9 @@ def _solve_rhs(B: _Hats, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
 
     return np.asarray(solveh_banded(ab, rhs, check_finite=False))
 
+
+#: Sums (keys times channels) per block of _Hats.transpose_times: half a megabyte.
+_SUM_BLOCK = 65536
 
 #: Most terms one key may sum in _Hats.transpose_times (its two segments' frames) before the sparse product.
 _STEPS_MAX = 1024
