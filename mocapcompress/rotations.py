@@ -96,16 +96,23 @@ _PRODUCT_TERMS = (
 
 
 def multiply_rows(a: NDArray[np.float64], b: NDArray[np.float64],
-                  out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    """:func:`multiply` on component rows ``(4, N)`` (see :func:`to_rows`); ``out`` may not alias ``a`` or ``b``."""
+                  out: NDArray[np.float64] | None = None, conjugate_a: bool = False) -> NDArray[np.float64]:
+    """:func:`multiply` on component rows ``(4, N)`` (see :func:`to_rows`); ``out`` may not alias ``a`` or ``b``.
+
+    ``conjugate_a``: the product ``conjugate(a) * b``, without negating ``a`` first. Each term of
+    ``a``'s vector part is subtracted where it was added and added where it was subtracted:
+    ``o + (-x) * y`` and ``o - x * y`` are the same IEEE operation, so the same bits.
+    """
     if out is None:
         out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     tmp = np.empty(out.shape[1:])
     for row, ((i, k), *rest) in enumerate(_PRODUCT_TERMS):
         o = out[row]
-        np.multiply(a[i], b[k], out=o)
+        np.multiply(a[i], b[k], out=o)  # i == 3 here: the scalar part, which conjugation keeps
         for i, k, sign in rest:
             np.multiply(a[i], b[k], out=tmp)
+            if conjugate_a:
+                sign = -sign  # i < 3 in every later term
             if sign > 0:
                 o += tmp
             else:

@@ -343,31 +343,35 @@ class _Residual:
         n = joints.size
         keyed = rot.to_rows(q).reshape(4, q.shape[0], n)  # (4, K, n): components of one key and joint together
         F = self.t.size
+        J = self.rotations.shape[1]
+        # Each segment's slerp angle, once for the whole clip (a segment's frames may span two blocks).
+        a_seg = keyed[:, :-1].copy()  # contiguous: np.take along an axis of a strided view is several times slower
+        b_seg = keyed[:, 1:].copy()
+        dot = a_seg[0] * b_seg[0]
+        for i in (1, 2, 3):
+            dot += a_seg[i] * b_seg[i]
+        np.negative(b_seg, out=b_seg, where=dot < 0.0)  # the short arc
+        dot = np.abs(dot)
+        near = dot > 1.0 - 1e-9  # nearly parallel: lerp (see rotations.slerp_rows)
+        theta = np.arccos(np.clip(dot, -1.0, 1.0))
+        sin_theta = np.where(near, 1.0, np.sin(theta))
+        any_near = bool(near.any())
+        # The original's components of these joints, gathered by column from each block of frames.
+        columns = [joints * 4 + c for c in range(4)]
         step = max(1, _BLOCK // n)
-        every = n == self.rotations.shape[1] and bool(np.all(joints == np.arange(n)))
+        original = np.empty((4, min(step, F), n))
         for lo in range(0, F, step):  # blocks of frames: every temporary stays in cache
             hi = min(F, lo + step)
             seg = self.i0[lo:hi]
-            s0, s1 = int(seg[0]), int(seg[-1]) + 1
-            local = seg - s0
-            a_seg = keyed[:, s0:s1]
-            b_seg = keyed[:, s0 + 1:s1 + 1].copy()
-            dot = a_seg[0] * b_seg[0]
-            for i in (1, 2, 3):
-                dot += a_seg[i] * b_seg[i]
-            np.negative(b_seg, out=b_seg, where=dot < 0.0)  # the short arc
-            dot = np.abs(dot)
-            near = dot > 1.0 - 1e-9  # nearly parallel: lerp (see rotations.slerp_rows)
-            theta = np.arccos(np.clip(dot, -1.0, 1.0))
-            sin_theta = np.where(near, 1.0, np.sin(theta))
-            a = np.take(a_seg, local, axis=1).reshape(4, -1)
-            b = np.take(b_seg, local, axis=1).reshape(4, -1)
-            th = np.take(theta, local, axis=0).reshape(-1)
-            st = np.take(sin_theta, local, axis=0).reshape(-1)
+            a = np.take(a_seg, seg, axis=1).reshape(4, -1)
+            b = np.take(b_seg, seg, axis=1).reshape(4, -1)
+            th = np.take(theta, seg, axis=0).reshape(-1)
+            st = np.take(sin_theta, seg, axis=0).reshape(-1)
             t = np.repeat(self.t[lo:hi], n)
-            close = np.take(near, local, axis=0).reshape(-1) if near.any() else None
+            close = np.take(near, seg, axis=0).reshape(-1) if any_near else None
             wa, wb = rot.slerp_weights(t, th, st, close)
-            recon = a * wa
+            recon = a
+            recon *= wa
             b *= wb
             recon += b
             length = recon[0] * recon[0]
@@ -375,11 +379,15 @@ class _Residual:
                 length += recon[i] * recon[i]
             np.sqrt(length, out=length)
             recon /= length
-            recon[:3] *= -1.0  # conjugate
-            original = self.rotations[lo:hi] if every else self.rotations[lo:hi, joints]
-            rows = np.ascontiguousarray(np.moveaxis(original, -1, 0)).reshape(4, -1)
-            res = _log_rows(rot.multiply_rows(recon, rows))
-            out[lo:hi] = res.T.reshape(hi - lo, n, 3)
+            block = self.rotations[lo:hi].reshape(hi - lo, J * 4)
+            rows = original[:, :hi - lo]
+            for c in range(4):
+                np.take(block, columns[c], axis=1, out=rows[c])
+            # log(conjugate(recon) * original), the conjugate folded into the product's signs.
+            res = _log_rows(rot.multiply_rows(recon, rows.reshape(4, -1), conjugate_a=True))
+            target = out[lo:hi].reshape(-1, 3)
+            for c in range(3):  # a row per component: a third of the time of one transposed copy
+                target[:, c] = res[c]
 
 
 def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int,
