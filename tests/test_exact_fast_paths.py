@@ -134,6 +134,10 @@ def test_the_numpy_filters_equal_scipy_ndimage_to_the_bit() -> None:
         for sigma in (0.5, 1.3, 6.0, 12.5, 40.0):  # 40: radius 160, the scipy branch
             assert np.array_equal(filters.gaussian_filter1d(v, sigma),
                                   ndimage.gaussian_filter1d(v, sigma, axis=-1, mode="nearest"))
+        for sigmas in ((6.0, 12.0), (12.0, 0.1, 1.3), (1.3, 40.0)):  # several scales in one pass, scipy's too
+            for got, sigma in zip(filters.gaussian_filters1d(v, sigmas), sigmas, strict=True):
+                want = ndimage.gaussian_filter1d(v, sigma, axis=-1, mode="nearest")
+                assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))
     for F in (1, 4, 301):
         for size in (1, 2, 5, 21, 1000):
             for v in (rng.random(F), (rng.random(F) > 0.6).astype(np.uint8)):

@@ -59,8 +59,11 @@ class _Segments:
         frames = a1[seg] + 1 + (np.arange(seg.size) - offsets[seg])
         lo, hi = a1[seg], b1[seg]
         t = (frames - lo) / (hi - lo)
-        e = self._worst_unscaled(a1, b1, seg, frames, t) if self.clip.scales is None else \
-            self._worst_scaled(seg, frames, lo, hi, t, rot.SegmentSlerp(self.clip.rotations[a1], self.clip.rotations[b1]))
+        if self.clip.scales is None:
+            e = self._worst_unscaled(a1, b1, seg, frames, t)
+        else:
+            slerp = rot.SegmentSlerp(self.clip.rotations[a1], self.clip.rotations[b1])
+            e = self._worst_scaled(seg, frames, lo, hi, t, slerp)
         seg_max = np.maximum.reduceat(e, offsets)
         hits = np.flatnonzero(e == seg_max[seg])
         # Segments are contiguous and in frame order: the first hit of each is its earliest worst frame.
@@ -117,10 +120,11 @@ class _Segments:
             sg, tt = seg[s0:s1], t[s0:s1]
             uu = 1.0 - tt
 
-            def rotation_of(j: int) -> NDArray[np.float64]:
+            def rotation_of(j: int, sg: NDArray[np.int64] = sg, tt: NDArray[np.float64] = tt,
+                            uu: NDArray[np.float64] = uu) -> NDArray[np.float64]:
                 return slerp.rows(j, sg, tt, uu)
 
-            def translation_of(j: int) -> NDArray[np.float64]:
+            def translation_of(j: int, sg: NDArray[np.int64] = sg, tt: NDArray[np.float64] = tt) -> NDArray[np.float64]:
                 if still[j]:
                     return fixed[j]
                 v0 = np.take(ta[j], sg, axis=1)

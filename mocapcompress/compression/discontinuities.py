@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from mocapcompress.metrics import Reference, position_errors
+from mocapcompress.metrics import Reference
 
 __all__ = ["step_frames", "step_keys", "STEP_RATIO", "STEP_FLOOR", "SPEED_LIMIT"]
 
@@ -73,26 +73,36 @@ def step_frames(reference: Reference, ratio: float = STEP_RATIO, floor: float = 
     height = reference.body_height
     tiny = 1e-6 * height  # a still neighbourhood: any clear move out of it is a jump
     fast = speed_limit * height / reference.clip.fps
-    found: list[NDArray[np.int64]] = []
-    sizes: list[NDArray[np.float64]] = []
+    found: list[NDArray[np.int64]] = [np.zeros(0, np.int64)]
+    sizes: list[NDArray[np.float64]] = [np.zeros(0)]
+    # Both tests need a move above min(floor * height, fast): on squared distances, with a margin that
+    # keeps every such move, that rules out nearly every frame step before a square root is taken, and
+    # the full test runs on the few steps left (the same numbers: position_errors' sums, then sqrt).
+    least = min(floor * height, fast)
+    screen = (least * (1.0 - 1e-6)) ** 2 if least > 0 else -np.inf
     # Blocks of frame steps, each with one step of context either side: every test is per step and joint.
     for lo in range(0, F - 1, _CHUNK):
         hi = min(F - 1, lo + _CHUNK)  # steps lo .. hi-1 (step f: frame f -> f + 1)
         a, b = max(0, lo - 1), min(F - 1, hi + 1)
-        # Each joint's move per frame (F-1, J) over steps a .. b-1: position_errors is the same distance.
-        step = position_errors(P[a + 1:b + 1], P[a:b])
-        before = np.empty_like(step)
-        after = np.empty_like(step)
-        before[1:], after[:-1] = step[:-1], step[1:]
-        # At the clip's ends, the one neighbour there is (inside, these are context steps, not tested).
-        before[0], after[-1] = after[0], before[-1]
-        around = np.maximum(before, after)
+        m = b - a
+        # Each joint's squared move per frame (m, J) over steps a .. b-1, summed as position_errors does.
+        d = P[a + 1:b + 1] - P[a:b]
+        sq = d[..., 0] * d[..., 0]
+        sq += d[..., 1] * d[..., 1]
+        sq += d[..., 2] * d[..., 2]
+        r = np.flatnonzero((sq[lo - a:hi - a] > screen).any(axis=1)) + (lo - a)  # candidate steps, block rows
+        if r.size == 0:
+            continue
+        # Neighbouring steps; at the clip's ends the one neighbour there is (inside, those are context steps).
+        prev = np.where(r > 0, r - 1, 1)
+        nxt = np.where(r < m - 1, r + 1, m - 2)
+        step = np.sqrt(sq[r])
+        around = np.maximum(np.sqrt(sq[prev]), np.sqrt(sq[nxt]))
         jump = (step > ratio * np.maximum(around, tiny)) & (step > floor * height)
         jump |= step > fast
-        own = slice(lo - a, hi - a)
-        at = np.flatnonzero(jump[own].any(axis=1))
-        found.append(at.astype(np.int64) + lo)
-        sizes.append(step[own][at].max(axis=1) if at.size else np.zeros(0))
+        hit = jump.any(axis=1)
+        found.append(r[hit].astype(np.int64) + a)
+        sizes.append(step[hit].max(axis=1) if hit.any() else np.zeros(0))
     return np.concatenate(found), np.concatenate(sizes)
 
 

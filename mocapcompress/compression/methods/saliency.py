@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mocapcompress.compression.curves import DEFAULT_ORDER, curve_blocks
-from mocapcompress.compression.filters import gaussian_filter1d, maximum_filter1d
+from mocapcompress.compression.filters import gaussian_filters1d, maximum_filter1d
 from mocapcompress.host.hookspecs import Compressor, Option, hookimpl
 from mocapcompress.model import Clip
 
@@ -104,8 +104,7 @@ def curve_saliency(values: NDArray[np.float64], sigma_frames: float) -> tuple[ND
     smooth : ndarray, shape (C, F)
         ``G(x, s)``, reused to find the curve's extrema.
     """
-    g1 = gaussian_filter1d(values, sigma_frames)
-    g2 = gaussian_filter1d(values, 2.0 * sigma_frames)
+    g1, g2 = gaussian_filters1d(values, (sigma_frames, 2.0 * sigma_frames))  # one pass, the pair sums shared
     return np.abs(g1 - g2), g1
 
 
