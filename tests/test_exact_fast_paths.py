@@ -258,3 +258,33 @@ def test_segment_errors_equal_the_plain_playback() -> None:
             assert err[s] == inside.max() and at[s] == lo + 1 + int(np.argmax(inside))
         else:
             assert err[s] == 0.0 and at[s] == lo
+
+
+@pytest.mark.parametrize("floor,speed", [(0.08, 10.0), (0.0, 10.0), (0.02, 0.5), (-1.0, 10.0)])
+def test_the_step_scan_equals_the_test_at_every_frame(floor: float, speed: float,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    import mocapcompress as mc
+    from mocapcompress import metrics
+    from mocapcompress.compression import discontinuities
+
+    clip = make_clip(frames=700, fps=60, skeleton=make_skeleton(chain=3, branches=2), seed=9)
+    r = clip.rotations.copy()
+    r[300:, 4] = rot.multiply(rot.from_euler([[0.0, 0.0, 170.0]], "ZYX"), r[300:, 4])  # a flip
+    tr = clip.translations.copy()
+    tr[500:, 0] += 40.0  # a root jump
+    clip = mc.Clip(clip.skeleton, clip.fps, r, tr, metadata=clip.metadata)
+    ref = metrics.Reference(clip)
+    # The plain test: every frame step and joint, its two neighbours (the one there is at the clip's ends).
+    P = ref.positions
+    step = metrics.position_errors(P[1:], P[:-1])
+    before = np.r_[step[1:2], step[:-1]]
+    after = np.r_[step[1:], step[-2:-1]]
+    around = np.maximum(before, after)
+    h = ref.body_height
+    jump = (step > 4.0 * np.maximum(around, 1e-6 * h)) & (step > floor * h)
+    jump |= step > speed * h / clip.fps
+    want = np.flatnonzero(jump.any(axis=1))
+    for chunk in (4096, 50):
+        monkeypatch.setattr(discontinuities, "_CHUNK", chunk)
+        frames, size = discontinuities.step_frames(ref, floor=floor, speed_limit=speed)
+        assert np.array_equal(frames, want) and np.array_equal(size, step[want].max(axis=1))
