@@ -284,6 +284,7 @@ def test_the_step_scan_equals_the_test_at_every_frame(floor: float, speed: float
     jump = (step > 4.0 * np.maximum(around, 1e-6 * h)) & (step > floor * h)
     jump |= step > speed * h / clip.fps
     want = np.flatnonzero(jump.any(axis=1))
+    assert want.size >= 2  # the flip and the jump at least
     for chunk in (4096, 50):
         monkeypatch.setattr(discontinuities, "_CHUNK", chunk)
         frames, size = discontinuities.step_frames(ref, floor=floor, speed_limit=speed)
