@@ -109,11 +109,22 @@ class _Segments:
         parents = c.skeleton.parents
         J = parents.size
         slerp = rot.JointSlerp(c.rotations[a1], c.rotations[b1])
-        ta = np.ascontiguousarray(c.translations[a1].transpose(1, 2, 0))  # (J, 3, S)
-        tb = np.ascontiguousarray(c.translations[b1].transpose(1, 2, 0))
-        first = ta[:, :, :1]
-        still = ((ta == first) & (tb == first)).all(axis=(1, 2)) & np.isfinite(first).all(axis=(1, 2))
-        fixed = first + 0.0  # (J, 3, 1)
+        # Only the translations that change between keys are gathered per segment (no (J, 3, S) copies).
+        first = c.translations[a1[0]]  # (J, 3)
+        still = np.isfinite(first).all(axis=1)
+        for keys in (a1, b1):
+            for lo in range(0, keys.size, _CHUNK):  # blocks: no full-size temporary
+                block = c.translations[keys[lo:lo + _CHUNK]].reshape(-1, J * 3)
+                still &= (block == first.reshape(-1)).all(axis=0).reshape(J, 3).all(axis=1)
+        fixed = (first + 0.0)[:, :, None]  # (J, 3, 1)
+        moving = np.flatnonzero(~still)
+        ta = np.zeros((J, 3, 0))
+        tb = ta
+        if moving.size:
+            ta = np.ascontiguousarray(c.translations[np.ix_(a1, moving)].transpose(1, 2, 0))  # (moving, 3, S)
+            tb = np.ascontiguousarray(c.translations[np.ix_(b1, moving)].transpose(1, 2, 0))
+        row_of = np.full(J, -1)
+        row_of[moving] = np.arange(moving.size)
         e = np.empty(frames.size)
         for s0 in range(0, frames.size, _ROWS_CHUNK):
             s1 = min(frames.size, s0 + _ROWS_CHUNK)
@@ -127,8 +138,8 @@ class _Segments:
             def translation_of(j: int, sg: NDArray[np.int64] = sg, tt: NDArray[np.float64] = tt) -> NDArray[np.float64]:
                 if still[j]:
                     return fixed[j]
-                v0 = np.take(ta[j], sg, axis=1)
-                v1 = np.take(tb[j], sg, axis=1)
+                v0 = np.take(ta[row_of[j]], sg, axis=1)
+                v1 = np.take(tb[row_of[j]], sg, axis=1)
                 v1 -= v0
                 v1 *= tt
                 v1 += v0

@@ -442,7 +442,12 @@ def _fit_rotations(clip: Clip, keys: NDArray[np.int64], B: _Hats, steps: int,
     cost, delta = evaluate(q[:, active], active, solve=True)
     for step in range(steps):
         assert delta is not None
-        trial = rot.make_continuous(rot.normalize(rot.multiply(q[:, active], quat_exp(delta))), axis=0)
+        # The step's keys a group of joints at a time (each joint's are its own): a long clip's (K, J, 4)
+        # temporaries of the product were the compression's peak memory.
+        stepped = np.empty((K, active.size, 4))
+        for lo, hi in _groups(active.size, group):
+            stepped[:, lo:hi] = rot.normalize(rot.multiply(q[:, active[lo:hi]], quat_exp(delta[:, lo:hi])))
+        trial = rot.make_continuous(stepped, axis=0)
         c2, next_delta = evaluate(trial, active, solve=step + 1 < steps)
         # The step ignores how slerp carries a key's correction across the segment: keep it
         # only for the joints it helps (large turns between keys), so no step makes a joint worse.
