@@ -32,6 +32,8 @@ __all__ = [
     "rotate_rows",
     "slerp_rows",
     "slerp_weights",
+    "short_arc",
+    "blend_rows",
     "SegmentSlerp",
     "JointSlerp",
 ]
@@ -239,14 +241,7 @@ class SegmentSlerp:
         self.joints = J
         self.a = to_rows(a).reshape(4, S, J)
         self.b = to_rows(b).reshape(4, S, J)
-        dot = self.a[0] * self.b[0]
-        for i in (1, 2, 3):
-            dot += self.a[i] * self.b[i]
-        np.negative(self.b, out=self.b, where=dot < 0.0)  # the short arc (what slerp_rows' times -1 does)
-        dot = np.abs(dot)
-        self.near = dot > 1.0 - 1e-9
-        self.theta = np.arccos(np.clip(dot, -1.0, 1.0))
-        self.sin_theta = np.where(self.near, 1.0, np.sin(self.theta))
+        self.near, self.theta, self.sin_theta = short_arc(self.a, self.b)
         self.any_near = bool(self.near.any())
 
     def at(self, seg: NDArray[np.int64], t: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -272,11 +267,7 @@ class SegmentSlerp:
         tt = np.repeat(np.asarray(t, np.float64), J)
         close = np.take(self.near, seg, axis=0).reshape(-1) if self.any_near else None
         wa, wb = slerp_weights(tt, theta, sin_theta, close)
-        out = a * wa
-        b *= wb
-        out += b
-        out /= _length(out.T)  # normalize(), on the rows
-        return out
+        return blend_rows(a, b, wa, wb)
 
 
 class JointSlerp:
@@ -300,15 +291,9 @@ class JointSlerp:
         b = np.asarray(b, dtype=np.float64)
         self.a = np.ascontiguousarray(a.transpose(1, 2, 0))  # (J, 4, S)
         self.b = np.ascontiguousarray(b.transpose(1, 2, 0))
-        dot = self.a[:, 0] * self.b[:, 0]  # (J, S)
-        for i in (1, 2, 3):
-            dot += self.a[:, i] * self.b[:, i]
-        np.negative(self.b, out=self.b, where=(dot < 0.0)[:, None, :])  # the short arc
-        dot = np.abs(dot)
-        self.near = dot > 1.0 - 1e-9
-        self.theta = np.arccos(np.clip(dot, -1.0, 1.0))
-        self.sin_theta = np.where(self.near, 1.0, np.sin(self.theta))
-        self.any_near = self.near.any(axis=1)  # (J,): a joint with no nearly parallel segment skips the test
+        self.near, self.theta, self.sin_theta = short_arc(self.a, self.b, axis=1)  # each (J, S)
+        # (J,): a joint with no nearly parallel segment skips the test
+        self.any_near: NDArray[np.bool_] = np.asarray(self.near.any(axis=1))
 
     def rows(self, j: int, seg: NDArray[np.int64], t: NDArray[np.float64],
              u: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
@@ -317,16 +302,41 @@ class JointSlerp:
         b = np.take(self.b[j], seg, axis=1)
         close = np.take(self.near[j], seg) if self.any_near[j] else None
         wa, wb = slerp_weights(t, np.take(self.theta[j], seg), np.take(self.sin_theta[j], seg), close, u)
-        a *= wa
-        b *= wb
-        a += b
-        # normalize(), on the rows: the squares summed in index order, as _length does.
-        length = a[0] * a[0]
-        for i in (1, 2, 3):
-            length += a[i] * a[i]
-        np.sqrt(length, out=length)
-        a /= length
-        return a
+        return blend_rows(a, b, wa, wb)
+
+
+def short_arc(a: NDArray[np.float64], b: NDArray[np.float64],
+              axis: int = 0) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Pairs of segment ends with their components along ``axis`` of ``a`` and ``b`` (4 there): ``b``
+    is flipped in place onto ``a``'s hemisphere (the short arc, what :func:`slerp_rows`' times -1
+    does), and for each pair come back whether it is nearly parallel (lerp there), the angle between
+    its ends and that angle's sine (1 where nearly parallel), each of the pairs' shape.
+    """
+    av, bv = np.moveaxis(a, axis, 0), np.moveaxis(b, axis, 0)
+    dot = av[0] * bv[0]
+    for i in (1, 2, 3):
+        dot += av[i] * bv[i]
+    np.negative(bv, out=bv, where=dot < 0.0)
+    dot = np.abs(dot)
+    near = dot > 1.0 - 1e-9
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    return near, theta, np.where(near, 1.0, np.sin(theta))
+
+
+def blend_rows(a: NDArray[np.float64], b: NDArray[np.float64], wa: NDArray[np.float64],
+               wb: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a wa + b wb`` normalized, on component rows ``(4, N)`` with weights ``(N,)``: slerp's last
+    step, in place in ``a`` (returned; ``b`` is scaled too). The squares are summed in index order,
+    as :func:`_length` does."""
+    a *= wa
+    b *= wb
+    a += b
+    length = a[0] * a[0]
+    for i in (1, 2, 3):
+        length += a[i] * a[i]
+    np.sqrt(length, out=length)
+    a /= length
+    return a
 
 
 def slerp_weights(t: NDArray[np.float64], theta: NDArray[np.float64], sin_theta: NDArray[np.float64],

@@ -157,9 +157,10 @@ def test_long_segments_take_the_sparse_product() -> None:
     assert fit._Hats(np.array([0, 500, 1000, 1500, 2000, 2500, 2999]), 3000).sparse is None
 
 
-@pytest.mark.parametrize("segments,joints", [(1, 1), (40, 7), (300, 36)])
-def test_segment_slerp_equals_slerp_per_frame(segments: int, joints: int) -> None:
-    rng = np.random.default_rng(18)
+def _segments(seed: int, segments: int, joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Segment ends ``(S, J, 4)`` with every slerp branch (nearly parallel, opposite signs, equal), and
+    sorted samples ``seg`` of them at parameters ``t`` that include both ends."""
+    rng = np.random.default_rng(seed)
     a, b = _quats(rng, (segments, joints)), _quats(rng, (segments, joints))
     b[::5] = a[::5] * (1 - 1e-12)  # the lerp branch
     b[1::7] = -a[1::7]  # the short arc
@@ -167,6 +168,12 @@ def test_segment_slerp_equals_slerp_per_frame(segments: int, joints: int) -> Non
     seg = np.sort(rng.integers(0, segments, 5 * segments))
     t = rng.random(seg.size)
     t[::4], t[1::4] = 0.0, 1.0
+    return a, b, seg, t
+
+
+@pytest.mark.parametrize("segments,joints", [(1, 1), (40, 7), (300, 36)])
+def test_segment_slerp_equals_slerp_per_frame(segments: int, joints: int) -> None:
+    a, b, seg, t = _segments(18, segments, joints)
     got = rot.SegmentSlerp(a, b).at(seg, t)
     want = _plain_slerp(a[seg], b[seg], t[:, None])
     assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))
@@ -194,14 +201,7 @@ def test_the_error_measurement_does_not_depend_on_its_blocks(monkeypatch: pytest
 
 @pytest.mark.parametrize("segments,joints", [(1, 1), (40, 7), (300, 36)])
 def test_joint_slerp_equals_segment_slerp_joint_by_joint(segments: int, joints: int) -> None:
-    rng = np.random.default_rng(19)
-    a, b = _quats(rng, (segments, joints)), _quats(rng, (segments, joints))
-    b[::5] = a[::5] * (1 - 1e-12)  # the lerp branch
-    b[1::7] = -a[1::7]  # the short arc
-    b[2::9] = a[2::9]
-    seg = np.sort(rng.integers(0, segments, 5 * segments))
-    t = rng.random(seg.size)
-    t[::4], t[1::4] = 0.0, 1.0
+    a, b, seg, t = _segments(19, segments, joints)
     want = rot.SegmentSlerp(a, b).at(seg, t)
     js = rot.JointSlerp(a, b)
     for j in range(joints):

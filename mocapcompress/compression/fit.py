@@ -347,14 +347,7 @@ class _Residual:
         # Each segment's slerp angle, once for the whole clip (a segment's frames may span two blocks).
         a_seg = keyed[:, :-1].copy()  # contiguous: np.take along an axis of a strided view is several times slower
         b_seg = keyed[:, 1:].copy()
-        dot = a_seg[0] * b_seg[0]
-        for i in (1, 2, 3):
-            dot += a_seg[i] * b_seg[i]
-        np.negative(b_seg, out=b_seg, where=dot < 0.0)  # the short arc
-        dot = np.abs(dot)
-        near = dot > 1.0 - 1e-9  # nearly parallel: lerp (see rotations.slerp_rows)
-        theta = np.arccos(np.clip(dot, -1.0, 1.0))
-        sin_theta = np.where(near, 1.0, np.sin(theta))
+        near, theta, sin_theta = rot.short_arc(a_seg, b_seg)  # nearly parallel: lerp (see rotations.slerp_rows)
         any_near = bool(near.any())
         # The original's components of these joints, gathered by column from each block of frames.
         columns = [joints * 4 + c for c in range(4)]
@@ -370,15 +363,7 @@ class _Residual:
             t = np.repeat(self.t[lo:hi], n)
             close = np.take(near, seg, axis=0).reshape(-1) if any_near else None
             wa, wb = rot.slerp_weights(t, th, st, close)
-            recon = a
-            recon *= wa
-            b *= wb
-            recon += b
-            length = recon[0] * recon[0]
-            for i in (1, 2, 3):
-                length += recon[i] * recon[i]
-            np.sqrt(length, out=length)
-            recon /= length
+            recon = rot.blend_rows(a, b, wa, wb)
             block = self.rotations[lo:hi].reshape(hi - lo, J * 4)
             rows = original[:, :hi - lo]
             for c in range(4):
