@@ -179,13 +179,14 @@ def cmu_outputs(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[Path, Ke
         conversion.write(tmp / f"{src.stem}_keys.glb", kclip, channel_tolerance=0)
         conversion.write(tmp / f"{src.stem}_float.glb", kclip, quantize=False)
         conversion.write(tmp / f"{src.stem}_meshopt.glb", kclip, meshopt=True, channel_tolerance=0)
+        conversion.write(tmp / f"{src.stem}_meshopt12.glb", kclip, meshopt=True)  # the filter's bits from the budget
         from mocapcompress_gltf import resolve_unit_scale
 
         out.append((glb, kclip, resolve_unit_scale(kclip)[0]))
     return out
 
 
-_VARIANTS = ("", "_keys", "_float", "_meshopt")
+_VARIANTS = ("", "_keys", "_float", "_meshopt", "_meshopt12")
 
 
 @pytest.mark.realdata
@@ -206,10 +207,11 @@ def test_validator_on_every_cmu_clip(node: str, cmu_outputs: list) -> None:
 @pytest.mark.realdata
 def test_three_plays_every_cmu_clip_like_sample(node: str, cmu_outputs: list, tmp_path: Path) -> None:
     """Every pose key kept (quantized, and meshopt): three.js = sample() within 1e-4 of body height (world
-    positions); the default file (per-channel keys) plays in three.js as this reader reads it."""
+    positions); the default file (per-channel keys) and the default meshopt file (12-bit rotations) play
+    in three.js as this reader reads them."""
     jobs = []
     for glb, k, _ in cmu_outputs:
-        for v in ("_keys", "_meshopt", ""):
+        for v in ("_keys", "_meshopt", "", "_meshopt12"):
             jobs.append((glb.with_name(glb.stem + v + ".glb"), np.arange(k.num_frames) / k.fps))
     played_all = iter(_three(node, tmp_path, jobs))
     for glb, kclip, scale in cmu_outputs:
@@ -220,11 +222,13 @@ def test_three_plays_every_cmu_clip_like_sample(node: str, cmu_outputs: list, tm
             assert played["names"] == list(kclip.skeleton.names), glb.name
             _assert_plays_like_sample(played, kclip, scale, glb.name + v)
             _assert_world_like(played, expect, height, 1e-4, glb.name + v)
-        played = next(played_all)
-        back = conversion.read(glb)
-        # three.js does not renormalize the decoded shorts (|q| is 1 within ~3e-5): within 1e-4, not 1e-5
-        _assert_world_like(played, kinematics.world_positions(back.sample()), height, 1e-4, glb.name)
-        _assert_world_like(played, expect, height, 2e-2, glb.name)  # channel_tolerance 0.1% per channel
+        for v in ("", "_meshopt12"):
+            played = next(played_all)
+            path = glb.with_name(glb.stem + v + ".glb")
+            back = conversion.read(path)
+            # three.js does not renormalize the decoded shorts (|q| is 1 within ~3e-5): within 1e-4, not 1e-5
+            _assert_world_like(played, kinematics.world_positions(back.sample()), height, 1e-4, path.name)
+            _assert_world_like(played, expect, height, 2e-2, path.name)  # channel_tolerance 0.1% per channel
 
 
 @pytest.mark.realdata
