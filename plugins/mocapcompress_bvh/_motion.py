@@ -1,14 +1,25 @@
 """The MOTION section of a BVH file: ``Frames:``, ``Frame Time:`` and the value block.
 
 The value block is parsed in one pass of whole-line chunks (about 1 MiB of
-text each) by :func:`numpy.loadtxt` (C code), each chunk written straight into
-an array sized from the ``Frames:`` count: no copy of the text block, no
-growing result, so a long capture needs its text and its values and little
-more. Only when a chunk fails or its result looks wrong does the block go
-through the original whole-block path (one ``loadtxt`` call, then a slow
-Python scan whose only job is to find the first offending token and report its
-line and column), so every error message and every accepted oddity (old Mac
-``\r`` line ends, all frames on one line) stays exactly what it was.
+text each), each chunk written straight into an array sized from the
+``Frames:`` count: no copy of the text block, no growing result, so a long
+capture needs its text and its values and little more. A chunk is parsed by
+Apache Arrow's CSV reader (C++, ``pyarrow.csv``; the optional ``fast`` extra)
+when ``pyarrow`` is installed and the block is long enough to repay its import
+(:data:`FAST_BYTES`), else, and whenever Arrow's result is not exactly what
+``loadtxt`` would give, by :func:`numpy.loadtxt` (C code). Arrow is taken at
+its word only for lines of ``C`` float64 fields split by single spaces (a
+blank column from a space leading or ending every line dropped) with no empty
+field: no quoting, no inferred integers (they would lose ``-0``). Both round
+decimal text correctly, so the bits are the same (checked on every shared
+file); anything else (tabs, runs of spaces, lines of other lengths, CMU
+05_06's mixed trailing spaces, a bad number) goes to ``loadtxt`` as before,
+messages and accepted oddities included. Only when a chunk fails or its
+result looks wrong does the block go through the original whole-block path
+(one ``loadtxt`` call, then a slow Python scan whose only job is to find the
+first offending token and report its line and column), so every error message
+and every accepted oddity (old Mac ``\r`` line ends, all frames on one line)
+stays exactly what it was.
 
 A reader that builds its clip as the values arrive passes a :class:`FrameSink`:
 each chunk's values go to it and are dropped, so the ``(F, C)`` block never
@@ -28,17 +39,23 @@ windows gathered at each token's end (dot removed by byte masks, two 8-digit
 SWAR halves, one correctly rounded division by a power of ten; bit-identical
 to ``loadtxt`` on all 50 shared files) is 1.4x slower on the generated
 10,000-frame file and 2x slower on the CMU clips: some 45 NumPy passes over
-the tokens cost more than ``loadtxt``'s one C loop.
+the tokens cost more than ``loadtxt``'s one C loop. Apache Arrow's reader (a maintained C++ CSV
+parser, fast_float for numbers) takes 26 ms against ``loadtxt``'s 51 ms on that block, single
+threaded and with the GIL released; pandas' C reader 33 ms with ``sep=" "`` (57 ms splitting on
+any whitespace) and 250 ms to import, polars 40-44 ms.
 """
 
 from __future__ import annotations
 
+import importlib
 import io
 import re
+import sys
 import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from types import ModuleType
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -178,6 +195,98 @@ def _loadtxt(text: bytes) -> NDArray[np.float64]:
         return np.loadtxt(io.BytesIO(text), dtype=np.float64, comments=None, ndmin=2)
 
 
+#: Blocks of at least this much text are parsed by Arrow even when ``pyarrow`` is not imported yet.
+#: Its import costs ~26 ms after NumPy here and Arrow saves ~2.5 ms per MiB against ``loadtxt``
+#: (single-threaded): a one-off read of a smaller block would lose time. Once imported (a batch, a
+#: second read) every block takes it.
+FAST_BYTES = 8 << 20
+
+
+def _arrow_csv() -> ModuleType | None:
+    """``pyarrow.csv``, imported on the first call; None when it is not installed (or fails to import)."""
+    global _CSV
+    if _CSV is False:
+        try:
+            _CSV = importlib.import_module("pyarrow.csv")
+        except Exception:  # absent, or built for another NumPy: an accelerator never breaks a read
+            _CSV = None
+    return _CSV
+
+
+_CSV: ModuleType | None | Literal[False] = False  # False: not looked for yet
+
+
+class _ArrowLines:
+    """Arrow's CSV reader set up for lines of ``C`` space-separated numbers (:meth:`__call__`)."""
+
+    def __init__(self, csv: ModuleType, C: int) -> None:
+        pa = importlib.import_module("pyarrow")
+        self.C = C
+        self.float64 = pa.float64()
+        self.error: type[Exception] = pa.ArrowException
+        self.buffer_reader, self.py_buffer = pa.BufferReader, pa.py_buffer
+        self.read_options = csv.ReadOptions
+        # No quoting (a quoted number is no number to loadtxt); null is an empty field only, so an
+        # all-null column is one of blanks (a leading or trailing space), never 'NA' or 'nan' text;
+        # every column float64, as loadtxt parses it (inferred integers would lose -0 and rounding).
+        self.parse_options = csv.ParseOptions(delimiter=" ", quote_char=False)
+        self.convert_options = csv.ConvertOptions(
+            column_types={f"f{k}": self.float64 for k in range(C + 2)}, null_values=[""],
+            strings_can_be_null=False, quoted_strings_can_be_null=False)
+        self.read_csv = csv.read_csv
+
+    def __call__(self, data: bytes, start: int = 0, stop: int | None = None) -> NDArray[np.float64] | None:
+        """The values of the whole lines ``data[start:stop]``, ``(n, C)`` (column-major), or None when
+        Arrow cannot give exactly what ``loadtxt`` would: then ``loadtxt`` decides, with its messages.
+
+        Accepted: every line split by single spaces into ``C`` float64 fields (after dropping a column
+        that is empty on every line, from a space that leads or ends each line) and no empty field.
+        Arrow rounds decimal text correctly (fast_float), as ``loadtxt`` does: the same bits.
+        """
+        text = memoryview(data)[start:stop]  # no copy: Arrow reads the file's own bytes
+        # One block for the whole text: no row straddles two; single-threaded (see the module docstring).
+        options = self.read_options(autogenerate_column_names=True, use_threads=False, block_size=len(text) + 1)
+        try:
+            table = self.read_csv(self.buffer_reader(self.py_buffer(text)), read_options=options,
+                                  parse_options=self.parse_options, convert_options=self.convert_options)
+        except self.error:  # runs of spaces, tabs between values, a line of another length, a bad number...
+            return None
+        columns = table.columns
+        C = self.C
+        if len(columns) > C and columns[0].null_count == len(columns[0]):
+            columns = columns[1:]
+        if len(columns) > C and columns[-1].null_count == len(columns[-1]):
+            columns = columns[:-1]
+        if len(columns) != C or any(c.null_count or c.type != self.float64 for c in columns):
+            return None
+        out = np.empty((C, table.num_rows))
+        for k, column in enumerate(columns):
+            at = 0
+            for part in column.chunks:
+                out[k, at : at + len(part)] = part.to_numpy()
+                at += len(part)
+        return out.T
+
+
+def _fast_parser(size: int, C: int) -> _ArrowLines | None:
+    """Arrow's parser for a block of ``size`` bytes of ``C``-value lines, or None (``loadtxt`` only).
+
+    ``pyarrow`` is imported here, when a large enough block is parsed: never at start-up.
+    """
+    if size < FAST_BYTES and "pyarrow.csv" not in sys.modules:
+        return None
+    csv = _arrow_csv()
+    if csv is None:
+        return None
+    parser = _PARSERS.get(C)
+    if parser is None:
+        parser = _PARSERS[C] = _ArrowLines(csv, C)
+    return parser
+
+
+_PARSERS: dict[int, _ArrowLines] = {}
+
+
 def _capacity(data: bytes, pos: int, C: int, declared: int) -> int:
     """Rows to allocate for ``declared`` frames: each value takes at least two bytes (a digit and a
     separator), which caps a wild ``Frames:`` count."""
@@ -192,15 +301,19 @@ def _chunks(data: bytes, pos: int, C: int) -> Iterator[NDArray[np.float64] | Non
     yield nothing.
     """
     end = len(data)
+    fast = _fast_parser(end - pos, C)
     while pos < end:
         stop = data.rfind(b"\n", pos, pos + CHUNK_BYTES) + 1 if pos + CHUNK_BYTES < end else end
-        if stop <= pos:  # one line longer than a chunk: take it whole
+        whole_lines = stop > pos
+        if not whole_lines:  # one line longer than a chunk: take it whole (all frames on one line?)
             stop = data.find(b"\n", pos + CHUNK_BYTES) + 1 or end
-        try:
-            chunk = _loadtxt(data[pos:stop])
-        except ValueError:
-            yield None
-            return
+        chunk = fast(data, pos, stop) if fast is not None and whole_lines else None
+        if chunk is None:  # no fast parse, or one it cannot vouch for: loadtxt decides, as before
+            try:
+                chunk = _loadtxt(data[pos:stop])
+            except ValueError:
+                yield None
+                return
         pos = stop
         if chunk.size == 0:
             continue
