@@ -300,3 +300,42 @@ def test_a_long_block_imports_pyarrow_when_parsed(tmp_path: Path) -> None:
             "assert 'pyarrow' not in sys.modules\n_motion.FAST_BYTES = 0\n"
             f"mc.read({str(WALK)!r})")
     assert "pyarrow.csv" in _loaded(code)
+
+
+@pytest.mark.parametrize("seconds, threads", [(1e-9, False), (30e-9, True)])
+def test_the_tan_thread_runs_only_where_tan_is_slow(seconds: float, threads: bool,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    # NumPy's SIMD tan (~1 ns a value) makes a thread cost more than it hides; a scalar one (~30 ns) does not.
+    monkeypatch.setattr(_read, "_TAN_SECONDS", seconds)
+    monkeypatch.setattr(_read, "OVERLAP_SECONDS", 1e-3)
+    monkeypatch.setattr(_read, "spare_cpu", lambda: True)
+    monkeypatch.setattr(_motion, "CHUNK_BYTES", 1 << 20)
+    frames = _read._Frames(_read.parse_hierarchy(_source(WALK), _read.motion_offset(WALK.read_bytes())))
+    assert frames.begin(100_000)
+    # A 1 MiB chunk of the 96-channel benchmark file holds ~90,000 angles.
+    assert frames.overlap == int(1e-3 / seconds) and (frames.overlap <= 90_000) == threads
+    started = 0
+    real_start = _read.threading.Thread.start
+
+    def counting_start(self: _read.threading.Thread) -> None:
+        nonlocal started
+        started += 1
+        real_start(self)
+
+    monkeypatch.setattr(_read.threading.Thread, "start", counting_start)
+    monkeypatch.setattr(_read, "OVERLAP_VALUES", 1 if threads else 10**12)  # walk.bvh's chunks are short
+    fast, slow = _outcome(WALK, True), _outcome(WALK, False)
+    assert fast == slow and (started > 0) == threads
+
+
+def _source(path: Path) -> Source:
+    return Source(str(path), path.read_bytes())
+
+
+def test_tan_seconds_is_measured_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(_read, "_TAN_SECONDS", None)
+    first = _read.tan_seconds()
+    assert 0 < first < 1e-6 and _read.tan_seconds() == first
+    monkeypatch.setattr(_read, "OVERLAP_VALUES", None)
+    assert _read.overlap_values() == max(1, int(_read.OVERLAP_SECONDS / first))
+

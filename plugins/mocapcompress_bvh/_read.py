@@ -22,6 +22,7 @@ import hashlib
 import os
 import re
 import threading
+import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -191,9 +192,38 @@ def rotation_order(channels: tuple[str, ...]) -> str:
 #: Frames per block in the Euler -> quaternion pass: temporaries stay in cache, and the angle
 #: reduction (:func:`_tan_arguments`) is decided per block.
 BLOCK = 512
-#: Fewest tangents of one chunk worth a thread for their ``np.tan`` (~28 ns each here; starting a
-#: thread costs ~0.1 ms): fewer are computed in line.
-OVERLAP_VALUES = 1 << 15
+#: Fewest tangents of one chunk worth a thread for their ``np.tan``; fewer are computed in line.
+#: None: those that take :data:`OVERLAP_SECONDS` at this machine's ``tan`` speed (:func:`tan_seconds`).
+OVERLAP_VALUES: int | None = None
+#: The ``tan`` time of one chunk worth a thread: starting and joining one cost ~0.15 ms here on an
+#: idle machine, ~1 ms on a busy one (it waits for a CPU). NumPy's SIMD ``tan`` (AVX-512: ~1 ns a
+#: value) makes a 1 MiB chunk's ~0.1 ms, so it stays in line; a scalar one (~20-30 ns) gives 2-3 ms.
+OVERLAP_SECONDS = 1e-3
+
+
+def tan_seconds() -> float:
+    """Seconds per float64 ``np.tan`` of a quarter angle on this machine, measured once per process
+    (best of 3 over 4,096 values: 5 us with SIMD, ~0.1 ms without)."""
+    global _TAN_SECONDS
+    if _TAN_SECONDS is None:
+        t = np.linspace(-np.pi / 4, np.pi / 4, 4096)
+        best = float("inf")
+        for _ in range(3):
+            start = time.perf_counter()
+            np.tan(t, out=t)
+            best = min(best, time.perf_counter() - start)
+        _TAN_SECONDS = best / t.size
+    return _TAN_SECONDS
+
+
+_TAN_SECONDS: float | None = None
+
+
+def overlap_values() -> int:
+    """:data:`OVERLAP_VALUES`, or the tangents whose ``tan`` takes :data:`OVERLAP_SECONDS` here."""
+    if OVERLAP_VALUES is not None:
+        return OVERLAP_VALUES
+    return max(1, int(OVERLAP_SECONDS / max(tan_seconds(), 1e-12)))
 
 
 def euler_to_quat(angles: NDArray[np.float64], order: str) -> NDArray[np.float64]:
@@ -298,7 +328,7 @@ class _Frames:
         self.rows = 0
         self.carry: NDArray[np.float64] | None = None
         self.streaming = False  # fed by the parse chunk by chunk (begin), not all rows at once
-        self.overlap = False  # each chunk's tan on a thread of its own (begin, when a CPU is spare)
+        self.overlap = 0  # tangents of a chunk worth a thread of their own (begin, when a CPU is spare); 0: never
         # Chunks whose tangents are being (or were) computed: (thread or None, tangents (3, W, n), first row).
         self.pending: list[tuple[threading.Thread | None, NDArray[np.float64], int]] = []
 
@@ -311,7 +341,8 @@ class _Frames:
             return False
         self.allocate(frames)
         self.streaming = True
-        self.overlap = spare_cpu()  # a thread for the tan only where a CPU is free to run it
+        # A thread for the tan only where a CPU is free to run it and the tan is slow enough to pay for it.
+        self.overlap = overlap_values() if spare_cpu() else 0
         return True
 
     def allocate(self, frames: int) -> None:
@@ -359,9 +390,10 @@ class _Frames:
         """Rotations of rows ``r0 ...`` from ``values``, which start on a block boundary.
 
         The quarter-angle tangents of every group go into one array and one ``np.tan`` call, which
-        releases the GIL: for a chunk large enough (:data:`OVERLAP_VALUES`) it runs on a thread of
-        its own while the parse goes on with the next chunk (``loadtxt`` holds the GIL, so nothing
-        else of the conversion could overlap it), and the quaternions are formed at the next call.
+        releases the GIL: for a chunk whose ``tan`` is slow enough (:func:`overlap_values`) it runs
+        on a thread of its own while the parse goes on with the next chunk (``loadtxt`` holds the
+        GIL, so nothing else of the conversion could overlap it; Arrow releases it), and the
+        quaternions are formed at the next call.
         """
         W = len(values)
         if W == 0 or not self.groups:
@@ -378,7 +410,7 @@ class _Frames:
                 np.multiply(a, np.pi / 720.0, out=part)
             at += n
         worker = None
-        if self.streaming and self.overlap and t.size >= OVERLAP_VALUES:  # more chunks follow: their parse hides this
+        if self.streaming and self.overlap and t.size >= self.overlap:  # more chunks follow: their parse hides this
             worker = threading.Thread(target=np.tan, args=(t,), kwargs={"out": t}, daemon=True)
             worker.start()  # returns once the thread runs: it holds the GIL until np.tan lets it go
         else:
