@@ -72,6 +72,33 @@ def _frozen(a: ArrayLike, dtype: Any, shape: tuple[int | None, ...], what: str) 
 UNIT_TOLERANCE = 1e-6
 
 
+#: Frames per block of :func:`_squared_norms`: its two temporaries stay in cache (2 x 1 MiB at 36 joints).
+_NORM_ROWS = 4096
+
+
+def _squared_norms(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``x^2 + y^2 + z^2 + w^2`` of quaternions ``r (N, J, 4)``, shape ``(N, J)``, summed as
+    ``(x^2 + z^2) + (y^2 + w^2)``.
+
+    That is the order of ``np.einsum("fjc,fjc->fj", r, r)`` (its two-lane SIMD loop), so the same
+    bits here, at twice its speed (0.8 ms against 1.6 ms at 10,000 frames of 36 joints): five
+    element-wise passes over blocks of :data:`_NORM_ROWS` frames.
+    """
+    out = np.empty(r.shape[:-1])
+    tmp = np.empty((2, min(_NORM_ROWS, r.shape[0]), *r.shape[1:-1]))
+    for lo in range(0, r.shape[0], _NORM_ROWS):
+        x, y, z, w = np.moveaxis(r[lo : lo + _NORM_ROWS], -1, 0)
+        even, odd, t = out[lo : lo + _NORM_ROWS], tmp[0, : len(x)], tmp[1, : len(x)]
+        np.multiply(x, x, out=even)
+        np.multiply(z, z, out=t)
+        even += t
+        np.multiply(y, y, out=odd)
+        np.multiply(w, w, out=t)
+        odd += t
+        even += odd
+    return out
+
+
 def check_rotations(r: NDArray[np.float64], names: tuple[str, ...], index: str = "frame") -> NDArray[np.float64]:
     """The one rule for the quaternions of a :class:`Clip` and a :class:`KeyframedClip`.
 
@@ -99,7 +126,7 @@ def check_rotations(r: NDArray[np.float64], names: tuple[str, ...], index: str =
     ValueError
         Naming the first offending frame (or key) and joint.
     """
-    squared = np.einsum("fjc,fjc->fj", r, r)
+    squared = _squared_norms(r)
     if not np.isfinite(squared.sum()):  # a sum is finite only if every term is
         bad = ~np.isfinite(r)
         if bad.any():

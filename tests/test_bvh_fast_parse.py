@@ -339,3 +339,13 @@ def test_tan_seconds_is_measured_once(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(_read, "OVERLAP_VALUES", None)
     assert _read.overlap_values() == max(1, int(_read.OVERLAP_SECONDS / first))
 
+
+@pytest.mark.parametrize("shape", [(10_000, 36, 4), (4097, 3, 4), (1, 1, 4), (0, 5, 4)])
+def test_squared_norms_are_einsums_bits(shape: tuple[int, int, int]) -> None:
+    from mocapcompress import model
+
+    rng = np.random.default_rng(3)
+    r = rng.normal(size=shape) * rng.uniform(0, 3, size=shape)
+    for view in (r, r[::2], r[:, ::-1]):
+        got = model._squared_norms(view)
+        assert got.shape == view.shape[:2] and got.tobytes() == np.einsum("fjc,fjc->fj", view, view).tobytes()
