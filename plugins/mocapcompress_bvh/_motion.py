@@ -207,9 +207,11 @@ def _arrow_csv() -> ModuleType | None:
     global _CSV
     if _CSV is False:
         try:
-            _CSV = importlib.import_module("pyarrow.csv")
+            csv = importlib.import_module("pyarrow.csv")
+            major = int(importlib.import_module("pyarrow").__version__.split(".")[0])
         except Exception:  # absent, or built for another NumPy: an accelerator never breaks a read
-            _CSV = None
+            csv, major = None, 0
+        _CSV = csv if major >= 16 else None  # 16: RecordBatch.to_tensor(row_major=True)
     return _CSV
 
 
@@ -236,7 +238,7 @@ class _ArrowLines:
         self.read_csv = csv.read_csv
 
     def __call__(self, data: bytes, start: int = 0, stop: int | None = None) -> NDArray[np.float64] | None:
-        """The values of the whole lines ``data[start:stop]``, ``(n, C)`` (column-major), or None when
+        """The values of the whole lines ``data[start:stop]``, ``(n, C)``, or None when
         Arrow cannot give exactly what ``loadtxt`` would: then ``loadtxt`` decides, with its messages.
 
         Accepted: every line split by single spaces into ``C`` float64 fields (after dropping a column
@@ -244,28 +246,26 @@ class _ArrowLines:
         Arrow rounds decimal text correctly (fast_float), as ``loadtxt`` does: the same bits.
         """
         text = memoryview(data)[start:stop]  # no copy: Arrow reads the file's own bytes
-        # One block for the whole text: no row straddles two; single-threaded (see the module docstring).
+        # One block for the whole text, so one record batch; single-threaded (see the module docstring).
         options = self.read_options(autogenerate_column_names=True, use_threads=False, block_size=len(text) + 1)
         try:
             table = self.read_csv(self.buffer_reader(self.py_buffer(text)), read_options=options,
                                   parse_options=self.parse_options, convert_options=self.convert_options)
+            lo, hi = 0, table.num_columns
+            if hi > self.C and table.column(0).null_count == table.num_rows:  # spaces leading every line
+                lo += 1
+            if hi - lo > self.C and table.column(hi - 1).null_count == table.num_rows:  # ... or ending it
+                hi -= 1
+            if hi - lo != self.C:
+                return None
+            batches = table.select(range(lo, hi)).combine_chunks().to_batches()
+            # Row-major (n, C) in one C++ pass; a null anywhere (an empty field) raises.
+            values = batches[0].to_tensor(null_to_nan=False, row_major=True).to_numpy() if batches else None
         except self.error:  # runs of spaces, tabs between values, a line of another length, a bad number...
             return None
-        columns = table.columns
-        C = self.C
-        if len(columns) > C and columns[0].null_count == len(columns[0]):
-            columns = columns[1:]
-        if len(columns) > C and columns[-1].null_count == len(columns[-1]):
-            columns = columns[:-1]
-        if len(columns) != C or any(c.null_count or c.type != self.float64 for c in columns):
+        if values is None or values.dtype != np.float64 or values.shape != (table.num_rows, self.C):
             return None
-        out = np.empty((C, table.num_rows))
-        for k, column in enumerate(columns):
-            at = 0
-            for part in column.chunks:
-                out[k, at : at + len(part)] = part.to_numpy()
-                at += len(part)
-        return out.T
+        return values
 
 
 def _fast_parser(size: int, C: int) -> _ArrowLines | None:
