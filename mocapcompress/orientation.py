@@ -228,13 +228,17 @@ def _mirror_misfit(points: NDArray[np.float64], normals: NDArray[np.float64]) ->
     """
     out = np.empty(normals.shape[0])
     norms = np.einsum("kc,kc->k", points, points)
-    block = max(1, 2_000_000 // max(1, points.shape[0] ** 2))
+    pairs = norms[:, None] + norms[None, :]  # (J, J): |p_i|^2 + |p_k|^2, the same for every normal
+    J = points.shape[0]
+    block = max(1, 2_000_000 // max(1, J**2))
     for lo in range(0, normals.shape[0], block):
         n = normals[lo : lo + block]
         mirrored = points[None] - 2.0 * (points @ n.T).T[:, :, None] * n[:, None, :]  # (M, J, 3)
         # |m - p|^2 = |p|^2 + |p|^2 - 2 m.p (a mirror keeps lengths): no (M, J, J, 3) temporary.
-        dots = (mirrored.reshape(-1, 3) @ points.T).reshape(len(n), points.shape[0], points.shape[0])
-        sq = norms[None, :, None] + norms[None, None, :] - 2.0 * dots
+        # In place: the (M, J, J) table's temporaries were fresh pages (2 x 2.7 MB at 259 normals, 36 joints).
+        sq = (mirrored.reshape(-1, 3) @ points.T).reshape(len(n), J, J)
+        sq *= 2.0
+        np.subtract(pairs, sq, out=sq)
         out[lo : lo + block] = np.sqrt(np.maximum(sq.min(axis=2), 0.0)).mean(axis=1)
     return out
 

@@ -349,3 +349,24 @@ def test_squared_norms_are_einsums_bits(shape: tuple[int, int, int]) -> None:
     for view in (r, r[::2], r[:, ::-1]):
         got = model._squared_norms(view)
         assert got.shape == view.shape[:2] and got.tobytes() == np.einsum("fjc,fjc->fj", view, view).tobytes()
+
+
+def _misfit_as_before(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """``orientation._mirror_misfit`` as it was written before its temporaries went in place."""
+    norms = np.einsum("kc,kc->k", points, points)
+    mirrored = points[None] - 2.0 * (points @ normals.T).T[:, :, None] * normals[:, None, :]
+    dots = (mirrored.reshape(-1, 3) @ points.T).reshape(len(normals), len(points), len(points))
+    sq = norms[None, :, None] + norms[None, None, :] - 2.0 * dots
+    return np.sqrt(np.maximum(sq.min(axis=2), 0.0)).mean(axis=1)
+
+
+def test_mirror_misfit_keeps_its_bits() -> None:
+    from mocapcompress import orientation
+    from mocapcompress.testing import make_skeleton
+
+    rng = np.random.default_rng(5)
+    skeleton = make_skeleton(chain=6, branches=5)  # the benchmark's: no axis fits, all 259 normals are tried
+    clouds = [orientation.rest_positions(skeleton), rng.normal(size=(36, 3)), rng.normal(size=(400, 3))]
+    for points in clouds:
+        got = orientation._mirror_misfit(points, orientation._MIRRORS)
+        assert got.tobytes() == _misfit_as_before(points, orientation._MIRRORS).tobytes()
