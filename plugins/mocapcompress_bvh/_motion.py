@@ -29,7 +29,7 @@ all or nothing: anything unusual (a chunk that fails, a count that disagrees
 with ``Frames:``) drops what was streamed and takes the paths above, messages
 and warnings included.
 
-Why ``loadtxt`` and not a tokeniser of our own: measured on a 10,000-frame,
+Why Arrow or ``loadtxt`` and not a tokeniser of our own: measured on a 10,000-frame,
 96-channel block (CPU time, 2-core machine), ``np.fromstring(sep=" ")`` is
 1.35x slower, a vectorised NumPy decimal parser (SWAR on 8-byte words, exact by
 Clinger's fast path) 1.1x slower, ``float`` over ``bytes.split`` 1.9x and
@@ -43,6 +43,15 @@ the tokens cost more than ``loadtxt``'s one C loop. Apache Arrow's reader (a mai
 parser, fast_float for numbers) takes 26 ms against ``loadtxt``'s 51 ms on that block, single
 threaded and with the GIL released; pandas' C reader 33 ms with ``sep=" "`` (57 ms splitting on
 any whitespace) and 250 ms to import, polars 40-44 ms.
+
+Arrow runs single-threaded, one block per chunk. On this 2-core machine, shared with other work,
+its threads did not pay in a whole read (best of 15 interleaved, load ~1): 46.6 ms with 1 MiB
+chunks single-threaded, 56.2 ms threaded with 256 KiB blocks, 50.5 ms with 4 MiB chunks of 1 MiB
+blocks; only the whole block in one threaded call came out ahead (42.1 ms, 44.2 ms single), and
+that gives up streaming. Its per-call cost (~0.3 ms for ``read_csv``, plus one ``to_tensor``) is
+why a chunk stays one block of 1 MiB rather than many small ones. The reader's ``tan`` thread
+(``_read._Frames``) would compete with Arrow, which unlike ``loadtxt`` lets go of the GIL, for the
+second core: it now runs only where ``tan`` is slow enough to repay it.
 """
 
 from __future__ import annotations
