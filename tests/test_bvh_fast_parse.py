@@ -295,10 +295,13 @@ def test_start_up_and_short_reads_do_not_import_pyarrow(tmp_path: Path) -> None:
 
 
 @needs_arrow
-def test_a_long_block_imports_pyarrow_when_parsed(tmp_path: Path) -> None:
-    code = ("import mocapcompress as mc\nfrom mocapcompress_bvh import _motion\nimport sys\n"
-            "assert 'pyarrow' not in sys.modules\n_motion.FAST_BYTES = 0\n"
-            f"mc.read({str(WALK)!r})")
+def test_pyarrow_is_imported_once_enough_motion_text_was_parsed() -> None:
+    # walk.bvh's block is ~39 KB: with the threshold at 2.5 blocks the third read imports pyarrow.
+    code = ("import mocapcompress as mc, sys\nfrom mocapcompress_bvh import _motion\n"
+            f"data = open({str(WALK)!r}, 'rb').read()\nblock = len(data) - data.index(b'Frame Time')\n"
+            "_motion.FAST_BYTES = int(2.5 * block)\nseen = []\n"
+            f"for _ in range(4):\n    mc.read({str(WALK)!r}); seen.append('pyarrow.csv' in sys.modules)\n"
+            "assert seen == [False, False, True, True], seen\n")
     assert "pyarrow.csv" in _loaded(code)
 
 

@@ -5,8 +5,8 @@ text each), each chunk written straight into an array sized from the
 ``Frames:`` count: no copy of the text block, no growing result, so a long
 capture needs its text and its values and little more. A chunk is parsed by
 Apache Arrow's CSV reader (C++, ``pyarrow.csv``; the optional ``fast`` extra)
-when ``pyarrow`` is installed and the block is long enough to repay its import
-(:data:`FAST_BYTES`), else, and whenever Arrow's result is not exactly what
+when ``pyarrow`` is installed and the process has parsed enough motion text
+to repay its import (:data:`FAST_BYTES`), else, and whenever Arrow's result is not exactly what
 ``loadtxt`` would give, by :func:`numpy.loadtxt` (C code). Arrow is taken at
 its word only for lines of ``C`` float64 fields split by single spaces (a
 blank column from a space leading or ending every line dropped) with no empty
@@ -204,11 +204,15 @@ def _loadtxt(text: bytes) -> NDArray[np.float64]:
         return np.loadtxt(io.BytesIO(text), dtype=np.float64, comments=None, ndmin=2)
 
 
-#: Blocks of at least this much text are parsed by Arrow even when ``pyarrow`` is not imported yet.
-#: Its import costs ~26 ms after NumPy here and Arrow saves ~2.5 ms per MiB against ``loadtxt``
-#: (single-threaded): a one-off read of a smaller block would lose time. Once imported (a batch, a
-#: second read) every block takes it.
-FAST_BYTES = 8 << 20
+#: Motion text a process parses with ``loadtxt`` before it imports ``pyarrow`` (this block included):
+#: the import costs ~31 ms after NumPy here (best of 10 fresh processes) and Arrow saves ~2.65 ms a
+#: MiB (51 against 26 ms on 9.4 MiB), so it pays from ~12 MiB. As in renting skis until the rent
+#: would have bought them: a one-off short read never pays for the import, a long block imports at
+#: once, and a process reading many files loses at most about the import's cost. Once imported (by
+#: anything), every block takes Arrow.
+FAST_BYTES = 12 << 20
+#: Motion text parsed so far without Arrow because ``pyarrow`` was not imported (see :data:`FAST_BYTES`).
+_SLOW_BYTES = 0
 
 
 def _arrow_csv() -> ModuleType | None:
@@ -280,9 +284,12 @@ class _ArrowLines:
 def _fast_parser(size: int, C: int) -> _ArrowLines | None:
     """Arrow's parser for a block of ``size`` bytes of ``C``-value lines, or None (``loadtxt`` only).
 
-    ``pyarrow`` is imported here, when a large enough block is parsed: never at start-up.
+    ``pyarrow`` is imported here, once :data:`FAST_BYTES` of motion text, this block included, were
+    parsed: never at start-up.
     """
-    if size < FAST_BYTES and "pyarrow.csv" not in sys.modules:
+    global _SLOW_BYTES
+    if "pyarrow.csv" not in sys.modules and _SLOW_BYTES + size < FAST_BYTES:
+        _SLOW_BYTES += size
         return None
     csv = _arrow_csv()
     if csv is None:
