@@ -219,6 +219,11 @@ _MIRRORS = _directions()
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 
+#: Largest ``m * n * k`` of a matrix product OpenBLAS (NumPy's wheels) computes on the calling
+#: thread alone (its ``SMP_THRESHOLD_MIN * GEMM_MULTITHREAD_THRESHOLD``, 65536 * 4).
+_SERIAL_BLAS = 1 << 18
+
+
 def _mirror_misfit(points: NDArray[np.float64], normals: NDArray[np.float64]) -> NDArray[np.float64]:
     """Mean distance from each point mirrored across the plane through the origin with normal ``n`` to the
     nearest point of the set: 0 for a set symmetric across that plane.
@@ -231,12 +236,19 @@ def _mirror_misfit(points: NDArray[np.float64], normals: NDArray[np.float64]) ->
     pairs = norms[:, None] + norms[None, :]  # (J, J): |p_i|^2 + |p_k|^2, the same for every normal
     J = points.shape[0]
     block = max(1, 2_000_000 // max(1, J**2))
+    # Rows of the (M * J, 3) @ (3, J) product per call: few enough for one BLAS thread (a threaded
+    # OpenBLAS product leaves its worker spinning on the other core for ~80 ms: each read of the
+    # benchmark skeleton took ~75 ms of CPU from other work). Any split of its rows gives the same values.
+    rows = max(1, _SERIAL_BLAS // (3 * J))
     for lo in range(0, normals.shape[0], block):
         n = normals[lo : lo + block]
-        mirrored = points[None] - 2.0 * (points @ n.T).T[:, :, None] * n[:, None, :]  # (M, J, 3)
-        # |m - p|^2 = |p|^2 + |p|^2 - 2 m.p (a mirror keeps lengths): no (M, J, J, 3) temporary.
-        # In place: the (M, J, J) table's temporaries were fresh pages (2 x 2.7 MB at 259 normals, 36 joints).
-        sq = (mirrored.reshape(-1, 3) @ points.T).reshape(len(n), J, J)
+        mirrored = (points[None] - 2.0 * (points @ n.T).T[:, :, None] * n[:, None, :]).reshape(-1, 3)  # (M J, 3)
+        # |m - p|^2 = |p|^2 + |p|^2 - 2 m.p (a mirror keeps lengths): no (M, J, J, 3) temporary;
+        # in place, as the table's temporaries were fresh pages (2 x 2.7 MB at 259 normals, 36 joints).
+        sq = np.empty((len(n), J, J))
+        flat = sq.reshape(-1, J)
+        for r in range(0, len(mirrored), rows):
+            np.matmul(mirrored[r : r + rows], points.T, out=flat[r : r + rows])
         sq *= 2.0
         np.subtract(pairs, sq, out=sq)
         out[lo : lo + block] = np.sqrt(np.maximum(sq.min(axis=2), 0.0)).mean(axis=1)
