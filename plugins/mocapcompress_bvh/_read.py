@@ -289,10 +289,10 @@ def _as_slice(index: list[int]) -> slice | list[int]:
 #: Stream the motion block (see :class:`_Frames`) when its ``(F, C)`` float64 values would take at
 #: least this much. Streaming never builds that array (above glibc's largest mmap threshold, 32 MiB,
 #: every such array is fresh pages, about 2.5 ms per MiB to fault in here), and it lets the ``tan`` of
-#: one chunk run on the second core while the next chunk is parsed (:meth:`_Frames._rotate`): at
-#: 10,000 frames of 96 channels the main thread spends ~20 ms less than on the plain path (which
-#: measured the same as streaming without that overlap). Below this a block is a few hundred frames
-#: and either path takes about a millisecond.
+#: one chunk run on the second core while the next chunk is parsed (:meth:`_Frames._rotate`), where
+#: ``tan`` is slow enough for that to pay (:func:`overlap_values`; with a scalar ``tan`` the main
+#: thread spent ~20 ms less at 10,000 frames of 96 channels). Below this a block is a few hundred
+#: frames and either path takes about a millisecond.
 STREAM_BYTES = 1 << 20
 
 
