@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextvars import ContextVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,10 +52,13 @@ def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], transl
 
     Works component-major (:func:`forward_rows`). Without ``leaf_rotations`` only the positions are
     wanted: the rotations are None, and the world rotation of a joint without children, which no
-    position depends on, is not computed.
+    position depends on, is not computed. Inside :func:`pose_positions`' blocks the arrays, the
+    positions returned included, are its scratch (:data:`_SCRATCH`), overwritten by the next block.
     """
     F, J = rotations.shape[:2]
-    local_r = np.ascontiguousarray(np.asarray(rotations, np.float64).transpose(1, 2, 0))  # (J, 4, F)
+    work = _SCRATCH.get() or _Workspace()
+    local_r = work.get("local_r", (J, 4, F))
+    np.copyto(local_r, np.asarray(rotations, np.float64).transpose(1, 2, 0))  # (J, 4, F)
     translations = np.asarray(translations, np.float64)
     # Joints whose translation is one value throughout (every joint below a BVH root: its offset) are that
     # value broadcast, not a transposed (3, F) copy: the same numbers in every operation.
@@ -69,18 +73,45 @@ def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], transl
     def translation_of(j: int) -> NDArray[np.float64]:
         return local_t[row_of[j]] if row_of[j] >= 0 else first[j][:, None]
 
-    world_r, world_p = forward_rows(parents, local_r.__getitem__, translation_of, F, leaf_rotations=leaf_rotations)
+    world_r, world_p = forward_rows(parents, local_r.__getitem__, translation_of, F, leaf_rotations=leaf_rotations,
+                                    out=(work.get("world_r", (J, 4, F)), work.get("world_p", (J, 3, F))))
     # Positions in C order, as before (reductions downstream sum in memory order); the rotations as a
     # view, made C-ordered by world_transforms only, since pose_positions drops them.
-    positions = np.empty((F, J, 3))
+    positions = work.get("positions", (F, J, 3))
     for j in range(J):  # joint by joint: a third faster than one strided transpose of the whole array
         positions[:, j] = world_p[j].T
     return (world_r.transpose(2, 0, 1) if leaf_rotations else None), positions
 
 
+class _Workspace:
+    """Named scratch arrays kept across the blocks of one long computation.
+
+    A block's component rows are megabytes: allocated afresh for every block, each comes from new
+    pages the kernel zeroes on first touch (glibc maps allocations that large on their own), which cost
+    as much as the forward kinematics on a long clip's first pass. Blocks of one length share them.
+    """
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, NDArray[np.float64]] = {}
+
+    def get(self, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
+        """The scratch array ``name`` of ``shape`` (contents undefined), reused when the shape matches."""
+        a = self._arrays.get(name)
+        if a is None or a.shape != shape:
+            a = self._arrays[name] = np.empty(shape)
+        return a
+
+
+#: The scratch of the blocks of forward kinematics :func:`pose_positions` runs (None outside them).
+#: A context variable rather than an argument, so ``_unscaled`` keeps its signature.
+_SCRATCH: ContextVar[_Workspace | None] = ContextVar("mocapcompress_kinematics_scratch", default=None)
+
+
 def forward_rows(parents: NDArray[np.int64], rotation_of: Callable[[int], NDArray[np.float64]],
                  translation_of: Callable[[int], NDArray[np.float64]], num: int, *,
-                 leaf_rotations: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                 leaf_rotations: bool = True,
+                 out: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Forward kinematics on component rows: world rotations ``(J, 4, N)`` and positions ``(J, 3, N)``.
 
     Parameters
@@ -98,6 +129,8 @@ def forward_rows(parents: NDArray[np.int64], rotation_of: Callable[[int], NDArra
     leaf_rotations : bool
         False: joints without children get no world rotation (left unset, and ``rotation_of`` is not
         asked for them), since no position depends on it.
+    out : (ndarray, ndarray), optional
+        Arrays ``(J, 4, N)`` and ``(J, 3, N)`` to fill and return (a caller's reused scratch).
 
     Notes
     -----
@@ -107,8 +140,7 @@ def forward_rows(parents: NDArray[np.int64], rotation_of: Callable[[int], NDArra
     results are the same to the bit whatever the layout the inputs came from.
     """
     J = parents.size
-    world_r = np.empty((J, 4, num))
-    world_p = np.empty((J, 3, num))
+    world_r, world_p = (np.empty((J, 4, num)), np.empty((J, 3, num))) if out is None else out
     parent = np.zeros(J, bool)
     parent[parents[parents >= 0]] = True
     for j in range(J):  # J is small (tens); each step is vectorised over all frames
@@ -185,12 +217,16 @@ def pose_positions(
             return _unscaled(parents, rotations, translations)[1]
         return _scaled(parents, rotations, translations, scales)[1]
     out = np.empty((N, skeleton.num_joints, 3))
-    for lo in range(0, N, step):
-        hi = min(N, lo + step)
-        if scales is None:
-            out[lo:hi] = _unscaled(parents, rotations[lo:hi], translations[lo:hi])[1]
-        else:
-            out[lo:hi] = _scaled(parents, rotations[lo:hi], translations[lo:hi], scales[lo:hi])[1]
+    token = _SCRATCH.set(_Workspace() if scales is None else None)
+    try:
+        for lo in range(0, N, step):
+            hi = min(N, lo + step)
+            if scales is None:
+                out[lo:hi] = _unscaled(parents, rotations[lo:hi], translations[lo:hi])[1]
+            else:
+                out[lo:hi] = _scaled(parents, rotations[lo:hi], translations[lo:hi], scales[lo:hi])[1]
+    finally:
+        _SCRATCH.reset(token)
     return out
 
 
