@@ -183,9 +183,22 @@ def slerp(a: ArrayLike, b: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
     b = np.asarray(b, dtype=np.float64)
     t = np.asarray(t, dtype=np.float64)
     shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1], t.shape)
-    out = slerp_rows(to_rows(a, (*shape, 4)), to_rows(b, (*shape, 4)),
-                     np.ascontiguousarray(np.broadcast_to(t, shape)).reshape(-1))
-    return from_rows(out, (*shape, 4))
+    # Flat (N, 4) views (copies only where broadcast); each block is turned into rows and back while in
+    # cache, rather than whole-array component-major copies in and out (slerp_rows' arithmetic, per block).
+    qa = np.broadcast_to(a, (*shape, 4)).reshape(-1, 4)
+    qb = np.broadcast_to(b, (*shape, 4)).reshape(-1, 4)
+    tt = np.broadcast_to(t, shape).reshape(-1)
+    N = tt.size
+    out = np.empty((N, 4))
+    rows_a = np.empty((4, min(N, _SLERP_BLOCK)))
+    rows_b = np.empty_like(rows_a)
+    for lo in range(0, N, _SLERP_BLOCK):
+        hi = min(N, lo + _SLERP_BLOCK)
+        ra, rb = rows_a[:, :hi - lo], rows_b[:, :hi - lo]
+        np.copyto(ra, qa[lo:hi].T)
+        np.copyto(rb, qb[lo:hi].T)
+        out[lo:hi] = _slerp_block(ra, rb, np.ascontiguousarray(tt[lo:hi])).T
+    return out.reshape(*shape, 4)
 
 
 #: Quaternions per block in slerp_rows: its dozen temporaries stay in cache (the arithmetic is per column).

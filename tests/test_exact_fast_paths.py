@@ -289,3 +289,30 @@ def test_the_step_scan_equals_the_test_at_every_frame(floor: float, speed: float
         monkeypatch.setattr(discontinuities, "_CHUNK", chunk)
         frames, size = discontinuities.step_frames(ref, floor=floor, speed_limit=speed)
         assert np.array_equal(frames, want) and np.array_equal(size, step[want].max(axis=1))
+
+
+def test_slerp_over_many_blocks_equals_the_plain_formula() -> None:
+    # More quaternions than one block of rows, a partial last block, broadcast and strided inputs.
+    rng = np.random.default_rng(21)
+    n = 2 * rot._SLERP_BLOCK + 123
+    a, b = _quats(rng, (n, 3)), _quats(rng, (n, 3))
+    b[::5] = -a[::5]  # the short arc
+    b[1::7] = a[1::7] * (1 - 1e-12)  # the lerp branch
+    t = rng.random((n, 3))
+    t[::9] = 0.0
+    t[1::9] = 1.0
+    assert np.array_equal(rot.slerp(a, b, t), _plain_slerp(a, b, t))
+    strided = _quats(rng, (n, 6))[:, ::2]
+    assert np.array_equal(rot.slerp(strided, b, t[:, :1]), _plain_slerp(strided, b, t[:, :1]))
+    assert np.array_equal(rot.slerp(a[0], b, 0.3), _plain_slerp(a[0], b, 0.3))
+    assert rot.slerp(a[:0], b[:0], t[:0]).shape == (0, 3, 4)
+
+
+@pytest.mark.parametrize("frames", [1, 4096, 9000])
+def test_forward_kinematics_in_blocks_equals_one_block(frames: int) -> None:
+    # The blocks share their scratch rows; the last block is shorter than the others.
+    clip = make_clip(frames=frames, fps=60, skeleton=make_skeleton(chain=4, branches=3), seed=5)
+    whole = kinematics.world_positions(clip, chunk=None)
+    assert np.array_equal(kinematics.world_positions(clip, chunk=4096), whole)
+    assert np.array_equal(kinematics.world_positions(clip, chunk=1000), whole)
+    assert np.array_equal(kinematics.world_transforms(clip)[1], whole)
