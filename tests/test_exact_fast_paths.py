@@ -316,3 +316,22 @@ def test_forward_kinematics_in_blocks_equals_one_block(frames: int) -> None:
     assert np.array_equal(kinematics.world_positions(clip, chunk=4096), whole)
     assert np.array_equal(kinematics.world_positions(clip, chunk=1000), whole)
     assert np.array_equal(kinematics.world_transforms(clip)[1], whole)
+
+
+def test_curve_blocks_in_frame_blocks_equal_euler_curves_per_block(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Groups of joints and blocks of frames (a partial last one) for the angles, then each block's own curves.
+    from mocapcompress.compression import curves
+
+    clip = make_clip(frames=1000, fps=60, skeleton=make_skeleton(chain=4, branches=3), seed=6)
+    whole = list(curves.curve_blocks(clip, "XZY", block_values=3 * 1000 * 2))  # defaults: one frame block
+    monkeypatch.setattr(curves, "_EULER_FRAMES", 300)
+    monkeypatch.setattr(curves, "_GROUP_VALUES", 3 * 1000 * 5)
+    blocked = list(curves.curve_blocks(clip, "XZY", block_values=3 * 1000 * 2))
+    assert len(blocked) == len(whole) > 2
+    orders = curves.joint_orders(clip, "XZY")
+    for a, b in zip(blocked, whole, strict=True):
+        assert np.array_equal(a.values, b.values) and np.array_equal(a.joints, b.joints) and a.labels == b.labels
+        js = np.unique(a.joints)
+        if a.labels[0].endswith("rot"):
+            plain = curves.euler_curves(clip.rotations[:, js], orders[js[0]])
+            assert np.array_equal(a.values, plain[curves._animated(plain, curves._ANGLE_EPS)])

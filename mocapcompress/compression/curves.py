@@ -150,11 +150,20 @@ def euler_curves(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
 
     Notes
     -----
-    Closed form from the rotation matrix, on (n, F) rows so the work runs
-    along memory: for axes ``i, j, k`` with ``s = +1`` for a cyclic order,
-    ``b = asin(s R[i,k])``, ``a = atan2(-s R[j,k], R[k,k])``,
-    ``c = atan2(-s R[i,j], R[i,i])``. At gimbal lock (``|b| = 90``) only
-    ``a +- c`` is defined; the split there is arbitrary but exact.
+    Closed form from the rotation matrix (:func:`_euler_radians`), then unwrapped.
+    """
+    angles = _euler_radians(q, order).reshape(-1, q.shape[0])  # (3n, F)
+    return np.degrees(_wrap_free(angles))
+
+
+def _euler_radians(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
+    """The Euler angles of :func:`euler_curves` before unwrapping, radians, shape ``(n, 3, F)``.
+
+    On (n, F) rows so the work runs along memory: for axes ``i, j, k`` with ``s = +1`` for a
+    cyclic order, ``b = asin(s R[i,k])``, ``a = atan2(-s R[j,k], R[k,k])``,
+    ``c = atan2(-s R[i,j], R[i,i])``. At gimbal lock (``|b| = 90``) only ``a +- c`` is defined;
+    the split there is arbitrary but exact. Every value is one frame's: blocks of frames give
+    the same numbers.
     """
     i, j, k = ("XYZ".index(a) for a in order)
     s = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
@@ -173,8 +182,25 @@ def euler_curves(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
     b = np.arcsin(np.clip(s * m(i, k), -1.0, 1.0))
     a = np.arctan2(-s * m(j, k), m(k, k))
     c = np.arctan2(-s * m(i, j), m(i, i))
-    angles = np.stack([a, b, c], axis=1).reshape(-1, q.shape[0])  # (3n, F)
-    return np.degrees(_wrap_free(angles))
+    return np.stack([a, b, c], axis=1)
+
+
+#: Frames per block of the Euler angles in curve_blocks: a block's rows stay in cache.
+_EULER_FRAMES = 8192
+#: Numbers per group of joints whose Euler angles curve_blocks computes together (32 MB).
+_GROUP_VALUES = 1 << 22
+
+
+def _grouped_radians(rotations: NDArray[np.float64], js: NDArray[np.int64], order: str) -> NDArray[np.float64]:
+    """:func:`_euler_radians` of joints ``js`` of ``rotations`` ``(F, J, 4)``, shape ``(n, 3, F)``, a block
+    of frames at a time: each block's gather reads a few contiguous joints per frame, where one
+    joint's curves over the whole clip read a strided column of every frame."""
+    F = rotations.shape[0]
+    out = np.empty((js.size, 3, F))
+    for lo in range(0, F, _EULER_FRAMES):
+        hi = min(F, lo + _EULER_FRAMES)
+        out[:, :, lo:hi] = _euler_radians(rotations[lo:hi, js], order)
+    return out
 
 
 def _animated(values: NDArray[np.float64], eps: NDArray[np.float64] | float) -> NDArray[np.bool_]:
@@ -213,16 +239,14 @@ def curve_blocks(
     orders = joint_orders(clip, default_order)
     animated = np.nonzero(~sk.is_end)[0]
     per_block = max(1, block_values // (3 * F))
+    # The angles are computed for a group of blocks at once, frame block by frame block (the same
+    # numbers as euler_curves of each block), and unwrapped block by block.
+    per_group = per_block * max(1, _GROUP_VALUES // (3 * F * per_block))
     for order in sorted({orders[j] for j in animated}):
         js_all = np.array([j for j in animated if orders[j] == order], dtype=np.int64)
-        for lo in range(0, js_all.size, per_block):
-            js = js_all[lo : lo + per_block]
-            values = euler_curves(clip.rotations[:, js], order)
-            keep = _animated(values, _ANGLE_EPS)
-            if keep.any():
-                names = [f"{sk.names[j]}.{a}rot" for j in js for a in order]
-                yield MotionCurves(values[keep], np.repeat(js, 3)[keep],
-                                   tuple(n for n, k in zip(names, keep, strict=True) if k))
+        for g0 in range(0, js_all.size, per_group):
+            group = js_all[g0 : g0 + per_group]
+            yield from _order_blocks(clip, group, order, per_block, _grouped_radians(clip.rotations, group, order))
     if root_translation:
         roots = np.nonzero(sk.parents < 0)[0]
         values = np.ascontiguousarray(clip.translations[:, roots].reshape(F, -1).T)
@@ -231,6 +255,21 @@ def curve_blocks(
         if keep.any():
             names = [f"{sk.names[j]}.{a}pos" for j in roots for a in "XYZ"]
             yield MotionCurves(values[keep], np.repeat(roots, 3)[keep],
+                               tuple(n for n, k in zip(names, keep, strict=True) if k))
+
+
+def _order_blocks(clip: Clip, group: NDArray[np.int64], order: str, per_block: int,
+                  radians: NDArray[np.float64]) -> Iterator[MotionCurves]:
+    """The blocks of ``per_block`` joints of ``group`` (all of Euler ``order``), from their angles
+    ``radians`` ``(n, 3, F)`` (:func:`_euler_radians`): unwrapped, in degrees, constant curves dropped."""
+    names_of = clip.skeleton.names
+    for lo in range(0, group.size, per_block):
+        js = group[lo : lo + per_block]
+        values = np.degrees(_wrap_free(radians[lo : lo + per_block].reshape(-1, clip.num_frames)))
+        keep = _animated(values, _ANGLE_EPS)
+        if keep.any():
+            names = [f"{names_of[j]}.{a}rot" for j in js for a in order]
+            yield MotionCurves(values if keep.all() else values[keep], np.repeat(js, 3)[keep],
                                tuple(n for n, k in zip(names, keep, strict=True) if k))
 
 
