@@ -335,3 +335,55 @@ def test_curve_blocks_in_frame_blocks_equal_euler_curves_per_block(monkeypatch: 
         if a.labels[0].endswith("rot"):
             plain = curves.euler_curves(clip.rotations[:, js], orders[js[0]])
             assert np.array_equal(a.values, plain[curves._animated(plain, curves._ANGLE_EPS)])
+
+
+def _plain_run_representatives(candidate: np.ndarray, score: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    frames, curves = [], []
+    for c in range(candidate.shape[0]):
+        f = 0
+        while f < candidate.shape[1]:
+            if not candidate[c, f]:
+                f += 1
+                continue
+            end = f
+            while end < candidate.shape[1] and candidate[c, end]:
+                end += 1
+            frames.append(f + int(np.argmax(score[c, f:end])))  # the first maximum
+            curves.append(c)
+            f = end
+    return np.array(frames, np.int64), np.array(curves, np.int64)
+
+
+def test_run_representatives_equal_a_loop_over_runs() -> None:
+    from mocapcompress.compression.methods import saliency
+
+    rng = np.random.default_rng(22)
+    candidate = rng.random((5, 300)) < 0.6
+    candidate[2] = True  # one run over the whole curve
+    candidate[3] = False
+    score = np.round(rng.random((5, 300)), 1)  # ties
+    got = saliency._run_representatives(candidate, score)
+    want = _plain_run_representatives(candidate, score)
+    assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
+
+
+def test_saliency_in_blocks_equals_one_block_of_every_curve() -> None:
+    # Blocks of joints, the candidates' union as a mask: the same keys, candidates and importance as
+    # the steps run once on the matrix of all curves with np.unique.
+    from mocapcompress.compression import curves
+    from mocapcompress.compression.methods import saliency
+
+    clip = make_clip(frames=3000, fps=120, skeleton=make_skeleton(chain=4, branches=3), seed=7)
+    res = saliency.saliency_analysis(clip)
+    mc = curves.motion_curves(clip)
+    F = clip.num_frames
+    frames, strength = saliency._block_candidates(mc.values, saliency.DEFAULTS["sigma"] * clip.fps, True)
+    importance = np.zeros(F)
+    np.maximum.at(importance, frames, strength)
+    ends = np.array([0, F - 1])
+    candidates = np.unique(np.concatenate([ends, frames]))
+    keys = saliency._suppress_close(candidates, importance, int(round(saliency.DEFAULTS["min_gap"] * clip.fps)), F,
+                                    fixed=ends)
+    assert np.array_equal(res.candidates, candidates) and res.candidates.dtype == np.int64
+    assert np.array_equal(res.importance, importance)
+    assert np.array_equal(res.keys, keys)

@@ -142,13 +142,11 @@ def _run_representatives(
     if starts.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     ends = np.flatnonzero(edges == -1)  # exclusive; always exists thanks to the padding
-    s = np.zeros((C, F + 1))
-    s[:, :F] = score
-    sflat = s.ravel()
     inside = np.flatnonzero(flat)  # run members in order; runs are contiguous in it
     lengths = ends - starts
     run_of = np.repeat(np.arange(starts.size), lengths)
-    member_score = sflat[inside]
+    # Member i of the padded (C, F + 1) grid is score's element i - row(i): no padded copy of the scores.
+    member_score = np.ravel(score)[inside - inside // (F + 1)]
     run_max = np.maximum.reduceat(member_score, np.r_[0, np.cumsum(lengths)[:-1]])
     at_max = member_score == run_max[run_of]
     hits, hit_run = inside[at_max], run_of[at_max]
@@ -242,12 +240,15 @@ def saliency_analysis(
     importance = np.zeros(F)
     if F <= 2:
         return SaliencyResult(ends, ends, importance)
-    found = [ends]
+    # The union of every curve's frames as a mask over the timeline: np.unique of their concatenation
+    # sorted millions of entries on a long clip (0.1 s at 200,000 frames) for the same increasing frames.
+    found = np.zeros(F, bool)
+    found[ends] = True
     for block in curve_blocks(clip, euler_order, root_translation):
         frames, strength = _block_candidates(block.values, sigma * clip.fps, smooth_extrema)
         np.maximum.at(importance, frames, strength)
-        found.append(frames)
-    candidates = np.unique(np.concatenate(found))
+        found[frames] = True
+    candidates = np.flatnonzero(found).astype(np.int64)
     gap = int(round(min_gap * clip.fps))
     keys = _suppress_close(candidates, importance, gap, F, fixed=ends)
     return SaliencyResult(keys, candidates, importance)
