@@ -36,7 +36,7 @@ from mocapcompress.compression.budget import select_under_budget
 from mocapcompress.compression.contacts import hold_contacts
 from mocapcompress.compression.refine import hold_bound, refine_stage
 from mocapcompress.compression.settings import CompressionSettings
-from mocapcompress.compression.stage import Stage, Work
+from mocapcompress.compression.stage import Builder, Stage, Work
 from mocapcompress.host.registry import get_registry
 from mocapcompress.metrics import CompressionStats, Reference
 from mocapcompress.model import Clip, KeyframedClip
@@ -165,17 +165,27 @@ def compress(
     for stage in STAGES:
         keys = stage(work, keys)
     meta = {"compress:method": settings.method, "compress:params": settings.params()}
-    if settings.reshapes_values or settings.refine or settings.contacts:
-        kclip = replace(work.build(dense, keys), metadata={**dense.metadata, **meta})
-    else:
-        kclip = dense.keyframed(keys, **meta)
     if not (measure or settings.contacts):
-        return kclip, None
+        build = work.build
+        # Nothing compares with the original any more: its reference (world positions, F x J x 3 numbers)
+        # goes before the key values are built, whose temporaries then reuse that memory rather than
+        # grow the process (on the 200,000-frame clip the fit's peak sat 90 MB above the stages').
+        del work
+        return _keyframed(dense, keys, settings, build, meta), None
+    kclip = _keyframed(dense, keys, settings, work.build, meta)
     # The contacts stage promises a slide bound it cannot always hold (fitted values): the measurement says.
     stats = metrics.measure(dense, kclip, method=settings.method, reference=work.reference)
     if settings.contacts:
         _warn_if_sliding(work, stats, kclip.num_keys)
     return kclip, stats if measure else None
+
+
+def _keyframed(dense: Clip, keys: NDArray[np.int64], settings: CompressionSettings, build: Builder,
+               meta: dict[str, Any]) -> KeyframedClip:
+    """The key values the settings ask for (``build``: fitted, cubic or refined) or the original poses."""
+    if settings.reshapes_values or settings.refine or settings.contacts:
+        return replace(build(dense, keys), metadata={**dense.metadata, **meta})
+    return dense.keyframed(keys, **meta)
 
 
 def _warn_if_sliding(work: Work, stats: CompressionStats, num_keys: int) -> None:
