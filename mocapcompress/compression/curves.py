@@ -197,9 +197,11 @@ def _grouped_radians(rotations: NDArray[np.float64], js: NDArray[np.int64], orde
     joint's curves over the whole clip read a strided column of every frame."""
     F = rotations.shape[0]
     out = np.empty((js.size, 3, F))
+    # Consecutive joints (the usual case) are read through a view of the block: no gathered copy first.
+    joints: slice | NDArray[np.int64] = slice(js[0], js[-1] + 1) if js.size and js[-1] - js[0] == js.size - 1 else js
     for lo in range(0, F, _EULER_FRAMES):
         hi = min(F, lo + _EULER_FRAMES)
-        out[:, :, lo:hi] = _euler_radians(rotations[lo:hi, js], order)
+        out[:, :, lo:hi] = _euler_radians(rotations[lo:hi, joints], order)
     return out
 
 
