@@ -284,10 +284,20 @@ def _interp(frames: NDArray[np.float64], values: NDArray[np.float64], lo: NDArra
             hi: NDArray[np.int64], rotation: bool) -> NDArray[np.float64]:
     """Per (key, joint): ``values`` interpolated between keys ``lo`` and ``hi`` (K, J) at each key's frame."""
     K, J = lo.shape
-    cols = np.arange(J)[None, :]
+    at = np.broadcast_to(np.arange(K)[:, None], (K, J))
+    cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
+    return _interp_at(frames, values, at, cols, lo, hi, rotation)
+
+
+def _interp_at(frames: NDArray[np.float64], values: NDArray[np.float64], at: NDArray[np.int64],
+               cols: NDArray[np.int64], lo: NDArray[np.int64], hi: NDArray[np.int64],
+               rotation: bool) -> NDArray[np.float64]:
+    """Joint ``cols``'s track of ``values`` (K, J, C) interpolated between its keys ``lo`` and ``hi`` at
+    key ``at``'s frame; the index arrays share one shape ``S``, the result is ``(*S, C)``. Each value
+    is computed on its own, so a subset of pairs gives the same bits as the whole grid."""
     a, b = values[lo, cols], values[hi, cols]
     span = frames[hi] - frames[lo]
-    u = np.clip((frames[:, None] - frames[lo]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    u = np.clip((frames[at] - frames[lo]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
     if rotation:
         return rot.slerp(a, b, u)
     return a + (b - a) * u[..., None]
@@ -362,16 +372,17 @@ def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: N
     a, b = at_or_before, at_or_after
     lo_a, hi_b = prev[a, cols], nxt[b, cols]
     lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
+    # Errors are computed only where a cost reads them (the first round has no dropped key, later
+    # rounds few): each value on its own, so the same bits as over the whole (K, J) grid.
     # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
     b_for_a = np.where(kept, nxt, b)
-    e_a = _error(ref, _interp(frames, stored, np.maximum(lo_a, 0), np.minimum(b_for_a, K - 1), rotation),
-                 rotation)
-    np.maximum.at(cost, (a[lo_a_ok & (b_for_a < K)], cols[lo_a_ok & (b_for_a < K)]),
-                  e_a[lo_a_ok & (b_for_a < K)])
+    k, j = np.nonzero(lo_a_ok & (b_for_a < K))
+    e_a = _error(ref[k, j], _interp_at(frames, stored, k, j, lo_a[k, j], b_for_a[k, j], rotation), rotation)
+    np.maximum.at(cost, (a[k, j], j), e_a)
     # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
-    drop = ~kept & hi_b_ok
-    e_b = _error(ref, _interp(frames, stored, a, np.minimum(hi_b, K - 1), rotation), rotation)
-    np.maximum.at(cost, (b[drop], cols[drop]), e_b[drop])
+    k, j = np.nonzero(~kept & hi_b_ok)
+    e_b = _error(ref[k, j], _interp_at(frames, stored, k, j, a[k, j], hi_b[k, j], rotation), rotation)
+    np.maximum.at(cost, (b[k, j], j), e_b)
     interior = kept & (prev >= 0) & (nxt < K)
     ok = interior & (cost <= budget[None, :]) & (budget[None, :] > 0)
     if not ok.any():
