@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import threading
 from pathlib import Path
 
 import pytest
@@ -51,6 +52,20 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
         if any(marker in reason for marker in BROWSER_MISSING):
             report.outcome = "failed"
             report.longrepr = f"browser check skipped in CI, where it must run: {reason}"
+
+
+@pytest.fixture
+def thread_starts(monkeypatch: pytest.MonkeyPatch) -> list[threading.Thread]:
+    """The threads started during the test, in order (``threading.Thread.start`` counted, then run)."""
+    started: list[threading.Thread] = []
+    real_start = threading.Thread.start
+
+    def counting_start(self: threading.Thread) -> None:
+        started.append(self)
+        real_start(self)
+
+    monkeypatch.setattr(threading.Thread, "start", counting_start)
+    return started
 
 
 @pytest.fixture

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
 import warnings
 from pathlib import Path
 
@@ -306,8 +307,8 @@ def test_pyarrow_is_imported_once_enough_motion_text_was_parsed() -> None:
 
 
 @pytest.mark.parametrize("seconds, threads", [(1e-9, False), (30e-9, True)])
-def test_the_tan_thread_runs_only_where_tan_is_slow(seconds: float, threads: bool,
-                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_tan_thread_runs_only_where_tan_is_slow(seconds: float, threads: bool, monkeypatch: pytest.MonkeyPatch,
+                                                     thread_starts: list[threading.Thread]) -> None:
     # NumPy's SIMD tan (~1 ns a value) makes a thread cost more than it hides; a scalar one (~30 ns) does not.
     monkeypatch.setattr(_read, "_TAN_SECONDS", seconds)
     monkeypatch.setattr(_read, "OVERLAP_SECONDS", 1e-3)
@@ -317,18 +318,9 @@ def test_the_tan_thread_runs_only_where_tan_is_slow(seconds: float, threads: boo
     assert frames.begin(100_000)
     # A 1 MiB chunk of the 96-channel benchmark file holds ~90,000 angles.
     assert frames.overlap == int(1e-3 / seconds) and (frames.overlap <= 90_000) == threads
-    started = 0
-    real_start = _read.threading.Thread.start
-
-    def counting_start(self: _read.threading.Thread) -> None:
-        nonlocal started
-        started += 1
-        real_start(self)
-
-    monkeypatch.setattr(_read.threading.Thread, "start", counting_start)
     monkeypatch.setattr(_read, "OVERLAP_VALUES", 1 if threads else 10**12)  # walk.bvh's chunks are short
     fast, slow = _outcome(WALK, True), _outcome(WALK, False)
-    assert fast == slow and (started > 0) == threads
+    assert fast == slow and bool(thread_starts) == threads
 
 
 def _source(path: Path) -> Source:

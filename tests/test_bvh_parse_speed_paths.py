@@ -10,6 +10,7 @@ column, when a number is bad.
 
 from __future__ import annotations
 
+import threading
 import warnings
 from pathlib import Path
 
@@ -195,24 +196,16 @@ def test_every_shared_bvh_reads_the_same_streamed_and_plain(shared_data: Path,
 
 @pytest.mark.parametrize("chunk, block", [(300, 8), (2000, 16), (1 << 20, 512)])
 def test_tangents_on_a_thread_give_the_same_bits(tmp_path: Path, chunk: int, block: int,
-                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+                                                 monkeypatch: pytest.MonkeyPatch,
+                                                 thread_starts: list[threading.Thread]) -> None:
     # Every chunk's np.tan on a thread of its own (overlapping the next chunk's parse), turns included.
-    started = 0
-    real_start = _read.threading.Thread.start
-
-    def counting_start(self: _read.threading.Thread) -> None:
-        nonlocal started
-        started += 1
-        real_start(self)
-
     monkeypatch.setattr(_read, "OVERLAP_VALUES", 1)
-    monkeypatch.setattr(_read.threading.Thread, "start", counting_start)
     monkeypatch.setattr(_motion, "CHUNK_BYTES", chunk)
     monkeypatch.setattr(_read, "BLOCK", block)
     for path in (WALK, _with_turns(tmp_path)):
-        started = 0
+        thread_starts.clear()
         streamed, plain, fed = _read_both(path, monkeypatch)
-        assert fed == 180 and started > 0
+        assert fed == 180 and thread_starts
         _same(streamed, plain)
 
 
