@@ -374,6 +374,31 @@ def test_thin_drops_every_key_a_straight_track_does_not_need() -> None:
     assert thin(frames, line, line, np.zeros(2), rotation=False).all()
 
 
+@pytest.mark.parametrize("rotation", [True, False])
+def test_thinning_costs_on_a_subset_of_pairs_are_the_grids_bits(rotation: bool) -> None:
+    """A thinning round interpolates only the (key, joint) pairs whose cost it reads: each value must be
+    the one the whole (K, J) grid gives, to the bit, or a subset would thin differently."""
+    from mocapcompress_gltf._write import _error, _interp, _interp_at
+
+    rng = np.random.default_rng(3)
+    K, J = 400, 7
+    frames = np.cumsum(rng.integers(1, 9, K)).astype(np.float64)
+    if rotation:
+        values = rot.normalize(rng.normal(size=(K, J, 4)))
+        ref = rot.normalize(values + rng.normal(scale=1e-3, size=values.shape))
+    else:
+        values = rng.normal(size=(K, J, 3))
+        ref = values + rng.normal(scale=1e-3, size=values.shape)
+    lo = np.maximum(np.arange(K)[:, None] - rng.integers(1, 4, (K, J)), 0)
+    hi = np.minimum(np.arange(K)[:, None] + rng.integers(1, 4, (K, J)), K - 1)
+    grid = _interp(frames, values, lo, hi, rotation)
+    grid_err = _error(ref, grid, rotation)
+    k, j = np.nonzero(rng.random((K, J)) < 0.3)
+    sub = _interp_at(frames, values, k, j, lo[k, j], hi[k, j], rotation)
+    assert np.array_equal(sub, grid[k, j])
+    assert np.array_equal(_error(ref[k, j], sub, rotation), grid_err[k, j])
+
+
 @needs_meshopt
 def test_broken_meshopt_view_is_a_format_error(tmp_path: Path, sparse: KeyframedClip) -> None:
     from mocapcompress.errors import FormatError
