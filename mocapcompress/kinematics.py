@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from contextvars import ContextVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,16 +46,17 @@ def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float6
 
 
 def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], translations: NDArray[np.float64],
-              leaf_rotations: bool = False) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
+              leaf_rotations: bool = False, *, scratch: _Workspace | None = None,
+              ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
     """World rotations ``(F, J, 4)`` (a strided view) and positions ``(F, J, 3)`` of unscaled joints.
 
     Works component-major (:func:`forward_rows`). Without ``leaf_rotations`` only the positions are
     wanted: the rotations are None, and the world rotation of a joint without children, which no
-    position depends on, is not computed. Inside :func:`pose_positions`' blocks the arrays, the
-    positions returned included, are its scratch (:data:`_SCRATCH`), overwritten by the next block.
+    position depends on, is not computed. With ``scratch`` (:func:`pose_positions`' blocks) the
+    arrays, the positions returned included, are taken from it and overwritten by the next block.
     """
     F, J = rotations.shape[:2]
-    work = _SCRATCH.get() or _Workspace()
+    work = _Workspace() if scratch is None else scratch
     local_r = work.get("local_r", (J, 4, F))
     np.copyto(local_r, np.asarray(rotations, np.float64).transpose(1, 2, 0))  # (J, 4, F)
     translations = np.asarray(translations, np.float64)
@@ -101,10 +101,6 @@ class _Workspace:
             a = self._arrays[name] = np.empty(shape)
         return a
 
-
-#: The scratch of the blocks of forward kinematics :func:`pose_positions` runs (None outside them).
-#: A context variable rather than an argument, so ``_unscaled`` keeps its signature.
-_SCRATCH: ContextVar[_Workspace | None] = ContextVar("mocapcompress_kinematics_scratch", default=None)
 
 
 def forward_rows(parents: NDArray[np.int64], rotation_of: Callable[[int], NDArray[np.float64]],
@@ -217,16 +213,13 @@ def pose_positions(
             return _unscaled(parents, rotations, translations)[1]
         return _scaled(parents, rotations, translations, scales)[1]
     out = np.empty((N, skeleton.num_joints, 3))
-    token = _SCRATCH.set(_Workspace() if scales is None else None)
-    try:
-        for lo in range(0, N, step):
-            hi = min(N, lo + step)
-            if scales is None:
-                out[lo:hi] = _unscaled(parents, rotations[lo:hi], translations[lo:hi])[1]
-            else:
-                out[lo:hi] = _scaled(parents, rotations[lo:hi], translations[lo:hi], scales[lo:hi])[1]
-    finally:
-        _SCRATCH.reset(token)
+    scratch = _Workspace()  # the blocks share their rows: fresh pages only for the first
+    for lo in range(0, N, step):
+        hi = min(N, lo + step)
+        if scales is None:
+            out[lo:hi] = _unscaled(parents, rotations[lo:hi], translations[lo:hi], scratch=scratch)[1]
+        else:
+            out[lo:hi] = _scaled(parents, rotations[lo:hi], translations[lo:hi], scales[lo:hi])[1]
     return out
 
 

@@ -36,10 +36,10 @@ def _count_fk_frames_of(clip, monkeypatch):
     for name in ("_unscaled", "_scaled"):
         kernel = getattr(kinematics, name)
 
-        def counting(parents, rotations, *rest, _kernel=kernel):
+        def counting(parents, rotations, *rest, _kernel=kernel, **options):
             if np.may_share_memory(rotations, clip.rotations):
                 seen["frames"] += rotations.shape[0]
-            return _kernel(parents, rotations, *rest)
+            return _kernel(parents, rotations, *rest, **options)
 
         monkeypatch.setattr(kinematics, name, counting)
     return seen
@@ -62,7 +62,13 @@ def test_a_long_clip_is_one_pass_in_chunks(monkeypatch):
     clip = make_clip(frames=3 * kinematics.CHUNK + 5, fps=120, skeleton=make_skeleton(chain=2, branches=2))
     seen = _count_fk_frames_of(clip, monkeypatch)
     calls = []
-    monkeypatch.setattr(kinematics, "_unscaled", lambda p, r, t, k=kinematics._unscaled: (calls.append(len(r)), k(p, r, t))[1])
+    kernel = kinematics._unscaled
+
+    def block_of(parents, rotations, translations, **options):
+        calls.append(len(rotations))
+        return kernel(parents, rotations, translations, **options)
+
+    monkeypatch.setattr(kinematics, "_unscaled", block_of)
     mc.compress(clip, ratio=0.01)
     assert seen["frames"] == clip.num_frames
     assert max(calls) <= kinematics.CHUNK  # no block of forward kinematics is longer than a chunk
