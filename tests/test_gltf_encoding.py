@@ -209,15 +209,23 @@ def test_meshopt_layout_and_round_trip(tmp_path: Path, dense: KeyframedClip, suf
 
 
 @needs_meshopt
-def test_meshopt_rotation_bits_spend_half_the_channel_budget(tmp_path: Path, dense: KeyframedClip) -> None:
+def test_meshopt_rotation_bits_spend_each_tracks_channel_budget(tmp_path: Path, dense: KeyframedClip) -> None:
     from mocapcompress_gltf import resolve_unit_scale
-    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, MESHOPT_ROTATION_BITS, _error, encode, track_budgets
+    from mocapcompress_gltf._write import (
+        CHANNEL_TOLERANCE,
+        MESHOPT_MIN_ROTATION_BITS,
+        MESHOPT_ROTATION_BITS,
+        _error,
+        encode,
+        track_budgets,
+    )
 
-    # Every pose key kept exactly (channel_tolerance=0): 16 bits. Under the default tolerance the filter
-    # rounds as coarsely as half of each track's budget allows (gltfpack's 12 bits at the coarsest).
-    assert encode(dense, ".glb", meshopt=True, channel_tolerance=0)[2]["rotation_bits"] == MESHOPT_ROTATION_BITS
+    # Every pose key kept exactly (channel_tolerance=0): 16 bits. Under the default tolerance each track's
+    # filter rounds as coarsely as its own budget allows, so tracks differ in their bits.
+    assert encode(dense, ".glb", meshopt=True, channel_tolerance=0)[2]["rotation_bits"] == (16, 16)
     loose, _, info = encode(dense, ".glb", meshopt=True)
-    assert 12 <= info["rotation_bits"] < MESHOPT_ROTATION_BITS
+    fewest, most = info["rotation_bits"]
+    assert MESHOPT_MIN_ROTATION_BITS <= fewest < most < MESHOPT_ROTATION_BITS
     assert len(loose) < len(encode(dense, ".glb", meshopt=True, channel_tolerance=1e-9)[0])
     out = tmp_path / "m.glb"
     out.write_bytes(loose)
@@ -226,8 +234,8 @@ def test_meshopt_rotation_bits_spend_half_the_channel_budget(tmp_path: Path, den
     budget = track_budgets(dense, resolve_unit_scale(dense)[0], CHANNEL_TOLERANCE)["rotation"][animated]
     exact = dense.rotations / np.linalg.norm(dense.rotations, axis=-1, keepdims=True)
     err = _error(exact[:, animated], back.rotations[:, animated], True).max(axis=0)
-    assert np.all(err <= 0.5 * budget * (1 + 1e-6)), (err / budget).max()
-    assert (err / budget).max() > 0.05  # the budget is used, not left idle
+    assert np.all(err <= budget * (1 + 1e-6)), (err / budget).max()
+    assert (err / budget).max() > 0.25  # the budget is used, not left idle
 
 
 @needs_meshopt

@@ -452,18 +452,22 @@ def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, st
 #: at gltfpack's 12), but errors add up along a chain: at 14 a 12-joint chain already plays 1.9e-4 of its
 #: height off ``sample()`` in three.js, beyond the 1e-4 this writer holds such files to.
 MESHOPT_ROTATION_BITS = 16
-#: Fewest bits :func:`meshopt_rotation_bits` tries (gltfpack's default, ``-ar 12``).
-MESHOPT_MIN_ROTATION_BITS = 12
-#: Share of a track's ``channel_tolerance`` budget the filter's rounding may take (the rest is left
-#: for the errors of the other joints along the chain).
-_MESHOPT_BUDGET_SHARE = 0.5
+#: Fewest bits :func:`meshopt_rotation_bits` tries: the filter's own lower limit. gltfpack keeps 12
+#: (``-ar 12``) on every track; on 01_01 the budgets give 6 bits to the fingers, 7 to the hands and
+#: toes, 11 to the hips, spine and thighs (22,952 -> 20,972 bytes against 12 bits everywhere).
+MESHOPT_MIN_ROTATION_BITS = 4
 
 
 def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.float64], budget: NDArray[np.float64],
-                          joints: list[int], prefix: Prefix | None) -> tuple[int, NDArray[np.float64]]:
-    """The fewest QUATERNION filter bits (12 to 16) at which every track of ``joints`` stays within
-    :data:`_MESHOPT_BUDGET_SHARE` of its ``budget`` (J,) at every key, and the values a player
-    decodes at those bits, shape of ``node_values``.
+                          joints: list[int], prefix: Prefix | None) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Per joint, the fewest QUATERNION filter bits (:data:`MESHOPT_MIN_ROTATION_BITS` to 16) at which
+    its track stays within its ``budget`` (J,) at every key, and the values a player decodes at
+    those bits, shape of ``node_values``.
+
+    Under meshopt no key is dropped, so the rounding may take a track's whole budget: the same bound
+    per track as a file without meshopt, where dropped keys spend it. The filter stores each
+    quaternion's scale with it (the decoder reads it from the fourth component), so tracks of one
+    buffer view may each keep their own number of bits.
 
     Parameters
     ----------
@@ -471,16 +475,32 @@ def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.floa
         The exact rotations, in the clip's joint space.
     node_values : ndarray, shape (K, J, 4)
         The same as the nodes store them (:func:`to_node`).
+
+    Returns
+    -------
+    bits : ndarray of int, shape (J,)
+        16 for the joints not in ``joints``.
+    decoded : ndarray, shape (K, J, 4)
     """
-    idx = np.asarray(joints, np.int64)
-    for bits in range(MESHOPT_MIN_ROTATION_BITS, MESHOPT_ROTATION_BITS):
-        decoded = _Blob.quaternion_filter_decoded(node_values, bits)
-        if not len(idx):
-            return bits, decoded
-        err = _error(ref[:, idx], from_node(prefix, "rotation", decoded)[:, idx], True).max(axis=0)
-        if np.all(err <= _MESHOPT_BUDGET_SHARE * budget[idx]):
-            return bits, decoded
-    return MESHOPT_ROTATION_BITS, _Blob.quaternion_filter_decoded(node_values, MESHOPT_ROTATION_BITS)
+    J = node_values.shape[1]
+    bits = np.full(J, MESHOPT_ROTATION_BITS)
+    decoded = _Blob.quaternion_filter_decoded(node_values, MESHOPT_ROTATION_BITS)
+    pending = np.asarray(joints, np.int64)
+    for b in range(MESHOPT_MIN_ROTATION_BITS, MESHOPT_ROTATION_BITS):
+        if not len(pending):
+            break
+        trial = _Blob.quaternion_filter_decoded(node_values[:, pending], b)
+        err = _error(ref[:, pending], from_node(_pick(prefix, pending), "rotation", trial), True).max(axis=0)
+        ok = err <= budget[pending]
+        bits[pending[ok]] = b
+        decoded[:, pending[ok]] = trial[:, ok]
+        pending = pending[~ok]
+    return bits, decoded
+
+
+def _pick(prefix: Prefix | None, idx: NDArray[np.int64]) -> Prefix | None:
+    """``prefix`` for the joints ``idx`` only."""
+    return None if prefix is None else (prefix[0][idx], prefix[1][idx], prefix[2][idx])
 
 
 #: KHR_mesh_quantization: integer vertex attributes (a required extension).
@@ -989,9 +1009,9 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     # Stored values: quantized rotations for LINEAR (CUBICSPLINE tangents are not unit quaternions: float).
     # Errors are measured in the clip's joint space: the stored node values mapped back through the prefix.
     quant = quantize and not cubic
-    bits = MESHOPT_ROTATION_BITS
+    bits = np.full(J, MESHOPT_ROTATION_BITS)
     if quant and blob.meshopt:
-        rot_stored = _Blob.quaternion_filter_decoded(rq_n, bits)
+        rot_stored = _Blob.quaternion_filter_decoded(rq_n, MESHOPT_ROTATION_BITS)
     else:
         rot_stored = dequantize(quantize_rotations(rq_n)) if quant else rq32.astype(np.float64)
     values = {"rotation": rq, "translation": tr if prefix is not None else tr32.astype(np.float64)}
@@ -1043,7 +1063,10 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     rq_c = _continuous(rq_n, kept["rotation"])
     rot_out: NDArray[Any] = quantize_rotations(rq_c) if quant else rq_c.astype(np.float32)
     if quant and blob.meshopt:
-        rot_out = _Blob.quaternion_filter(rq_c, bits).reshape(rq_c.shape)
+        rot_out = np.empty(rq_c.shape, np.int16)
+        for b in np.unique(bits):
+            cols = np.nonzero(bits == b)[0]
+            rot_out[:, cols] = _Blob.quaternion_filter(rq_c[:, cols], int(b)).reshape(rq_c[:, cols].shape)
     node_of = list(range(J)) if nodes is None else nodes
     _add_channels(blob, anim, time_acc, "rotation", rot_out, joints["rotation"], kept["rotation"],
                   _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, dense, node_of)
@@ -1061,7 +1084,8 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         "channel_keys": track_keys,
     }
     if quant and blob.meshopt:
-        info["rotation_bits"] = bits
+        animated = bits[joints["rotation"]]
+        info["rotation_bits"] = (int(animated.min()), int(animated.max())) if len(animated) else (16, 16)
     return anim, info
 
 
