@@ -1077,15 +1077,15 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
                       kclip.fps, st32, dense, node_of)
     track_keys = sum(int(k[:, joints[p]].sum()) if k is not None else len(joints[p]) * kclip.num_keys
                      for p, k in kept.items())
-    info = {
+    info: dict[str, Any] = {
         "rotation_channels": len(joints["rotation"]),
         "translation_channels": len(joints["translation"]),
         "scale_channels": len(joints.get("scale", [])),
         "channel_keys": track_keys,
     }
     if quant and blob.meshopt:
-        animated = bits[joints["rotation"]]
-        info["rotation_bits"] = (int(animated.min()), int(animated.max())) if len(animated) else (16, 16)
+        used = bits[joints["rotation"]]  # (fewest, most) over the animated tracks
+        info["rotation_bits"] = (int(used.min()), int(used.max())) if len(used) else (16, 16)
     return anim, info
 
 
