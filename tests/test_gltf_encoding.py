@@ -407,6 +407,86 @@ def test_thinning_costs_on_a_subset_of_pairs_are_the_grids_bits(rotation: bool) 
     assert np.array_equal(_error(ref[k, j], sub, rotation), grid_err[k, j])
 
 
+@pytest.mark.parametrize("rotation", [True, False])
+def test_first_thinning_round_on_slices_is_the_pairwise_bits(rotation: bool) -> None:
+    """While every key is kept, the round's costs come from contiguous slices: each must be the error of
+    interpolating its two neighbours across it as the pairwise path computes it, to the bit."""
+    from mocapcompress_gltf._write import _error, _first_costs, _interp_at
+
+    rng = np.random.default_rng(5)
+    K, J = 300, 6
+    frames = np.cumsum(rng.integers(1, 9, K)).astype(np.float64)
+    C = 4 if rotation else 3
+    stored = rng.normal(size=(K, J, C))
+    stored = rot.normalize(stored) if rotation else stored
+    ref = stored + rng.normal(scale=1e-3, size=stored.shape)
+    k, j = (a.ravel() for a in np.meshgrid(np.arange(1, K - 1), np.arange(J), indexing="ij"))
+    want = _error(ref[k, j], _interp_at(frames, stored, k, j, k - 1, k + 1, rotation), rotation)
+    got = _first_costs(frames, ref, stored, rotation)
+    assert np.array_equal(got[1:-1].ravel(), want)
+    assert not got[[0, -1]].any()
+
+
+def test_key_set_sharing_merges_as_the_whole_count_does() -> None:
+    """Merging updates the shared-key counts of the merged set only; the merges must be those of counting
+    every pair of sets afresh after each merge (the greedy order and ties included)."""
+    from mocapcompress_gltf._write import _TIME_ACCESSOR_JSON, _share_key_sets
+
+    rng = np.random.default_rng(11)
+    K, J = 120, 24
+    kept = {"rotation": rng.random((K, J)) < rng.uniform(0.3, 0.95, J), "translation": rng.random((K, 2)) < 0.8}
+    joints = {"rotation": list(range(J)), "translation": [0, 1]}
+    elem = {"rotation": 8, "translation": 12}
+
+    def reference(kept: dict) -> dict:
+        sets = [(p, j, kept[p][:, j].copy()) for p in kept for j in joints[p]]
+        groups = [[(p, j)] for p, j, _ in sets]
+        masks = [m for _, _, m in sets]
+        rows = [float(elem[p]) for p, _, _ in sets]
+        # identical masks start as one group, as the writer does
+        i = 0
+        while i < len(masks):
+            for g in range(i):
+                if np.array_equal(masks[g], masks[i]):
+                    groups[g] += groups.pop(i)
+                    rows[g] += rows.pop(i)
+                    masks.pop(i)
+                    break
+            else:
+                i += 1
+        while len(masks) > 1:
+            best = None
+            for a in range(len(masks)):
+                for b in range(len(masks)):
+                    if a == b:
+                        continue
+                    n_a, n_b, n_u = masks[a].sum(), masks[b].sum(), (masks[a] | masks[b]).sum()
+                    delta = (n_u * (rows[a] + rows[b] + 4) - n_a * (rows[a] + 4) - n_b * (rows[b] + 4)
+                             - _TIME_ACCESSOR_JSON)
+                    if best is None or delta < best[0]:
+                        best = (delta, a, b)
+            assert best is not None
+            if not best[0] < 0:
+                break
+            _, a, b = best
+            masks[a] = masks[a] | masks[b]
+            rows[a] += rows[b]
+            groups[a] += groups[b]
+            del masks[b], rows[b], groups[b]
+        out = {p: v.copy() for p, v in kept.items()}
+        for m, g in zip(masks, groups, strict=True):
+            for p, j in g:
+                out[p][:, j] = m
+        return out
+
+    want = reference(kept)
+    got = {p: v.copy() for p, v in kept.items()}
+    _share_key_sets(got, joints, elem)
+    for p in kept:
+        assert np.array_equal(got[p], want[p]), p
+    assert len({got[p][:, j].tobytes() for p in got for j in joints[p]}) < J  # it merged something
+
+
 @needs_meshopt
 def test_broken_meshopt_view_is_a_format_error(tmp_path: Path, sparse: KeyframedClip) -> None:
     from mocapcompress.errors import FormatError

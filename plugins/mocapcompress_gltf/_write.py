@@ -367,22 +367,25 @@ def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: N
     at_or_after = np.minimum.accumulate(np.where(kept, idx, K)[::-1], axis=0)[::-1]
     prev = np.vstack([np.full((1, J), -1), at_or_before[:-1]])  # kept key strictly before
     nxt = np.vstack([at_or_after[1:], np.full((1, J), K)])  # kept key strictly after
-    cost = np.zeros((K, J))
-    # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
-    a, b = at_or_before, at_or_after
-    lo_a, hi_b = prev[a, cols], nxt[b, cols]
-    lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
-    # Errors are computed only where a cost reads them (the first round has no dropped key, later
-    # rounds few): each value on its own, so the same bits as over the whole (K, J) grid.
-    # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
-    b_for_a = np.where(kept, nxt, b)
-    k, j = np.nonzero(lo_a_ok & (b_for_a < K))
-    e_a = _error(ref[k, j], _interp_at(frames, stored, k, j, lo_a[k, j], b_for_a[k, j], rotation), rotation)
-    np.maximum.at(cost, (a[k, j], j), e_a)
-    # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
-    k, j = np.nonzero(~kept & hi_b_ok)
-    e_b = _error(ref[k, j], _interp_at(frames, stored, k, j, a[k, j], hi_b[k, j], rotation), rotation)
-    np.maximum.at(cost, (b[k, j], j), e_b)
+    if kept.all():
+        cost = _first_costs(frames, ref, stored, rotation)
+    else:
+        cost = np.zeros((K, J))
+        # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
+        a, b = at_or_before, at_or_after
+        lo_a, hi_b = prev[a, cols], nxt[b, cols]
+        lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
+        # Errors are computed only where a cost reads them: each value on its own, so the same bits as
+        # over the whole (K, J) grid.
+        # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
+        b_for_a = np.where(kept, nxt, b)
+        k, j = np.nonzero(lo_a_ok & (b_for_a < K))
+        e_a = _error(ref[k, j], _interp_at(frames, stored, k, j, lo_a[k, j], b_for_a[k, j], rotation), rotation)
+        np.maximum.at(cost, (a[k, j], j), e_a)
+        # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
+        k, j = np.nonzero(~kept & hi_b_ok)
+        e_b = _error(ref[k, j], _interp_at(frames, stored, k, j, a[k, j], hi_b[k, j], rotation), rotation)
+        np.maximum.at(cost, (b[k, j], j), e_b)
     interior = kept & (prev >= 0) & (nxt < K)
     ok = interior & (cost <= budget[None, :]) & (budget[None, :] > 0)
     if not ok.any():
@@ -398,6 +401,29 @@ def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: N
     gone = ok & ~beaten
     kept &= ~gone
     return gone.any(axis=0)
+
+
+def _first_costs(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
+                 rotation: bool) -> NDArray[np.float64]:
+    """:func:`_thin_round`'s costs (K, J) while every key is kept: each interior key's error when its
+    two neighbours are interpolated across it, 0 at the ends.
+
+    The same per-element arithmetic as the general case (:func:`_interp_at` with ``lo = k - 1``,
+    ``hi = k + 1``), on contiguous slices instead of gathered pairs: the same bits, without the
+    index arrays (the first round is most of the thinning of a long clip).
+    """
+    K, J = ref.shape[:2]
+    cost = np.zeros((K, J))
+    if K < 3:
+        return cost
+    lo, at, hi = frames[:-2], frames[1:-1], frames[2:]
+    span = hi - lo
+    u = np.clip((at - lo) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    u = np.broadcast_to(u[:, None], (K - 2, J))
+    a, b = stored[:-2], stored[2:]
+    got = rot.slerp(a, b, u) if rotation else a + (b - a) * u[..., None]
+    cost[1:-1] = _error(ref[1:-1], got, rotation)
+    return cost
 
 
 def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, stored: NDArray[Any],
@@ -776,10 +802,11 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
     def cost(n: NDArray[Any], r: NDArray[Any]) -> NDArray[Any]:
         return n * (r + 4) + _TIME_ACCESSOR_JSON
 
+    Mf = M.astype(np.float32)
+    common = Mf @ Mf.T  # |A n B| (whole counts, exact in float32 below 2^24 keys), updated as sets merge
     while alive.sum() > 1:
-        n = M.sum(axis=1)
-        Mf = M.astype(np.float32)
-        union = n[:, None] + n[None, :] - Mf @ Mf.T  # |A u B| = |A| + |B| - |A n B|, without a (G, G, K) array
+        n = np.diagonal(common).copy()
+        union = n[:, None] + n[None, :] - common  # |A u B| = |A| + |B| - |A n B|, without a (G, G, K) array
         delta = cost(union, row[:, None] + row[None, :]) - cost(n, row)[:, None] - cost(n, row)[None, :]
         pair = alive[:, None] & alive[None, :] & ~np.eye(len(M), dtype=bool)
         delta = np.where(pair, delta, np.inf)
@@ -790,6 +817,9 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
         row[a] += row[b]
         members[a] += members[b]
         alive[b], M[b], row[b] = False, False, 0.0
+        Mf[a], Mf[b] = M[a], 0.0
+        common[a] = common[:, a] = Mf @ Mf[a]  # only the merged set's row and column change
+        common[b] = common[:, b] = 0.0
     for g in np.nonzero(alive)[0]:
         for path, j in members[int(g)]:
             kept[path][:, j] = M[g]
@@ -847,11 +877,17 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
         only = np.zeros(J, bool)
         only[joints[path]] = True
         out[path] = thin(frames, ref, stored[path], np.where(only, budgets[path], 0.0), path == "rotation")
+    thinned = {path: kept.copy() for path, kept in out.items()}
     _share_key_sets(out, joints, elem_bytes)
-    # Sharing put keys back into tracks; a track whose error rose past its budget keeps every key.
+    # Sharing put keys back into tracks; a track whose error rose past its budget keeps every key. Only the
+    # tracks sharing changed and left short of every key are measured: one sharing left as thinning made
+    # it is within its budget already (thinning measured it the same way), one with every key has nothing
+    # to go back to.
     for path, kept in out.items():
-        over = _track_error(frames, values[path], stored[path], kept, path == "rotation") > budgets[path] * (1 + 1e-9)
-        kept[:, over] = True
+        changed = np.nonzero(np.any(kept != thinned[path], axis=0) & ~kept.all(axis=0))[0]
+        err = _track_error(frames, values[path][:, changed], stored[path][:, changed], kept[:, changed],
+                           path == "rotation")
+        kept[:, changed[err > budgets[path][changed] * (1 + 1e-9)]] = True
     used = np.zeros(K, bool)
     for path, kept in out.items():
         used |= kept[:, joints[path]].any(axis=1)
