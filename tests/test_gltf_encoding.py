@@ -427,6 +427,30 @@ def test_first_thinning_round_on_slices_is_the_pairwise_bits(rotation: bool) -> 
     assert not got[[0, -1]].any()
 
 
+@pytest.mark.parametrize("rotation", [True, False])
+def test_thinning_keeps_only_the_costs_a_round_did_not_change(rotation: bool) -> None:
+    """Each round measures again only the neighbours of the keys the last one dropped: the kept keys
+    must be those of measuring every key in every round."""
+    from mocapcompress_gltf._write import _thin_round, thin
+
+    rng = np.random.default_rng(8)
+    K, J = 600, 5
+    frames = np.cumsum(rng.integers(1, 4, K)).astype(np.float64)
+    walk = np.cumsum(rng.normal(scale=0.02, size=(K, J, 4 if rotation else 3)), axis=0)
+    stored = rot.normalize(walk + [0, 0, 0, 3.0]) if rotation else walk
+    budget = np.array([1e-4, 1e-3, 3e-3, 1e-2, 3e-2])
+
+    want = np.ones((K, J), bool)
+    rounds = 0
+    while True:  # every key measured in every round
+        lost = _thin_round(frames, stored, stored, budget, want, rotation, np.zeros((K, J)), np.ones((K, J), bool))
+        rounds += 1
+        if not lost.any():
+            break
+    assert rounds > 3  # several rounds, so stale costs are reused
+    assert np.array_equal(thin(frames, stored, stored, budget, rotation), want)
+
+
 def test_key_set_sharing_merges_as_the_whole_count_does() -> None:
     """Merging updates the shared-key counts of the merged set only; the merges must be those of counting
     every pair of sets afresh after each merge (the greedy order and ties included)."""

@@ -345,21 +345,31 @@ def thin(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[
     if K <= 2 or not np.any(budget > 0):
         return kept
     # Each joint's track is thinned on its own (costs and ties look only along its column), so a round
-    # works on the columns still losing keys: a column that lost none would lose none again.
+    # works on the columns still losing keys: a column that lost none would lose none again. A key's cost
+    # depends only on its kept neighbours and the keys between them, so a round measures again only the
+    # keys next to one the last round dropped (``stale``) and keeps the others' costs.
     active = np.nonzero(budget > 0)[0]
+    cost = np.zeros((K, J))
+    stale = np.ones((K, J), bool)
     for _ in range(_MAX_ROUNDS):
         if not len(active):
             break
-        sub = kept[:, active]
-        lost = _thin_round(frames, ref[:, active], stored[:, active], budget[active], sub, rotation)
-        kept[:, active] = sub
+        sub, sub_cost, sub_stale = kept[:, active], cost[:, active], stale[:, active]
+        lost = _thin_round(frames, ref[:, active], stored[:, active], budget[active], sub, rotation,
+                           sub_cost, sub_stale)
+        kept[:, active], cost[:, active], stale[:, active] = sub, sub_cost, sub_stale
         active = active[lost]
     return kept
 
 
 def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
-                budget: NDArray[np.float64], kept: NDArray[np.bool_], rotation: bool) -> NDArray[np.bool_]:
-    """One round of :func:`thin` on tracks ``(K, n)``: drops keys from ``kept`` in place; which tracks lost one."""
+                budget: NDArray[np.float64], kept: NDArray[np.bool_], rotation: bool,
+                cost: NDArray[np.float64], stale: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """One round of :func:`thin` on tracks ``(K, n)``: drops keys from ``kept`` in place; which tracks lost one.
+
+    ``cost`` (K, n) holds each kept key's cost, measured again where ``stale`` (K, n); both are updated
+    in place for the next round (``stale``: the kept neighbours of the keys this round dropped).
+    """
     K, J = kept.shape
     idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
@@ -368,22 +378,22 @@ def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: N
     prev = np.vstack([np.full((1, J), -1), at_or_before[:-1]])  # kept key strictly before
     nxt = np.vstack([at_or_after[1:], np.full((1, J), K)])  # kept key strictly after
     if kept.all():
-        cost = _first_costs(frames, ref, stored, rotation)
+        cost[...] = _first_costs(frames, ref, stored, rotation)
     else:
-        cost = np.zeros((K, J))
         # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
         a, b = at_or_before, at_or_after
         lo_a, hi_b = prev[a, cols], nxt[b, cols]
         lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
-        # Errors are computed only where a cost reads them: each value on its own, so the same bits as
-        # over the whole (K, J) grid.
+        cost[stale] = 0.0
+        # Errors are computed only where a stale cost reads them: each value on its own, so the same bits
+        # as over the whole (K, J) grid.
         # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
         b_for_a = np.where(kept, nxt, b)
-        k, j = np.nonzero(lo_a_ok & (b_for_a < K))
+        k, j = np.nonzero(lo_a_ok & (b_for_a < K) & stale[a, cols])
         e_a = _error(ref[k, j], _interp_at(frames, stored, k, j, lo_a[k, j], b_for_a[k, j], rotation), rotation)
         np.maximum.at(cost, (a[k, j], j), e_a)
         # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
-        k, j = np.nonzero(~kept & hi_b_ok)
+        k, j = np.nonzero(~kept & hi_b_ok & stale[b, cols])
         e_b = _error(ref[k, j], _interp_at(frames, stored, k, j, a[k, j], hi_b[k, j], rotation), rotation)
         np.maximum.at(cost, (b[k, j], j), e_b)
     interior = kept & (prev >= 0) & (nxt < K)
@@ -400,6 +410,11 @@ def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: N
         beaten |= ok[q, cols] & valid & ((cq < cost) | ((cq == cost) & (pq < par)))
     gone = ok & ~beaten
     kept &= ~gone
+    # Never two neighbours go in one round, so a dropped key's neighbours stay: their spans changed.
+    g, gj = np.nonzero(gone)
+    stale[...] = False
+    stale[prev[g, gj], gj] = True
+    stale[nxt[g, gj], gj] = True
     return gone.any(axis=0)
 
 
