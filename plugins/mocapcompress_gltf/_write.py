@@ -1056,6 +1056,9 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     if need_channel and not any(joints.values()):
         # an animation needs a channel: the (constant) root rotation keeps the duration
         joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
+    node_of = list(range(J)) if nodes is None else nodes
+    if dry:
+        return _dry_animation(blob, kclip, name, joints, quantize, node_of)
 
     # Stored values: quantized rotations for LINEAR (CUBICSPLINE tangents are not unit quaternions: float).
     # Errors are measured in the clip's joint space: the stored node values mapped back through the prefix.
@@ -1104,12 +1107,8 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             drop = (kclip.keys[nxt] <= lead) & np.all(v[0] == v[nxt, cols], axis=-1) & mask[1:].any(axis=0)
             mask[0, drop] = False
             kept[path] = mask
-    if dry:
-        # The every-frame file is the LINEAR reconstruction: no tangents, quantized as asked.
-        quant, rt32, tt32, st32 = quantize, None, None, None
     frames = kclip.keys.astype(np.float64)
     time_acc: dict[bytes, int] = {}
-    dense = kclip.num_frames if dry else 0
     anim = lib.Animation(name=name)
     rq_c = _continuous(rq_n, kept["rotation"])
     rot_out: NDArray[Any] = quantize_rotations(rq_c) if quant else rq_c.astype(np.float32)
@@ -1118,26 +1117,48 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         for b in np.unique(bits):
             cols = np.nonzero(bits == b)[0]
             rot_out[:, cols] = _Blob.quaternion_filter(rq_c[:, cols], int(b)).reshape(rq_c[:, cols].shape)
-    node_of = list(range(J)) if nodes is None else nodes
     _add_channels(blob, anim, time_acc, "rotation", rot_out, joints["rotation"], kept["rotation"],
-                  _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, dense, node_of)
+                  _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, 0, node_of)
     _add_channels(blob, anim, time_acc, "translation", tr32, joints["translation"], kept["translation"], _FLOAT,
-                  frames, kclip.fps, tt32, dense, node_of)
+                  frames, kclip.fps, tt32, 0, node_of)
     if sc32 is not None:
         _add_channels(blob, anim, time_acc, "scale", sc32, joints["scale"], kept["scale"], _FLOAT, frames,
-                      kclip.fps, st32, dense, node_of)
+                      kclip.fps, st32, 0, node_of)
     track_keys = sum(int(k[:, joints[p]].sum()) if k is not None else len(joints[p]) * kclip.num_keys
                      for p, k in kept.items())
-    info: dict[str, Any] = {
+    info = _channel_info(joints, track_keys)
+    if quant and blob.meshopt:
+        used = bits[joints["rotation"]]  # (fewest, most) over the animated tracks
+        info["rotation_bits"] = (int(used.min()), int(used.max())) if len(used) else (16, 16)
+    return anim, info
+
+
+def _channel_info(joints: dict[str, list[int]], track_keys: int) -> dict[str, Any]:
+    """:func:`add_animation`'s ``info``: the channel counts and the keys over all tracks."""
+    return {
         "rotation_channels": len(joints["rotation"]),
         "translation_channels": len(joints["translation"]),
         "scale_channels": len(joints.get("scale", [])),
         "channel_keys": track_keys,
     }
-    if quant and blob.meshopt:
-        used = bits[joints["rotation"]]  # (fewest, most) over the animated tracks
-        info["rotation_bits"] = (int(used.min()), int(used.max())) if len(used) else (16, 16)
-    return anim, info
+
+
+def _dry_animation(blob: _Blob, kclip: KeyframedClip, name: str | None, joints: dict[str, list[int]],
+                   quantize: bool, nodes: list[int]) -> tuple[Any, dict[str, Any]]:
+    """:func:`add_animation` of the every-frame estimate (``dry``): the LINEAR reconstruction of the
+    same tracks, quantized as asked, every frame a key in every track; sizes only, so no values."""
+    anim = blob.lib.Animation(name=name)
+    time_acc: dict[bytes, int] = {}
+    frames = kclip.keys.astype(np.float64)
+    F = kclip.num_frames
+    # _add_channels reads only each kind's component count and size when dry
+    vec3 = (np.empty((0, 0, 3), np.float32), _FLOAT)
+    kinds = {"rotation": (np.empty((0, 0, 4), np.int16 if quantize else np.float32), _SHORT if quantize else _FLOAT),
+             "translation": vec3, "scale": vec3}
+    for path, js in joints.items():
+        like, ctype = kinds[path]
+        _add_channels(blob, anim, time_acc, path, like, js, None, ctype, frames, kclip.fps, None, F, nodes)
+    return anim, _channel_info(joints, sum(len(js) for js in joints.values()) * kclip.num_keys)
 
 
 class Rig(NamedTuple):
