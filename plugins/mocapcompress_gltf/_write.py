@@ -768,15 +768,15 @@ def _continuous(q: NDArray[np.float64], kept: NDArray[np.bool_] | None) -> NDArr
     """Quaternions (K, J, 4) with each track's kept keys in one hemisphere from key to key (signs flipped)."""
     if kept is None:
         return q
-    out = q.copy()
-    for j in range(q.shape[1]):
-        sel = np.nonzero(kept[:, j])[0]
-        if len(sel) > 1:
-            qs = q[sel, j]
-            flips = np.sum(qs[1:] * qs[:-1], axis=-1) < 0
-            sign = np.concatenate([[1.0], np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)])
-            out[sel, j] = qs * sign[:, None]
-    return out
+    K, J = kept.shape
+    idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
+    before = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
+    prev = np.vstack([np.full((1, J), -1), before[:-1]])  # each key's kept key strictly before
+    cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
+    # a kept key turns its track over when it lies in the other hemisphere from the kept key before it
+    flips = kept & (prev >= 0) & (np.sum(q * q[np.maximum(prev, 0), cols], axis=-1) < 0)
+    sign = np.where(np.cumsum(flips, axis=0) % 2 == 1, -1.0, 1.0)
+    return np.where(kept[..., None], q * sign[..., None], q)
 
 
 def _track_error(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
