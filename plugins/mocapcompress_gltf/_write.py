@@ -764,19 +764,19 @@ def check_timeline(kclip: KeyframedClip) -> None:
         raise UnsupportedFeatureError(f"the glTF reader would refuse the file here: {too_large}")
 
 
-def _continuous(q: NDArray[np.float64], kept: NDArray[np.bool_] | None) -> NDArray[np.float64]:
-    """Quaternions (K, J, 4) with each track's kept keys in one hemisphere from key to key (signs flipped)."""
+def _hemisphere_signs(q: NDArray[np.float64], kept: NDArray[np.bool_] | None) -> NDArray[np.float64]:
+    """Per key and joint, +1 or -1 (K, J): the signs that put each track's kept keys of ``q`` (K, J, 4)
+    in one hemisphere from key to key (+1 where a key is not kept)."""
+    K, J = q.shape[:2]
     if kept is None:
-        return q
-    K, J = kept.shape
+        return np.ones((K, J))
     idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
     before = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
     prev = np.vstack([np.full((1, J), -1), before[:-1]])  # each key's kept key strictly before
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
     # a kept key turns its track over when it lies in the other hemisphere from the kept key before it
     flips = kept & (prev >= 0) & (np.sum(q * q[np.maximum(prev, 0), cols], axis=-1) < 0)
-    sign = np.where(np.cumsum(flips, axis=0) % 2 == 1, -1.0, 1.0)
-    return np.where(kept[..., None], q * sign[..., None], q)
+    return np.where(kept & (np.cumsum(flips, axis=0) % 2 == 1), -1.0, 1.0)
 
 
 def _track_error(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
@@ -1064,10 +1064,11 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     # Errors are measured in the clip's joint space: the stored node values mapped back through the prefix.
     quant = quantize and not cubic
     bits = np.full(J, MESHOPT_ROTATION_BITS)
+    shorts = quantize_rotations(rq_n) if quant and not blob.meshopt else None
     if quant and blob.meshopt:
         rot_stored = _Blob.quaternion_filter_decoded(rq_n, MESHOPT_ROTATION_BITS)
     else:
-        rot_stored = dequantize(quantize_rotations(rq_n)) if quant else rq32.astype(np.float64)
+        rot_stored = dequantize(shorts) if shorts is not None else rq32.astype(np.float64)
     values = {"rotation": rq, "translation": tr if prefix is not None else tr32.astype(np.float64)}
     stored = {"rotation": from_node(prefix, "rotation", rot_stored),
               "translation": from_node(prefix, "translation", tr32.astype(np.float64))}
@@ -1110,8 +1111,11 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     frames = kclip.keys.astype(np.float64)
     time_acc: dict[bytes, int] = {}
     anim = lib.Animation(name=name)
-    rq_c = _continuous(rq_n, kept["rotation"])
-    rot_out: NDArray[Any] = quantize_rotations(rq_c) if quant else rq_c.astype(np.float32)
+    sign = _hemisphere_signs(rq_n, kept["rotation"])[..., None]
+    rq_c = rq_n * sign
+    # Rounding is symmetric (round half to even, the clip at +-1), so the shorts of -q are -(those of q).
+    rot_out: NDArray[Any] = (shorts * sign.astype(np.int16) if shorts is not None
+                             else rq_c.astype(np.float32))
     if quant and blob.meshopt:
         rot_out = np.empty(rq_c.shape, np.int16)
         for b in np.unique(bits):
