@@ -255,27 +255,64 @@ def _tan_arguments(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return a * (np.pi / 720.0)
 
 
-def _from_half_tangents(t: NDArray[np.float64], order: str) -> NDArray[np.float64]:
-    """Quaternions ``(4, ...)`` (component first) from ``t = tan(angle / 4)``, ``(3, ...)``, of ``order``."""
-    t2 = t * t
-    inv = 1.0 / (1.0 + t2)
-    s = 2.0 * t * inv
-    c = (1.0 - t2) * inv
+class _Scratch:
+    """Named scratch arrays reused from one block to the next (contents undefined between uses).
+
+    A block's temporaries are a few hundred kB each: made afresh per block, glibc hands them out from
+    the top of the heap and gives that back to the kernel as they are freed (its trim threshold
+    follows the largest freed allocation), so every block faulted its pages in again: 125,000 page
+    faults, ~0.3 s, over the 391 blocks of a 200,000-frame, 31-joint read.
+    """
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, NDArray[np.float64]] = {}
+
+    def get(self, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
+        """The array ``name`` of ``shape``, C-contiguous, reused while the shape stays the same."""
+        a = self._arrays.get(name)
+        if a is None or a.shape != shape:
+            a = self._arrays[name] = np.empty(shape)
+        return a
+
+
+def _from_half_tangents(t: NDArray[np.float64], order: str, out: NDArray[np.float64] | None = None,
+                        scratch: _Scratch | None = None) -> NDArray[np.float64]:
+    """Quaternions ``(4, ...)`` (component first) from ``t = tan(angle / 4)``, ``(3, ...)``, of ``order``.
+
+    ``out`` ``(4, ...)`` receives them when given; ``scratch`` holds the temporaries across calls.
+    Every step is the same element-wise operation, on the same operands, with or without them.
+    """
+    w = _Scratch() if scratch is None else scratch
+    shape, row = t.shape, t.shape[1:]
+    t2 = np.multiply(t, t, out=w.get("t2", shape))
+    inv = np.add(1.0, t2, out=w.get("inv", shape))
+    np.divide(1.0, inv, out=inv)  # 1 / (1 + t^2)
+    s = np.multiply(2.0, t, out=w.get("s", shape))
+    s *= inv  # (2 t) / (1 + t^2)
+    c = np.subtract(1.0, t2, out=t2)
+    c *= inv  # (1 - t^2) / (1 + t^2)
     sa, sb, sc = s
     ca, cb, cc = c
     i, j, k = ("XYZ".index(x) for x in order)
     # e_i x e_j = eps * e_k; eps = -1 for the "odd" orders flips the cross terms.
-    esc, ecc = (sc, cc) if (j - i) % 3 == 1 else (-sc, -cc)
-    sa_cb, ca_sb, ca_cb, sa_sb = sa * cb, ca * sb, ca * cb, sa * sb
-    q = np.empty((4,) + t.shape[1:])
+    if (j - i) % 3 == 1:
+        esc, ecc = sc, cc
+    else:
+        esc, ecc = np.negative(sc, out=w.get("esc", row)), np.negative(cc, out=w.get("ecc", row))
+    sa_cb = np.multiply(sa, cb, out=w.get("sa_cb", row))
+    ca_sb = np.multiply(ca, sb, out=w.get("ca_sb", row))
+    ca_cb = np.multiply(ca, cb, out=w.get("ca_cb", row))
+    sa_sb = np.multiply(sa, sb, out=w.get("sa_sb", row))
+    term = w.get("term", row)
+    q = np.empty((4,) + row) if out is None else out
     np.multiply(cc, sa_cb, out=q[i])
-    q[i] += esc * ca_sb
+    q[i] += np.multiply(esc, ca_sb, out=term)
     np.multiply(cc, ca_sb, out=q[j])
-    q[j] -= esc * sa_cb
+    q[j] -= np.multiply(esc, sa_cb, out=term)
     np.multiply(sc, ca_cb, out=q[k])
-    q[k] += ecc * sa_sb
+    q[k] += np.multiply(ecc, sa_sb, out=term)
     np.multiply(cc, ca_cb, out=q[3])
-    q[3] -= esc * sa_sb
+    q[3] -= np.multiply(esc, sa_sb, out=term)
     return q
 
 
@@ -331,6 +368,8 @@ class _Frames:
         self.overlap = 0  # tangents of a chunk worth a thread of their own (begin, when a CPU is spare); 0: never
         # Chunks whose tangents are being (or were) computed: (thread or None, tangents (3, W, n), first row).
         self.pending: list[tuple[threading.Thread | None, NDArray[np.float64], int]] = []
+        self.scratch = _Scratch()  # the quaternion step's temporaries, shared by its blocks
+        self.buffers: list[NDArray[np.float64]] = []  # the pending chunks' tangents (_tangents)
 
     def begin(self, frames: int) -> bool:
         """Allocate for ``frames`` rows; False (nothing streamed) when the block is small (below
@@ -398,7 +437,7 @@ class _Frames:
         W = len(values)
         if W == 0 or not self.groups:
             return
-        t = np.empty((3, W, sum(n for *_, n in self.groups)))
+        t = self._tangents(W)
         at = 0
         for _, _, cols, n in self.groups:
             a = np.moveaxis(values[:, cols].reshape(W, n, 3), -1, 0)  # (3, W, n)
@@ -417,6 +456,21 @@ class _Frames:
             np.tan(t, out=t)
         self.pending.append((worker, t, r0))
 
+    def _tangents(self, W: int) -> NDArray[np.float64]:
+        """A ``(3, W, n)`` array for the tangents of ``W`` rows of every group's ``n`` joints.
+
+        Taken from a buffer per pending chunk (at most two: a completed carry and a chunk's whole
+        blocks), kept from one chunk to the next: a fresh ~1 MB array per chunk would be fresh pages
+        per chunk (see :class:`_Scratch`). A pending chunk's buffer is not handed out again before
+        :meth:`_settle` has joined its thread and read it.
+        """
+        slot, size = len(self.pending), 3 * W * sum(n for *_, n in self.groups)
+        while len(self.buffers) <= slot:
+            self.buffers.append(np.empty(0))
+        if self.buffers[slot].size < size:
+            self.buffers[slot] = np.empty(size + size // 4)  # chunks differ by a few rows: some room
+        return self.buffers[slot][:size].reshape(3, W, -1)
+
     def _settle(self) -> None:
         """Form the quaternions of every chunk whose tangents are under way or done."""
         for worker, t, r0 in self.pending:
@@ -425,7 +479,9 @@ class _Frames:
             at = 0
             for order, joints, _, n in self.groups:
                 for b in range(0, t.shape[1], BLOCK):  # blocks of frames: the temporaries stay in cache
-                    q = _from_half_tangents(t[:, b : b + BLOCK, at : at + n], order)
+                    part = t[:, b : b + BLOCK, at : at + n]
+                    q = _from_half_tangents(part, order, self.scratch.get("q", (4,) + part.shape[1:]),
+                                            self.scratch)
                     self.rotations[r0 + b : r0 + b + q.shape[1], joints] = np.moveaxis(q, 0, -1)
                 at += n
         self.pending.clear()
