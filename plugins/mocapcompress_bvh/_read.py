@@ -19,6 +19,7 @@ Conventions (see ``docs/formats/bvh.md``):
 from __future__ import annotations
 
 import hashlib
+import mmap
 import os
 import re
 import threading
@@ -100,6 +101,46 @@ def _check_text(src: Source) -> None:
         raise src.error(f"binary data (byte 0x{m.group()[0]:02x}), not a BVH text file", m.start())
 
 
+#: Files at least this large are mapped (:func:`_file_data`) rather than read into a ``bytes``.
+MAP_BYTES = 32 << 20
+
+
+def _file_data(path: Path) -> bytes | mmap.mmap:
+    """The file's bytes: a read-only map of it from :data:`MAP_BYTES` on, else read.
+
+    A map hands the parse the page cache's own pages; reading copies them into as many fresh pages,
+    faulted in at ~2.5 ms a MiB on this VM: ~0.15-0.45 s of a 200,000-frame (189 MiB) read. The cost
+    of a map is that a file truncated by another process while it is parsed ends the process
+    (SIGBUS) instead of failing the read; files that cannot be mapped (pipes, some file systems)
+    are read.
+    """
+    with open(path, "rb") as fh:
+        if os.fstat(fh.fileno()).st_size >= MAP_BYTES:
+            try:
+                return mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+            except (OSError, ValueError):  # not mappable: read it as before
+                pass
+        return fh.read()
+
+
+def _release(data: bytes | mmap.mmap) -> None:
+    """Unmap ``data`` now if it is a map (it may still be viewed if the parse failed: then it goes
+    with its last reference)."""
+    if isinstance(data, mmap.mmap):
+        try:
+            data.close()
+        except BufferError:
+            pass
+
+
+class _MappedSource(Source):
+    """A :class:`Source` over a mapped file (``mmap`` has no ``count``; messages copy the text before
+    the offset)."""
+
+    def where(self, offset: int) -> tuple[int, int]:
+        return Source(self.path, self.data[:offset]).where(offset)
+
+
 def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = True, unit: str = "",
              up: str = "") -> Clip | KeyframedClip:
     """Read a BVH file.
@@ -124,27 +165,30 @@ def read_bvh(path: Path, lenient: bool = False, keys: str = "", sparse: bool = T
     Clip, or KeyframedClip when a sidecar gives the key frames.
     """
     declared = declared_scene(unit, up, "reader 'bvh'")  # a bad option fails before the file is read
-    data = Path(path).read_bytes()
-    side = Path(keys) if keys else sidecar_path(path)
-    present = False
-    if sparse:
-        try:
-            present = side.is_file()
-        except OSError:  # a name the file system cannot hold (a 250-byte BVH name + .keys.json) is no sidecar
-            present = False
-    # A sidecar names the BVH it was written with; without one the hash is not needed (0.2 s at 200k frames).
-    digest = hashlib.sha256(data).hexdigest() if present else ""
-    # A BOM is blanked rather than cut so reported columns stay byte columns of the file.
-    if data.startswith(_BOM):
-        data = b"   " + data[3:]
-    src = Source(str(path), data)
-    _check_text(src)
-    end = motion_offset(data)
-    h = parse_hierarchy(src, end)
-    labels = [f"{h.names[j]} {c}" for j in range(len(h.names)) for c in h.channels[j]]
-    frames = _Frames(h)  # the clip's arrays, filled chunk by chunk as the motion block is parsed
-    motion = parse_motion(src, end, h.num_channels, labels, lenient=lenient, sink=frames)
-    del src, data  # the text is done with: the Clip's checks below run without it in memory
+    data = _file_data(Path(path))
+    try:
+        side = Path(keys) if keys else sidecar_path(path)
+        present = False
+        if sparse:
+            try:
+                present = side.is_file()
+            except OSError:  # a name the file system cannot hold (a 250-byte BVH name + .keys.json) is no sidecar
+                present = False
+        # A sidecar names the BVH it was written with; without one the hash is not needed (0.2 s at 200k frames).
+        digest = hashlib.sha256(data).hexdigest() if present else ""
+        # A BOM is blanked rather than cut so reported columns stay byte columns of the file.
+        text = b"   " + data[3:] if data[:3] == _BOM else data
+        src = Source(str(path), text) if isinstance(text, bytes) else _MappedSource(str(path), text)  # type: ignore[arg-type]
+        _check_text(src)
+        end = motion_offset(text)  # type: ignore[arg-type]
+        h = parse_hierarchy(src, end)
+        labels = [f"{h.names[j]} {c}" for j in range(len(h.names)) for c in h.channels[j]]
+        frames = _Frames(h)  # the clip's arrays, filled chunk by chunk as the motion block is parsed
+        motion = parse_motion(src, end, h.num_channels, labels, lenient=lenient, sink=frames)
+        del src, text
+    finally:
+        _release(data)
+    del data  # the text is done with: the Clip's checks below run without it in memory
     too_large = timeline_too_large(motion.num_frames, len(h.names))
     if too_large is not None:
         raise FormatError(too_large, path)
