@@ -47,13 +47,16 @@ def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float6
 
 def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], translations: NDArray[np.float64],
               leaf_rotations: bool = False, *, scratch: _Workspace | None = None,
+              out: NDArray[np.float64] | None = None,
               ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
     """World rotations ``(F, J, 4)`` (a strided view) and positions ``(F, J, 3)`` of unscaled joints.
 
     Works component-major (:func:`forward_rows`). Without ``leaf_rotations`` only the positions are
     wanted: the rotations are None, and the world rotation of a joint without children, which no
     position depends on, is not computed. With ``scratch`` (:func:`pose_positions`' blocks) the
-    arrays, the positions returned included, are taken from it and overwritten by the next block.
+    arrays, the positions returned included, are taken from it and overwritten by the next block;
+    ``out`` ``(F, J, 3)`` receives the positions instead (the block's rows of the caller's result:
+    no copy from a scratch array).
     """
     F, J = rotations.shape[:2]
     work = _Workspace() if scratch is None else scratch
@@ -77,7 +80,7 @@ def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], transl
                                     out=(work.get("world_r", (J, 4, F)), work.get("world_p", (J, 3, F))))
     # Positions in C order, as before (reductions downstream sum in memory order); the rotations as a
     # view, made C-ordered by world_transforms only, since pose_positions drops them.
-    positions = work.get("positions", (F, J, 3))
+    positions = work.get("positions", (F, J, 3)) if out is None else out
     for j in range(J):  # joint by joint: a third faster than one strided transpose of the whole array
         positions[:, j] = world_p[j].T
     return (world_r.transpose(2, 0, 1) if leaf_rotations else None), positions
@@ -217,7 +220,7 @@ def pose_positions(
     for lo in range(0, N, step):
         hi = min(N, lo + step)
         if scales is None:
-            out[lo:hi] = _unscaled(parents, rotations[lo:hi], translations[lo:hi], scratch=scratch)[1]
+            _unscaled(parents, rotations[lo:hi], translations[lo:hi], scratch=scratch, out=out[lo:hi])
         else:
             out[lo:hi] = _scaled(parents, rotations[lo:hi], translations[lo:hi], scales[lo:hi])[1]
     return out
