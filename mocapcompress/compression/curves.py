@@ -156,8 +156,9 @@ def euler_curves(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
     return np.degrees(_wrap_free(angles))
 
 
-def _euler_radians(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
-    """The Euler angles of :func:`euler_curves` before unwrapping, radians, shape ``(n, 3, F)``.
+def _euler_radians(q: NDArray[np.float64], order: str, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """The Euler angles of :func:`euler_curves` before unwrapping, radians, shape ``(n, 3, F)`` (into ``out``
+    when given: no stacked copy).
 
     On (n, F) rows so the work runs along memory: for axes ``i, j, k`` with ``s = +1`` for a
     cyclic order, ``b = asin(s R[i,k])``, ``a = atan2(-s R[j,k], R[k,k])``,
@@ -179,10 +180,12 @@ def _euler_radians(q: NDArray[np.float64], order: str) -> NDArray[np.float64]:
         t = v[3 - r - c]
         return 2.0 * (v[r] * v[c] - sign * t * w)
 
-    b = np.arcsin(np.clip(s * m(i, k), -1.0, 1.0))
-    a = np.arctan2(-s * m(j, k), m(k, k))
-    c = np.arctan2(-s * m(i, j), m(i, i))
-    return np.stack([a, b, c], axis=1)
+    if out is None:
+        out = np.empty((x.shape[0], 3, x.shape[1]))
+    np.arcsin(np.clip(s * m(i, k), -1.0, 1.0), out=out[:, 1])
+    np.arctan2(-s * m(j, k), m(k, k), out=out[:, 0])
+    np.arctan2(-s * m(i, j), m(i, i), out=out[:, 2])
+    return out
 
 
 #: Frames per block of the Euler angles in curve_blocks: a block's rows stay in cache.
@@ -201,7 +204,7 @@ def _grouped_radians(rotations: NDArray[np.float64], js: NDArray[np.int64], orde
     joints: slice | NDArray[np.int64] = slice(js[0], js[-1] + 1) if js.size and js[-1] - js[0] == js.size - 1 else js
     for lo in range(0, F, _EULER_FRAMES):
         hi = min(F, lo + _EULER_FRAMES)
-        out[:, :, lo:hi] = _euler_radians(rotations[lo:hi, joints], order)
+        _euler_radians(rotations[lo:hi, joints], order, out=out[:, :, lo:hi])
     return out
 
 

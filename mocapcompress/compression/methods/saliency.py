@@ -105,7 +105,9 @@ def curve_saliency(values: NDArray[np.float64], sigma_frames: float) -> tuple[ND
         ``G(x, s)``, reused to find the curve's extrema.
     """
     g1, g2 = gaussian_filters1d(values, (sigma_frames, 2.0 * sigma_frames))  # one pass, the pair sums shared
-    return np.abs(g1 - g2), g1
+    # |g1 - g2| in g2's memory: a long clip's block is megabytes, each new one fresh pages to fault in.
+    saliency = np.subtract(g1, g2, out=g2)
+    return np.abs(saliency, out=saliency), g1
 
 
 def _extrema(x: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -195,15 +197,20 @@ def _block_candidates(
     S, smooth = curve_saliency(curves, sigma_frames)
     mean = S.mean(axis=1)
     # A curve with (numerically) zero saliency everywhere is a straight line: nothing stands out.
-    live = mean > 1e-12 * (1.0 + np.abs(curves).max(axis=1))
+    # max |x| as max(max x, -min x): the same number, without an |x| copy of the block.
+    live = mean > 1e-12 * (1.0 + np.maximum(curves.max(axis=1), -curves.min(axis=1)))
     if not live.all():
         S, curves, smooth, mean = S[live], curves[live], smooth[live], mean[live]
     if S.shape[0] == 0:
         return np.zeros(0, np.int64), np.zeros(0)
-    rel = S / mean[:, None]
+    # The block's (C, F) steps below reuse their operands' memory (S is this function's own array):
+    # every new array of a long clip's block is megabytes of fresh pages.
+    rel = np.divide(S, mean[:, None], out=S)
     ext = _extrema(smooth if smooth_extrema else curves)
     # Extrema first, then saliency: rel/(1+rel) < 1 keeps the two tiers apart.
-    score = ext + rel / (1.0 + rel)
+    score = np.add(1.0, rel, out=smooth)  # smooth is done with (_extrema above was its last use)
+    np.divide(rel, score, out=score)
+    np.add(ext, score, out=score)
     frames, cols = _run_representatives(rel > 1.0, score)
     return frames, rel[cols, frames]
 
