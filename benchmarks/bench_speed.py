@@ -24,8 +24,9 @@ alternating with the conversions), so this process never holds anything of BIG's
 memory's peak), which would otherwise be reported as the conversion's. The ``large`` rows run
 before the ``read`` row for the same reason, and the table prints this process's own peak at the
 time. The conversion child times its read, compression and write (``conversion._read_with``,
-``compress`` and ``_write`` wrapped) and the table gives that split; ``--large-repeats`` sets how
-many conversions (default ``--repeats``; one takes minutes).
+``compress`` and ``_write`` wrapped) and the table gives that split, with each stage's page faults
+(``ru_minflt``: on this VM a fresh page costs about as much as the work done on it);
+``--large-repeats`` sets how many conversions (default ``--repeats``; one takes minutes).
 
 The children run with their bytecode cached (``PYTHONPYCACHEPREFIX`` in a temporary folder, and
 ``PYTHONDONTWRITEBYTECODE`` unset), as an installed package runs: best-of-N then excludes the one
@@ -184,19 +185,24 @@ print(time.perf_counter() - start)
 """
 
 #: The console script's ``main`` with the conversion's read, compression and write timed; the seconds
-#: of each go to the JSON file argv[1] (wrapping three calls costs nothing measurable).
+#: of each go to the JSON file argv[1] (wrapping three calls costs nothing measurable), and the page
+#: faults each took (``ru_minflt``: a fresh 4 KiB page, or a 2 MiB one where NumPy asked for huge pages)
+#: under the stage's name with `` faults``.
 _TIMED_CLI = """
-import json, sys, time
+import json, resource, sys, time
 from mocapcompress import conversion
 from mocapcompress.cli import main
 spent = {}
 def timed(name, fn):
     def wrapper(*args, **kwargs):
         start = time.perf_counter()
+        faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
         try:
             return fn(*args, **kwargs)
         finally:
             spent[name] = spent.get(name, 0.0) + time.perf_counter() - start
+            spent[name + " faults"] = (spent.get(name + " faults", 0)
+                                       + resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults)
     return wrapper
 conversion._read_with = timed("read", conversion._read_with)
 conversion.compress = timed("compress", conversion.compress)
@@ -274,6 +280,12 @@ def main(argv: list[str] | None = None) -> None:
         print(f"\n{note}")
 
 
+def split_text(split: dict[str, float]) -> str:
+    """``read 1.00 s (12,345 faults), compress ...`` from a conversion's split (see :data:`_TIMED_CLI`)."""
+    return ", ".join(f"{k} {v:.2f} s" + (f" ({split[k + ' faults']:,.0f} faults)" if k + " faults" in split else "")
+                     for k, v in split.items() if not k.endswith(" faults"))
+
+
 def large(folder: Path, frames: int, repeats: int, notes: list[str]) -> dict[str, tuple[float, str]]:
     """The ``large`` and ``memory`` rows: ``repeats`` conversions of a generated ``frames``-frame BVH.
 
@@ -297,12 +309,12 @@ def large(folder: Path, frames: int, repeats: int, notes: list[str]) -> dict[str
         t_lt = min(t_lt, t_one)
         # each pair as it comes, so a run cut short (one conversion can take minutes) still tells something
         print(f"large run {len(runs)}: convert {runs[-1][0]:.2f} s, peak RSS {rss / 2**20:.0f} MiB, "
-              f"{runs[-1][2]}; np.loadtxt {t_one:.2f} s", file=sys.stderr, flush=True)
+              f"{split_text(runs[-1][2])}; np.loadtxt {t_one:.2f} s", file=sys.stderr, flush=True)
     t_big, _, split = min(runs, key=lambda r: r[0])
     peak = min(r for _, r, _ in runs)
     arrays = frames * joints * (4 + 3) * 8
     notes.append(f"{frames:,}-frame conversion, fastest of {repeats} ({path.stat().st_size / 2**20:.0f} MiB file, "
-                 f"{joints} joints in the clip): " + ", ".join(f"{k} {v:.2f} s" for k, v in split.items())
+                 f"{joints} joints in the clip): " + split_text(split)
                  + "; every run: " + ", ".join(f"{t:.1f} s / {r / 2**20:.0f} MiB" for t, r, _ in runs)
                  + f"; this process's peak RSS when it spawned them: {parent / 2**20:.0f} MiB")
     return {"large": (t_big / t_lt, f"{t_big:.2f} s / {t_lt:.2f} s"),
