@@ -25,18 +25,16 @@ This module is the bottom of ``host/``: it imports nothing from the registry
 
 from __future__ import annotations
 
-import difflib
 import importlib
 import os
 from dataclasses import dataclass
 from functools import lru_cache
-from importlib import metadata
 from typing import Any
 
 import pluggy
 
 from mocapcompress.errors import PluginError
-from mocapcompress.host import hookspecs
+from mocapcompress.host import discovery, hookspecs
 from mocapcompress.host.hookspecs import PROJECT
 
 __all__ = [
@@ -125,7 +123,8 @@ def get_plugin_manager() -> pluggy.PluginManager:
         pm.register(importlib.import_module(modname), name=modname)
         targets[modname] = modname
     seen: set[str] = set()
-    found = metadata.entry_points(group=PROJECT)
+    # importlib.metadata's lookup without its import (~20 ms of every command that resolves a format)
+    found = discovery.entry_points(PROJECT)
     # (name, version) per distribution: every built-in plugin is an entry point of the host's one
     # distribution, and each read of a distribution's metadata parses its METADATA file again.
     dist_ids: dict[int, tuple[str, str]] = {}
@@ -153,6 +152,7 @@ def get_plugin_manager() -> pluggy.PluginManager:
 
 def _warn_unknown_disabled(known: set[str]) -> None:
     """Warn about names in MOCAPCOMPRESS_DISABLE_PLUGINS that no entry point has (a typo disables nothing)."""
+    import difflib
     import warnings
 
     for name in sorted(disabled_plugins() - known):
@@ -185,6 +185,8 @@ def _drop_unknown_hooks(pm: pluggy.PluginManager, targets: dict[str, str]) -> No
 
 def _unknown_hooks_text(unknown: list[str]) -> str:
     """``unknown hook 'mocap_reader' (did you mean 'mocap_readers'?)``, for each misspelt hook."""
+    import difflib
+
     parts = []
     for hook in unknown:
         close = difflib.get_close_matches(hook, HOOK_NAMES, n=1)
@@ -221,6 +223,8 @@ def plugin_failures() -> list[PluginFailure]:
 
 
 def _host_version() -> str | None:
+    from importlib import metadata
+
     try:
         return metadata.version(PROJECT)
     except metadata.PackageNotFoundError:
