@@ -6,7 +6,6 @@ import errno
 import hashlib
 import os
 import re
-import secrets
 import shutil
 from collections.abc import Iterable
 from pathlib import Path
@@ -43,7 +42,8 @@ def temp_name(target: Path, kind: str = "part") -> str:
     The pid lets a later run tell a temporary of a killed writer (gone) from one being written now.
     """
     suffix = target.suffix if len(target.suffix) <= _MAX_SUFFIX else ""
-    rand = "".join(secrets.choice("0123456789abcdefghijklmnopqrstuvwxyz") for _ in range(4))
+    # 4 base-36 digits from the OS's random bytes (secrets would import random, hmac and bisect: ~1.5 ms)
+    rand = _base36(int.from_bytes(os.urandom(8), "big") % 36**4).rjust(4, "0")
     return f".~{_name_tag(target)}.{_base36(os.getpid())}.{rand}.{kind}{suffix}"
 
 

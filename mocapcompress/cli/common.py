@@ -14,7 +14,6 @@ registry and the rest are imported in the functions that use them.
 from __future__ import annotations
 
 import argparse
-import difflib
 import sys
 import warnings
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
@@ -78,6 +77,8 @@ BATCH_REPORTS = {".json": "every result and the summary"}
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
     """`` (did you mean 'x'?)`` for the closest of ``choices``, or ``""`` when none is close."""
+    import difflib  # only for a message: ~1 ms of every start-up otherwise
+
     close = difflib.get_close_matches(word, list(choices), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
 

@@ -6,7 +6,6 @@ import argparse
 import json
 import time
 import warnings
-from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
@@ -237,6 +236,8 @@ def stats_document(measured: list[tuple[str, CompressionStats, bool]], src: Path
 
 def _stats_text(measured: list[tuple[str, CompressionStats, bool]], size: int, every: int | None) -> str:
     """The ``--stats`` table: one per animation when there are several, the output's size once."""
+    from dataclasses import replace  # dataclasses imports inspect: ~10 ms of --help otherwise
+
     if len(measured) == 1:
         _, stats, _ = measured[0]
         return format_stats(replace(stats, bytes=size, every_frame_bytes=every))
