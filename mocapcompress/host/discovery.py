@@ -68,7 +68,7 @@ def _normalize(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower().replace("-", "_")
 
 
-def _read_text(path: Path) -> str | None:
+def _read_text(path: str) -> str | None:
     """``PathDistribution.read_text``: the file as UTF-8 text, None where importlib finds none."""
     try:
         with open(path, encoding="utf-8") as fh:
@@ -80,8 +80,8 @@ def _read_text(path: Path) -> str | None:
 class _Distribution:
     """A ``.dist-info`` (or ``.egg-info``) folder; :attr:`metadata` gives its ``Name`` and ``Version``."""
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+    def __init__(self, path: str) -> None:
+        self.path = path  # a str: pathlib objects for every installed distribution cost ~0.5 ms
         self._metadata: Any = None
 
     @property
@@ -93,12 +93,12 @@ class _Distribution:
         and ``None`` for a missing one stay what it gives.
         """
         if self._metadata is None:
-            text = _read_text(self.path / "METADATA") or _read_text(self.path / "PKG-INFO")
+            text = _read_text(os.path.join(self.path, "METADATA")) or _read_text(os.path.join(self.path, "PKG-INFO"))
             found = _name_and_version(text) if text else None
             if found is None:
                 from importlib import metadata
 
-                self._metadata = metadata.PathDistribution(self.path).metadata
+                self._metadata = metadata.PathDistribution(Path(self.path)).metadata
             else:
                 self._metadata = found
         return self._metadata
@@ -214,9 +214,9 @@ def _scan(group: str) -> list[_EntryPoint]:
             if normalized in seen:
                 continue
             seen.add(normalized)
-            dist = _Distribution(Path(root, child))
+            dist = _Distribution(os.path.join(root, child))
             try:
-                text = _read_text(dist.path / "entry_points.txt")
+                text = _read_text(os.path.join(dist.path, "entry_points.txt"))
             except (OSError, ValueError) as exc:  # not a file importlib skips, or not UTF-8
                 raise _Unusual(child) from exc
             if text:
