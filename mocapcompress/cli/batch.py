@@ -38,6 +38,9 @@ if TYPE_CHECKING:
 
 __all__ = ["add_parser", "run"]
 
+#: What ``mocapcompress --help`` says of this subcommand (also without building its parser).
+HELP = "convert many files (folders, globs) in parallel"
+
 _EPILOG = """\
 Outputs mirror each source's tree under --out. --resume skips files whose
 output a previous batch completed with the same settings (--frames and
@@ -59,7 +62,7 @@ def _jobs(text: str) -> int:
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``batch`` on an ``argparse`` subparsers object and return its parser."""
     p = subparsers.add_parser(
-        "batch", parents=[global_flags()], help="convert many files (folders, globs) in parallel",
+        "batch", parents=[global_flags()], help=HELP,
         description="Convert many motion files, in parallel, into a mirrored output tree.",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -20,6 +20,9 @@ from mocapcompress.errors import OptionError
 
 __all__ = ["add_parser", "run", "DEFAULT_METHODS"]
 
+#: What ``mocapcompress --help`` says of this subcommand (also without building its parser).
+HELP = "compare compressors on clips at the same key budget"
+
 #: ``mocapcompress.bench.DEFAULT_METHODS``, spelled out so ``--help`` need not import the bench
 #: (a test keeps the two equal).
 DEFAULT_METHODS = "saliency,uniform,curve-simplify,decimate"
@@ -28,7 +31,7 @@ DEFAULT_METHODS = "saliency,uniform,curve-simplify,decimate"
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``bench`` on an ``argparse`` subparsers object and return its parser."""
     p = subparsers.add_parser("bench", parents=[global_flags()],
-                              help="compare compressors on clips at the same key budget",
+                              help=HELP,
                               description="Compare compressors on clips at the same key budget: "
                                           "mean, RMS and max world joint error of each.")
     p.add_argument("clips", nargs="+", type=Path, metavar="CLIP")

@@ -39,6 +39,9 @@ if TYPE_CHECKING:
 
 __all__ = ["add_parser", "run", "format_stats", "stats_document", "STATS_SCHEMA"]
 
+#: What ``mocapcompress --help`` says of this subcommand (also without building its parser).
+HELP = "read, compress and write one file"
+
 #: ``schema`` of the ``--stats json`` object; raised when a key changes meaning or goes away.
 STATS_SCHEMA = 1
 
@@ -78,7 +81,7 @@ object on stdout instead (nothing else goes to stdout), with stable keys:
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``convert`` on an ``argparse`` subparsers object and return its parser."""
-    p = subparsers.add_parser("convert", parents=[global_flags()], help="read, compress and write one file",
+    p = subparsers.add_parser("convert", parents=[global_flags()], help=HELP,
                               description="Read IN, compress it to its key frames and write OUT.",
                               epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("input", type=Path, metavar="IN")

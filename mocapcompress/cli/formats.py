@@ -9,10 +9,13 @@ from mocapcompress.cli.common import global_flags
 
 __all__ = ["add_parser", "run"]
 
+#: What ``mocapcompress --help`` says of this subcommand (also without building its parser).
+HELP = "list readers, writers and compressors"
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``formats`` on an ``argparse`` subparsers object and return its parser."""
-    p = subparsers.add_parser("formats", parents=[global_flags()], help="list readers, writers and compressors",
+    p = subparsers.add_parser("formats", parents=[global_flags()], help=HELP,
                               description="List the readers, writers and compressors, their extensions "
                                           "and the plugin providing each.")
     p.add_argument("--options", action="store_true", help="also list each one's options")

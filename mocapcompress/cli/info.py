@@ -14,10 +14,13 @@ if TYPE_CHECKING:
 
 __all__ = ["add_parser", "run"]
 
+#: What ``mocapcompress --help`` says of this subcommand (also without building its parser).
+HELP = "describe a motion file"
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``info`` on an ``argparse`` subparsers object and return its parser."""
-    p = subparsers.add_parser("info", parents=[global_flags()], help="describe a motion file",
+    p = subparsers.add_parser("info", parents=[global_flags()], help=HELP,
                               description="Describe a motion file: frames, fps, keys, unit and the skeleton.")
     p.add_argument("input", type=Path, metavar="FILE")
     add_input_arguments(p)

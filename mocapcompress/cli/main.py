@@ -59,8 +59,14 @@ SUBCOMMANDS: dict[str, ModuleType] = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The whole command line: every subcommand with its arguments (``main`` parses with it)."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line: every subcommand with its arguments (``main`` parses with it).
+
+    With ``command``, only that subcommand gets its arguments; the others are registered by name
+    and help alone, which is all the top-level parser shows (``--help``) and checks (an unknown
+    command). ``main`` passes the command it finds in its arguments: building the seven other
+    subcommands' parsers is ~4 ms of every start-up.
+    """
     parser = Parser(
         prog=PROG,
         description="Convert motion capture between formats and compress it to its key frames.",
@@ -68,14 +74,30 @@ def build_parser() -> argparse.ArgumentParser:
     add_version_flag(parser)
     add_global_flags(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in SUBCOMMANDS.values():
-        module.add_parser(sub)
+    for name, module in SUBCOMMANDS.items():
+        if command is None or name == command:
+            module.add_parser(sub)
+        else:
+            sub.add_parser(name, help=module.HELP)
     return parser
 
 
-def _parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
-    """Parse ``argv``; a usage error prints its one line and raises ``SystemExit(2)``."""
-    args, extras = parser.parse_known_args(bind_optional_values(sys.argv[1:] if argv is None else argv))
+def _command(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` selects: its first word that is no option, if that names one (else None).
+
+    The top-level options take no values, so that word is the one the top-level parser hands to a
+    subcommand; when it is no subcommand the top-level parser reports it, seeing every name.
+    """
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in SUBCOMMANDS else None
+
+
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    """Parse ``argv`` with the parser of the subcommand it names; a usage error prints its one line and
+    raises ``SystemExit(2)``."""
+    bound = bind_optional_values(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_command(bound))
+    args, extras = parser.parse_known_args(bound)
     if extras:  # parse_known_args, so the suggestion can come from the subcommand's own options
         unknown_arguments(parser, args, extras)
     if args.quiet and args.verbose:
@@ -96,10 +118,9 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: Text
     """
     out = out or sys.stdout
     err = err or sys.stderr
-    parser = build_parser()
     try:
         with redirect_stdout(out), redirect_stderr(err):  # argparse prints to sys.stdout/stderr itself
-            args = _parse(parser, argv)
+            args = _parse(argv)
     except SystemExit as exc:  # argparse: 0 for --help/--version, 2 for usage errors
         return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
     # SIGTERM (kill, a CI timeout) raises in the main thread like Ctrl-C, so every `finally` and

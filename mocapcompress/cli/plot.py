@@ -31,6 +31,9 @@ if TYPE_CHECKING:
 
 __all__ = ["add_parser", "run"]
 
+#: What ``mocapcompress --help`` says of this subcommand (also without building its parser).
+HELP = "pictures of what the compression did (needs the 'plot' extra)"
+
 _EPILOG = """\
 The picture format follows the extension of --output/-O: .png (default), .svg
 or .pdf. Without it the picture is written to ./<FILE stem>_<kind>.png.
@@ -82,7 +85,7 @@ def _saliency_arguments(p: argparse.ArgumentParser) -> None:
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``plot`` and its ``saliency``/``error``/``poses`` subcommands; returns the ``plot`` parser."""
     plot = subparsers.add_parser(
-        "plot", parents=[global_flags()], help="pictures of what the compression did (needs the 'plot' extra)",
+        "plot", parents=[global_flags()], help=HELP,
         description="Draw the saliency of a curve, the error of several methods, or the key poses.",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )

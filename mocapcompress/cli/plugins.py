@@ -9,11 +9,14 @@ from mocapcompress.cli.common import global_flags
 
 __all__ = ["add_parser", "run"]
 
+#: What ``mocapcompress --help`` says of this subcommand (also without building its parser).
+HELP = "list loaded plugins, their versions and hooks"
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``plugins`` on an ``argparse`` subparsers object and return its parser."""
     return subparsers.add_parser("plugins", parents=[global_flags()],
-                                 help="list loaded plugins, their versions and hooks",
+                                 help=HELP,
                                  description="List the loaded plugins with their versions and hooks, "
                                              "and the plugins that failed to load.")
 

@@ -26,6 +26,9 @@ from mocapcompress.errors import OptionError
 
 __all__ = ["add_parser", "run"]
 
+#: What ``mocapcompress --help`` says of this subcommand (also without building its parser).
+HELP = "a web page playing the compressed clip over the original"
+
 _EPILOG = """\
 The page plays the compressed clip with three.js (GLTFLoader + AnimationMixer on
 the glTF writer's .glb) over the original, coloured by joint error; it needs no
@@ -44,7 +47,7 @@ def _reader_pair(text: str) -> str:
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``view`` on an ``argparse`` subparsers object and return its parser."""
     p = subparsers.add_parser(
-        "view", parents=[global_flags()], help="a web page playing the compressed clip over the original",
+        "view", parents=[global_flags()], help=HELP,
         description="Write one self-contained HTML page that plays the compression of ORIGINAL "
                     "(or COMPRESSED) with three.js over the original, with the joint error in colour.",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -1,0 +1,81 @@
+"""What the command line leaves out of its start-up, and that leaving it out changes no output.
+
+- ``main`` builds only the parser of the subcommand its arguments name (the others by name and
+  help): every ``--help``, usage error and suggestion must read as with the whole parser.
+- A BVH -> glb conversion imports neither ``importlib.metadata`` (the plugins' entry points are
+  read by ``host.discovery``) nor ``difflib``, ``secrets`` or ``random`` (only messages and the
+  old temporary names used them), and ``--help`` no ``dataclasses``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mocapcompress.cli.main import SUBCOMMANDS, build_parser, main
+
+cli = sys.modules["mocapcompress.cli.main"]  # the module: the package's ``main`` attribute is the function
+
+ROOT = Path(__file__).resolve().parents[1]
+
+ARGVS = [
+    ["--help"], ["-h"], [], ["-q"], ["--bogus"], ["conver"], ["Convert"], ["help"], ["convert"],
+    ["convert", "--help"], ["-q", "convert", "--help"], ["--help", "convert"], ["convert", "a.bvh"],
+    ["convert", "a.bvh", "b.glb", "--tolerence", "1"], ["-q", "-v", "convert", "a", "b"],
+    ["convert", "a", "b", "-q", "-v"],
+    ["-1", "convert"], ["-", "convert"], ["--", "convert", "--help"], ["--stats", "convert", "x", "y"],
+    ["-o", "convert", "info"], ["--trace", "info", "--help"], ["--traceback=1", "formats"], ["formats", "extra"],
+    ["convert", "--stats", "yaml", "a", "b"], ["plot"], ["plot", "errr"], ["plot", "saliency", "--help"],
+    *([name, "--help"] for name in SUBCOMMANDS),
+    *([name] for name in SUBCOMMANDS if name not in ("formats", "plugins")),  # a usage error each (those two run)
+]
+
+
+def _run(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    code = main(argv, out, err)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.mark.parametrize("argv", ARGVS, ids=lambda a: " ".join(a) or "(none)")
+def test_the_parser_of_one_subcommand_reads_like_the_whole_one(argv: list[str],
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("COLUMNS", "100")  # argparse wraps help to the terminal's width
+    lazy = _run(argv)
+    monkeypatch.setattr(cli, "build_parser", lambda command=None: build_parser())
+    assert lazy == _run(argv)
+
+
+def test_every_subcommand_declares_the_help_its_stub_shows() -> None:
+    whole = build_parser()
+    action = next(a for a in whole._actions if isinstance(a, argparse._SubParsersAction))
+    assert {a.dest: a.help for a in action._choices_actions} == {name: m.HELP for name, m in SUBCOMMANDS.items()}
+
+
+def _modules_after(code: str) -> set[str]:
+    script = code + "\nimport sys\nprint(' '.join(sorted(sys.modules)))\n"
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return set(done.stdout.split())
+
+
+def test_a_bvh_to_glb_conversion_leaves_out_importlib_metadata_and_message_helpers(tmp_path: Path) -> None:
+    out = tmp_path / "w.glb"
+    loaded = _modules_after(f"import io\nfrom mocapcompress.cli import main\n"
+                            f"assert main(['convert', {str(ROOT / 'fixtures' / 'walk.bvh')!r}, {str(out)!r}], "
+                            "io.StringIO(), io.StringIO()) == 0")
+    assert out.exists()
+    unwanted = {"importlib.metadata", "email", "zipfile", "csv", "tempfile", "difflib", "secrets", "random"}
+    assert not loaded & unwanted, sorted(loaded & unwanted)
+    assert "mocapcompress.host.discovery" in loaded
+
+
+def test_help_leaves_out_dataclasses_and_importlib_metadata() -> None:
+    loaded = _modules_after("import io\nfrom mocapcompress.cli import main\n"
+                            "assert main(['--help'], io.StringIO(), io.StringIO()) == 0")
+    assert not loaded & {"dataclasses", "inspect", "importlib.metadata", "difflib"}, loaded
