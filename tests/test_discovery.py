@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import importlib
+import subprocess
 import sys
 import warnings
 from importlib import metadata
+from importlib.machinery import PathFinder
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +61,12 @@ LAYOUTS: dict[str, tuple[dict[str, str | bytes], bool]] = {
 }
 
 
+def _only_the_standard_finder() -> bool:
+    """Whether distributions are found by the standard path finder alone (``importlib_metadata``, the
+    backport, once imported, adds its own finder, and discovery hands the lookup to importlib)."""
+    return not any(f is not PathFinder and getattr(f, "find_distributions", None) for f in sys.meta_path)
+
+
 def _layout(site: Path, files: dict[str, str | bytes]) -> None:
     for rel, content in files.items():
         path = site / rel
@@ -94,9 +102,9 @@ def test_discovery_matches_importlib_metadata(label: str, tmp_path: Path, monkey
     monkeypatch.syspath_prepend(str(site))
     expected = _described(lambda: metadata.entry_points(group=GROUP))
     assert _described(lambda: discovery.entry_points(GROUP)) == expected
-    if fast:  # read without importlib.metadata, else handed to it
+    if fast and _only_the_standard_finder():  # read without importlib.metadata
         assert isinstance(discovery._scan(GROUP), list)
-    else:
+    elif not fast:  # handed to it
         with pytest.raises(discovery._Unusual):
             discovery._scan(GROUP)
 
@@ -112,6 +120,8 @@ def test_a_distribution_earlier_on_the_path_shadows_a_later_one(tmp_path: Path,
 
 
 def test_the_installed_environment_is_read_without_importlib_metadata() -> None:
+    if not _only_the_standard_finder():
+        pytest.skip("another distribution finder is installed (the importlib_metadata backport was imported)")
     assert [(ep.name, ep.value) for ep in discovery._scan(GROUP)] == [
         (ep.name, ep.value) for ep in metadata.entry_points(group=GROUP)]
 
@@ -149,3 +159,15 @@ def test_loading_gives_what_importlib_gives(value: str, tmp_path: Path, monkeypa
             return f"{type(exc).__name__}: {exc}"
 
     assert loaded(discovery.entry_points(GROUP)) == loaded(metadata.entry_points(group=GROUP))
+
+
+def test_the_importlib_metadata_backport_takes_over_and_the_result_stays_the_same() -> None:
+    # importlib_metadata, once imported, puts its own finder on sys.meta_path (and takes the stdlib
+    # PathFinder's find_distributions away): discovery then leaves the lookup to importlib.metadata.
+    pytest.importorskip("importlib_metadata")
+    code = ("import importlib_metadata, sys\nfrom importlib import metadata\nfrom mocapcompress.host import discovery\n"
+            "got = [(e.name, e.value) for e in discovery.entry_points('mocapcompress')]\n"
+            "assert got == [(e.name, e.value) for e in metadata.entry_points(group='mocapcompress')], got\n"
+            "assert got and not isinstance(discovery.entry_points('mocapcompress'), list)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
