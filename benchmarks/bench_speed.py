@@ -32,7 +32,10 @@ The children run with their bytecode cached (``PYTHONPYCACHEPREFIX`` in a tempor
 ``PYTHONDONTWRITEBYTECODE`` unset), as an installed package runs: best-of-N then excludes the one
 run that compiled our modules, as numpy's own come precompiled.
 
-Prints a Markdown table with the targets of the speed issue.
+Prints a Markdown table with the targets of the speed issue, and ``python -c pass`` (the bare
+interpreter start): in a venv with an editable install (``pip install -e``) a ``.pth`` finder runs at
+every start, ~11 ms of imports the ``import numpy`` baseline pays too (see :func:`editable_finder`),
+so the ``help`` and ``convert`` ratios come out lower there than in a ``pip install .`` venv.
 
 ``--baseline TREE`` also runs the ``help``, ``convert`` and ``read`` rows (and ``compress``: a warm
 ``compress()`` of CLIP with the defaults) on another source tree, e.g. a ``git archive`` of an
@@ -148,6 +151,19 @@ def cli(*args: str) -> list[str]:
 
 
 IMPORT_NUMPY = [sys.executable, "-c", "import numpy"]
+BARE_START = [sys.executable, "-c", "pass"]
+
+
+def editable_finder() -> str | None:
+    """The editable install's import hook this interpreter runs at every start (its module's name), if any.
+
+    setuptools' editable install puts a ``.pth`` file in site-packages that imports a finder module,
+    which imports ``pathlib``, ``re``, ``enum``, ``urllib.parse`` and ``importlib.util``: ~11 ms of
+    every start, ``python -c "import numpy"`` included (which needs none of them), while a convert
+    needs them anyway. The ratios of a development venv are therefore ~0.3x lower than those of a
+    ``pip install .`` (measured 2026-12-24: ``python -c pass`` 22.1 ms editable, 10.5 ms installed).
+    """
+    return next((m for m in sys.modules if m.startswith("__editable__")), None)
 
 
 def motion_block(path: Path) -> bytes:
@@ -248,6 +264,12 @@ def main(argv: list[str] | None = None) -> None:
             ratios.update(large(folder, args.frames, args.large_repeats or n, notes))
         if "help" in rows or "convert" in rows:
             t_numpy = best(lambda: run(IMPORT_NUMPY, folder), n)
+            t_bare = best(lambda: run(BARE_START, folder), n)
+            hook = editable_finder()
+            notes.append(f"`python -c pass`: {1e3 * t_bare:.1f} ms"
+                         + (f"; this venv's editable install runs {hook} at every start, the `import numpy` "
+                            "baseline included (see `editable_finder`): expect lower ratios than installed"
+                            if hook else " (no editable-install finder: as installed)"))
         if "help" in rows:
             t_help = best(lambda: run(cli("--help"), folder), n)
             ratios["help"] = (t_help / t_numpy, f"{t_help:.3f} s / {t_numpy:.3f} s")
@@ -327,9 +349,9 @@ def compare(baseline: Path, rows: list[str], n: int) -> None:
     trees = {"baseline": baseline, "now": here}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)  # outside the checkout: the current folder would come first on sys.path
-        cmds = {"numpy": IMPORT_NUMPY, "help": cli("--help"),
+        cmds = {"pass": BARE_START, "numpy": IMPORT_NUMPY, "help": cli("--help"),
                 "convert": cli("convert", str(CLIP), str(folder / "out.glb"))}
-        wanted = ["numpy"] + [r for r in rows if r in ("help", "convert")]
+        wanted = ["pass", "numpy"] + [r for r in rows if r in ("help", "convert")]
         times = {(r, t): float("inf") for r in wanted for t in trees}
         for _ in range(n):
             for r in wanted:
@@ -344,14 +366,16 @@ def compare(baseline: Path, rows: list[str], n: int) -> None:
                     t_read, t_compress = warm(tree, CLIP, n, folder)
                     got[t] = (min(got[t][0], t_read), min(got[t][1], t_compress))
     load = os.getloadavg()
+    hook = editable_finder()
     print(f"best of {n}, runs interleaved; baseline {baseline}; load average {load[0]:.2f} {load[1]:.2f} "
-          f"{load[2]:.2f} at the end\n")
+          f"{load[2]:.2f} at the end; " + (f"editable install ({hook} runs at every start)\n" if hook else
+                                          "no editable-install finder (as installed)\n"))
     print("| row | baseline | now | now / baseline |")
     print("|-----|---------:|----:|---------------:|")
     for r in wanted:
         b, a = times[(r, "baseline")], times[(r, "now")]
-        what = "`python -c \"import numpy\"`" if r == "numpy" else TARGETS[r][0]
-        extra = "" if r == "numpy" else (f" ({b / times[('numpy', 'baseline')]:.2f}x and "
+        what = {"numpy": "`python -c \"import numpy\"`", "pass": "`python -c pass`"}.get(r) or TARGETS[r][0]
+        extra = "" if r in ("numpy", "pass") else (f" ({b / times[('numpy', 'baseline')]:.2f}x and "
                                          f"{a / times[('numpy', 'now')]:.2f}x `import numpy`)")
         print(f"| {what} | {b:.3f} s | {a:.3f} s | {a / b:.2f}{extra} |")
     for r, i, what in (("read", 0, f"warm `mc.read` of {CLIP.name}"), ("compress", 1, f"warm `compress()` of "
