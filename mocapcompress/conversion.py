@@ -21,7 +21,6 @@ from mocapcompress.host.registry import get_registry
 from mocapcompress.metrics import CompressionStats
 from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.orientation import reorient
-from mocapcompress.trim import trim
 from mocapcompress.units import settle_unit
 
 __all__ = ["read", "write", "convert", "Conversion", "Written", "to_keyframed", "is_a_compression"]
@@ -322,7 +321,11 @@ def convert(
     done: list[tuple[str, Clip | KeyframedClip, KeyframedClip, CompressionStats | None]] = []
     written: list[Written] = []
     for name, opts in takes:
-        clip = trim(_read_with(reader, src, opts), frames=frames, skip_rest_pose=skip_rest_pose, source=src)
+        clip = _read_with(reader, src, opts)
+        if frames is not None or skip_rest_pose:  # else trim() returns the clip itself: its module stays unloaded
+            from mocapcompress.trim import trim
+
+            clip = trim(clip, frames=frames, skip_rest_pose=skip_rest_pose, source=src)
         stats: CompressionStats | None = None
         if isinstance(clip, KeyframedClip) and keep_keys and is_a_compression(clip):
             kclip = clip

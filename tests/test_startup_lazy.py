@@ -4,7 +4,8 @@
   help): every ``--help``, usage error and suggestion must read as with the whole parser.
 - A BVH -> glb conversion imports neither ``importlib.metadata`` (the plugins' entry points are
   read by ``host.discovery``) nor ``difflib``, ``secrets`` or ``random`` (only messages and the
-  old temporary names used them), and ``--help`` no ``dataclasses``.
+  old temporary names used them), nor ``mocapcompress.trim`` without a trimming flag; ``--help``
+  imports no ``dataclasses``.
 """
 
 from __future__ import annotations
@@ -70,7 +71,8 @@ def test_a_bvh_to_glb_conversion_leaves_out_importlib_metadata_and_message_helpe
                             f"assert main(['convert', {str(ROOT / 'fixtures' / 'walk.bvh')!r}, {str(out)!r}], "
                             "io.StringIO(), io.StringIO()) == 0")
     assert out.exists()
-    unwanted = {"importlib.metadata", "email", "zipfile", "csv", "tempfile", "difflib", "secrets", "random"}
+    unwanted = {"importlib.metadata", "email", "zipfile", "csv", "tempfile", "difflib", "secrets", "random",
+                "mocapcompress.trim"}  # trim only for --frames / --skip-rest-pose
     assert not loaded & unwanted, sorted(loaded & unwanted)
     assert "mocapcompress.host.discovery" in loaded
 
