@@ -6,6 +6,7 @@
   read by ``host.discovery``) nor ``difflib``, ``secrets`` or ``random`` (only messages and the
   old temporary names used them), nor ``mocapcompress.trim`` without a trimming flag; ``--help``
   imports no ``dataclasses``.
+- Once ``main`` ran, the interpreter's exit leaves what is alive out of its garbage collections.
 """
 
 from __future__ import annotations
@@ -81,3 +82,17 @@ def test_help_leaves_out_dataclasses_and_importlib_metadata() -> None:
     loaded = _modules_after("import io\nfrom mocapcompress.cli import main\n"
                             "assert main(['--help'], io.StringIO(), io.StringIO()) == 0")
     assert not loaded & {"dataclasses", "inspect", "importlib.metadata", "difflib"}, loaded
+
+
+def test_the_exit_collections_are_left_out_once_main_ran(tmp_path: Path) -> None:
+    # An exit handler registered before main() runs after main's gc.freeze (LIFO): it sees the objects frozen,
+    # and files written at exit still reach the disk.
+    marker = tmp_path / "at-exit.txt"
+    code = ("import atexit, gc, io\n"
+            f"atexit.register(lambda: open({str(marker)!r}, 'w').write(str(gc.get_freeze_count() > 0)))\n"
+            "from mocapcompress.cli import main\n"
+            "assert main(['--help'], io.StringIO(), io.StringIO()) == 0\n"
+            "assert main(['--help'], io.StringIO(), io.StringIO()) == 0\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert marker.read_text() == "True"

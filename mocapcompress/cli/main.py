@@ -105,6 +105,28 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
+_exit_hooked = False
+
+
+def _leave_the_exit_collections() -> None:
+    """Have the interpreter's exit skip its garbage collections over what is alive then (once per process).
+
+    Finalisation runs full collections over every object still tracked: with numpy, the plugins
+    and a clip's arrays that is ~20 ms of a convert's exit (~11 ms of ``import numpy``'s), for
+    objects the process drops anyway. ``gc.freeze`` as an exit handler moves them out of those
+    passes. It runs after every exit handler registered later (a library's cleanup); files are
+    closed by then (the writers close theirs, the interpreter flushes stdout and stderr itself),
+    and Python never promised ``__del__`` to objects alive at exit.
+    """
+    global _exit_hooked
+    if not _exit_hooked:
+        import atexit
+        import gc
+
+        atexit.register(gc.freeze)
+        _exit_hooked = True
+
+
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: TextIO | None = None) -> int:
     """Run the CLI; returns the exit code instead of exiting.
 
@@ -118,6 +140,7 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: Text
     """
     out = out or sys.stdout
     err = err or sys.stderr
+    _leave_the_exit_collections()
     try:
         with redirect_stdout(out), redirect_stderr(err):  # argparse prints to sys.stdout/stderr itself
             args = _parse(argv)
