@@ -4,7 +4,8 @@
                                      [--large-repeats N]
 
 Every row is a side-by-side ratio measured in the same run (best of REPEATS
-wall-clock runs of each side), so the machine's speed and load cancel out as
+wall-clock runs of each side; the ``help`` and ``convert`` runs alternate with
+``import numpy`` round by round), so the machine's speed and load cancel out as
 far as they can:
 
 - ``help``: ``mocapcompress --help`` against ``python -c "import numpy"`` (both fresh processes);
@@ -177,6 +178,24 @@ def loadtxt(block: bytes) -> np.ndarray:
     return np.loadtxt(io.BytesIO(block), comments=None, ndmin=2)
 
 
+def starts(rows: list[str], folder: Path, repeats: int) -> dict[str, float]:
+    """Best seconds of ``python -c pass``, ``import numpy`` and the ``help``/``convert`` rows asked for.
+
+    One round runs each once, in turn, so a slow spell of the shared host slows all of them
+    rather than only the side measured during it (the ratios divide one by another).
+    """
+    cmds = {"pass": BARE_START, "numpy": IMPORT_NUMPY, "help": cli("--help"),
+            "convert": cli("convert", str(CLIP), str(folder / "out.glb"))}
+    wanted = [r for r in cmds if r in ("pass", "numpy") or r in rows]
+    times = {r: float("inf") for r in wanted}
+    for _ in range(repeats):
+        for r in wanted:
+            start = time.perf_counter()
+            run(cmds[r], folder)
+            times[r] = min(times[r], time.perf_counter() - start)
+    return times
+
+
 #: Write a dense FRAMES-frame BVH on the 31-joint skeleton (in a child: the parent stays small); prints J.
 _GENERATE = """
 import sys
@@ -263,20 +282,16 @@ def main(argv: list[str] | None = None) -> None:
         if "large" in rows:  # first, while this process is small (see the module docstring)
             ratios.update(large(folder, args.frames, args.large_repeats or n, notes))
         if "help" in rows or "convert" in rows:
-            t_numpy = best(lambda: run(IMPORT_NUMPY, folder), n)
-            t_bare = best(lambda: run(BARE_START, folder), n)
+            t = starts(rows, folder, n)
+            t_numpy = t["numpy"]
             hook = editable_finder()
-            notes.append(f"`python -c pass`: {1e3 * t_bare:.1f} ms"
+            notes.append(f"`python -c pass`: {1e3 * t['pass']:.1f} ms"
                          + (f"; this venv's editable install runs {hook} at every start, the `import numpy` "
                             "baseline included (see `editable_finder`): expect lower ratios than installed"
                             if hook else " (no editable-install finder: as installed)"))
-        if "help" in rows:
-            t_help = best(lambda: run(cli("--help"), folder), n)
-            ratios["help"] = (t_help / t_numpy, f"{t_help:.3f} s / {t_numpy:.3f} s")
-        if "convert" in rows:
-            out = folder / "out.glb"
-            t_conv = best(lambda: run(cli("convert", str(CLIP), str(out)), folder), n)
-            ratios["convert"] = (t_conv / t_numpy, f"{t_conv:.3f} s / {t_numpy:.3f} s")
+            for row in ("help", "convert"):
+                if row in t:
+                    ratios[row] = (t[row] / t_numpy, f"{t[row]:.3f} s / {t_numpy:.3f} s")
         if "read" in rows:
             import mocapcompress as mc
 
