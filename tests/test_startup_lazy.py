@@ -84,15 +84,16 @@ def test_help_leaves_out_dataclasses_and_importlib_metadata() -> None:
     assert not loaded & {"dataclasses", "inspect", "importlib.metadata", "difflib"}, loaded
 
 
-def test_the_exit_collections_are_left_out_once_main_ran(tmp_path: Path) -> None:
+@pytest.mark.parametrize("as_program", [True, False])
+def test_the_exit_collections_are_left_out_once_main_ran_as_the_program(tmp_path: Path, as_program: bool) -> None:
     # An exit handler registered before main() runs after main's gc.freeze (LIFO): it sees the objects frozen,
-    # and files written at exit still reach the disk.
+    # and files written at exit still reach the disk. A program calling main with its own arguments keeps its exit.
     marker = tmp_path / "at-exit.txt"
-    code = ("import atexit, gc, io\n"
+    call = ("sys.argv = ['mocapcompress', '--help']\nassert main(None, io.StringIO(), io.StringIO()) == 0\n"
+            if as_program else "assert main(['--help'], io.StringIO(), io.StringIO()) == 0\n")
+    code = ("import atexit, gc, io, sys\n"
             f"atexit.register(lambda: open({str(marker)!r}, 'w').write(str(gc.get_freeze_count() > 0)))\n"
-            "from mocapcompress.cli import main\n"
-            "assert main(['--help'], io.StringIO(), io.StringIO()) == 0\n"
-            "assert main(['--help'], io.StringIO(), io.StringIO()) == 0\n")
+            "from mocapcompress.cli import main\n" + call + call)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert done.returncode == 0 and done.stderr == "", done.stderr
-    assert marker.read_text() == "True"
+    assert marker.read_text() == str(as_program)

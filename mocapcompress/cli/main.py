@@ -109,7 +109,9 @@ _exit_hooked = False
 
 
 def _leave_the_exit_collections() -> None:
-    """Have the interpreter's exit skip its garbage collections over what is alive then (once per process).
+    """Have the interpreter's exit skip its garbage collections over what is alive then (once per process;
+    only when :func:`main` runs as the program, ``argv`` from the command line: a program that calls
+    it with arguments keeps its own exit as it was).
 
     Finalisation runs full collections over every object still tracked: with numpy, the plugins
     and a clip's arrays that is ~20 ms of a convert's exit (~11 ms of ``import numpy``'s), for
@@ -140,7 +142,8 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: Text
     """
     out = out or sys.stdout
     err = err or sys.stderr
-    _leave_the_exit_collections()
+    if argv is None:
+        _leave_the_exit_collections()
     try:
         with redirect_stdout(out), redirect_stderr(err):  # argparse prints to sys.stdout/stderr itself
             args = _parse(argv)
