@@ -17,7 +17,13 @@ far as they can:
   BIG's motion block, BIG a FRAMES-frame dense BVH written by ``mocapcompress.write`` from
   ``mocapcompress.testing.make_clip`` on the same 31-joint skeleton, in a temporary folder;
 - ``memory``: the peak RSS of that conversion (``wait4``'s ``ru_maxrss`` of the child) against the
-  clip's float64 rotation + translation arrays, F * J * (4 + 3) * 8 bytes.
+  clip's float64 rotation + translation arrays, F * J * (4 + 3) * 8 bytes;
+- ``blender`` (only when asked for, ~20 s a run): Blender importing ``01_01.bvh`` (2,751 frames),
+  decimating its F-curves to 4% of their keys and exporting a GLB (``benchmarks/blender_pipeline.py``,
+  under ``xvfb-run``: Decimate is a Graph Editor operator and needs a window) against
+  ``mocapcompress convert 01_01.bvh out.glb``, both whole processes; the ratio is Blender's time over
+  ours (higher is better). Needs ``blender`` and ``xvfb-run`` (Debian: ``apt-get install blender xvfb
+  python3-numpy``, Blender 3.4; the issue's 22-25 s were Blender 5.2).
 
 BIG is written by a child process, and ``np.loadtxt`` of it runs in a child too (timed inside it,
 alternating with the conversions), so this process never holds anything of BIG's size: a child's
@@ -75,7 +81,11 @@ TARGETS = {
     "read": ("warm `mc.read` of 10,000 x 31-joint BVH / `np.loadtxt` of its motion block", 1.2),
     "large": ("{frames:,}-frame BVH -> .glb (defaults) / `np.loadtxt` of the same file", 6.0),
     "memory": ("peak RSS of that conversion / the clip's float64 rotations + translations", 2.5),
+    "blender": ("Blender: import + decimate to 4% + glTF export of 01_01.bvh / `mocapcompress convert` of it", 50.0),
 }
+#: Rows whose ratio must reach the target rather than stay under it.
+AT_LEAST = {"blender"}
+BLENDER_CLIP = SHARED / "bvh" / "01_01.bvh"
 
 #: A warm read and compress() in a fresh process of the tree on PYTHONPATH: best seconds of each, printed.
 _WARM = """
@@ -269,6 +279,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--rows", default="help,convert,read,large", help="which rows (large gives memory too)")
     ap.add_argument("--baseline", type=Path, help="another source tree to measure beside this one")
     ap.add_argument("--large-repeats", type=int, help="conversions of the large file (default: --repeats)")
+    ap.add_argument("--blender-repeats", type=int, default=2, help="runs of each side of the blender row")
     args = ap.parse_args(argv)
     rows = args.rows.split(",")
     n = args.repeats
@@ -301,7 +312,9 @@ def main(argv: list[str] | None = None) -> None:
             t_read = best(lambda: mc.read(path), n)
             t_lt = best(lambda: loadtxt(block), n)
             ratios["read"] = (t_read / t_lt, f"{1e3 * t_read:.1f} ms / {1e3 * t_lt:.1f} ms")
-    order = [r for r in ("help", "convert", "read", "large", "memory") if r in ratios]
+        if "blender" in rows:
+            ratios.update(blender(folder, args.blender_repeats, notes))
+    order = [r for r in ("help", "convert", "read", "large", "memory", "blender") if r in ratios]
     ratios = {r: ratios[r] for r in order}
     load = os.getloadavg()
     large_n = f" ({args.large_repeats or n} of the large file)" if "large" in rows else ""
@@ -311,10 +324,46 @@ def main(argv: list[str] | None = None) -> None:
     print("|-----|------:|-------:|:-----:|----------|")
     for key, (ratio, detail) in ratios.items():
         what, target = TARGETS[key]
-        print(f"| {what.format(frames=args.frames)} | {ratio:.2f}x | <= {target:g}x | "
-              f"{'yes' if ratio <= target else 'no'} | {detail} |")
+        at_least = key in AT_LEAST
+        meets = ratio >= target if at_least else ratio <= target
+        print(f"| {what.format(frames=args.frames)} | {ratio:.2f}x | {'>=' if at_least else '<='} {target:g}x | "
+              f"{'yes' if meets else 'no'} | {detail} |")
     for note in notes:
         print(f"\n{note}")
+
+
+def blender(folder: Path, repeats: int, notes: list[str]) -> dict[str, tuple[float, str]]:
+    """The ``blender`` row: Blender's import + decimate + export of :data:`BLENDER_CLIP` against our
+    convert of it, whole processes, alternating, best of ``repeats`` each (see the module docstring)."""
+    exe, xvfb = shutil.which("blender"), shutil.which("xvfb-run")
+    if exe is None or xvfb is None:
+        notes.append("blender row: not run, `blender` or `xvfb-run` not found (apt-get install blender xvfb "
+                     "python3-numpy)")
+        return {}
+    script = ROOT / "benchmarks" / "blender_pipeline.py"
+    theirs = [xvfb, "-a", exe, "--factory-startup", "--python", str(script), "--",
+              str(BLENDER_CLIP), str(folder / "blender.glb"), "0.04"]
+    ours = cli("convert", str(BLENDER_CLIP), str(folder / "ours.glb"))
+    t_theirs = t_ours = float("inf")
+    steps = ""
+    for _ in range(repeats):
+        start = time.perf_counter()
+        done = subprocess.run(theirs, cwd=folder, capture_output=True, text=True, timeout=900)
+        elapsed = time.perf_counter() - start
+        result = next((line for line in done.stdout.splitlines() if line.startswith("RESULT")), None)
+        if result is None:
+            raise RuntimeError(f"blender failed ({done.returncode}): {done.stdout[-2000:]}{done.stderr[-2000:]}")
+        if elapsed < t_theirs:
+            t_theirs, steps = elapsed, result
+        start = time.perf_counter()
+        run(ours, folder)
+        t_ours = min(t_ours, time.perf_counter() - start)
+    version = subprocess.run([exe, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    f = steps.split()
+    notes.append(f"blender row: {version}; its fastest run: import {f[2]} s, decimate {f[4]} s, export {f[6]} s "
+                 f"inside the script, {int(f[8]):,} -> {int(f[9]):,} F-curve keys; the rest of its {t_theirs:.1f} s "
+                 "is Blender's start, add-ons and exit")
+    return {"blender": (t_theirs / t_ours, f"{t_theirs:.2f} s / {t_ours:.3f} s")}
 
 
 def split_text(split: dict[str, float]) -> str:
