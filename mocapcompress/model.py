@@ -99,6 +99,30 @@ def _squared_norms(r: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def _all_unit(r: NDArray[np.float64]) -> bool:
+    """Whether every quaternion of ``r (N, J, 4)`` passes :func:`check_rotations` (finite, unit norm within
+    :data:`UNIT_TOLERANCE`), decided block by block of :data:`_NORM_ROWS` frames: a long clip's
+    check then needs no ``(N, J)`` array of squared norms (57.6 MB at 200,000 frames of 36 joints, fresh
+    pages on every read). The same squares and bounds as :func:`check_rotations`, which finds the culprit."""
+    bound = UNIT_TOLERANCE * (2.0 + UNIT_TOLERANCE)
+    for lo in range(0, r.shape[0], _NORM_ROWS):
+        squared = _squared_norms(r[lo : lo + _NORM_ROWS])
+        if squared.size and not (np.isfinite(squared.sum()) and squared.max() - 1.0 <= bound
+                                 and 1.0 - squared.min() <= bound):
+            return False
+    return True
+
+
+def _turns_over(r: NDArray[np.float64]) -> bool:
+    """Whether some quaternion of ``r (N, J, 4)`` is in the other hemisphere from the one a frame before
+    (``einsum`` dot products < 0), block by block: no ``(N - 1, J)`` array of them."""
+    for lo in range(0, r.shape[0] - 1, _NORM_ROWS):
+        block = r[lo : lo + _NORM_ROWS + 1]
+        if np.any(np.einsum("fjc,fjc->fj", block[1:], block[:-1]) < 0.0):
+            return True
+    return False
+
+
 def check_rotations(r: NDArray[np.float64], names: tuple[str, ...], index: str = "frame") -> NDArray[np.float64]:
     """The one rule for the quaternions of a :class:`Clip` and a :class:`KeyframedClip`.
 
@@ -256,7 +280,8 @@ class Clip:
             raise ValueError("a clip needs at least one frame")
         t = _frozen(self.translations, np.float64, (F, J, 3), "translations")
         s = None if self.scales is None else _frozen(self.scales, np.float64, (F, J, 3), "scales")
-        check_rotations(r, self.skeleton.names, "frame")
+        if not _all_unit(r):
+            check_rotations(r, self.skeleton.names, "frame")  # raises, naming the first culprit
         # One pass each and no full-size temporaries: a sum is finite only if every term is.
         for what, arr in (("translations", t), ("scales", s)):
             if arr is not None and not np.isfinite(arr.sum()):
@@ -264,8 +289,7 @@ class Clip:
                 if bad.any():
                     f, j = np.argwhere(bad)[0][:2]
                     raise ValueError(f"{what} has a non-finite value at frame {f}, joint {self.skeleton.names[j]!r}")
-        dots = np.einsum("fjc,fjc->fj", r[1:], r[:-1])
-        if np.any(dots < 0.0):
+        if _turns_over(r):
             r = _frozen(rot.make_continuous(r, axis=0), np.float64, (F, J, 4), "rotations")
         object.__setattr__(self, "fps", fps)
         object.__setattr__(self, "rotations", r)

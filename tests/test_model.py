@@ -170,3 +170,26 @@ def test_with_metadata_shares_the_checked_arrays_and_leaves_the_original_alone()
         assert tagged.rotations is c.rotations and not tagged.rotations.flags.writeable
         tagged.metadata["x"] = 1  # its own dict: the original's metadata is not shared
         assert "x" not in c.metadata
+
+
+def test_long_clip_checks_find_the_first_culprit_in_any_block() -> None:
+    """The unit and hemisphere checks run block by block: a fault in a later block is still found and
+    named exactly as the whole-array check names it (the first one, in frame order)."""
+    from mocapcompress.model import _NORM_ROWS
+
+    F = 3 * _NORM_ROWS + 7
+    clip = make_clip(frames=F)
+    names = clip.skeleton.names
+    bad = np.array(clip.rotations)
+    bad[2 * _NORM_ROWS + 5, 1] *= 1.01  # off unit, in the third block
+    bad[_NORM_ROWS + 3, 2] = np.nan  # non-finite, earlier: named first
+    with pytest.raises(ValueError, match=rf"non-finite value at frame {_NORM_ROWS + 3}, joint {names[2]!r}"):
+        Clip(clip.skeleton, clip.fps, bad, clip.translations)
+    bad[_NORM_ROWS + 3, 2] = clip.rotations[_NORM_ROWS + 3, 2]
+    with pytest.raises(ValueError, match=rf"rotations\[{2 * _NORM_ROWS + 5}, 1\] is not a unit quaternion"):
+        Clip(clip.skeleton, clip.fps, bad, clip.translations)
+    # a sign flip just across a block's edge is a turn-over the continuity pass mends
+    flipped = np.array(clip.rotations)
+    flipped[_NORM_ROWS:] *= -1.0
+    back = Clip(clip.skeleton, clip.fps, flipped, clip.translations)
+    np.testing.assert_array_equal(back.rotations, clip.rotations)
