@@ -120,10 +120,13 @@ def test_a_distribution_earlier_on_the_path_shadows_a_later_one(tmp_path: Path,
 
 
 def test_the_installed_environment_is_read_without_importlib_metadata() -> None:
-    if not _only_the_standard_finder():
-        pytest.skip("another distribution finder is installed (the importlib_metadata backport was imported)")
-    assert [(ep.name, ep.value) for ep in discovery._scan(GROUP)] == [
-        (ep.name, ep.value) for ep in metadata.entry_points(group=GROUP)]
+    # In a fresh process: an earlier test of the suite may have imported the importlib_metadata backport,
+    # whose finder would hand the lookup over (that case has its own test below).
+    code = ("from importlib import metadata\nfrom mocapcompress.host import discovery\n"
+            f"got = [(e.name, e.value) for e in discovery._scan({GROUP!r})]\n"
+            f"assert got and got == [(e.name, e.value) for e in metadata.entry_points(group={GROUP!r})], got\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
 
 
 def test_a_zip_on_the_path_or_a_finder_of_distributions_goes_to_importlib(tmp_path: Path,
