@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, Skeleton
+from mocapcompress.scratch import Scratch
 
 __all__ = ["world_transforms", "world_positions", "pose_positions", "forward_rows", "body_height", "CHUNK"]
 
@@ -46,7 +47,7 @@ def world_transforms(clip: Clip) -> tuple[NDArray[np.float64], NDArray[np.float6
 
 
 def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], translations: NDArray[np.float64],
-              leaf_rotations: bool = False, *, scratch: _Workspace | None = None,
+              leaf_rotations: bool = False, *, scratch: Scratch | None = None,
               out: NDArray[np.float64] | None = None,
               ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
     """World rotations ``(F, J, 4)`` (a strided view) and positions ``(F, J, 3)`` of unscaled joints.
@@ -59,7 +60,7 @@ def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], transl
     no copy from a scratch array).
     """
     F, J = rotations.shape[:2]
-    work = _Workspace() if scratch is None else scratch
+    work = Scratch() if scratch is None else scratch
     local_r = work.get("local_r", (J, 4, F))
     np.copyto(local_r, np.asarray(rotations, np.float64).transpose(1, 2, 0))  # (J, 4, F)
     translations = np.asarray(translations, np.float64)
@@ -84,25 +85,6 @@ def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], transl
     for j in range(J):  # joint by joint: a third faster than one strided transpose of the whole array
         positions[:, j] = world_p[j].T
     return (world_r.transpose(2, 0, 1) if leaf_rotations else None), positions
-
-
-class _Workspace:
-    """Named scratch arrays kept across the blocks of one long computation.
-
-    A block's component rows are megabytes: allocated afresh for every block, each comes from new
-    pages the kernel zeroes on first touch (glibc maps allocations that large on their own), which cost
-    as much as the forward kinematics on a long clip's first pass. Blocks of one length share them.
-    """
-
-    def __init__(self) -> None:
-        self._arrays: dict[str, NDArray[np.float64]] = {}
-
-    def get(self, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
-        """The scratch array ``name`` of ``shape`` (contents undefined), reused when the shape matches."""
-        a = self._arrays.get(name)
-        if a is None or a.shape != shape:
-            a = self._arrays[name] = np.empty(shape)
-        return a
 
 
 
@@ -216,7 +198,7 @@ def pose_positions(
             return _unscaled(parents, rotations, translations)[1]
         return _scaled(parents, rotations, translations, scales)[1]
     out = np.empty((N, skeleton.num_joints, 3))
-    scratch = _Workspace()  # the blocks share their rows: fresh pages only for the first
+    scratch = Scratch()  # the blocks share their rows: fresh pages only for the first
     for lo in range(0, N, step):
         hi = min(N, lo + step)
         if scales is None:

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -66,6 +69,20 @@ def thread_starts(monkeypatch: pytest.MonkeyPatch) -> list[threading.Thread]:
 
     monkeypatch.setattr(threading.Thread, "start", counting_start)
     return started
+
+
+@pytest.fixture
+def modules_after() -> Callable[[str], set[str]]:
+    """A function running Python ``code`` in a fresh interpreter (in the checkout) that gives the names of
+    the modules it had imported when it ended."""
+
+    def run(code: str) -> set[str]:
+        script = code + "\nimport sys\nprint(' '.join(sorted(sys.modules)))\n"
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+        assert done.returncode == 0, done.stderr
+        return set(done.stdout.split())
+
+    return run
 
 
 @pytest.fixture

@@ -9,10 +9,10 @@ gives. Each case reads twice, once with the fast path forced (``FAST_BYTES =
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import threading
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -279,31 +279,29 @@ def test_shared_files_read_the_same_either_way(shared_data: Path, monkeypatch: p
     assert sum(rows) > 0.95 * frames  # the fast path did nearly all the work
 
 
-def _loaded(code: str) -> set[str]:
-    script = code + "\nimport sys\nprint(' '.join(m for m in sys.modules if m.partition('.')[0] == 'pyarrow'))\n"
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert done.returncode == 0, done.stderr
-    return set(done.stdout.split())
+def _arrow(modules: set[str]) -> set[str]:
+    return {m for m in modules if m.partition(".")[0] == "pyarrow"}
 
 
-def test_start_up_and_short_reads_do_not_import_pyarrow(tmp_path: Path) -> None:
-    assert _loaded("import io\nfrom mocapcompress.cli import main\nassert main(['--help'], io.StringIO(), "
-                   "io.StringIO()) == 0") == set()
+def test_start_up_and_short_reads_do_not_import_pyarrow(tmp_path: Path, modules_after: Callable[[str], set[str]]
+                                                         ) -> None:
+    assert _arrow(modules_after("import io\nfrom mocapcompress.cli import main\nassert main(['--help'], io.StringIO(), "
+                                "io.StringIO()) == 0")) == set()
     out = tmp_path / "w.glb"
     code = (f"import io\nfrom mocapcompress.cli import main\nassert main(['convert', {str(WALK)!r}, {str(out)!r}], "
             "io.StringIO(), io.StringIO()) == 0")
-    assert _loaded(code) == set()  # a short block: the import would cost more than Arrow saves
+    assert _arrow(modules_after(code)) == set()  # a short block: the import would cost more than Arrow saves
 
 
 @needs_arrow
-def test_pyarrow_is_imported_once_enough_motion_text_was_parsed() -> None:
+def test_pyarrow_is_imported_once_enough_motion_text_was_parsed(modules_after: Callable[[str], set[str]]) -> None:
     # walk.bvh's block is ~39 KB: with the threshold at 2.5 blocks the third read imports pyarrow.
     code = ("import mocapcompress as mc, sys\nfrom mocapcompress_bvh import _motion\n"
             f"data = open({str(WALK)!r}, 'rb').read()\nblock = len(data) - data.index(b'Frame Time')\n"
             "_motion.FAST_BYTES = int(2.5 * block)\nseen = []\n"
             f"for _ in range(4):\n    mc.read({str(WALK)!r}); seen.append('pyarrow.csv' in sys.modules)\n"
             "assert seen == [False, False, True, True], seen\n")
-    assert "pyarrow.csv" in _loaded(code)
+    assert "pyarrow.csv" in modules_after(code)
 
 
 @pytest.mark.parametrize("seconds, threads", [(1e-9, False), (30e-9, True)])

@@ -55,22 +55,16 @@ def test_mapped_shared_bvh_reads_the_same(name: str, monkeypatch: pytest.MonkeyP
         _same(*_both(SHARED / "bvh" / name, monkeypatch))
 
 
-@pytest.mark.parametrize("name", sorted(GOLDEN))
-def test_mapped_golden_message(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("name, sidecar",
+                         [(n, False) for n in sorted(GOLDEN)] + [(n, True) for n in sorted(GOLDEN_SIDECAR)])
+def test_mapped_golden_message(name: str, sidecar: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every golden message, the BVH's own and its sidecar's, through the map."""
     monkeypatch.setattr(_read, "MAP_BYTES", 0)
     path = BAD / name
     with pytest.raises(FormatError) as info:
         conversion.read(path)
-    assert str(info.value) == f"{path}:{GOLDEN[name]}"
-
-
-@pytest.mark.parametrize("name", sorted(GOLDEN_SIDECAR))
-def test_mapped_sidecar_message(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(_read, "MAP_BYTES", 0)
-    path = BAD / name
-    with pytest.raises(FormatError) as info:
-        conversion.read(path)
-    assert str(info.value) == f"{path.with_name(path.stem + '.keys.json')}:{GOLDEN_SIDECAR[name]}"
+    where, text = (path.with_name(path.stem + ".keys.json"), GOLDEN_SIDECAR[name]) if sidecar else (path, GOLDEN[name])
+    assert str(info.value) == f"{where}:{text}"
 
 
 def test_mapped_sparse_bvh_with_its_sidecar(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

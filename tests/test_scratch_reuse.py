@@ -8,6 +8,7 @@ import pytest
 from mocapcompress.compression import curves
 from mocapcompress.compression.filters import gaussian_filters1d
 from mocapcompress.compression.methods import saliency
+from mocapcompress.scratch import Scratch
 from mocapcompress_bvh import _read
 
 ORDERS = ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]
@@ -39,7 +40,7 @@ def _plain_half_tangents(t: np.ndarray, order: str) -> np.ndarray:
 @pytest.mark.parametrize("order", ORDERS)
 def test_half_tangents_with_scratch_are_the_plain_bits(order: str) -> None:
     rng = np.random.default_rng(7)
-    scratch = _read._Scratch()
+    scratch = Scratch()
     for shape in [(3, 64, 5), (3, 17, 5), (3, 64, 5), (3, 1, 1)]:  # reuse, a new shape, back again
         t = rng.uniform(-1.0, 1.0, shape)
         t[:, ::3] = 0.0

@@ -15,6 +15,7 @@ import argparse
 import io
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -59,18 +60,12 @@ def test_every_subcommand_declares_the_help_its_stub_shows() -> None:
     assert {a.dest: a.help for a in action._choices_actions} == {name: m.HELP for name, m in SUBCOMMANDS.items()}
 
 
-def _modules_after(code: str) -> set[str]:
-    script = code + "\nimport sys\nprint(' '.join(sorted(sys.modules)))\n"
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert done.returncode == 0, done.stderr
-    return set(done.stdout.split())
-
-
-def test_a_bvh_to_glb_conversion_leaves_out_importlib_metadata_and_message_helpers(tmp_path: Path) -> None:
+def test_a_bvh_to_glb_conversion_leaves_out_importlib_metadata_and_message_helpers(
+        tmp_path: Path, modules_after: Callable[[str], set[str]]) -> None:
     out = tmp_path / "w.glb"
-    loaded = _modules_after(f"import io\nfrom mocapcompress.cli import main\n"
-                            f"assert main(['convert', {str(ROOT / 'fixtures' / 'walk.bvh')!r}, {str(out)!r}], "
-                            "io.StringIO(), io.StringIO()) == 0")
+    loaded = modules_after(f"import io\nfrom mocapcompress.cli import main\n"
+                           f"assert main(['convert', {str(ROOT / 'fixtures' / 'walk.bvh')!r}, {str(out)!r}], "
+                           "io.StringIO(), io.StringIO()) == 0")
     assert out.exists()
     unwanted = {"importlib.metadata", "email", "zipfile", "csv", "tempfile", "difflib", "secrets", "random",
                 "mocapcompress.trim"}  # trim only for --frames / --skip-rest-pose
@@ -78,9 +73,9 @@ def test_a_bvh_to_glb_conversion_leaves_out_importlib_metadata_and_message_helpe
     assert "mocapcompress.host.discovery" in loaded
 
 
-def test_help_leaves_out_dataclasses_and_importlib_metadata() -> None:
-    loaded = _modules_after("import io\nfrom mocapcompress.cli import main\n"
-                            "assert main(['--help'], io.StringIO(), io.StringIO()) == 0")
+def test_help_leaves_out_dataclasses_and_importlib_metadata(modules_after: Callable[[str], set[str]]) -> None:
+    loaded = modules_after("import io\nfrom mocapcompress.cli import main\n"
+                           "assert main(['--help'], io.StringIO(), io.StringIO()) == 0")
     assert not loaded & {"dataclasses", "inspect", "importlib.metadata", "difflib"}, loaded
 
 

@@ -34,6 +34,7 @@ from mocapcompress import rotations as rot
 from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError
 from mocapcompress.model import Clip, KeyframedClip, Skeleton
+from mocapcompress.scratch import Scratch
 from mocapcompress.units import declared_scene, with_scene
 
 from ._hierarchy import Hierarchy, Source, parse_hierarchy
@@ -299,34 +300,14 @@ def _tan_arguments(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return a * (np.pi / 720.0)
 
 
-class _Scratch:
-    """Named scratch arrays reused from one block to the next (contents undefined between uses).
-
-    A block's temporaries are a few hundred kB each: made afresh per block, glibc hands them out from
-    the top of the heap and gives that back to the kernel as they are freed (its trim threshold
-    follows the largest freed allocation), so every block faulted its pages in again: 125,000 page
-    faults, ~0.3 s, over the 391 blocks of a 200,000-frame, 31-joint read.
-    """
-
-    def __init__(self) -> None:
-        self._arrays: dict[str, NDArray[np.float64]] = {}
-
-    def get(self, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
-        """The array ``name`` of ``shape``, C-contiguous, reused while the shape stays the same."""
-        a = self._arrays.get(name)
-        if a is None or a.shape != shape:
-            a = self._arrays[name] = np.empty(shape)
-        return a
-
-
 def _from_half_tangents(t: NDArray[np.float64], order: str, out: NDArray[np.float64] | None = None,
-                        scratch: _Scratch | None = None) -> NDArray[np.float64]:
+                        scratch: Scratch | None = None) -> NDArray[np.float64]:
     """Quaternions ``(4, ...)`` (component first) from ``t = tan(angle / 4)``, ``(3, ...)``, of ``order``.
 
     ``out`` ``(4, ...)`` receives them when given; ``scratch`` holds the temporaries across calls.
     Every step is the same element-wise operation, on the same operands, with or without them.
     """
-    w = _Scratch() if scratch is None else scratch
+    w = Scratch() if scratch is None else scratch
     shape, row = t.shape, t.shape[1:]
     t2 = np.multiply(t, t, out=w.get("t2", shape))
     inv = np.add(1.0, t2, out=w.get("inv", shape))
@@ -412,7 +393,7 @@ class _Frames:
         self.overlap = 0  # tangents of a chunk worth a thread of their own (begin, when a CPU is spare); 0: never
         # Chunks whose tangents are being (or were) computed: (thread or None, tangents (3, W, n), first row).
         self.pending: list[tuple[threading.Thread | None, NDArray[np.float64], int]] = []
-        self.scratch = _Scratch()  # the quaternion step's temporaries, shared by its blocks
+        self.scratch = Scratch()  # the quaternion step's temporaries, shared by its blocks
         self.buffers: list[NDArray[np.float64]] = []  # the pending chunks' tangents (_tangents)
 
     def begin(self, frames: int) -> bool:
@@ -505,8 +486,8 @@ class _Frames:
 
         Taken from a buffer per pending chunk (at most two: a completed carry and a chunk's whole
         blocks), kept from one chunk to the next: a fresh ~1 MB array per chunk would be fresh pages
-        per chunk (see :class:`_Scratch`). A pending chunk's buffer is not handed out again before
-        :meth:`_settle` has joined its thread and read it.
+        per chunk (see :mod:`mocapcompress.scratch`). A pending chunk's buffer is not handed out again
+        before :meth:`_settle` has joined its thread and read it.
         """
         slot, size = len(self.pending), 3 * W * sum(n for *_, n in self.groups)
         while len(self.buffers) <= slot:
