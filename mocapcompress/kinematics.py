@@ -87,7 +87,6 @@ def _unscaled(parents: NDArray[np.int64], rotations: NDArray[np.float64], transl
     return (world_r.transpose(2, 0, 1) if leaf_rotations else None), positions
 
 
-
 def forward_rows(parents: NDArray[np.int64], rotation_of: Callable[[int], NDArray[np.float64]],
                  translation_of: Callable[[int], NDArray[np.float64]], num: int, *,
                  leaf_rotations: bool = True,
