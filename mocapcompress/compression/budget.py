@@ -27,6 +27,7 @@ from mocapcompress.compression.settings import budget_count
 from mocapcompress.compression.stage import Work
 from mocapcompress.errors import OptionError
 from mocapcompress.metrics import Reference, position_errors
+from mocapcompress.threads import map_ahead
 
 __all__ = ["select_under_budget", "budget_count", "refine_to_tolerance", "fill_to_count"]
 
@@ -126,16 +127,17 @@ class _Segments:
         row_of = np.full(J, -1)
         row_of[moving] = np.arange(moving.size)
         e = np.empty(frames.size)
-        for s0 in range(0, frames.size, _ROWS_CHUNK):
+
+        def frames_from(s0: int) -> None:
+            """``e`` of the frames ``s0 .. s0 + _ROWS_CHUNK`` (blocks write apart: two may run at once)."""
             s1 = min(frames.size, s0 + _ROWS_CHUNK)
             sg, tt = seg[s0:s1], t[s0:s1]
             uu = 1.0 - tt
 
-            def rotation_of(j: int, sg: NDArray[np.int64] = sg, tt: NDArray[np.float64] = tt,
-                            uu: NDArray[np.float64] = uu) -> NDArray[np.float64]:
+            def rotation_of(j: int) -> NDArray[np.float64]:
                 return slerp.rows(j, sg, tt, uu)
 
-            def translation_of(j: int, sg: NDArray[np.int64] = sg, tt: NDArray[np.float64] = tt) -> NDArray[np.float64]:
+            def translation_of(j: int) -> NDArray[np.float64]:
                 if still[j]:
                     return fixed[j]
                 v0 = np.take(ta[row_of[j]], sg, axis=1)
@@ -157,6 +159,9 @@ class _Segments:
                     d *= d
                     sq += d
             np.sqrt(sq.max(axis=0), out=e[s0:s1])
+
+        for _ in map_ahead(frames_from, range(0, frames.size, _ROWS_CHUNK)):
+            pass
         return e
 
 

@@ -31,10 +31,11 @@ from typing import TypedDict
 import numpy as np
 from numpy.typing import NDArray
 
-from mocapcompress.compression.curves import DEFAULT_ORDER, curve_blocks
+from mocapcompress.compression.curves import DEFAULT_ORDER, MotionCurves, curve_blocks
 from mocapcompress.compression.filters import gaussian_filters1d, maximum_filter1d
 from mocapcompress.host.hookspecs import Compressor, Option, hookimpl
 from mocapcompress.model import Clip
+from mocapcompress.threads import map_ahead
 
 __all__ = [
     "SaliencyResult", "saliency_analysis", "saliency_keys", "saliency_rank", "curve_saliency", "DEFAULTS", "OPTIONS",
@@ -251,8 +252,12 @@ def saliency_analysis(
     # sorted millions of entries on a long clip (0.1 s at 200,000 frames) for the same increasing frames.
     found = np.zeros(F, bool)
     found[ends] = True
-    for block in curve_blocks(clip, euler_order, root_translation):
-        frames, strength = _block_candidates(block.values, sigma * clip.fps, smooth_extrema)
+    # Blocks are independent and their results are merged by maximum and union (the same in any
+    # order): the next blocks' filters run on the second core while this one's are merged.
+    def candidates_of(block: MotionCurves) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        return _block_candidates(block.values, sigma * clip.fps, smooth_extrema)
+
+    for frames, strength in map_ahead(candidates_of, curve_blocks(clip, euler_order, root_translation)):
         np.maximum.at(importance, frames, strength)
         found[frames] = True
     candidates = np.flatnonzero(found).astype(np.int64)
