@@ -3,16 +3,17 @@
 NumPy's element-wise loops release the GIL, so two threads over two blocks run side by side:
 saliency's Gaussian filters of a 200,000-frame clip take 0.75 s in two threads against 0.98 s in
 one. Every block's result is computed exactly as it would be alone, and the results come back in
-order, so the numbers are the same bits either way.
+order, so the numbers are the same bits either way. Plain threads, one per block (a start is
+~0.1 ms): ``concurrent.futures`` would add ~4 ms of imports (``logging``) to every conversion.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
-from typing import TypeVar
+from collections.abc import Callable, Iterable, Iterator, Sized
+from typing import Generic, TypeVar
 
 __all__ = ["map_ahead", "cores"]
 
@@ -28,22 +29,44 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-def map_ahead(fn: Callable[[T], R], items: Iterable[T], *, ahead: int = 2) -> Iterator[R]:
-    """``fn(item)`` of each of ``items``, in order, with up to ``ahead`` items computed ahead by a second
-    thread (plainly in this one on a single CPU, or with ``ahead`` 0).
+class _Running(Generic[R]):
+    """``fn(item)`` in a thread of its own; :meth:`result` waits for it (and raises what it raised)."""
+
+    def __init__(self, fn: Callable[[T], R], item: T) -> None:
+        self._value: list[R] = []
+        self._error: list[BaseException] = []
+
+        def run() -> None:
+            try:
+                self._value.append(fn(item))
+            except BaseException as exc:  # handed to the caller at its item
+                self._error.append(exc)
+
+        self._thread = threading.Thread(target=run, name="mocapcompress-block", daemon=True)
+        self._thread.start()
+
+    def result(self) -> R:
+        self._thread.join()
+        if self._error:
+            raise self._error[0]
+        return self._value[0]
+
+
+def map_ahead(fn: Callable[[T], R], items: Iterable[T], *, ahead: int = 1) -> Iterator[R]:
+    """``fn(item)`` of each of ``items``, in order, with up to ``ahead`` later items computed meanwhile
+    in threads (plainly in this thread on a single CPU, with ``ahead`` 0, or for fewer than two items).
 
     The items are drawn from ``items`` in this thread as room frees up, so at most ``ahead + 1`` are
     alive at once (a generator of large blocks stays bounded). An exception of ``fn`` is raised here,
     at its item.
     """
-    if ahead < 1 or cores() < 2:
+    if ahead < 1 or cores() < 2 or (isinstance(items, Sized) and len(items) < 2):
         yield from map(fn, items)
         return
-    with ThreadPoolExecutor(2) as pool:
-        pending: deque[Future[R]] = deque()
-        for item in items:
-            pending.append(pool.submit(fn, item))
-            if len(pending) > ahead:
-                yield pending.popleft().result()
-        while pending:
+    pending: deque[_Running[R]] = deque()
+    for item in items:
+        pending.append(_Running(fn, item))
+        if len(pending) > ahead:
             yield pending.popleft().result()
+    while pending:
+        yield pending.popleft().result()

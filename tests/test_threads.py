@@ -34,11 +34,11 @@ def test_results_come_back_in_order_with_few_items_alive(monkeypatch: pytest.Mon
         return result
 
     got, drawn_at = [], []
-    for r in threads.map_ahead(slow, items(), ahead=2):
+    for r in threads.map_ahead(slow, items(), ahead=2):  # three at once at most
         got.append(r)
         drawn_at.append(len(drawn))
     assert got == [int(np.sum(np.arange(20_000) % (i + 1))) for i in range(40)]
-    assert most[0] <= 2  # two threads
+    assert most[0] <= 3
     assert all(n <= i + 3 for i, n in enumerate(drawn_at))  # item i, and at most 2 ahead of it, drawn
 
 
