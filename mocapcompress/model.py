@@ -99,18 +99,23 @@ def _squared_norms(r: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+#: |norm - 1| <= tol  <=>  |norm^2 - 1| <= tol * (2 + tol), without a square root per element.
+_SQUARED_BOUND = UNIT_TOLERANCE * (2.0 + UNIT_TOLERANCE)
+
+
+def _squares_pass(squared: NDArray[np.float64]) -> bool:
+    """Whether squared norms (any shape) are all finite (their sum is finite only if every term is) and
+    within :data:`_SQUARED_BOUND` of 1. Rounding ``x - 1`` is monotonic in ``x``, so the extremes decide
+    for every element: three reductions, no temporaries of the array's size."""
+    return bool(squared.size == 0 or (np.isfinite(squared.sum()) and squared.max() - 1.0 <= _SQUARED_BOUND
+                                      and 1.0 - squared.min() <= _SQUARED_BOUND))
+
+
 def _all_unit(r: NDArray[np.float64]) -> bool:
-    """Whether every quaternion of ``r (N, J, 4)`` passes :func:`check_rotations` (finite, unit norm within
-    :data:`UNIT_TOLERANCE`), decided block by block of :data:`_NORM_ROWS` frames: a long clip's
-    check then needs no ``(N, J)`` array of squared norms (57.6 MB at 200,000 frames of 36 joints, fresh
-    pages on every read). The same squares and bounds as :func:`check_rotations`, which finds the culprit."""
-    bound = UNIT_TOLERANCE * (2.0 + UNIT_TOLERANCE)
-    for lo in range(0, r.shape[0], _NORM_ROWS):
-        squared = _squared_norms(r[lo : lo + _NORM_ROWS])
-        if squared.size and not (np.isfinite(squared.sum()) and squared.max() - 1.0 <= bound
-                                 and 1.0 - squared.min() <= bound):
-            return False
-    return True
+    """Whether every quaternion of ``r (N, J, 4)`` passes :func:`check_rotations`, decided block by block
+    of :data:`_NORM_ROWS` frames: a long clip's check then needs no ``(N, J)`` array of squared norms
+    (57.6 MB at 200,000 frames of 36 joints, fresh pages on every read)."""
+    return all(_squares_pass(_squared_norms(r[lo : lo + _NORM_ROWS])) for lo in range(0, r.shape[0], _NORM_ROWS))
 
 
 def _turns_over(r: NDArray[np.float64]) -> bool:
@@ -151,18 +156,14 @@ def check_rotations(r: NDArray[np.float64], names: tuple[str, ...], index: str =
         Naming the first offending frame (or key) and joint.
     """
     squared = _squared_norms(r)
-    if not np.isfinite(squared.sum()):  # a sum is finite only if every term is
-        bad = ~np.isfinite(r)
-        if bad.any():
-            i, j = np.argwhere(bad)[0][:2]
-            raise ValueError(f"rotations has a non-finite value at {index} {i}, joint {names[j]!r}")
-    # |norm - 1| <= tol  <=>  |norm^2 - 1| <= tol * (2 + tol), without a square root per element
-    bound = UNIT_TOLERANCE * (2.0 + UNIT_TOLERANCE)
-    # Rounding x - 1 is monotonic in x, so the extremes decide for every element: two reductions
-    # and no (N, J) temporaries for the usual all-good case; the element-wise test finds the culprit.
-    if squared.size and squared.max() - 1.0 <= bound and 1.0 - squared.min() <= bound:
+    if _squares_pass(squared):  # the usual case: no (N, J) temporaries
         return squared
-    off = ~(np.abs(squared - 1.0) <= bound)
+    # the element-wise tests find the culprit: a non-finite value first, then a norm off 1
+    bad = ~np.isfinite(r)
+    if bad.any():
+        i, j = np.argwhere(bad)[0][:2]
+        raise ValueError(f"rotations has a non-finite value at {index} {i}, joint {names[j]!r}")
+    off = ~(np.abs(squared - 1.0) <= _SQUARED_BOUND)
     if off.any():
         i, j = np.argwhere(off)[0]
         raise ValueError(

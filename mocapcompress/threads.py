@@ -3,8 +3,8 @@
 NumPy's element-wise loops release the GIL, so two threads over two blocks run side by side:
 saliency's Gaussian filters of a 200,000-frame clip take 0.75 s in two threads against 0.98 s in
 one. Every block's result is computed exactly as it would be alone, and the results come back in
-order, so the numbers are the same bits either way. Plain threads, one per block (a start is
-~0.1 ms): ``concurrent.futures`` would add ~4 ms of imports (``logging``) to every conversion.
+order, so the numbers are the same bits either way. Plain threads, one per block (a start and
+join is ~0.06 ms): ``concurrent.futures`` would add ~4 ms of imports (``logging``) to every conversion.
 """
 
 from __future__ import annotations
