@@ -239,6 +239,62 @@ def test_meshopt_rotation_bits_spend_each_tracks_channel_budget(tmp_path: Path, 
 
 
 @needs_meshopt
+def test_meshopt_translations_spend_their_budget_in_the_exponential_filter(tmp_path: Path,
+                                                                          dense: KeyframedClip) -> None:
+    from mocapcompress_gltf import resolve_unit_scale
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, track_budgets
+
+    loose, exact = tmp_path / "m.glb", tmp_path / "x.glb"
+    conversion.write(loose, dense, meshopt=True)
+    conversion.write(exact, dense, meshopt=True, channel_tolerance=0)
+
+    def filters(path: Path) -> dict[str, str]:
+        views = _doc(path)["bufferViews"]
+        return {v["extensions"]["EXT_meshopt_compression"].get("filter", "NONE"): "" for v in views}
+
+    # every pose key exact (channel_tolerance=0): no lossy filter on the translations
+    assert "EXPONENTIAL" in filters(loose) and "EXPONENTIAL" not in filters(exact)
+    scale = resolve_unit_scale(dense)[0]
+    moved = sorted(n for n, path in _targets(_doc(loose)) if path == "translation")
+    assert moved
+    want = dense.translations[:, moved] * scale
+    budget = track_budgets(dense, scale, CHANNEL_TOLERANCE)["translation"][moved]
+    err = np.linalg.norm(conversion.read(loose).translations[:, moved] - want, axis=-1).max(axis=0)
+    assert np.all(err <= budget * (1 + 1e-6)), (err / budget).max()
+    assert (err / budget).max() > 0.25  # rounded as coarsely as the budget allows, not kept whole
+    np.testing.assert_allclose(conversion.read(exact).translations[:, moved], want, rtol=1e-6, atol=1e-7)
+
+
+@needs_meshopt
+def test_meshopt_figure_is_the_quantized_figure_in_the_codecs_order(tmp_path: Path, sparse: KeyframedClip) -> None:
+    """meshopt files reorder the figure for the index codec (meshoptimizer's reorderMesh): every
+    triangle keeps its corners (position, joint) and winding, and the index list packs smaller."""
+    import meshopt
+
+    def figure(path: Path) -> tuple[list[tuple], np.ndarray, dict]:
+        asset, doc = load(path), _doc(path)
+        prim = doc["meshes"][0]["primitives"][0]
+        pos = asset.accessor(prim["attributes"]["POSITION"], "test")
+        joint = asset.accessor(prim["attributes"]["JOINTS_0"], "test")[:, :1]
+        indices = asset.accessor(prim["indices"], "test").astype(np.int64)
+        tris = np.concatenate([pos, joint], axis=1)[indices].reshape(-1, 3, 4)
+        # each triangle from its smallest corner on: a rotation of its corners compares equal, a flip not
+        first = [min(range(3), key=lambda i, t=t: tuple(t[i])) for t in tris]
+        rolled = [tuple(map(tuple, np.roll(t, -f, axis=0))) for t, f in zip(tris, first, strict=True)]
+        view = doc["bufferViews"][doc["accessors"][prim["indices"]]["bufferView"]]
+        return rolled, indices, view
+
+    quantized, packed = tmp_path / "q.glb", tmp_path / "m.glb"
+    conversion.write(quantized, sparse, mesh_quantization=True)
+    conversion.write(packed, sparse, meshopt=True)
+    (a, plain_order, _), (b, _, view) = figure(quantized), figure(packed)
+    assert len(a) == len(b) == len(set(a)) and set(a) == set(b)
+    assert a != b  # reordered
+    unordered = meshopt.encode_gltf_buffer(plain_order.astype(np.uint16), "TRIANGLES")
+    assert view["extensions"]["EXT_meshopt_compression"]["byteLength"] < len(unordered)
+
+
+@needs_meshopt
 def test_meshopt_float_rotations_have_no_filter(tmp_path: Path, sparse: KeyframedClip) -> None:
     out = tmp_path / "f.glb"
     conversion.write(out, sparse, meshopt=True, quantize=False, channel_tolerance=0)

@@ -157,7 +157,13 @@ def test_quantized_figure_mesh_skins_like_the_float_one(node: str, tmp_path: Pat
     for name, p in zip(list(files)[1:], played[1:]):
         got = np.asarray(p["skinned"])
         assert got.shape == ref.shape, name
-        err = np.linalg.norm(got - ref, axis=-1).max()
+        if name == "meshopt":
+            # meshopt files reorder the vertices for the codec: each one is matched to the float mesh's
+            # nearest, both ways, at every time (the same mesh, in another order)
+            d = np.linalg.norm(got[:, :, None] - ref[:, None], axis=-1)
+            err = max(d.min(axis=2).max(), d.min(axis=1).max())
+        else:
+            err = np.linalg.norm(got - ref, axis=-1).max()
         assert err <= 1e-4 * height, f"{name}: skinned vertices {err:.3g} m from the float32 mesh's"
 
 

@@ -95,6 +95,9 @@ _KINDS: dict[str, tuple[int | None, str, str]] = {
     "rotation": (None, "ATTRIBUTES", "QUATERNION"),
     "translation": (None, "ATTRIBUTES", "NONE"),
     "scale": (None, "ATTRIBUTES", "NONE"),
+    # rows the EXPONENTIAL filter encoded (:meth:`_Blob.exponential_filter`): meshopt, LINEAR, within a budget
+    "translation_exp": (None, "ATTRIBUTES", "EXPONENTIAL"),
+    "scale_exp": (None, "ATTRIBUTES", "EXPONENTIAL"),
 }
 
 
@@ -207,6 +210,26 @@ class _Blob:
         """
         rows = _meshopt().encode_filter_quat(np.asarray(values, np.float32).reshape(-1, 4), 8, bits)
         return np.ascontiguousarray(rows).view(np.int16).reshape(-1, 4)
+
+    @staticmethod
+    def exponential_filter(values: NDArray[np.float32], bits: int) -> NDArray[np.float32]:
+        """One track's vectors ``(K, 3)`` as the meshopt EXPONENTIAL filter stores them: a ``bits``-bit
+        mantissa each, one exponent per component for the whole track (the filter's SharedComponent
+        mode: on 05_06's root, 288 bytes at 12 bits against 302 with one exponent per vector), as
+        (K, 3) float32-sized rows for the attribute codec. Each row carries its exponents, so tracks of
+        one buffer view may each keep their own."""
+        rows = _meshopt().encode_filter_exp(np.ascontiguousarray(values, np.float32), bits, "SharedComponent")
+        return np.ascontiguousarray(rows).view(np.float32).reshape(values.shape)
+
+    @staticmethod
+    def exponential_filter_decoded(rows: NDArray[np.float32]) -> NDArray[np.float32]:
+        """What a player decodes from :meth:`exponential_filter` rows ``(K, 3)``: the same floats the
+        JavaScript decoder gives (a mantissa times a power of two, exact in float32)."""
+        mo = _meshopt()
+        raw = np.ascontiguousarray(rows).view(np.uint8).reshape(len(rows), 12)
+        packed = mo.encode_gltf_buffer(raw, "ATTRIBUTES")
+        back = mo.decode_gltf_buffer(packed, len(rows), 12, "ATTRIBUTES", "EXPONENTIAL")
+        return np.ascontiguousarray(back).view("<f4").reshape(rows.shape).astype(np.float32)
 
     @staticmethod
     def quaternion_filter_decoded(values: NDArray[np.float64], bits: int = 16) -> NDArray[np.float64]:
@@ -444,8 +467,9 @@ def _first_costs(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: 
 def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, stored: NDArray[Any],
                   joints: list[int], kept: NDArray[np.bool_] | None, ctype: int, frames: NDArray[np.float64],
                   fps: float, tangents: NDArray[np.float32] | None = None, dry: int = 0,
-                  nodes: list[int] | None = None) -> None:
-    """One sampler per joint in ``joints``, outputs in ``path``'s buffer view (joint-major).
+                  nodes: list[int] | None = None, kind: str | None = None) -> None:
+    """One sampler per joint in ``joints``, outputs in ``path``'s buffer view (joint-major; ``kind``'s
+    when given: filtered rows, :data:`_KINDS`).
 
     ``kept`` (K, J) says which keys each track keeps (None: all); tracks with the same key set
     share one time accessor (``times``, by the key set's bytes). With ``tangents`` ``(2, K, J, C)``
@@ -479,7 +503,7 @@ def _add_channels(blob: _Blob, anim: Any, times: dict[bytes, int], path: str, st
             bounds = np.array([t_lo, t_hi], np.float32)
             times[mask_key] = blob.accessor("time", t_rows, _FLOAT, n, "SCALAR", min=_short(bounds[:1]),
                                             max=_short(bounds[1:]))
-        out = blob.accessor(path, out_rows, ctype, count, type_, normalized=normalized)
+        out = blob.accessor(kind or path, out_rows, ctype, count, type_, normalized=normalized)
         interp = None if tangents is None else "CUBICSPLINE"  # LINEAR is the default: left out
         anim.samplers.append(lib.AnimationSampler(input=times[mask_key], output=out, interpolation=interp))
         anim.channels.append(
@@ -539,6 +563,52 @@ def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.floa
     return bits, decoded
 
 
+#: Mantissa bits the EXPONENTIAL filter may keep: its own range (gltfpack keeps 16 for translations, ``-at 16``).
+MESHOPT_MAX_VECTOR_BITS = 24
+MESHOPT_MIN_VECTOR_BITS = 4
+
+
+def meshopt_vector_bits(path: str, ref: NDArray[np.float64], node_values: NDArray[np.float32],
+                        budget: NDArray[np.float64], joints: list[int],
+                        prefix: Prefix | None) -> tuple[dict[int, NDArray[np.float32]], NDArray[np.float32]]:
+    """Per track of ``joints``, the EXPONENTIAL filter rows with the fewest mantissa bits at which it
+    stays within its ``budget`` (J,) at every key, and the values a player decodes from them.
+
+    The translation (or scale) counterpart of :func:`meshopt_rotation_bits`: under meshopt no key is
+    dropped, so the rounding may take a track's whole budget. A track no bit count holds (a budget of
+    zero) is left out of the rows and keeps its float32 values.
+
+    Parameters
+    ----------
+    path : {"translation", "scale"}
+    ref : ndarray, shape (K, J, 3)
+        The exact values, in the clip's joint space (metres for translations).
+    node_values : ndarray of float32, shape (K, J, 3)
+        The same as the nodes store them (:func:`to_node`).
+
+    Returns
+    -------
+    rows : dict of int -> ndarray of float32, shape (K, 3)
+        Per filtered joint, its encoded rows.
+    decoded : ndarray of float32, shape (K, J, 3)
+        ``node_values`` with each filtered track replaced by what a player decodes.
+    """
+    rows: dict[int, NDArray[np.float32]] = {}
+    decoded = node_values.copy()
+    for j in joints:  # a loop over tracks (a root translation, a few with BVH's six channels), not frames
+        v = node_values[:, j]
+        if not np.all(np.isfinite(v)) or not budget[j] > 0:
+            continue
+        for b in range(MESHOPT_MIN_VECTOR_BITS, MESHOPT_MAX_VECTOR_BITS + 1):
+            enc = _Blob.exponential_filter(v, b)
+            back = _Blob.exponential_filter_decoded(enc)
+            got = from_node(_pick(prefix, np.array([j])), path, back[:, None].astype(np.float64))[:, 0]
+            if _error(ref[:, j], got, False).max() <= budget[j]:
+                rows[j], decoded[:, j] = enc, back
+                break
+    return rows, decoded
+
+
 def _pick(prefix: Prefix | None, idx: NDArray[np.int64]) -> Prefix | None:
     """``prefix`` for the joints ``idx`` only."""
     return None if prefix is None else (prefix[0][idx], prefix[1][idx], prefix[2][idx])
@@ -573,25 +643,48 @@ def node_rotations(q: NDArray[np.float32]) -> NDArray[np.float32]:
     return np.round(q.astype(np.float64), NODE_ROTATION_DECIMALS).astype(np.float32)
 
 
+#: Bits of a quantized figure position (gltfpack's default, ``-vp 14``): a 0.1 mm grid on a 1.7 m
+#: figure, a drawing of the bones; 16 bits cost the meshopt files 100-125 bytes more (05_06, 01_01).
+POSITION_BITS = 14
+
+
 def quantize_positions(points: NDArray[np.float64]) -> tuple[NDArray[np.uint16], NDArray[np.float64]]:
-    """Vertex positions ``(V, 3)`` as unsigned shorts on one grid for all axes, and the (4, 4) matrix
-    taking them back to metres (``p = scale q + origin``): within ``extent / 131070`` of each point
-    (0.013 mm on a 1.7 m figure)."""
+    """Vertex positions ``(V, 3)`` as unsigned shorts of :data:`POSITION_BITS` bits on one grid for all
+    axes, and the (4, 4) matrix taking them back to metres (``p = scale q + origin``): within
+    ``extent / (2 (2**POSITION_BITS - 1))`` of each point (0.05 mm on a 1.7 m figure)."""
     lo = points.min(axis=0)
     extent = float((points.max(axis=0) - lo).max())
-    step = extent / 65535.0 if extent > 0 else 1.0
+    step = extent / float(2**POSITION_BITS - 1) if extent > 0 else 1.0
     q = np.round((points - lo) / step).astype(np.uint16)
     m = np.diag([step, step, step, 1.0])
     m[:3, 3] = lo
     return q, m
 
 
+def _meshopt_order(points: NDArray[np.float64], owners: NDArray[np.int64], tris: NDArray[np.int64],
+                   qpos: NDArray[np.uint16] | None) -> tuple[NDArray[np.float64], NDArray[np.int64],
+                                                             NDArray[np.int64], NDArray[np.uint16] | None]:
+    """The figure's triangles in the order a GPU's vertex cache likes and its vertices in the order
+    those first use them (meshoptimizer's ``reorderMesh``, as gltfpack does before compressing): the
+    index codec stores such a list in fewer bytes (the 05_06 file 104 bytes smaller). The same mesh: every
+    triangle keeps its corners and winding. ``points`` (V, 3), ``owners`` (V,), ``tris`` (T, 3), ``qpos`` (V, 3)."""
+    V = len(owners)
+    indices, remap, used = _meshopt().reorder_mesh(tris.astype(np.uint32).ravel(), True, False)
+    if used != V:  # pragma: no cover - every vertex of the figure is in a triangle
+        return points, owners, tris, qpos
+    old = np.empty(V, np.int64)
+    old[remap] = np.arange(V)  # new vertex i is old vertex old[i]
+    return points[old], owners[old], indices.reshape(-1, 3).astype(np.int64), None if qpos is None else qpos[old]
+
+
 def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, figure: Any, qpos: NDArray[np.uint16] | None) -> int:
     """The figure mesh, positions float32 or (KHR_mesh_quantization) ``qpos``, the unsigned shorts
     of :func:`quantize_positions` (V, 3); returns the mesh index."""
     lib = blob.lib
-    owners, tris = figure.joints, figure.triangles
-    V = len(figure.points)
+    points, owners, tris = figure.points, figure.joints, figure.triangles
+    V = len(points)
+    if blob.meshopt:
+        points, owners, tris, qpos = _meshopt_order(points, owners, tris, qpos)
     if qpos is not None:
         # 6 bytes padded to 8: vertex attribute elements start on 4-byte boundaries
         pos_bytes = np.zeros((V, 8), np.uint8)
@@ -600,7 +693,7 @@ def _add_mesh(blob: _Blob, gltf: Any, kclip: KeyframedClip, figure: Any, qpos: N
         hi: list[float] | list[int] = [int(v) for v in qpos.max(axis=0)]
         pos_type = _USHORT
     else:
-        verts = figure.points.astype(np.float32)
+        verts = points.astype(np.float32)
         pos_bytes = verts.astype("<f4").view(np.uint8).reshape(V, 12)
         pos_type, lo, hi = _FLOAT, _short(verts.min(axis=0)), _short(verts.max(axis=0))
     jtype, jdt = (_UBYTE, np.uint8) if kclip.num_joints <= 256 else (_USHORT, np.uint16)
@@ -1077,6 +1170,10 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         values["scale"] = sc if prefix is not None else sc32.astype(np.float64)
         stored["scale"] = from_node(prefix, "scale", sc32.astype(np.float64))
     kept: dict[str, NDArray[np.bool_] | None] = dict.fromkeys(values)
+    # meshopt: per path, the EXPONENTIAL filter's rows of each track it holds within budget, and what
+    # players decode (:func:`meshopt_vector_bits`); the other tracks stay float32
+    exp_rows: dict[str, dict[int, NDArray[np.float32]]] = {}
+    vec_out: dict[str, NDArray[np.float32] | None] = {"translation": tr32, "scale": sc32}
     if not cubic and channel_tolerance > 0 and not dry:
         held = {p: from_node(prefix, p, static[p]) for p in values}
         budgets = track_budgets(kclip, scale, channel_tolerance, rest_pos)
@@ -1090,6 +1187,12 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             # The filter's rounding is spent from the same budget a dropped key would be.
             bits, rot_stored = meshopt_rotation_bits(rq, rq_n, budgets["rotation"], joints["rotation"], prefix)
             stored["rotation"] = from_node(prefix, "rotation", rot_stored)
+            for path, node_vals in (("translation", tr32), ("scale", sc32)):
+                if node_vals is not None and joints[path]:
+                    exp_rows[path], decoded = meshopt_vector_bits(path, values[path], node_vals, budgets[path],
+                                                                  joints[path], prefix)
+                    vec_out[path] = decoded
+                    stored[path] = from_node(prefix, path, decoded.astype(np.float64))
         if not blob.meshopt:
             # Under meshopt a key dropped from a track saves little (the codec stores deltas), while each
             # key set of its own costs a time accessor: every track on the pose keys came out smaller
@@ -1097,7 +1200,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
             kept.update(channel_keys(kclip, budgets, values, stored, joints, elem))
     if lead > 0 and not cubic and not dry and kclip.num_keys > 2 and kclip.keys[1] <= lead:
-        out_values: dict[str, NDArray[Any] | None] = {"rotation": rot_stored, "translation": tr32, "scale": sc32}
+        out_values: dict[str, NDArray[Any] | None] = {"rotation": rot_stored, **vec_out}
         for path in kept:
             mask = kept[path]
             mask = np.ones((kclip.num_keys, J), bool) if mask is None else mask
@@ -1123,11 +1226,19 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             rot_out[:, cols] = _Blob.quaternion_filter(rq_c[:, cols], int(b)).reshape(rq_c[:, cols].shape)
     _add_channels(blob, anim, time_acc, "rotation", rot_out, joints["rotation"], kept["rotation"],
                   _SHORT if quant else _FLOAT, frames, kclip.fps, rt32, 0, node_of)
-    _add_channels(blob, anim, time_acc, "translation", tr32, joints["translation"], kept["translation"], _FLOAT,
-                  frames, kclip.fps, tt32, 0, node_of)
-    if sc32 is not None:
-        _add_channels(blob, anim, time_acc, "scale", sc32, joints["scale"], kept["scale"], _FLOAT, frames,
-                      kclip.fps, st32, 0, node_of)
+    for path, values32, tangents32 in (("translation", tr32, tt32), ("scale", sc32, st32)):
+        if values32 is None:
+            continue
+        filtered = exp_rows.get(path, {})
+        plain = [j for j in joints[path] if j not in filtered]
+        _add_channels(blob, anim, time_acc, path, values32, plain, kept[path], _FLOAT, frames, kclip.fps,
+                      tangents32, 0, node_of)
+        if filtered:
+            rows = values32.copy()
+            for j, r in filtered.items():
+                rows[:, j] = r
+            _add_channels(blob, anim, time_acc, path, rows, sorted(filtered), kept[path], _FLOAT, frames,
+                          kclip.fps, None, 0, node_of, kind=f"{path}_exp")
     track_keys = sum(int(k[:, joints[p]].sum()) if k is not None else len(joints[p]) * kclip.num_keys
                      for p, k in kept.items())
     info = _channel_info(joints, track_keys)
