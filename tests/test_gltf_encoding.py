@@ -242,7 +242,7 @@ def test_meshopt_rotation_bits_spend_each_tracks_channel_budget(tmp_path: Path, 
 def test_meshopt_translations_spend_their_budget_in_the_exponential_filter(tmp_path: Path,
                                                                           dense: KeyframedClip) -> None:
     from mocapcompress_gltf import resolve_unit_scale
-    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, track_budgets
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, MESHOPT_VECTOR_SHARE, track_budgets
 
     loose, exact = tmp_path / "m.glb", tmp_path / "x.glb"
     conversion.write(loose, dense, meshopt=True)
@@ -258,7 +258,7 @@ def test_meshopt_translations_spend_their_budget_in_the_exponential_filter(tmp_p
     moved = sorted(n for n, path in _targets(_doc(loose)) if path == "translation")
     assert moved
     want = dense.translations[:, moved] * scale
-    budget = track_budgets(dense, scale, CHANNEL_TOLERANCE)["translation"][moved]
+    budget = track_budgets(dense, scale, CHANNEL_TOLERANCE)["translation"][moved] * MESHOPT_VECTOR_SHARE
     err = np.linalg.norm(conversion.read(loose).translations[:, moved] - want, axis=-1).max(axis=0)
     assert np.all(err <= budget * (1 + 1e-6)), (err / budget).max()
     assert (err / budget).max() > 0.25  # rounded as coarsely as the budget allows, not kept whole

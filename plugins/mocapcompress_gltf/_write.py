@@ -566,17 +566,25 @@ def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.floa
 #: Mantissa bits the EXPONENTIAL filter may keep: its own range (gltfpack keeps 16 for translations, ``-at 16``).
 MESHOPT_MAX_VECTOR_BITS = 24
 MESHOPT_MIN_VECTOR_BITS = 4
+#: Share of a translation or scale track's budget its rounding may take. Unlike a rotation's, whose
+#: rounding moves a joint's descendants in proportion to their distance from it, a translation's moves
+#: every one of them by the whole error: with the whole budget the 30 fps clip 16_01 (0.13 cm mean
+#: error) rose 9%; with a quarter the mean stays within 1% of exact translations on 05_06, 01_01, 16_01
+#: and 16_11, and 85-90% of the bytes saved remain (16_01: 16,072 -> 15,856 bytes, whole: 15,820).
+MESHOPT_VECTOR_SHARE = 0.25
 
 
 def meshopt_vector_bits(path: str, ref: NDArray[np.float64], node_values: NDArray[np.float32],
                         budget: NDArray[np.float64], joints: list[int],
                         prefix: Prefix | None) -> tuple[dict[int, NDArray[np.float32]], NDArray[np.float32]]:
     """Per track of ``joints``, the EXPONENTIAL filter rows with the fewest mantissa bits at which it
-    stays within its ``budget`` (J,) at every key, and the values a player decodes from them.
+    stays within :data:`MESHOPT_VECTOR_SHARE` of its ``budget`` (J,) at every key, and the values a
+    player decodes from them.
 
-    The translation (or scale) counterpart of :func:`meshopt_rotation_bits`: under meshopt no key is
-    dropped, so the rounding may take a track's whole budget. A track no bit count holds (a budget of
-    zero) is left out of the rows and keeps its float32 values.
+    The translation (or scale) counterpart of :func:`meshopt_rotation_bits`, whose rounding may take a
+    track's whole budget (meshopt drops no key); a translation's error moves all the joints below it
+    by its whole length, hence the share. A track no bit count holds (a budget of zero) is left out
+    of the rows and keeps its float32 values.
 
     Parameters
     ----------
@@ -595,15 +603,16 @@ def meshopt_vector_bits(path: str, ref: NDArray[np.float64], node_values: NDArra
     """
     rows: dict[int, NDArray[np.float32]] = {}
     decoded = node_values.copy()
+    bound = budget * MESHOPT_VECTOR_SHARE
     for j in joints:  # a loop over tracks (a root translation, a few with BVH's six channels), not frames
         v = node_values[:, j]
-        if not np.all(np.isfinite(v)) or not budget[j] > 0:
+        if not np.all(np.isfinite(v)) or not bound[j] > 0:
             continue
         for b in range(MESHOPT_MIN_VECTOR_BITS, MESHOPT_MAX_VECTOR_BITS + 1):
             enc = _Blob.exponential_filter(v, b)
             back = _Blob.exponential_filter_decoded(enc)
             got = from_node(_pick(prefix, np.array([j])), path, back[:, None].astype(np.float64))[:, 0]
-            if _error(ref[:, j], got, False).max() <= budget[j]:
+            if _error(ref[:, j], got, False).max() <= bound[j]:
                 rows[j], decoded[:, j] = enc, back
                 break
     return rows, decoded
