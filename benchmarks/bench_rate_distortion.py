@@ -15,8 +15,8 @@ For every 120 fps CMU clip (``cmu_clips()``; 16_01_30fps.bvh is the one
   developer shrinking an animation gets: rotations quantised to 12 bits
   (``-ar 12``), translations and scales to 16 (``-at``/``-as``), constant
   tracks dropped (no ``-ac``: a track equal to the node's own TRS changes
-  nothing), the mesh quantised (``KHR_mesh_quantization``). ``-af 1``, ``-af 2``
-  and ``-af 60`` are added to the curve only to widen it: they add segments
+  nothing), the mesh quantised (``KHR_mesh_quantization``). ``-af 2`` and
+  ``-af 60`` are added to the curve only to widen it: they add segments
   beyond its 5 and 30 Hz ends and change no interpolated value inside.
 - **ours**: the default conversion, and (where the writer has the option)
   ``-o quantize=false``, ``-o mesh_quantization=true`` (the figure quantised as gltfpack's is,
@@ -94,9 +94,8 @@ SAMPLER = JS / "rd_sample.mjs"
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
 SECTION = "## Rate-distortion against gltfpack (`benchmarks/bench_rate_distortion.py`)"
 
-#: gltfpack's resampling rates (Hz); 1, 2 and 60 only extend the 5-30 Hz curve at its ends (1 Hz so that
-#: fewer of our meshopt files fall below the -cc curve, where only a bound of their ratio is known).
-RATES = (1, 2, 5, 10, 15, 30, 60)
+#: gltfpack's resampling rates (Hz); 2 and 60 only extend the 5-30 Hz curve at its ends.
+RATES = (2, 5, 10, 15, 30, 60)
 GLTFPACK_FLAGS = ("-kn",)
 BODY_CM = 170.0
 #: gltfpack's input: every frame, float32 rotations, every key of every channel (the options the writer has).
@@ -437,7 +436,7 @@ def main() -> None:
                 "ours / that smallest file's mean as an upper bound, marked <=). "
                 "gltfpack flags: `-kn -af N [-cc]`, defaults otherwise (12-bit rotations, constant tracks "
                 "dropped); its input is our every-frame .glb written lossless (`--method none -o quantize=false "
-                "-o channel_tolerance=0`). N = 5, 10, 15, 30 Hz as asked, plus 1, 2 and 60 Hz to widen the curve "
+                "-o channel_tolerance=0`). N = 5, 10, 15, 30 Hz as asked, plus 2 and 60 Hz to widen the curve "
                 "at its ends. \"after 0.5 s\" leaves out the start, where the T-pose first frame of many CMU "
                 "clips is a step that resampling smears. Variants the writer lacks are noted. See the "
                 "script's docstring for the method.\n\n")
