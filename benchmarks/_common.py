@@ -34,3 +34,16 @@ def best(fn: Callable[[], object], repeats: int, clock: Callable[[], float] = ti
         fn()
         times.append(clock() - start)
     return min(times)
+
+
+def put_section(results: Path, heading: str, text: str) -> None:
+    """Replace the section of ``results`` (a RESULTS.md) that starts at the line ``heading`` with
+    ``text``, up to the next ``## `` heading (other scripts' sections untouched), or append it."""
+    old = results.read_text(encoding="utf-8")  # re-read now: other engineers append their own sections
+    start = old.find(heading)
+    if start < 0:
+        new = old.rstrip("\n") + "\n\n" + text
+    else:
+        end = old.find("\n## ", start + len(heading))
+        new = old[:start] + text + ("" if end < 0 else "\n" + old[end + 1:])
+    results.write_text(new, encoding="utf-8")

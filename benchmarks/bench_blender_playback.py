@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import cmu_clips  # benchmarks/_common.py: scripts run from this folder
+from _common import cmu_clips, put_section  # benchmarks/_common.py: scripts run from this folder
 from numpy.typing import NDArray
 
 import mocapcompress as mc
@@ -195,19 +195,7 @@ def main() -> None:
                 "this package's `sample()` of the same file (three.js plays it within 1e-4 of body height); "
                 "errors against the original are the BVH's forward kinematics. cm on a 170 cm body. See the "
                 "script's docstring.\n\n")
-        _put_section(head + text + "\n\nPer clip:\n\n" + "\n\n".join(tables) + "\n")
-
-
-def _put_section(text: str) -> None:
-    """Replace this script's section of RESULTS.md in place (others' sections untouched), or append it."""
-    old = RESULTS.read_text(encoding="utf-8")
-    start = old.find(SECTION)
-    if start < 0:
-        new = old.rstrip("\n") + "\n\n" + text
-    else:
-        end = old.find("\n## ", start + len(SECTION))
-        new = old[:start] + text + ("" if end < 0 else "\n" + old[end + 1:])
-    RESULTS.write_text(new, encoding="utf-8")
+        put_section(RESULTS, SECTION, head + text + "\n\nPer clip:\n\n" + "\n\n".join(tables) + "\n")
 
 
 if __name__ == "__main__":

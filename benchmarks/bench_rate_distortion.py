@@ -81,7 +81,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import cmu_clips  # benchmarks/_common.py: scripts run from this folder
+from _common import cmu_clips, put_section  # benchmarks/_common.py: scripts run from this folder
 from numpy.typing import NDArray
 
 import mocapcompress as mc
@@ -441,19 +441,7 @@ def main() -> None:
                 "clips is a step that resampling smears. Variants the writer lacks are noted. See the "
                 "script's docstring for the method.\n\n")
         text = head + summary + "\n\n" + "\n".join(goal) + "\n\nPer clip:\n\n" + "\n\n".join(tables) + "\n"
-        _put_section(text)
-
-
-def _put_section(text: str) -> None:
-    """Replace this script's section of RESULTS.md in place (others' sections untouched), or append it."""
-    old = RESULTS.read_text(encoding="utf-8")  # re-read now: other engineers append their own sections
-    start = old.find(SECTION)
-    if start < 0:
-        new = old.rstrip("\n") + "\n\n" + text
-    else:
-        end = old.find("\n## ", start + len(SECTION))
-        new = old[:start] + text + ("" if end < 0 else "\n" + old[end + 1:])
-    RESULTS.write_text(new, encoding="utf-8")
+        put_section(RESULTS, SECTION, text)
 
 
 SNAPSHOT = "MOCAP_RD_SNAPSHOT"  # set in the re-run on a HEAD snapshot: what is measured
