@@ -238,27 +238,92 @@ def test_meshopt_rotation_bits_spend_each_tracks_channel_budget(tmp_path: Path, 
     assert (err / budget).max() > 0.25  # the budget is used, not left idle
 
 
+def _filters(path: Path) -> set[str]:
+    return {v["extensions"]["EXT_meshopt_compression"].get("filter", "NONE") for v in _doc(path)["bufferViews"]}
+
+
+@needs_meshopt
+def test_meshopt_scales_spend_their_whole_budget_in_the_exponential_filter(tmp_path: Path,
+                                                                          dense: KeyframedClip) -> None:
+    from mocapcompress_gltf import resolve_unit_scale
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, track_budgets
+
+    F, J = dense.num_keys, dense.num_joints
+    scales = np.ones((F, J, 3))
+    scales[:, 2] += 0.2 * np.sin(np.linspace(0, 6, F))[:, None]  # one joint breathes by 20%
+    clip = dataclasses.replace(dense, scales=scales)
+    out = tmp_path / "s.glb"
+    conversion.write(out, clip, meshopt=True)
+    assert "EXPONENTIAL" in _filters(out)
+    assert (2, "scale") in _targets(_doc(out))
+    budget = track_budgets(clip, resolve_unit_scale(clip)[0], CHANNEL_TOLERANCE)["scale"][2]
+    back = conversion.read(out)
+    assert back.scales is not None
+    err = np.linalg.norm(back.scales[:, 2] - scales[:, 2], axis=-1).max()
+    # a scale's budget already charges its lever (like a rotation's): the rounding may take all of it
+    assert 0.25 * budget < err <= budget * (1 + 1e-6), err / budget
+
+
+@needs_meshopt
+def test_meshopt_keeps_tiny_tracks_unfiltered_when_the_filter_saves_less_than_its_json(tmp_path: Path) -> None:
+    short = make_clip(frames=3).keyframed([0, 1, 2])  # three keys: the filter saves less than its JSON
+    out = tmp_path / "t.glb"
+    conversion.write(out, short, meshopt=True)
+    assert (0, "translation") in _targets(_doc(out))
+    assert "EXPONENTIAL" not in _filters(out)
+
+
+def test_meshopt_order_keeps_every_triangle_of_a_scrambled_mesh() -> None:
+    """reorderMesh's vertex order taken the right way round on a mesh whose remap is no involution (the
+    shared figures' remaps only swap vertices within a bone, so they cannot tell a remap from its inverse)."""
+    pytest.importorskip("meshopt")
+    from mocapcompress_gltf._write import _meshopt_order
+
+    rng = np.random.default_rng(7)
+    n = 6  # a 6 x 6 grid of quads, vertices and triangles shuffled
+    grid = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1).reshape(-1, 2)
+    at = {tuple(p): i for i, p in enumerate(grid)}
+    tris = np.array([t for x in range(n - 1) for y in range(n - 1)
+                     for t in ([at[x, y], at[x + 1, y], at[x + 1, y + 1]], [at[x, y], at[x + 1, y + 1], at[x, y + 1]])])
+    perm = rng.permutation(len(grid))
+    points = np.c_[grid, np.zeros(len(grid))][perm].astype(np.float64)
+    tris = np.argsort(perm)[tris][rng.permutation(len(tris))]
+    owners = np.arange(len(grid))[perm] % 5
+    qpos = (points * 100).astype(np.uint16)
+    p2, o2, t2, q2 = _meshopt_order(points, owners, tris, qpos)
+    assert q2 is not None
+
+    def corners(p: np.ndarray, o: np.ndarray, q: np.ndarray, t: np.ndarray) -> set[tuple]:
+        """Each triangle's corners (position, owner, quantized position) from its smallest on: a
+        rotation of the corners compares equal, a flipped winding does not."""
+        out = set()
+        for tri in np.c_[p, o, q][t]:  # (3, 7) a triangle
+            first = min(range(3), key=lambda i, tri=tri: tuple(tri[i]))
+            out.add(tuple(map(tuple, np.roll(tri, -first, axis=0))))
+        return out
+
+    assert corners(p2, o2, q2, t2) == corners(points, owners, qpos, tris)
+    assert not np.array_equal(p2, points)  # reordered
+
+
 @needs_meshopt
 def test_meshopt_translations_spend_their_budget_in_the_exponential_filter(tmp_path: Path,
                                                                           dense: KeyframedClip) -> None:
     from mocapcompress_gltf import resolve_unit_scale
-    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, MESHOPT_VECTOR_SHARE, track_budgets
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, track_budgets
 
     loose, exact = tmp_path / "m.glb", tmp_path / "x.glb"
     conversion.write(loose, dense, meshopt=True)
     conversion.write(exact, dense, meshopt=True, channel_tolerance=0)
 
-    def filters(path: Path) -> dict[str, str]:
-        views = _doc(path)["bufferViews"]
-        return {v["extensions"]["EXT_meshopt_compression"].get("filter", "NONE"): "" for v in views}
-
     # every pose key exact (channel_tolerance=0): no lossy filter on the translations
-    assert "EXPONENTIAL" in filters(loose) and "EXPONENTIAL" not in filters(exact)
+    assert "EXPONENTIAL" in _filters(loose) and "EXPONENTIAL" not in _filters(exact)
     scale = resolve_unit_scale(dense)[0]
     moved = sorted(n for n, path in _targets(_doc(loose)) if path == "translation")
     assert moved
     want = dense.translations[:, moved] * scale
-    budget = track_budgets(dense, scale, CHANNEL_TOLERANCE)["translation"][moved] * MESHOPT_VECTOR_SHARE
+    # a translation's rounding moves every joint below it by its whole length: a quarter of its budget
+    budget = track_budgets(dense, scale, CHANNEL_TOLERANCE)["translation"][moved] * 0.25
     err = np.linalg.norm(conversion.read(loose).translations[:, moved] - want, axis=-1).max(axis=0)
     assert np.all(err <= budget * (1 + 1e-6)), (err / budget).max()
     assert (err / budget).max() > 0.25  # rounded as coarsely as the budget allows, not kept whole

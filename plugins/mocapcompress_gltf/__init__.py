@@ -30,8 +30,8 @@ WRITER_OPTIONS = {
         "decoder); the figure mesh is then quantized too"
     ),
     "mesh_quantization": Option(
-        bool, False, "figure mesh positions as 16-bit integers (KHR_mesh_quantization, a required extension): "
-        "4 bytes less a vertex"
+        bool, False, "figure mesh positions as 14-bit values in 16-bit integers (KHR_mesh_quantization, a "
+        "required extension): 4 bytes less a vertex"
     ),
 }
 

@@ -212,19 +212,30 @@ class _Blob:
         return np.ascontiguousarray(rows).view(np.int16).reshape(-1, 4)
 
     @staticmethod
-    def exponential_filter(values: NDArray[np.float32], bits: int) -> NDArray[np.float32]:
-        """One track's vectors ``(K, 3)`` as the meshopt EXPONENTIAL filter stores them: a ``bits``-bit
-        mantissa each, one exponent per component for the whole track (the filter's SharedComponent
-        mode: on 05_06's root, 288 bytes at 12 bits against 302 with one exponent per vector), as
-        (K, 3) float32-sized rows for the attribute codec. Each row carries its exponents, so tracks of
-        one buffer view may each keep their own."""
+    def exponential_filter(values: NDArray[np.float32], bits: int) -> NDArray[np.uint32]:
+        """One track's vectors as the meshopt EXPONENTIAL filter stores them: a ``bits``-bit mantissa
+        each, one exponent per component for the whole track (the filter's SharedComponent mode: on
+        05_06's root, 287 bytes at 12 bits against 301 with one exponent per vector). Each word carries
+        its exponent, so tracks of one buffer view may each keep their own.
+
+        Parameters
+        ----------
+        values : ndarray of float32, shape (K, 3)
+        bits : int
+            Mantissa bits, 1 to 24.
+
+        Returns
+        -------
+        ndarray of uint32, shape (K, 3)
+            The encoded words (kept as integers: some are NaN patterns as float32).
+        """
         rows = _meshopt().encode_filter_exp(np.ascontiguousarray(values, np.float32), bits, "SharedComponent")
-        return np.ascontiguousarray(rows).view(np.float32).reshape(values.shape)
+        return np.ascontiguousarray(rows).view(np.uint32).reshape(values.shape)
 
     @staticmethod
-    def exponential_filter_decoded(rows: NDArray[np.float32]) -> NDArray[np.float32]:
-        """What a player decodes from :meth:`exponential_filter` rows ``(K, 3)``: the same floats the
-        JavaScript decoder gives (a mantissa times a power of two, exact in float32)."""
+    def exponential_filter_decoded(rows: NDArray[np.uint32]) -> NDArray[np.float32]:
+        """What a player decodes from :meth:`exponential_filter` words ``(K, 3)``: the same floats the
+        JavaScript decoder gives (a mantissa times a power of two, exact in float32), shape (K, 3)."""
         mo = _meshopt()
         raw = np.ascontiguousarray(rows).view(np.uint8).reshape(len(rows), 12)
         packed = mo.encode_gltf_buffer(raw, "ATTRIBUTES")
@@ -566,25 +577,29 @@ def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.floa
 #: Mantissa bits the EXPONENTIAL filter may keep: its own range (gltfpack keeps 16 for translations, ``-at 16``).
 MESHOPT_MAX_VECTOR_BITS = 24
 MESHOPT_MIN_VECTOR_BITS = 4
-#: Share of a translation or scale track's budget its rounding may take. Unlike a rotation's, whose
-#: rounding moves a joint's descendants in proportion to their distance from it, a translation's moves
-#: every one of them by the whole error: with the whole budget the 30 fps clip 16_01 (0.13 cm mean
-#: error) rose 9%; with a quarter the mean stays within 1% of exact translations on 05_06, 01_01, 16_01
-#: and 16_11, and 85-90% of the bytes saved remain (16_01: 16,072 -> 15,856 bytes, whole: 15,820).
-MESHOPT_VECTOR_SHARE = 0.25
+#: Share of a translation track's budget its rounding may take. A rotation's or a scale's rounding moves
+#: a joint's descendants in proportion to their distance from it (their budgets charge that lever), a
+#: translation's moves every one of them by the whole error: with the whole budget the 30 fps clip 16_01
+#: (0.13 cm mean error) rose 9%; with a quarter the mean is within 1.0% of exact translations on 05_06,
+#: 01_01, 16_01 and 16_11, and 85-90% of the bytes saved remain (16_01: 16,072 -> 15,856 bytes, whole
+#: budget: 15,820).
+MESHOPT_TRANSLATION_SHARE = 0.25
+#: JSON a filtered view costs beyond an unfiltered one (``"filter":"EXPONENTIAL",``); a path whose
+#: tracks the filter shrinks by less keeps them unfiltered (RiggedSimple's 4-key tracks: 44 bytes more).
+_EXP_FILTER_JSON = 24
 
 
 def meshopt_vector_bits(path: str, ref: NDArray[np.float64], node_values: NDArray[np.float32],
                         budget: NDArray[np.float64], joints: list[int],
-                        prefix: Prefix | None) -> tuple[dict[int, NDArray[np.float32]], NDArray[np.float32]]:
-    """Per track of ``joints``, the EXPONENTIAL filter rows with the fewest mantissa bits at which it
-    stays within :data:`MESHOPT_VECTOR_SHARE` of its ``budget`` (J,) at every key, and the values a
-    player decodes from them.
+                        prefix: Prefix | None) -> tuple[dict[int, NDArray[np.uint32]], NDArray[np.float32]]:
+    """Per track of ``joints``, the EXPONENTIAL filter words with the fewest mantissa bits at which it
+    stays within its ``budget`` at every key (a translation within :data:`MESHOPT_TRANSLATION_SHARE`
+    of it), and the values a player decodes from them.
 
-    The translation (or scale) counterpart of :func:`meshopt_rotation_bits`, whose rounding may take a
-    track's whole budget (meshopt drops no key); a translation's error moves all the joints below it
-    by its whole length, hence the share. A track no bit count holds (a budget of zero) is left out
-    of the rows and keeps its float32 values.
+    The translation and scale counterpart of :func:`meshopt_rotation_bits`, whose rounding may take a
+    track's whole budget (meshopt drops no key). A track no bit count holds (a budget of zero) keeps
+    its float32 values, and so do all of ``path``'s tracks when the filter would save less than the
+    JSON it costs (:data:`_EXP_FILTER_JSON`).
 
     Parameters
     ----------
@@ -593,29 +608,43 @@ def meshopt_vector_bits(path: str, ref: NDArray[np.float64], node_values: NDArra
         The exact values, in the clip's joint space (metres for translations).
     node_values : ndarray of float32, shape (K, J, 3)
         The same as the nodes store them (:func:`to_node`).
+    budget : ndarray, shape (J,)
+        Each track's largest error (:func:`track_budgets`).
+    joints : list of int
+        The animated tracks.
+    prefix : Prefix or None
+        Static transforms folded into the clip's values (:func:`to_node`).
 
     Returns
     -------
-    rows : dict of int -> ndarray of float32, shape (K, 3)
-        Per filtered joint, its encoded rows.
+    words : dict of int -> ndarray of uint32, shape (K, 3)
+        Per filtered joint, its encoded words.
     decoded : ndarray of float32, shape (K, J, 3)
         ``node_values`` with each filtered track replaced by what a player decodes.
     """
-    rows: dict[int, NDArray[np.float32]] = {}
+    words: dict[int, NDArray[np.uint32]] = {}
     decoded = node_values.copy()
-    bound = budget * MESHOPT_VECTOR_SHARE
+    bound = budget * (MESHOPT_TRANSLATION_SHARE if path == "translation" else 1.0)
     for j in joints:  # a loop over tracks (a root translation, a few with BVH's six channels), not frames
         v = node_values[:, j]
-        if not np.all(np.isfinite(v)) or not bound[j] > 0:
+        if not bound[j] > 0:
             continue
         for b in range(MESHOPT_MIN_VECTOR_BITS, MESHOPT_MAX_VECTOR_BITS + 1):
             enc = _Blob.exponential_filter(v, b)
             back = _Blob.exponential_filter_decoded(enc)
             got = from_node(_pick(prefix, np.array([j])), path, back[:, None].astype(np.float64))[:, 0]
             if _error(ref[:, j], got, False).max() <= bound[j]:
-                rows[j], decoded[:, j] = enc, back
+                words[j], decoded[:, j] = enc, back
                 break
-    return rows, decoded
+    if words:
+        mo, js = _meshopt(), sorted(words)
+        plain = mo.encode_gltf_buffer(np.ascontiguousarray(node_values[:, js]).view(np.uint8).reshape(-1, 12),
+                                      "ATTRIBUTES")
+        packed = mo.encode_gltf_buffer(np.stack([words[j] for j in js], axis=1).view(np.uint8).reshape(-1, 12),
+                                       "ATTRIBUTES")
+        if len(plain) - len(packed) <= _EXP_FILTER_JSON:
+            return {}, node_values.copy()
+    return words, decoded
 
 
 def _pick(prefix: Prefix | None, idx: NDArray[np.int64]) -> Prefix | None:
@@ -659,8 +688,8 @@ POSITION_BITS = 14
 
 def quantize_positions(points: NDArray[np.float64]) -> tuple[NDArray[np.uint16], NDArray[np.float64]]:
     """Vertex positions ``(V, 3)`` as unsigned shorts of :data:`POSITION_BITS` bits on one grid for all
-    axes, and the (4, 4) matrix taking them back to metres (``p = scale q + origin``): within
-    ``extent / (2 (2**POSITION_BITS - 1))`` of each point (0.05 mm on a 1.7 m figure)."""
+    axes, and the (4, 4) matrix taking them back to metres (``p = scale q + origin``): each coordinate
+    within ``extent / (2 (2**POSITION_BITS - 1))`` of its own (0.05 mm on a 1.7 m figure)."""
     lo = points.min(axis=0)
     extent = float((points.max(axis=0) - lo).max())
     step = extent / float(2**POSITION_BITS - 1) if extent > 0 else 1.0
@@ -1181,7 +1210,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     kept: dict[str, NDArray[np.bool_] | None] = dict.fromkeys(values)
     # meshopt: per path, the EXPONENTIAL filter's rows of each track it holds within budget, and what
     # players decode (:func:`meshopt_vector_bits`); the other tracks stay float32
-    exp_rows: dict[str, dict[int, NDArray[np.float32]]] = {}
+    exp_rows: dict[str, dict[int, NDArray[np.uint32]]] = {}
     vec_out: dict[str, NDArray[np.float32] | None] = {"translation": tr32, "scale": sc32}
     if not cubic and channel_tolerance > 0 and not dry:
         held = {p: from_node(prefix, p, static[p]) for p in values}
@@ -1198,10 +1227,8 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             stored["rotation"] = from_node(prefix, "rotation", rot_stored)
             for path, node_vals in (("translation", tr32), ("scale", sc32)):
                 if node_vals is not None and joints[path]:
-                    exp_rows[path], decoded = meshopt_vector_bits(path, values[path], node_vals, budgets[path],
-                                                                  joints[path], prefix)
-                    vec_out[path] = decoded
-                    stored[path] = from_node(prefix, path, decoded.astype(np.float64))
+                    exp_rows[path], vec_out[path] = meshopt_vector_bits(path, values[path], node_vals,
+                                                                        budgets[path], joints[path], prefix)
         if not blob.meshopt:
             # Under meshopt a key dropped from a track saves little (the codec stores deltas), while each
             # key set of its own costs a time accessor: every track on the pose keys came out smaller
@@ -1243,7 +1270,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         _add_channels(blob, anim, time_acc, path, values32, plain, kept[path], _FLOAT, frames, kclip.fps,
                       tangents32, 0, node_of)
         if filtered:
-            rows = values32.copy()
+            rows = values32.view(np.uint32).copy()  # the filter's words, bit for bit (some are NaNs as floats)
             for j, r in filtered.items():
                 rows[:, j] = r
             _add_channels(blob, anim, time_acc, path, rows, sorted(filtered), kept[path], _FLOAT, frames,
