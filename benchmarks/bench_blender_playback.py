@@ -5,6 +5,8 @@ variants a Blender user may be handed:
 
 - ``default``: what ``mocapcompress convert`` writes (quantized rotations, per-channel keys);
 - ``channel_tolerance=0``: every pose key in every channel (the pose keys' own playback);
+- ``channel_tolerance=0.01``: per-channel keys thinned ten times harder than the default, so
+  that keys of a channel lie far apart (at the default, most CMU clips thin few channels);
 - ``interpolation=cubic``: CUBICSPLINE samplers with tangents;
 - ``meshopt=true``: ``EXT_meshopt_compression``, a required extension.
 
@@ -60,15 +62,26 @@ BODY_CM = 170.0
 VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "default": ({}, {}),
     "channel_tolerance=0": ({"channel_tolerance": 0.0}, {}),
+    "channel_tolerance=0.01": ({"channel_tolerance": 0.01}, {}),
     "interpolation=cubic": ({}, {"interpolation": "cubic"}),
     "meshopt=true": ({"meshopt": True}, {}),
 }
 
 
-def _scale(path: Path) -> float:
+def _doc(path: Path) -> dict[str, Any]:
     raw = path.read_bytes()
     n = struct.unpack("<I", raw[12:16])[0]
-    return float(json.loads(raw[20:20 + n])["asset"]["extras"]["mocapcompress:clip"]["metres_per_unit"])
+    return dict(json.loads(raw[20:20 + n]))
+
+
+def _scale(path: Path) -> float:
+    return float(_doc(path)["asset"]["extras"]["mocapcompress:clip"]["metres_per_unit"])
+
+
+def _track_keys(path: Path) -> int:
+    """Keys over all channels of the file's animation (each sampler's input count)."""
+    doc = _doc(path)
+    return sum(doc["accessors"][s["input"]]["count"] for a in doc["animations"] for s in a["samplers"])
 
 
 def _cm(e: NDArray[np.float64], height: float) -> NDArray[np.float64]:
@@ -102,7 +115,7 @@ def measure_clip(src: Path, folder: Path, blender: str) -> dict[str, dict[str, A
     rows: dict[str, dict[str, Any]] = {}
     for label, path in files.items():
         rep = reports[str(path)]
-        row: dict[str, Any] = {"bytes": path.stat().st_size}
+        row: dict[str, Any] = {"bytes": path.stat().st_size, "track_keys": _track_keys(path)}
         back = mc.read(path)  # a cubic file reads back dense (the reader evaluates its splines)
         spec = kinematics.world_positions(back.sample() if isinstance(back, mc.KeyframedClip) else back)
         row["spec_vs_original"] = float(_cm(np.linalg.norm(spec - truth, axis=-1), height).mean())
@@ -123,31 +136,36 @@ def _f(x: float | None, digits: int = 3) -> str:
 
 def clip_table(name: str, rows: dict[str, dict[str, Any]]) -> str:
     lines = [f"**{name}**", "",
-             "| file | bytes | Blender off the specification: mean cm | max cm | mean error vs original: Blender "
-             "| specification (three.js) | note |",
-             "|---|---:|---:|---:|---:|---:|---|"]
+             "| file | bytes | keys over all channels | Blender off the specification: mean cm | max cm "
+             "| mean error vs original: Blender | specification (three.js) | note |",
+             "|---|---:|---:|---:|---:|---:|---:|---|"]
     for label, r in rows.items():
         note = f"Blender: {r['error']}" if "error" in r else (f"{r['missing']} joints missing" if r["missing"] else "")
-        lines.append(f"| {label} | {r['bytes']} | {_f(r.get('off_mean'))} | {_f(r.get('off_max'), 2)} | "
+        lines.append(f"| {label} | {r['bytes']} | {r['track_keys']} | {_f(r.get('off_mean'))} | "
+                     f"{_f(r.get('off_max'), 2)} | "
                      f"{_f(r.get('blender_vs_original'))} | {_f(r['spec_vs_original'])} | {note} |")
     return "\n".join(lines)
 
 
 def summary(results: dict[str, dict[str, dict[str, Any]]]) -> str:
-    lines = ["| file | imported | Blender off the specification, mean cm: min / median / max | max cm: median / max "
+    lines = ["| file | imported | keys over all channels / every-key file's (median) | Blender off the "
+             "specification, mean cm: min / median / max | max cm: median / max "
              "| Blender / specification mean error vs original: min / median / max |",
-             "|---|---:|---|---|---|"]
+             "|---|---:|---:|---|---|---|"]
     for label in VARIANTS:
         rows = [r[label] for r in results.values()]
         ok = [r for r in rows if "error" not in r]
         if not ok:
             errors = sorted({r["error"] for r in rows})
-            lines.append(f"| {label} | 0 of {len(rows)} | Blender: {'; '.join(errors)} | | |")
+            lines.append(f"| {label} | 0 of {len(rows)} | | Blender: {'; '.join(errors)} | | |")
             continue
+        share = statistics.median(r[label]["track_keys"] / r["channel_tolerance=0"]["track_keys"]
+                                  for r in results.values())
         means = [r["off_mean"] for r in ok]
         maxes = [r["off_max"] for r in ok]
         ratio = [r["blender_vs_original"] / r["spec_vs_original"] for r in ok]
-        lines.append(f"| {label} | {len(ok)} of {len(rows)} | {min(means):.3f} / {statistics.median(means):.3f} / "
+        lines.append(f"| {label} | {len(ok)} of {len(rows)} | {share:.2f} | {min(means):.3f} / "
+                     f"{statistics.median(means):.3f} / "
                      f"{max(means):.3f} | {statistics.median(maxes):.2f} / {max(maxes):.2f} | "
                      f"{min(ratio):.2f} / {statistics.median(ratio):.2f} / {max(ratio):.2f} |")
     return "\n".join(lines)

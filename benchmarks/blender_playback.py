@@ -27,7 +27,8 @@ def play(job: dict) -> dict:
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     fps = float(job["fps"])
-    scene.render.fps, scene.render.fps_base = round(fps), round(fps) / fps  # the importer keys at t x fps
+    rate = max(1, round(fps))  # Blender's importer keys at t x scene.render.fps, an integer
+    scene.render.fps, scene.render.fps_base = rate, 1.0
     try:
         bpy.ops.import_scene.gltf(filepath=job["file"])
     except Exception as exc:  # the importer's own message (an unsupported required extension, ...)
@@ -42,9 +43,10 @@ def play(job: dict) -> dict:
     present = [(i, bones[n]) for i, n in enumerate(names) if n in bones]
     out = np.full((int(job["frames"]), len(names), 3), np.nan, np.float32)
     world = arm.matrix_world
-    whole, sub = int(np.floor(start)), float(start - np.floor(start))
     for f in range(int(job["frames"])):  # Blender evaluates one frame at a time; our files start at t = 0
-        scene.frame_set(whole + f, subframe=sub)
+        at = start + f * rate / fps  # original frame f is at t = f / fps
+        whole = int(np.floor(at))
+        scene.frame_set(whole, subframe=float(at - whole))
         for i, pb in present:
             p = world @ pb.head
             out[f, i] = (p.x, p.z, -p.y)  # Blender Z up -> glTF Y up
