@@ -236,22 +236,25 @@ class _Blob:
     def exponential_filter_decoded(rows: NDArray[np.uint32]) -> NDArray[np.float32]:
         """What a player decodes from :meth:`exponential_filter` words ``(K, 3)``: the same floats the
         JavaScript decoder gives (a mantissa times a power of two, exact in float32), shape (K, 3)."""
+        back = _Blob._played(np.ascontiguousarray(rows).view(np.uint8).reshape(len(rows), 12), "EXPONENTIAL")
+        return back.view("<f4").reshape(rows.shape).astype(np.float32)
+
+    @staticmethod
+    def _played(raw: NDArray[np.uint8], filt: str) -> NDArray[np.uint8]:
+        """Rows ``raw`` (n, stride) of a filter's output as a player's decoder gives them back (through
+        the attribute codec, as the file stores them), same shape."""
         mo = _meshopt()
-        raw = np.ascontiguousarray(rows).view(np.uint8).reshape(len(rows), 12)
-        packed = mo.encode_gltf_buffer(raw, "ATTRIBUTES")
-        back = mo.decode_gltf_buffer(packed, len(rows), 12, "ATTRIBUTES", "EXPONENTIAL")
-        return np.ascontiguousarray(back).view("<f4").reshape(rows.shape).astype(np.float32)
+        back = mo.decode_gltf_buffer(mo.encode_gltf_buffer(raw, "ATTRIBUTES"), len(raw), raw.shape[1], "ATTRIBUTES",
+                                     filt)
+        return np.ascontiguousarray(back).view(np.uint8).reshape(raw.shape)
 
     @staticmethod
     def quaternion_filter_decoded(values: NDArray[np.float64], bits: int = 16) -> NDArray[np.float64]:
         """What a player gets back from :meth:`quaternion_filter` of ``values`` (..., 4): the decoder's
         normalized shorts through glTF's decoding, same shape (the filter may flip a sign)."""
-        mo = _meshopt()
         rows = _Blob.quaternion_filter(values, bits)
-        packed = mo.encode_gltf_buffer(rows.view(np.uint8).reshape(len(rows), 8), "ATTRIBUTES")
-        back = mo.decode_gltf_buffer(packed, len(rows), 8, "ATTRIBUTES", "QUATERNION")
-        shorts = np.ascontiguousarray(back).view("<i2").reshape(values.shape)
-        return dequantize(shorts)
+        shorts = _Blob._played(rows.view(np.uint8).reshape(len(rows), 8), "QUATERNION").view("<i2")
+        return dequantize(shorts.reshape(values.shape))
 
 
 def _rest_world(kclip: KeyframedClip, scale: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
