@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import csv
+import json
+import struct
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 #: ``../shared/data`` beside the checkout.
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+#: gltfpack from the Node tools of the tests (``cd tests/js && npm ci``).
+GLTFPACK = Path(__file__).resolve().parents[1] / "tests" / "js" / "node_modules" / ".bin" / "gltfpack"
+#: ``-kn`` keeps the joint names, so an engine (and these benchmarks) can bind the animation.
+GLTFPACK_FLAGS = ("-kn",)
 
 
 def cmu_clips(shared: Path = SHARED) -> list[Path]:
@@ -47,3 +55,18 @@ def put_section(results: Path, heading: str, text: str) -> None:
         end = old.find("\n## ", start + len(heading))
         new = old[:start] + text + ("" if end < 0 else "\n" + old[end + 1:])
     results.write_text(new, encoding="utf-8")
+
+
+def glb_json(path: Path) -> dict[str, Any]:
+    """The JSON chunk of a .glb."""
+    data = path.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    return dict(json.loads(data[20:20 + length]))
+
+
+def gltfpack(src: Path, dst: Path, rate: int, cc: bool) -> None:
+    """``gltfpack -i src -o dst -kn -af rate [-cc]``: gltfpack's animation resampling at ``rate`` Hz."""
+    cmd = [str(GLTFPACK), "-i", str(src), "-o", str(dst), *GLTFPACK_FLAGS, "-af", str(rate)]
+    if cc:
+        cmd.append("-cc")
+    subprocess.run(cmd, check=True, capture_output=True)

@@ -8,7 +8,11 @@ variants a Blender user may be handed:
 - ``channel_tolerance=0.01``: per-channel keys thinned ten times harder than the default, so
   that keys of a channel lie far apart (at the default, most CMU clips thin few channels);
 - ``interpolation=cubic``: CUBICSPLINE samplers with tangents;
-- ``meshopt=true``: ``EXT_meshopt_compression``, a required extension.
+- ``meshopt=true``: ``EXT_meshopt_compression``, a required extension;
+
+and, beside them, the peer's: gltfpack 1.3 (npm, ``tests/js``) resampling our every-frame file
+(written lossless, as ``bench_rate_distortion.py`` does) at 5 and 10 Hz with ``-kn`` and no ``-c``
+(its core-glTF output, which Blender opens).
 
 Each file is imported by Blender's own glTF importer (``io_scene_gltf2``, its defaults; the scene
 at the clip's frame rate, so a key at ``t`` lands on frame ``t x fps``) in one Blender process per
@@ -37,7 +41,6 @@ import json
 import platform
 import shutil
 import statistics
-import struct
 import subprocess
 import sys
 import tempfile
@@ -46,7 +49,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import cmu_clips, put_section  # benchmarks/_common.py: scripts run from this folder
+from _common import cmu_clips, glb_json, gltfpack, put_section  # benchmarks/_common.py: run from this folder
 from numpy.typing import NDArray
 
 import mocapcompress as mc
@@ -66,21 +69,17 @@ VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "interpolation=cubic": ({}, {"interpolation": "cubic"}),
     "meshopt=true": ({"meshopt": True}, {}),
 }
-
-
-def _doc(path: Path) -> dict[str, Any]:
-    raw = path.read_bytes()
-    n = struct.unpack("<I", raw[12:16])[0]
-    return dict(json.loads(raw[20:20 + n]))
+#: label -> gltfpack's resampling rate (Hz), on our every-frame file
+PEER: dict[str, int] = {"gltfpack -af 5": 5, "gltfpack -af 10": 10}
 
 
 def _scale(path: Path) -> float:
-    return float(_doc(path)["asset"]["extras"]["mocapcompress:clip"]["metres_per_unit"])
+    return float(glb_json(path)["asset"]["extras"]["mocapcompress:clip"]["metres_per_unit"])
 
 
 def _track_keys(path: Path) -> int:
     """Keys over all channels of the file's animation (each sampler's input count)."""
-    doc = _doc(path)
+    doc = glb_json(path)
     return sum(doc["accessors"][s["input"]]["count"] for a in doc["animations"] for s in a["samplers"])
 
 
@@ -99,6 +98,13 @@ def measure_clip(src: Path, folder: Path, blender: str) -> dict[str, dict[str, A
         out = folder / f"{src.stem}_{len(files)}.glb"
         mc.convert(src, out, write_options=write, **compress)
         files[label] = out
+    every = folder / f"{src.stem}_every.glb"
+    mc.convert(src, every, method="none", write_options={"quantize": False, "channel_tolerance": 0.0})
+    for label, rate in PEER.items():
+        out = folder / f"{src.stem}_{len(files)}.glb"
+        gltfpack(every, out, rate, cc=False)
+        files[label] = out
+    for out in files.values():
         jobs.append({"file": str(out), "names": names, "fps": clip.fps, "frames": clip.num_frames,
                      "out": str(out) + ".f32"})
     (folder / "jobs.json").write_text(json.dumps(jobs))
@@ -117,7 +123,10 @@ def measure_clip(src: Path, folder: Path, blender: str) -> dict[str, dict[str, A
         rep = reports[str(path)]
         row: dict[str, Any] = {"bytes": path.stat().st_size, "track_keys": _track_keys(path)}
         back = mc.read(path)  # a cubic file reads back dense (the reader evaluates its splines)
-        spec = kinematics.world_positions(back.sample() if isinstance(back, mc.KeyframedClip) else back)
+        dense = back.sample() if isinstance(back, mc.KeyframedClip) else back
+        order = [list(dense.skeleton.names).index(n) for n in names]
+        # gltfpack's last key may lie past the clip's last frame: the frames the original has
+        spec = kinematics.world_positions(dense)[: clip.num_frames, order]
         row["spec_vs_original"] = float(_cm(np.linalg.norm(spec - truth, axis=-1), height).mean())
         if "error" in rep:
             row["error"] = rep["error"]
@@ -152,7 +161,7 @@ def summary(results: dict[str, dict[str, dict[str, Any]]]) -> str:
              "specification, mean cm: min / median / max | max cm: median / max "
              "| Blender / specification mean error vs original: min / median / max |",
              "|---|---:|---:|---|---|---|"]
-    for label in VARIANTS:
+    for label in [*VARIANTS, *PEER]:
         rows = [r[label] for r in results.values()]
         ok = [r for r in rows if "error" not in r]
         if not ok:

@@ -81,7 +81,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import cmu_clips, put_section  # benchmarks/_common.py: scripts run from this folder
+from _common import (  # benchmarks/_common.py: scripts run from this folder
+    GLTFPACK,
+    cmu_clips,
+    glb_json,
+    gltfpack,
+    put_section,
+)
 from numpy.typing import NDArray
 
 import mocapcompress as mc
@@ -89,14 +95,12 @@ from mocapcompress.host.registry import get_registry
 
 ROOT = Path(__file__).resolve().parents[1]
 JS = ROOT / "tests" / "js"
-GLTFPACK = JS / "node_modules" / ".bin" / "gltfpack"
 SAMPLER = JS / "rd_sample.mjs"
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
 SECTION = "## Rate-distortion against gltfpack (`benchmarks/bench_rate_distortion.py`)"
 
 #: gltfpack's resampling rates (Hz); 2 and 60 only extend the 5-30 Hz curve at its ends.
 RATES = (2, 5, 10, 15, 30, 60)
-GLTFPACK_FLAGS = ("-kn",)
 BODY_CM = 170.0
 #: gltfpack's input: every frame, float32 rotations, every key of every channel (the options the writer has).
 EVERY_OPTIONS: dict[str, Any] = {"quantize": False, "channel_tolerance": 0.0}
@@ -148,25 +152,10 @@ def writer_options() -> set[str]:
     return set(get_registry().writer_for("x.glb").item.options)
 
 
-def glb_json(path: Path) -> dict[str, Any]:
-    """The JSON chunk of a .glb."""
-    data = path.read_bytes()
-    (length,) = struct.unpack_from("<I", data, 12)
-    return json.loads(data[20:20 + length])
-
-
 def _json_length(path: Path) -> int:
     """Length of a .glb's JSON chunk."""
     with open(path, "rb") as fh:
         return int(struct.unpack("<I", fh.read(16)[12:16])[0])
-
-
-def gltfpack(src: Path, dst: Path, rate: int, cc: bool) -> None:
-    """``gltfpack -i src -o dst -kn -af rate [-cc]``."""
-    cmd = [str(GLTFPACK), "-i", str(src), "-o", str(dst), *GLTFPACK_FLAGS, "-af", str(rate)]
-    if cc:
-        cmd.append("-cc")
-    subprocess.run(cmd, check=True, capture_output=True)
 
 
 def start_sampler(jobs: list[dict[str, Any]], folder: Path) -> subprocess.Popen[str]:
