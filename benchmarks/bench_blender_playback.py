@@ -125,8 +125,10 @@ def measure_clip(src: Path, folder: Path, blender: str) -> dict[str, dict[str, A
         back = mc.read(path)  # a cubic file reads back dense (the reader evaluates its splines)
         dense = back.sample() if isinstance(back, mc.KeyframedClip) else back
         order = [list(dense.skeleton.names).index(n) for n in names]
-        # gltfpack's last key may lie past the clip's last frame: the frames the original has
+        # gltfpack's last key may lie before or past the clip's last frame: the frames the original has,
+        # the last pose held after the last key (as players hold it)
         spec = kinematics.world_positions(dense)[: clip.num_frames, order]
+        spec = np.concatenate([spec, np.repeat(spec[-1:], clip.num_frames - len(spec), axis=0)])
         row["spec_vs_original"] = float(_cm(np.linalg.norm(spec - truth, axis=-1), height).mean())
         if "error" in rep:
             row["error"] = rep["error"]
