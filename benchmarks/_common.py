@@ -17,6 +17,9 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 GLTFPACK = Path(__file__).resolve().parents[1] / "tests" / "js" / "node_modules" / ".bin" / "gltfpack"
 #: ``-kn`` keeps the joint names, so an engine (and these benchmarks) can bind the animation.
 GLTFPACK_FLAGS = ("-kn",)
+#: gltfpack's input, our every-frame .glb (``method="none"``) written lossless: float32 rotations, every key of
+#: every channel (the writer's defaults would quantise rotations and drop per-channel keys before gltfpack sees them).
+EVERY_OPTIONS: dict[str, Any] = {"quantize": False, "channel_tolerance": 0.0}
 
 
 def cmu_clips(shared: Path = SHARED) -> list[Path]:

@@ -49,7 +49,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import cmu_clips, glb_json, gltfpack, put_section  # benchmarks/_common.py: run from this folder
+from _common import EVERY_OPTIONS, cmu_clips, glb_json, gltfpack, put_section  # benchmarks/_common.py
 from numpy.typing import NDArray
 
 import mocapcompress as mc
@@ -99,7 +99,7 @@ def measure_clip(src: Path, folder: Path, blender: str) -> dict[str, dict[str, A
         mc.convert(src, out, write_options=write, **compress)
         files[label] = out
     every = folder / f"{src.stem}_every.glb"
-    mc.convert(src, every, method="none", write_options={"quantize": False, "channel_tolerance": 0.0})
+    mc.convert(src, every, method="none", write_options=EVERY_OPTIONS)
     for label, rate in PEER.items():
         out = folder / f"{src.stem}_{len(files)}.glb"
         gltfpack(every, out, rate, cc=False)

@@ -82,6 +82,7 @@ from typing import Any
 
 import numpy as np
 from _common import (  # benchmarks/_common.py: scripts run from this folder
+    EVERY_OPTIONS,
     GLTFPACK,
     cmu_clips,
     glb_json,
@@ -102,8 +103,6 @@ SECTION = "## Rate-distortion against gltfpack (`benchmarks/bench_rate_distortio
 #: gltfpack's resampling rates (Hz); 2 and 60 only extend the 5-30 Hz curve at its ends.
 RATES = (2, 5, 10, 15, 30, 60)
 BODY_CM = 170.0
-#: gltfpack's input: every frame, float32 rotations, every key of every channel (the options the writer has).
-EVERY_OPTIONS: dict[str, Any] = {"quantize": False, "channel_tolerance": 0.0}
 #: The second max leaves out the start: a T-pose first frame is a step resampling smears over 1 / rate seconds.
 SKIP_S = 0.5
 
