@@ -32,8 +32,8 @@ from mocapcompress.model import Clip, KeyframedClip
 _CHUNK = 4096
 
 __all__ = [
-    "CompressionStats", "ErrorReport", "Reference", "error_report", "joint_errors", "measure", "position_errors",
-    "reconstruction_errors", "reconstruction_positions", "stats_fields", "stats_rows",
+    "CompressionStats", "ErrorProbe", "ErrorReport", "Reference", "error_report", "joint_errors", "measure",
+    "position_errors", "reconstruction_errors", "reconstruction_positions", "stats_fields", "stats_rows",
 ]
 
 
@@ -134,6 +134,59 @@ class Reference:
     def contacts(self) -> Contacts:
         """Foot contacts of the original (:func:`~mocapcompress.contacts.detect_contacts`)."""
         return detect_contacts(self.clip, self.positions)
+
+
+#: Frames an :class:`ErrorProbe` keeps at most: its estimate costs a few milliseconds on any clip.
+PROBE_FRAMES = 256
+
+
+@dataclass(frozen=True)
+class ErrorProbe:
+    """The original at a few evenly spaced frames, to estimate a playback's mean error cheaply.
+
+    A default conversion does not measure its result (a full measurement is a second playback and
+    forward kinematics of every frame); a writer that rounds key values still wants to know how far
+    the playback already is from the original, so its rounding stays a small share of that. The
+    probe keeps the original's world positions at :data:`PROBE_FRAMES` frames at most, so it
+    outlives the :class:`Reference` (whose (F, J, 3) positions a long clip frees before the key
+    values are built) at a few hundred kB.
+
+    Attributes
+    ----------
+    frames : ndarray of int, shape (N,)
+        Increasing; every frame of a clip of at most :data:`PROBE_FRAMES` frames.
+    truth : ndarray, shape (N, J, 3)
+        The original's world positions there, scene units.
+    body_height : float
+        Scene units (:attr:`Reference.body_height`).
+    """
+
+    frames: NDArray[np.int64]
+    truth: NDArray[np.float64]
+    body_height: float
+
+    @classmethod
+    def of(cls, reference: Reference, most: int = PROBE_FRAMES, every_frame: bool = False) -> ErrorProbe:
+        """The probe of ``reference``'s clip.
+
+        Forward kinematics runs only at the probe's frames, unless the reference has the positions of
+        every frame already or ``every_frame`` asks it to compute them (for a caller that will read them
+        anyway, such as a measurement): then they are sliced.
+        """
+        clip = reference.clip
+        F = clip.num_frames
+        frames = np.unique(np.linspace(0, F - 1, min(F, most)).round().astype(np.int64))
+        if every_frame or "positions" in reference.__dict__:  # a slice, no kinematics of its own
+            return cls(frames, reference.positions[frames], reference.body_height)
+        truth = kinematics.pose_positions(clip.skeleton, clip.rotations[frames], clip.translations[frames],
+                                          None if clip.scales is None else clip.scales[frames])
+        return cls(frames, truth, kinematics.body_height(clip))
+
+    def mean_error(self, kclip: KeyframedClip) -> float:
+        """Mean world joint error of ``kclip``'s playback at the probe's frames, as a fraction of body height."""
+        recon = kclip.sample(self.frames)
+        positions = kinematics.pose_positions(kclip.skeleton, recon.rotations, recon.translations, recon.scales)
+        return float(position_errors(positions, self.truth).mean()) / self.body_height
 
 
 def position_errors(positions: NDArray[np.float64], truth: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -37,9 +37,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from mocapcompress import rotations as rot
 
-__all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS", "UNIT_TOLERANCE", "check_rotations", "hermite_basis"]
+__all__ = ["Skeleton", "Clip", "KeyframedClip", "INTERPOLATIONS", "UNIT_TOLERANCE", "MEAN_ERROR_ESTIMATE",
+           "check_rotations", "hermite_basis"]
 
 INTERPOLATIONS = ("linear", "cubic")
+
+#: ``KeyframedClip.metadata`` key :func:`~mocapcompress.compression.compress` sets: its playback's mean
+#: world joint error at a few hundred evenly spaced frames (:class:`~mocapcompress.metrics.ErrorProbe`), as
+#: a fraction of body height. A writer that rounds key values may spend a share of it (the glTF
+#: writer's meshopt filters); no writer records it.
+MEAN_ERROR_ESTIMATE = "compress:mean_error_estimate"
 
 
 #: Frame rates outside this range are refused as absurd (a unit mix-up, not a capture rate).

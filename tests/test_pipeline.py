@@ -20,6 +20,7 @@ MODES = [
     ("saliency", {"refine": True}),
     ("saliency", {"interpolation": "cubic"}),
     ("saliency", {"contacts": True}),
+    ("saliency", {"steps": False, "error_cap": "off"}),  # no stage needs the original's positions
     ("saliency", {"tolerance": "0.5%", "fit": True, "contacts": True}),
     ("saliency", {"tolerance": "1%", "interpolation": "cubic", "contacts": True, "refine": True}),
     ("uniform", {"ratio": 0.2}),
@@ -56,6 +57,46 @@ def test_forward_kinematics_of_the_original_runs_once_per_compress(method, optio
     kclip, stats = mc.compress(clip, method, **options)
     assert seen["frames"] == clip.num_frames, f"{seen['frames'] / clip.num_frames:.2f} passes"
     assert stats.num_keys == kclip.num_keys
+
+
+def test_the_error_estimate_is_the_mean_error_and_the_same_measured_or_not():
+    from mocapcompress.metrics import PROBE_FRAMES
+    from mocapcompress.model import MEAN_ERROR_ESTIMATE
+
+    short = make_clip(frames=PROBE_FRAMES, fps=120, seed=5)  # every frame probed: the exact mean
+    kclip, stats = mc.compress(short)
+    assert kclip.metadata[MEAN_ERROR_ESTIMATE] * 100 == pytest.approx(stats.mean_error_pct, rel=1e-9)
+    long = make_clip(frames=20 * PROBE_FRAMES, fps=120, seed=5)
+    for options in ({}, {"steps": False, "error_cap": "off"}, {"ratio": 0.01}):
+        kclip, stats = mc.compress(long, **options)
+        unmeasured, _ = mc.compress(long, measure=False, **options)
+        estimate = kclip.metadata[MEAN_ERROR_ESTIMATE]
+        assert unmeasured.metadata[MEAN_ERROR_ESTIMATE] == estimate  # a file does not depend on --stats
+        assert estimate * 100 == pytest.approx(stats.mean_error_pct, rel=0.1), options
+    exact, _ = mc.compress(long, "none")
+    assert exact.metadata[MEAN_ERROR_ESTIMATE] < 1e-9
+
+
+def test_the_probe_runs_forward_kinematics_only_at_its_frames(monkeypatch):
+    from mocapcompress.metrics import PROBE_FRAMES, ErrorProbe, Reference
+
+    clip = make_clip(frames=10 * PROBE_FRAMES, fps=120, seed=2)
+    frames = []
+    for name in ("_unscaled", "_scaled"):
+        kernel = getattr(kinematics, name)
+
+        def counting(parents, rotations, *rest, _kernel=kernel, **options):
+            frames.append(rotations.shape[0])
+            return _kernel(parents, rotations, *rest, **options)
+
+        monkeypatch.setattr(kinematics, name, counting)
+    reference = Reference(clip)
+    probe = ErrorProbe.of(reference)
+    assert "positions" not in reference.__dict__
+    assert probe.frames.size == PROBE_FRAMES and probe.frames[0] == 0 and probe.frames[-1] == clip.num_frames - 1
+    assert sum(frames) == PROBE_FRAMES + 1  # its frames, and the first pose for the body height
+    np.testing.assert_allclose(probe.truth, kinematics.world_positions(clip)[probe.frames], rtol=0, atol=1e-12)
+    assert probe.body_height == reference.body_height
 
 
 def test_a_long_clip_is_one_pass_in_chunks(monkeypatch):

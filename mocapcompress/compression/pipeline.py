@@ -39,7 +39,7 @@ from mocapcompress.compression.settings import CompressionSettings
 from mocapcompress.compression.stage import Builder, Stage, Work
 from mocapcompress.host.registry import get_registry
 from mocapcompress.metrics import CompressionStats, Reference
-from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.model import MEAN_ERROR_ESTIMATE, Clip, KeyframedClip
 
 __all__ = ["compress", "select", "STAGES", "settings_of"]
 
@@ -166,13 +166,16 @@ def compress(
         keys = stage(work, keys)
     meta = {"compress:method": settings.method, "compress:params": settings.params()}
     if not (measure or settings.contacts):
+        probe = metrics.ErrorProbe.of(work.reference)
         build = work.build
-        # Nothing compares with the original any more: its reference (world positions, F x J x 3 numbers)
-        # goes before the key values are built, whose temporaries then reuse that memory rather than
-        # grow the process (on the 200,000-frame clip the fit's peak sat 90 MB above the stages').
+        # Nothing compares with the original any more but the probe: the reference (world positions,
+        # F x J x 3 numbers) goes before the key values are built, whose temporaries then reuse that memory
+        # rather than grow the process (on the 200,000-frame clip the fit's peak sat 90 MB above the stages').
         del work
-        return _keyframed(dense, keys, settings, build, meta), None
-    kclip = _keyframed(dense, keys, settings, work.build, meta)
+        return _estimated(_keyframed(dense, keys, settings, build, meta), probe), None
+    # The measurement reads every frame's positions: the probe takes its frames from them.
+    probe = metrics.ErrorProbe.of(work.reference, every_frame=True)
+    kclip = _estimated(_keyframed(dense, keys, settings, work.build, meta), probe)
     # The contacts stage promises a slide bound it cannot always hold (fitted values): the measurement says.
     stats = metrics.measure(dense, kclip, method=settings.method, reference=work.reference)
     if settings.contacts:
@@ -186,6 +189,12 @@ def _keyframed(dense: Clip, keys: NDArray[np.int64], settings: CompressionSettin
     if settings.reshapes_values or settings.refine or settings.contacts:
         return replace(build(dense, keys), metadata={**dense.metadata, **meta})
     return dense.keyframed(keys, **meta)
+
+
+def _estimated(kclip: KeyframedClip, probe: metrics.ErrorProbe) -> KeyframedClip:
+    """``kclip`` with :data:`~mocapcompress.model.MEAN_ERROR_ESTIMATE`: the same number measured or not, so
+    a file does not depend on whether its conversion printed stats."""
+    return kclip.with_metadata(**{MEAN_ERROR_ESTIMATE: probe.mean_error(kclip)})
 
 
 def _warn_if_sliding(work: Work, stats: CompressionStats, num_keys: int) -> None:
