@@ -238,6 +238,49 @@ def test_meshopt_rotation_bits_spend_each_tracks_channel_budget(tmp_path: Path, 
     assert (err / budget).max() > 0.25  # the budget is used, not left idle
 
 
+@needs_meshopt
+def test_meshopt_rounding_takes_a_share_of_the_playbacks_own_error(tmp_path: Path, dense: KeyframedClip) -> None:
+    from mocapcompress_gltf import resolve_unit_scale
+    from mocapcompress_gltf._write import (
+        CHANNEL_TOLERANCE,
+        MESHOPT_ERROR_SHARE,
+        _error,
+        encode,
+        rounding_tolerance,
+        track_budgets,
+    )
+
+    from mocapcompress.model import MEAN_ERROR_ESTIMATE
+
+    # no estimate (a clip from a file), a broken one, or one below the floor: channel_tolerance
+    assert rounding_tolerance(dense, CHANNEL_TOLERANCE) == CHANNEL_TOLERANCE
+    for bad in (float("nan"), -1.0, "2%", 0.1 * CHANNEL_TOLERANCE / MESHOPT_ERROR_SHARE):
+        assert rounding_tolerance(dense.with_metadata(**{MEAN_ERROR_ESTIMATE: bad}), CHANNEL_TOLERANCE) \
+            == CHANNEL_TOLERANCE
+    played_off = dense.with_metadata(**{MEAN_ERROR_ESTIMATE: 0.05})  # 5% of body height off on average
+    tol = rounding_tolerance(played_off, CHANNEL_TOLERANCE)
+    assert tol == pytest.approx(MESHOPT_ERROR_SHARE * 0.05) and tol > CHANNEL_TOLERANCE
+
+    tight, _, tight_info = encode(dense, ".glb", meshopt=True)
+    loose, _, loose_info = encode(played_off, ".glb", meshopt=True)
+    assert len(loose) < len(tight)
+    assert loose_info["rotation_bits"][1] < tight_info["rotation_bits"][1]
+    # the estimate only widens rounding: the pose keys, channels and key sets are the same
+    assert encode(dense, ".glb")[0] == encode(played_off, ".glb")[0]
+    # with channel_tolerance=0 every key stays exact whatever the estimate
+    assert encode(played_off, ".glb", meshopt=True, channel_tolerance=0)[2]["rotation_bits"] == (16, 16)
+
+    out = tmp_path / "m.glb"
+    out.write_bytes(loose)
+    back = conversion.read(out)
+    animated = sorted(n for n, path in _targets(_doc(out)) if path == "rotation")
+    budget = track_budgets(dense, resolve_unit_scale(dense)[0], tol)["rotation"][animated]
+    exact = dense.rotations / np.linalg.norm(dense.rotations, axis=-1, keepdims=True)
+    err = _error(exact[:, animated], back.rotations[:, animated], True).max(axis=0)
+    assert np.all(err <= budget * (1 + 1e-6)), (err / budget).max()
+    assert (err / budget).max() > 0.25
+
+
 def _filters(path: Path) -> set[str]:
     return {v["extensions"]["EXT_meshopt_compression"].get("filter", "NONE") for v in _doc(path)["bufferViews"]}
 

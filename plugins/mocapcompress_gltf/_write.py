@@ -46,7 +46,7 @@ from mocapcompress.atomic import timeline_too_large
 from mocapcompress.errors import FormatError, MissingDependencyError, MocapError, OptionError, UnsupportedFeatureError
 from mocapcompress.figure import BoneStyle, bone_figure, octahedron, skeleton_extent
 from mocapcompress.jsonvalue import json_value
-from mocapcompress.model import Clip, KeyframedClip
+from mocapcompress.model import MEAN_ERROR_ESTIMATE, Clip, KeyframedClip
 
 from . import _document
 from ._container import BIN_DIGEST
@@ -590,6 +590,25 @@ MESHOPT_TRANSLATION_SHARE = 0.25
 #: JSON a filtered view costs beyond an unfiltered one (``"filter":"EXPONENTIAL",``); a path whose
 #: tracks the filter shrinks by less keeps them unfiltered (RiggedSimple's 4-key tracks: 44 bytes more).
 _EXP_FILTER_JSON = 24
+
+
+#: Share of the playback's own mean error (``metadata[MEAN_ERROR_ESTIMATE]``, which the compression
+#: sets) that the meshopt filters' rounding may take, where that is more than ``channel_tolerance``.
+MESHOPT_ERROR_SHARE = 0.15
+
+
+def rounding_tolerance(kclip: KeyframedClip, channel_tolerance: float) -> float:
+    """The tolerance (fraction of body height) the meshopt filters round each track within.
+
+    ``channel_tolerance``, or :data:`MESHOPT_ERROR_SHARE` of the playback's mean error where the
+    compression recorded it (:data:`~mocapcompress.model.MEAN_ERROR_ESTIMATE`) and that is larger.
+    A clip played 2 cm off on average gains nothing from rotations held to 1.7 mm; one played 1 mm
+    off (the 30 fps clip 16_01) keeps ``channel_tolerance``.
+    """
+    estimate = kclip.metadata.get(MEAN_ERROR_ESTIMATE)
+    if not isinstance(estimate, int | float) or not np.isfinite(estimate) or estimate <= 0:
+        return channel_tolerance
+    return max(channel_tolerance, MESHOPT_ERROR_SHARE * float(estimate))
 
 
 def meshopt_vector_bits(path: str, ref: NDArray[np.float64], node_values: NDArray[np.float32],
@@ -1225,13 +1244,16 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         if need_channel and not any(joints.values()):
             joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
         if quant and blob.meshopt:
-            # The filter's rounding is spent from the same budget a dropped key would be.
-            bits, rot_stored = meshopt_rotation_bits(rq, rq_n, budgets["rotation"], joints["rotation"], prefix)
+            # The filters' rounding is spent from the budget a dropped key would be, widened to a share of
+            # the error the playback has already (:func:`rounding_tolerance`).
+            rounding = rounding_tolerance(kclip, channel_tolerance)
+            rb = budgets if rounding == channel_tolerance else track_budgets(kclip, scale, rounding, rest_pos)
+            bits, rot_stored = meshopt_rotation_bits(rq, rq_n, rb["rotation"], joints["rotation"], prefix)
             stored["rotation"] = from_node(prefix, "rotation", rot_stored)
             for path, node_vals in (("translation", tr32), ("scale", sc32)):
                 if node_vals is not None and joints[path]:
                     exp_rows[path], vec_out[path] = meshopt_vector_bits(path, values[path], node_vals,
-                                                                        budgets[path], joints[path], prefix)
+                                                                        rb[path], joints[path], prefix)
         if not blob.meshopt:
             # Under meshopt a key dropped from a track saves little (the codec stores deltas), while each
             # key set of its own costs a time accessor: every track on the pose keys came out smaller
