@@ -167,8 +167,9 @@ def _world_metres(clip: Clip | KeyframedClip, default_unit: float) -> tuple[tupl
 def test_01_01_converts_through_the_pipeline(suffix: str, shared_data: Path, tmp_path: Path) -> None:
     src = shared_data / "asfamc" / "01_01.amc"
     dst = tmp_path / ("01_01" + suffix)
-    # original poses at the keys, compared below; measured, so the conversion's stats say how many
-    stats = conversion.convert(src, dst, fit=False, measure=True).stats
+    # original poses at the keys, compared below, in every channel; measured, so the stats say how many
+    exact = {"channel_tolerance": 0} if suffix in (".glb", ".gltf") else {}
+    stats = conversion.convert(src, dst, fit=False, measure=True, write_options=exact).stats
     assert dst.is_file() and stats is not None
     assert 0 < stats.num_keys < stats.num_frames == 2751
     source = mc.read(src)

@@ -112,6 +112,35 @@ def test_per_channel_keys_within_tolerance(tmp_path: Path, dense: KeyframedClip)
     assert err.mean() <= tol * _height(dense)
 
 
+def test_per_channel_keys_spend_the_playbacks_own_error(tmp_path: Path, dense: KeyframedClip) -> None:
+    """A clip whose playback is already 1% of body height off on average may drop per-channel keys that
+    cost up to that (THINNING_ERROR_SHARE of it), where the default 0.1% keeps more."""
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, THINNING_ERROR_SHARE
+
+    from mocapcompress.model import MEAN_ERROR_ESTIMATE
+
+    estimate = 0.01
+    tol = THINNING_ERROR_SHARE * estimate
+    assert tol > CHANNEL_TOLERANCE
+    floor, relative, fixed = tmp_path / "floor.glb", tmp_path / "rel.glb", tmp_path / "fixed.glb"
+    conversion.write(floor, dense)
+    conversion.write(relative, dense.with_metadata(**{MEAN_ERROR_ESTIMATE: estimate}))
+    conversion.write(fixed, dense, channel_tolerance=tol)  # the same bound given outright
+    # the relative bound is channel_tolerance at that value: the same thinning, the same animation data
+    assert load(relative).buffers == load(fixed).buffers
+    assert relative.stat().st_size < floor.stat().st_size
+
+    def track_keys(path: Path) -> int:
+        doc = _doc(path)
+        return sum(doc["accessors"][s["input"]]["count"] for s in doc["animations"][0]["samplers"])
+
+    assert track_keys(relative) < track_keys(floor)
+    # channel_tolerance=0 keeps every pose key in every track whatever the estimate
+    exact = tmp_path / "exact.glb"
+    conversion.write(exact, dense.with_metadata(**{MEAN_ERROR_ESTIMATE: estimate}), channel_tolerance=0)
+    assert track_keys(exact) == dense.num_keys * len(_doc(exact)["animations"][0]["samplers"])
+
+
 def _targets(doc: dict) -> set[tuple[int, str]]:
     return {(c["target"]["node"], c["target"]["path"]) for c in doc["animations"][0]["channels"]}
 
@@ -246,27 +275,25 @@ def test_meshopt_rounding_takes_a_share_of_the_playbacks_own_error(tmp_path: Pat
         MESHOPT_ERROR_SHARE,
         _error,
         encode,
-        rounding_tolerance,
+        error_tolerance,
         track_budgets,
     )
 
     from mocapcompress.model import MEAN_ERROR_ESTIMATE
 
     # no estimate (a clip from a file), a broken one, or one below the floor: channel_tolerance
-    assert rounding_tolerance(dense, CHANNEL_TOLERANCE) == CHANNEL_TOLERANCE
+    assert error_tolerance(dense, CHANNEL_TOLERANCE, MESHOPT_ERROR_SHARE) == CHANNEL_TOLERANCE
     for bad in (float("nan"), -1.0, "2%", 0.1 * CHANNEL_TOLERANCE / MESHOPT_ERROR_SHARE):
-        assert rounding_tolerance(dense.with_metadata(**{MEAN_ERROR_ESTIMATE: bad}), CHANNEL_TOLERANCE) \
-            == CHANNEL_TOLERANCE
+        with_bad = dense.with_metadata(**{MEAN_ERROR_ESTIMATE: bad})
+        assert error_tolerance(with_bad, CHANNEL_TOLERANCE, MESHOPT_ERROR_SHARE) == CHANNEL_TOLERANCE
     played_off = dense.with_metadata(**{MEAN_ERROR_ESTIMATE: 0.05})  # 5% of body height off on average
-    tol = rounding_tolerance(played_off, CHANNEL_TOLERANCE)
+    tol = error_tolerance(played_off, CHANNEL_TOLERANCE, MESHOPT_ERROR_SHARE)
     assert tol == pytest.approx(MESHOPT_ERROR_SHARE * 0.05) and tol > CHANNEL_TOLERANCE
 
     tight, _, tight_info = encode(dense, ".glb", meshopt=True)
     loose, _, loose_info = encode(played_off, ".glb", meshopt=True)
     assert len(loose) < len(tight)
     assert loose_info["rotation_bits"][1] < tight_info["rotation_bits"][1]
-    # the estimate only widens rounding: the pose keys, channels and key sets are the same
-    assert encode(dense, ".glb")[0] == encode(played_off, ".glb")[0]
     # with channel_tolerance=0 every key stays exact whatever the estimate
     assert encode(played_off, ".glb", meshopt=True, channel_tolerance=0)[2]["rotation_bits"] == (16, 16)
 

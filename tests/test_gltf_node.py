@@ -213,16 +213,19 @@ def test_validator_on_every_cmu_clip(node: str, cmu_outputs: list) -> None:
 @pytest.mark.realdata
 def test_three_plays_every_cmu_clip_like_sample(node: str, cmu_outputs: list, tmp_path: Path) -> None:
     """Every pose key kept (quantized, and meshopt): three.js = sample() within 1e-4 of body height (world
-    positions); the default file (per-channel keys) and the default meshopt file (12-bit rotations) play
+    positions); the default file (per-channel keys) and the default meshopt file (filtered rotations) play
     in three.js as this reader reads them."""
     jobs = []
     for glb, k, _ in cmu_outputs:
         for v in ("_keys", "_meshopt", "", "_meshopt12"):
             jobs.append((glb.with_name(glb.stem + v + ".glb"), np.arange(k.num_frames) / k.fps))
     played_all = iter(_three(node, tmp_path, jobs))
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, THINNING_ERROR_SHARE, error_tolerance
+
     for glb, kclip, scale in cmu_outputs:
         expect = kinematics.world_positions(kclip.sample()) * scale
         height = kinematics.body_height(kclip.sample()) * scale
+        tol = error_tolerance(kclip, CHANNEL_TOLERANCE, THINNING_ERROR_SHARE)
         for v in ("_keys", "_meshopt"):
             played = next(played_all)
             assert played["names"] == list(kclip.skeleton.names), glb.name
@@ -234,7 +237,8 @@ def test_three_plays_every_cmu_clip_like_sample(node: str, cmu_outputs: list, tm
             back = conversion.read(path)
             # three.js does not renormalize the decoded shorts (|q| is 1 within ~3e-5): within 1e-4, not 1e-5
             _assert_world_like(played, kinematics.world_positions(back.sample()), height, 1e-4, path.name)
-            _assert_world_like(played, expect, height, 2e-2, path.name)  # channel_tolerance 0.1% per channel
+            # per channel: channel_tolerance (0.1%) or the playback's own mean error, adding up along chains
+            _assert_world_like(played, expect, height, max(2e-2, 5 * tol), path.name)
 
 
 @pytest.mark.realdata

@@ -33,10 +33,14 @@ def test_bvh_to_gltf_reads_back_the_compressed_reconstruction(shared_data: Path,
     # glTF is +Y up: a Z-up source (three shared BVHs) is turned at its roots, so the truth is the turned clip.
     truth = kinematics.world_positions(reorient(kclip, "Y").sample()) * scale
     height = kinematics.body_height(kclip.sample()) * scale
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, THINNING_ERROR_SHARE, error_tolerance
+
     # Every pose key in every channel: the quantized rotations alone (1.5e-5 a component, adding up along
     # a chain: measured up to 1.1e-4 of body height on ja_compoundRotationTest); the default per-channel
-    # keys hold each channel's displacement to 0.1% of body height (errors add along a chain).
-    for options, bound in (({"channel_tolerance": 0}, 2e-4), ({}, 5e-3)):
+    # keys hold each channel's displacement to 0.1% of body height, or to the playback's own mean error
+    # where that is larger (errors add along a chain).
+    tol = error_tolerance(kclip, CHANNEL_TOLERANCE, THINNING_ERROR_SHARE)
+    for options, bound in (({"channel_tolerance": 0}, 2e-4), ({}, 5 * tol)):
         out = tmp_path / (Path(name).stem + ".glb")
         conversion.write(out, kclip, **options)
         back = conversion.read(out)

@@ -592,23 +592,30 @@ MESHOPT_TRANSLATION_SHARE = 0.25
 _EXP_FILTER_JSON = 24
 
 
-#: Share of the playback's own mean error (``metadata[MEAN_ERROR_ESTIMATE]``, which the compression
-#: sets) that the meshopt filters' rounding may take, where that is more than ``channel_tolerance``.
+#: Share of the playback's own mean error (``metadata[MEAN_ERROR_ESTIMATE]``, which the compression sets)
+#: that a dropped per-channel key may cause, where that is more than ``channel_tolerance``: no dropped key
+#: moves a point further than the playback is off on average already. On the 27 CMU clips 0.5 / 1 / 1.5
+#: gave 21 / 22 / 26 of 27 at <= 0.5x gltfpack's mean error at equal bytes (20 at the floor alone), the
+#: mean error at most 0.6% / 8% / 21% higher (05_06 at 1: 2.246 -> 2.427 cm; 08_01_daz at 1.5:
+#: 3.53 -> 4.26 cm for 100 bytes): 1 is the last share that costs no clip much.
+THINNING_ERROR_SHARE = 1.0
+#: The same for the meshopt filters' rounding, which is off at every key rather than between two: 0.15
+#: takes 05_06's file 19,276 -> 18,708 bytes at 2.250 -> 2.259 cm.
 MESHOPT_ERROR_SHARE = 0.15
 
 
-def rounding_tolerance(kclip: KeyframedClip, channel_tolerance: float) -> float:
-    """The tolerance (fraction of body height) the meshopt filters round each track within.
+def error_tolerance(kclip: KeyframedClip, channel_tolerance: float, share: float) -> float:
+    """The tolerance (fraction of body height) a track is held to: ``channel_tolerance``, or ``share`` of
+    the playback's mean error where the compression recorded it
+    (:data:`~mocapcompress.model.MEAN_ERROR_ESTIMATE`) and that is larger.
 
-    ``channel_tolerance``, or :data:`MESHOPT_ERROR_SHARE` of the playback's mean error where the
-    compression recorded it (:data:`~mocapcompress.model.MEAN_ERROR_ESTIMATE`) and that is larger.
-    A clip played 2 cm off on average gains nothing from rotations held to 1.7 mm; one played 1 mm
-    off (the 30 fps clip 16_01) keeps ``channel_tolerance``.
+    A clip played 2 cm off on average gains nothing from tracks held to 1.7 mm; one played 1 mm off
+    (the 30 fps clip 16_01) keeps ``channel_tolerance``, as does a clip read from a file.
     """
     estimate = kclip.metadata.get(MEAN_ERROR_ESTIMATE)
     if not isinstance(estimate, int | float) or not np.isfinite(estimate) or estimate <= 0:
         return channel_tolerance
-    return max(channel_tolerance, MESHOPT_ERROR_SHARE * float(estimate))
+    return max(channel_tolerance, share * float(estimate))
 
 
 def meshopt_vector_bits(path: str, ref: NDArray[np.float64], node_values: NDArray[np.float32],
@@ -1237,6 +1244,13 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     if not cubic and channel_tolerance > 0 and not dry:
         held = {p: from_node(prefix, p, static[p]) for p in values}
         budgets = track_budgets(kclip, scale, channel_tolerance, rest_pos)
+
+        def widened(share: float) -> dict[str, NDArray[np.float64]]:
+            """The budgets from :func:`error_tolerance` at ``share`` (``budgets`` when that is the floor)."""
+            tol = error_tolerance(kclip, channel_tolerance, share)
+            return budgets if tol == channel_tolerance else track_budgets(kclip, scale, tol, rest_pos)
+
+        # A track held at the node's value is off at every frame: it keeps the floor.
         needed = held_tracks(values, held, budgets, joints)
         for path in joints:
             forced = set(force.get(path, ()))
@@ -1244,10 +1258,9 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         if need_channel and not any(joints.values()):
             joints["rotation"] = [int(np.nonzero(sk.parents < 0)[0][0])]
         if quant and blob.meshopt:
-            # The filters' rounding is spent from the budget a dropped key would be, widened to a share of
-            # the error the playback has already (:func:`rounding_tolerance`).
-            rounding = rounding_tolerance(kclip, channel_tolerance)
-            rb = budgets if rounding == channel_tolerance else track_budgets(kclip, scale, rounding, rest_pos)
+            # The filters' rounding is spent from a budget like a dropped key's, but it is off at every key,
+            # where a dropped key is off only between its neighbours: a smaller share of the playback's error.
+            rb = widened(MESHOPT_ERROR_SHARE)
             bits, rot_stored = meshopt_rotation_bits(rq, rq_n, rb["rotation"], joints["rotation"], prefix)
             stored["rotation"] = from_node(prefix, "rotation", rot_stored)
             for path, node_vals in (("translation", tr32), ("scale", sc32)):
@@ -1259,7 +1272,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             # key set of its own costs a time accessor: every track on the pose keys came out smaller
             # on all six clips tried (01_01: 25,952 against 26,012 bytes), and exact.
             elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
-            kept.update(channel_keys(kclip, budgets, values, stored, joints, elem))
+            kept.update(channel_keys(kclip, widened(THINNING_ERROR_SHARE), values, stored, joints, elem))
     if lead > 0 and not cubic and not dry and kclip.num_keys > 2 and kclip.keys[1] <= lead:
         out_values: dict[str, NDArray[Any] | None] = {"rotation": rot_stored, **vec_out}
         for path in kept:
