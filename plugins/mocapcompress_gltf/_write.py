@@ -596,7 +596,7 @@ _EXP_FILTER_JSON = 24
 #: that a dropped per-channel key may cause, where that is more than ``channel_tolerance``: no dropped key
 #: moves a point further than the playback is off on average already. On the 27 CMU clips 0.5 / 1 / 1.5
 #: gave 21 / 22 / 26 of 27 at <= 0.5x gltfpack's mean error at equal bytes (20 at the floor alone), the
-#: mean error at most 0.6% / 8% / 21% higher (05_06 at 1: 2.246 -> 2.427 cm; 08_01_daz at 1.5:
+#: mean error at most 0.5% / 8.1% / 20.7% higher (05_06 at 1: 2.246 -> 2.427 cm; 08_01_daz at 1.5:
 #: 3.53 -> 4.26 cm for 100 bytes): 1 is the last share that costs no clip much.
 THINNING_ERROR_SHARE = 1.0
 #: The same for the meshopt filters' rounding, which is off at every key rather than between two: 0.15
