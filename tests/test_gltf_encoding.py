@@ -115,9 +115,8 @@ def test_per_channel_keys_within_tolerance(tmp_path: Path, dense: KeyframedClip)
 def test_per_channel_keys_spend_the_playbacks_own_error(tmp_path: Path, dense: KeyframedClip) -> None:
     """A clip whose playback is already 1% of body height off on average may drop per-channel keys that
     cost up to that (THINNING_ERROR_SHARE of it), where the default 0.1% keeps more."""
-    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, THINNING_ERROR_SHARE
-
     from mocapcompress.model import MEAN_ERROR_ESTIMATE
+    from mocapcompress_gltf._write import CHANNEL_TOLERANCE, THINNING_ERROR_SHARE
 
     estimate = 0.01
     tol = THINNING_ERROR_SHARE * estimate
@@ -239,14 +238,11 @@ def test_meshopt_layout_and_round_trip(tmp_path: Path, dense: KeyframedClip, suf
 
 @needs_meshopt
 def test_meshopt_rotation_bits_spend_each_tracks_channel_budget(tmp_path: Path, dense: KeyframedClip) -> None:
-    from mocapcompress_gltf import resolve_unit_scale
     from mocapcompress_gltf._write import (
         CHANNEL_TOLERANCE,
         MESHOPT_MIN_ROTATION_BITS,
         MESHOPT_ROTATION_BITS,
-        _error,
         encode,
-        track_budgets,
     )
 
     # Every pose key kept exactly (channel_tolerance=0): 16 bits. Under the default tolerance each track's
@@ -256,30 +252,35 @@ def test_meshopt_rotation_bits_spend_each_tracks_channel_budget(tmp_path: Path, 
     fewest, most = info["rotation_bits"]
     assert MESHOPT_MIN_ROTATION_BITS <= fewest < most < MESHOPT_ROTATION_BITS
     assert len(loose) < len(encode(dense, ".glb", meshopt=True, channel_tolerance=1e-9)[0])
+    _assert_rotations_spend(tmp_path, dense, loose, CHANNEL_TOLERANCE)
+
+
+def _assert_rotations_spend(tmp_path: Path, dense: KeyframedClip, data: bytes, tolerance: float) -> None:
+    """Each animated rotation track of the meshopt file ``data`` is within its budget at ``tolerance``
+    (a fraction of body height) at every key, and uses a good part of it rather than leaving it idle."""
+    from mocapcompress_gltf import resolve_unit_scale
+    from mocapcompress_gltf._write import _error, track_budgets
+
     out = tmp_path / "m.glb"
-    out.write_bytes(loose)
+    out.write_bytes(data)
     back = conversion.read(out)
     animated = sorted(n for n, path in _targets(_doc(out)) if path == "rotation")
-    budget = track_budgets(dense, resolve_unit_scale(dense)[0], CHANNEL_TOLERANCE)["rotation"][animated]
+    budget = track_budgets(dense, resolve_unit_scale(dense)[0], tolerance)["rotation"][animated]
     exact = dense.rotations / np.linalg.norm(dense.rotations, axis=-1, keepdims=True)
     err = _error(exact[:, animated], back.rotations[:, animated], True).max(axis=0)
     assert np.all(err <= budget * (1 + 1e-6)), (err / budget).max()
-    assert (err / budget).max() > 0.25  # the budget is used, not left idle
+    assert (err / budget).max() > 0.25
 
 
 @needs_meshopt
 def test_meshopt_rounding_takes_a_share_of_the_playbacks_own_error(tmp_path: Path, dense: KeyframedClip) -> None:
-    from mocapcompress_gltf import resolve_unit_scale
+    from mocapcompress.model import MEAN_ERROR_ESTIMATE
     from mocapcompress_gltf._write import (
         CHANNEL_TOLERANCE,
         MESHOPT_ERROR_SHARE,
-        _error,
         encode,
         error_tolerance,
-        track_budgets,
     )
-
-    from mocapcompress.model import MEAN_ERROR_ESTIMATE
 
     # no estimate (a clip from a file), a broken one, or one below the floor: channel_tolerance
     assert error_tolerance(dense, CHANNEL_TOLERANCE, MESHOPT_ERROR_SHARE) == CHANNEL_TOLERANCE
@@ -296,16 +297,7 @@ def test_meshopt_rounding_takes_a_share_of_the_playbacks_own_error(tmp_path: Pat
     assert loose_info["rotation_bits"][1] < tight_info["rotation_bits"][1]
     # with channel_tolerance=0 every key stays exact whatever the estimate
     assert encode(played_off, ".glb", meshopt=True, channel_tolerance=0)[2]["rotation_bits"] == (16, 16)
-
-    out = tmp_path / "m.glb"
-    out.write_bytes(loose)
-    back = conversion.read(out)
-    animated = sorted(n for n, path in _targets(_doc(out)) if path == "rotation")
-    budget = track_budgets(dense, resolve_unit_scale(dense)[0], tol)["rotation"][animated]
-    exact = dense.rotations / np.linalg.norm(dense.rotations, axis=-1, keepdims=True)
-    err = _error(exact[:, animated], back.rotations[:, animated], True).max(axis=0)
-    assert np.all(err <= budget * (1 + 1e-6)), (err / budget).max()
-    assert (err / budget).max() > 0.25
+    _assert_rotations_spend(tmp_path, dense, loose, tol)
 
 
 def _filters(path: Path) -> set[str]:
