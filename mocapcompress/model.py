@@ -44,8 +44,8 @@ INTERPOLATIONS = ("linear", "cubic")
 
 #: ``KeyframedClip.metadata`` key :func:`~mocapcompress.compression.compress` sets: its playback's mean
 #: world joint error at a few hundred evenly spaced frames (:class:`~mocapcompress.metrics.ErrorProbe`), as
-#: a fraction of body height. A writer that rounds key values may spend a share of it (the glTF
-#: writer's meshopt filters); no writer records it.
+#: a fraction of body height. A writer that drops or rounds key values may spend a share of it (the glTF
+#: writer's per-channel keys and meshopt filters); no writer records it.
 MEAN_ERROR_ESTIMATE = "compress:mean_error_estimate"
 
 

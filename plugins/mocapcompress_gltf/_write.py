@@ -600,7 +600,8 @@ _EXP_FILTER_JSON = 24
 #: 3.53 -> 4.26 cm for 100 bytes): 1 is the last share that costs no clip much.
 THINNING_ERROR_SHARE = 1.0
 #: The same for the meshopt filters' rounding, which is off at every key rather than between two: 0.15
-#: takes 05_06's file 19,276 -> 18,708 bytes at 2.250 -> 2.259 cm.
+#: takes 05_06's file 19,276 -> 18,688 bytes at 2.250 -> 2.261 cm (a uniform 2x budget instead: the same
+#: file, but the 30 fps clip 16_01 31% further off).
 MESHOPT_ERROR_SHARE = 0.15
 
 
