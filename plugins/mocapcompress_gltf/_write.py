@@ -1001,6 +1001,26 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
             kept[path][:, j] = M[g]
 
 
+class Levers(NamedTuple):
+    """What turns a tolerance into per-track budgets: body height (metres) and each joint's lever, shape (J,)."""
+
+    height: float
+    lever: NDArray[np.float64]
+
+    def budgets(self, tolerance: float) -> dict[str, NDArray[np.float64]]:
+        """:func:`track_budgets` at ``tolerance`` (a fraction of body height)."""
+        tol = tolerance * self.height
+        return {"rotation": tol / (2 * self.lever), "translation": np.full(self.lever.size, tol),
+                "scale": tol / self.lever}
+
+
+def track_levers(kclip: KeyframedClip, scale: float, rest_pos: NDArray[np.float64] | None = None) -> Levers:
+    """The body height and levers :func:`track_budgets` charges: computed once for any number of tolerances."""
+    height = kinematics.body_height(Clip(kclip.skeleton, kclip.fps, kclip.rotations[:1],
+                                         kclip.translations[:1])) * scale
+    return Levers(height, np.maximum(reach(kclip, scale, rest_pos), _MIN_REACH * height))
+
+
 def track_budgets(kclip: KeyframedClip, scale: float, tolerance: float,
                   rest_pos: NDArray[np.float64] | None = None) -> dict[str, NDArray[np.float64]]:
     """Per path, each joint's largest track error, shape (J,), in the unit of :func:`_error`.
@@ -1010,11 +1030,7 @@ def track_budgets(kclip: KeyframedClip, scale: float, tolerance: float,
     error by its length; a scale error ``ds`` by ``|ds| reach_j``: each budget is the error that
     moves a point ``tolerance`` x body height.
     """
-    height = kinematics.body_height(Clip(kclip.skeleton, kclip.fps, kclip.rotations[:1],
-                                         kclip.translations[:1])) * scale
-    tol = tolerance * height
-    lever = np.maximum(reach(kclip, scale, rest_pos), _MIN_REACH * height)
-    return {"rotation": tol / (2 * lever), "translation": np.full(kclip.num_joints, tol), "scale": tol / lever}
+    return track_levers(kclip, scale, rest_pos).budgets(tolerance)
 
 
 def held_tracks(values: dict[str, NDArray[np.float64]], held: dict[str, NDArray[np.float64]],
@@ -1244,12 +1260,13 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     vec_out: dict[str, NDArray[np.float32] | None] = {"translation": tr32, "scale": sc32}
     if not cubic and channel_tolerance > 0 and not dry:
         held = {p: from_node(prefix, p, static[p]) for p in values}
-        budgets = track_budgets(kclip, scale, channel_tolerance, rest_pos)
+        levers = track_levers(kclip, scale, rest_pos)
+        budgets = levers.budgets(channel_tolerance)
 
         def widened(share: float) -> dict[str, NDArray[np.float64]]:
             """The budgets from :func:`error_tolerance` at ``share`` (``budgets`` when that is the floor)."""
             tol = error_tolerance(kclip, channel_tolerance, share)
-            return budgets if tol == channel_tolerance else track_budgets(kclip, scale, tol, rest_pos)
+            return budgets if tol == channel_tolerance else levers.budgets(tol)
 
         # A track held at the node's value is off at every frame: it keeps the floor.
         needed = held_tracks(values, held, budgets, joints)
