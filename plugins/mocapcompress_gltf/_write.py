@@ -538,7 +538,8 @@ MESHOPT_MIN_ROTATION_BITS = 4
 
 
 def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.float64], budget: NDArray[np.float64],
-                          joints: list[int], prefix: Prefix | None) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+                          joints: list[int], prefix: Prefix | None,
+                          decoded: NDArray[np.float64] | None = None) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Per joint, the fewest QUATERNION filter bits (:data:`MESHOPT_MIN_ROTATION_BITS` to 16) at which
     its track stays within its ``budget`` (J,) at every key, and the values a player decodes at
     those bits, shape of ``node_values``.
@@ -554,6 +555,8 @@ def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.floa
         The exact rotations, in the clip's joint space.
     node_values : ndarray, shape (K, J, 4)
         The same as the nodes store them (:func:`to_node`).
+    decoded : ndarray, shape (K, J, 4), optional
+        ``node_values`` as decoded at 16 bits, when the caller has them (updated in place).
 
     Returns
     -------
@@ -563,7 +566,8 @@ def meshopt_rotation_bits(ref: NDArray[np.float64], node_values: NDArray[np.floa
     """
     J = node_values.shape[1]
     bits = np.full(J, MESHOPT_ROTATION_BITS)
-    decoded = _Blob.quaternion_filter_decoded(node_values, MESHOPT_ROTATION_BITS)
+    if decoded is None:
+        decoded = _Blob.quaternion_filter_decoded(node_values, MESHOPT_ROTATION_BITS)
     pending = np.asarray(joints, np.int64)
     for b in range(MESHOPT_MIN_ROTATION_BITS, MESHOPT_ROTATION_BITS):
         if not len(pending):
@@ -1258,7 +1262,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
     # players decode (:func:`meshopt_vector_bits`); the other tracks stay float32
     exp_rows: dict[str, dict[int, NDArray[np.uint32]]] = {}
     vec_out: dict[str, NDArray[np.float32] | None] = {"translation": tr32, "scale": sc32}
-    if not cubic and channel_tolerance > 0 and not dry:
+    if not cubic and channel_tolerance > 0:
         held = {p: from_node(prefix, p, static[p]) for p in values}
         levers = track_levers(kclip, scale, rest_pos)
         budgets = levers.budgets(channel_tolerance)
@@ -1279,8 +1283,9 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             # The filters' rounding is spent from a budget like a dropped key's, but it is off at every key,
             # where a dropped key is off only between its neighbours: a smaller share of the playback's error.
             rb = widened(MESHOPT_ERROR_SHARE)
-            bits, rot_stored = meshopt_rotation_bits(rq, rq_n, rb["rotation"], joints["rotation"], prefix)
-            stored["rotation"] = from_node(prefix, "rotation", rot_stored)
+            # (``stored`` is read only by the per-channel keys, which meshopt files do without)
+            bits, rot_stored = meshopt_rotation_bits(rq, rq_n, rb["rotation"], joints["rotation"], prefix,
+                                                     rot_stored)
             for path, node_vals in (("translation", tr32), ("scale", sc32)):
                 if node_vals is not None and joints[path]:
                     exp_rows[path], vec_out[path] = meshopt_vector_bits(path, values[path], node_vals,
@@ -1291,7 +1296,7 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             # on all six clips tried (01_01: 25,952 against 26,012 bytes), and exact.
             elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
             kept.update(channel_keys(kclip, widened(THINNING_ERROR_SHARE), values, stored, joints, elem))
-    if lead > 0 and not cubic and not dry and kclip.num_keys > 2 and kclip.keys[1] <= lead:
+    if lead > 0 and not cubic and kclip.num_keys > 2 and kclip.keys[1] <= lead:
         out_values: dict[str, NDArray[Any] | None] = {"rotation": rot_stored, **vec_out}
         for path in kept:
             mask = kept[path]
