@@ -180,7 +180,7 @@ class ErrorProbe:
             return cls(frames, reference.positions[frames], reference.body_height)
         truth = kinematics.pose_positions(clip.skeleton, clip.rotations[frames], clip.translations[frames],
                                           None if clip.scales is None else clip.scales[frames])
-        return cls(frames, truth, kinematics.body_height(clip))
+        return cls(frames, truth, kinematics.body_height(clip, truth))  # frames[0] is 0: the first pose
 
     def mean_error(self, kclip: KeyframedClip) -> float:
         """Mean world joint error of ``kclip``'s playback at the probe's frames, as a fraction of body height."""

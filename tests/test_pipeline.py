@@ -94,7 +94,7 @@ def test_the_probe_runs_forward_kinematics_only_at_its_frames(monkeypatch):
     probe = ErrorProbe.of(reference)
     assert "positions" not in reference.__dict__
     assert probe.frames.size == PROBE_FRAMES and probe.frames[0] == 0 and probe.frames[-1] == clip.num_frames - 1
-    assert sum(frames) == PROBE_FRAMES + 1  # its frames, and the first pose for the body height
+    assert sum(frames) == PROBE_FRAMES  # its frames only: the first of them gives the body height
     np.testing.assert_allclose(probe.truth, kinematics.world_positions(clip)[probe.frames], rtol=0, atol=1e-12)
     assert probe.body_height == reference.body_height
 
