@@ -17,6 +17,10 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 GLTFPACK = Path(__file__).resolve().parents[1] / "tests" / "js" / "node_modules" / ".bin" / "gltfpack"
 #: ``-kn`` keeps the joint names, so an engine (and these benchmarks) can bind the animation.
 GLTFPACK_FLAGS = ("-kn",)
+#: Errors in these tables are cm on a body this tall (error / body height x 170).
+BODY_CM = 170.0
+#: The checkout these scripts belong to.
+ROOT = Path(__file__).resolve().parents[1]
 #: gltfpack's input, our every-frame .glb (``method="none"``) written lossless: float32 rotations, every key of
 #: every channel (the writer's defaults would quantise rotations and drop per-channel keys before gltfpack sees them).
 EVERY_OPTIONS: dict[str, Any] = {"quantize": False, "channel_tolerance": 0.0}
@@ -73,3 +77,17 @@ def gltfpack(src: Path, dst: Path, rate: int, cc: bool) -> None:
     if cc:
         cmd.append("-cc")
     subprocess.run(cmd, check=True, capture_output=True)
+
+
+def metres_per_unit(path: Path) -> float:
+    """The scene unit our writer recorded in a .glb (``asset.extras["mocapcompress:clip"]``)."""
+    return float(glb_json(path)["asset"]["extras"]["mocapcompress:clip"]["metres_per_unit"])
+
+
+def head_commit(root: Path = ROOT) -> str:
+    """The checkout's short HEAD, or ``?`` without git."""
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                              text=True).stdout.strip()
+    except OSError:
+        return "?"

@@ -49,17 +49,25 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import EVERY_OPTIONS, cmu_clips, glb_json, gltfpack, put_section  # benchmarks/_common.py
+from _common import (  # benchmarks/_common.py
+    BODY_CM,
+    EVERY_OPTIONS,
+    ROOT,
+    cmu_clips,
+    glb_json,
+    gltfpack,
+    head_commit,
+    metres_per_unit,
+    put_section,
+)
 from numpy.typing import NDArray
 
 import mocapcompress as mc
 from mocapcompress import kinematics
 
-ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
 SECTION = "## Blender's playback of our glTF files (`benchmarks/bench_blender_playback.py`)"
 SCRIPT = ROOT / "benchmarks" / "blender_playback.py"
-BODY_CM = 170.0
 
 #: label -> (writer options, compressor options)
 VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
@@ -71,10 +79,6 @@ VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
 }
 #: label -> gltfpack's resampling rate (Hz), on our every-frame file
 PEER: dict[str, int] = {"gltfpack -af 5": 5, "gltfpack -af 10": 10}
-
-
-def _scale(path: Path) -> float:
-    return float(glb_json(path)["asset"]["extras"]["mocapcompress:clip"]["metres_per_unit"])
 
 
 def _track_keys(path: Path) -> int:
@@ -115,7 +119,7 @@ def measure_clip(src: Path, folder: Path, blender: str) -> dict[str, dict[str, A
     if len(reports) != len(jobs):
         raise RuntimeError(f"{src.name}: blender_playback.py failed ({done.returncode}):\n{done.stdout[-3000:]}"
                            f"{done.stderr[-3000:]}")
-    scale = _scale(files["default"])
+    scale = metres_per_unit(files["default"])
     truth = kinematics.world_positions(clip) * scale
     height = kinematics.body_height(clip) * scale
     rows: dict[str, dict[str, Any]] = {}
@@ -211,8 +215,7 @@ def main() -> None:
     text = summary(results)
     print(text + f"\n\n{len(results)} clips in {seconds:.0f} s ({version})")
     if args.results:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                                text=True).stdout.strip()
+        commit = head_commit()
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
                                capture_output=True, text=True).stdout.strip()
         head = (f"{SECTION}\n\n`python benchmarks/bench_blender_playback.py --results` on "

@@ -82,11 +82,14 @@ from typing import Any
 
 import numpy as np
 from _common import (  # benchmarks/_common.py: scripts run from this folder
+    BODY_CM,
     EVERY_OPTIONS,
     GLTFPACK,
+    ROOT,
     cmu_clips,
-    glb_json,
     gltfpack,
+    head_commit,
+    metres_per_unit,
     put_section,
 )
 from numpy.typing import NDArray
@@ -94,7 +97,6 @@ from numpy.typing import NDArray
 import mocapcompress as mc
 from mocapcompress.host.registry import get_registry
 
-ROOT = Path(__file__).resolve().parents[1]
 JS = ROOT / "tests" / "js"
 SAMPLER = JS / "rd_sample.mjs"
 RESULTS = ROOT / "benchmarks" / "RESULTS.md"
@@ -102,7 +104,6 @@ SECTION = "## Rate-distortion against gltfpack (`benchmarks/bench_rate_distortio
 
 #: gltfpack's resampling rates (Hz); 2 and 60 only extend the 5-30 Hz curve at its ends.
 RATES = (2, 5, 10, 15, 30, 60)
-BODY_CM = 170.0
 #: The second max leaves out the start: a T-pose first frame is a step resampling smears over 1 / rate seconds.
 SKIP_S = 0.5
 
@@ -219,7 +220,7 @@ def prepare(path: Path, folder: Path, have: set[str]) -> Prepared:
     every = folder / "every.glb"
     lossless = {k: v for k, v in EVERY_OPTIONS.items() if k in have}
     mc.convert(path, every, method="none", write_options=lossless)
-    scale = float(glb_json(every)["asset"]["extras"]["mocapcompress:clip"]["metres_per_unit"])
+    scale = metres_per_unit(every)
     truth = mc.kinematics.world_positions(clip) * scale
     height_m = mc.kinematics.body_height(clip) * scale
 
@@ -376,7 +377,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.head and SNAPSHOT not in os.environ:
         sys.exit(_rerun_on_head())
-    code = os.environ.get(SNAPSHOT) or f"working tree at {_commit()}"
+    code = os.environ.get(SNAPSHOT) or f"working tree at {head_commit()}"
     print(f"mocapcompress from {Path(mc.__file__).parent} ({code})", flush=True)
 
     clips = cmu_clips()[: args.clips or None]
@@ -437,7 +438,7 @@ SNAPSHOT = "MOCAP_RD_SNAPSHOT"  # set in the re-run on a HEAD snapshot: what is 
 
 def _rerun_on_head() -> int:
     """Run this script again with a ``git archive`` of HEAD first on PYTHONPATH; its exit code."""
-    commit = _commit()
+    commit = head_commit()
     with tempfile.TemporaryDirectory() as snap:
         archive = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, capture_output=True, check=True).stdout
         subprocess.run(["tar", "-x", "-C", snap], input=archive, check=True)
@@ -446,14 +447,6 @@ def _rerun_on_head() -> int:
                SNAPSHOT: f"committed HEAD {commit} (git archive)"}
         argv = [a for a in sys.argv[1:] if a != "--head"]
         return subprocess.run([sys.executable, str(Path(__file__).resolve()), *argv], env=env).returncode
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                              text=True).stdout.strip()
-    except OSError:
-        return "?"
 
 
 if __name__ == "__main__":
