@@ -408,10 +408,8 @@ def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: N
     in place for the next round (``stale``: the kept neighbours of the keys this round dropped).
     """
     K, J = kept.shape
-    idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
-    at_or_before = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
-    at_or_after = np.minimum.accumulate(np.where(kept, idx, K)[::-1], axis=0)[::-1]
+    at_or_before, at_or_after = _kept_at_or_before(kept), _kept_at_or_after(kept)
     prev = np.vstack([np.full((1, J), -1), at_or_before[:-1]])  # kept key strictly before
     nxt = np.vstack([at_or_after[1:], np.full((1, J), K)])  # kept key strictly after
     if kept.all():
@@ -929,14 +927,26 @@ def check_timeline(kclip: KeyframedClip) -> None:
         raise UnsupportedFeatureError(f"the glTF reader would refuse the file here: {too_large}")
 
 
+def _kept_at_or_before(kept: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Per key and track of ``kept`` (K, J): the index of the kept key at or before it, -1 if none, (K, J)."""
+    K, J = kept.shape
+    return np.maximum.accumulate(np.where(kept, np.broadcast_to(np.arange(K)[:, None], (K, J)), -1), axis=0)
+
+
+def _kept_at_or_after(kept: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Per key and track of ``kept`` (K, J): the index of the kept key at or after it, K if none, (K, J)."""
+    K, J = kept.shape
+    idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
+    return np.minimum.accumulate(np.where(kept, idx, K)[::-1], axis=0)[::-1]
+
+
 def _hemisphere_signs(q: NDArray[np.float64], kept: NDArray[np.bool_] | None) -> NDArray[np.float64]:
     """Per key and joint, +1 or -1 (K, J): the signs that put each track's kept keys of ``q`` (K, J, 4)
     in one hemisphere from key to key (+1 where a key is not kept)."""
     K, J = q.shape[:2]
     if kept is None:
         return np.ones((K, J))
-    idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
-    before = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
+    before = _kept_at_or_before(kept)
     prev = np.vstack([np.full((1, J), -1), before[:-1]])  # each key's kept key strictly before
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
     # a kept key turns its track over when it lies in the other hemisphere from the kept key before it
@@ -947,10 +957,7 @@ def _hemisphere_signs(q: NDArray[np.float64], kept: NDArray[np.bool_] | None) ->
 def _track_error(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
                  kept: NDArray[np.bool_], rotation: bool) -> NDArray[np.float64]:
     """Per joint, the largest :func:`_error` at any key of interpolating only the ``kept`` (K, J) keys, shape (J,)."""
-    K, J = kept.shape
-    idx = np.broadcast_to(np.arange(K)[:, None], (K, J))
-    a = np.maximum.accumulate(np.where(kept, idx, -1), axis=0)
-    b = np.minimum.accumulate(np.where(kept, idx, K)[::-1], axis=0)[::-1]
+    a, b = _kept_at_or_before(kept), _kept_at_or_after(kept)
     err = _error(ref, _interp(frames, stored, a, b, rotation), rotation)
     return err.max(axis=0)
 
