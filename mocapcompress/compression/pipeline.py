@@ -90,17 +90,20 @@ def select(
 
 @overload
 def compress(clip: Clip | KeyframedClip, method: str | CompressionSettings | None = None, *,
-             measure: Literal[True] = True, **options: Any) -> tuple[KeyframedClip, CompressionStats]: ...
+             measure: Literal[True] = True, reference: Reference | None = None,
+             **options: Any) -> tuple[KeyframedClip, CompressionStats]: ...
 
 
 @overload
 def compress(clip: Clip | KeyframedClip, method: str | CompressionSettings | None = None, *,
-             measure: Literal[False], **options: Any) -> tuple[KeyframedClip, None]: ...
+             measure: Literal[False], reference: Reference | None = None,
+             **options: Any) -> tuple[KeyframedClip, None]: ...
 
 
 @overload
 def compress(clip: Clip | KeyframedClip, method: str | CompressionSettings | None = None, *,
-             measure: bool, **options: Any) -> tuple[KeyframedClip, CompressionStats | None]: ...
+             measure: bool, reference: Reference | None = None,
+             **options: Any) -> tuple[KeyframedClip, CompressionStats | None]: ...
 
 
 def compress(
@@ -108,6 +111,7 @@ def compress(
     method: str | CompressionSettings | None = None,
     *,
     measure: bool = True,
+    reference: Reference | None = None,
     **options: Any,
 ) -> tuple[KeyframedClip, CompressionStats | None]:
     """Select key frames of ``clip`` and, unless told not to, measure the result.
@@ -147,6 +151,11 @@ def compress(
         what is known without measuring is in ``kclip`` (``num_keys``, ``num_frames``,
         ``fps``, ``metadata["compress:method"]`` and ``["compress:params"]``). With
         ``contacts=true`` the result is still measured for the foot-slide warning.
+    reference : Reference, optional
+        :class:`~mocapcompress.metrics.Reference` of the (dense) clip, for a caller that compares
+        something else with the same original afterwards (:func:`~mocapcompress.conversion.convert`
+        measures the written file): the stages fill it, so the original's forward kinematics
+        still runs once.
     **options
         The compressor's own options (text values are converted).
 
@@ -160,7 +169,9 @@ def compress(
     """
     settings = settings_of(method, options)
     dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
-    work = _work(dense, settings)
+    if reference is not None and reference.clip is not dense:
+        raise ValueError("reference must be the Reference of the (dense) clip given")
+    work = _work(dense, settings, reference)
     keys = np.zeros(0, np.int64)
     for stage in STAGES:
         keys = stage(work, keys)
