@@ -20,7 +20,7 @@ from mocapcompress.host.options import resolve_options
 from mocapcompress.host.registry import get_registry
 from mocapcompress.metrics import CompressionStats
 from mocapcompress.model import Clip, KeyframedClip
-from mocapcompress.orientation import reorient
+from mocapcompress.orientation import reorient, up_axis_of
 from mocapcompress.units import settle_unit
 
 __all__ = ["read", "write", "convert", "Conversion", "Written", "to_keyframed", "is_a_compression"]
@@ -260,6 +260,7 @@ def convert(
     frames: tuple[int, int] | None = None,
     skip_rest_pose: bool = False,
     measure: bool = False,
+    read_back: bool | None = None,
     **compress_options: Any,
 ) -> Conversion:
     """Read ``src``, compress it and write ``dst``.
@@ -294,6 +295,12 @@ def convert(
         ``compress:params``, its keys and frames). A ``tolerance``, ``contacts``
         or a ``report`` measure anyway (the compression or the report needs the
         errors), once, and the stats are recorded and returned.
+    read_back : bool, optional
+        With the stats measured: also read the written file back with its format's reader and
+        measure its own playback against the same original (the stats' ``file_*``: what the
+        writer's rounding and per-channel keys add to the compression's error), then write the
+        file once more so that it records those numbers too. By default whenever the stats are
+        measured; :func:`mocapcompress.batch` turns it off (its summaries are the compressions').
 
     Returns
     -------
@@ -318,7 +325,7 @@ def convert(
     keep_keys = method is None and not compress_options
     # A tolerance or contacts stage holds its bound by measuring: the file then records the errors it holds.
     measure = measure or report is not None or settings.budget == "tolerance" or settings.contacts
-    done: list[tuple[str, Clip | KeyframedClip, KeyframedClip, CompressionStats | None]] = []
+    done: list[_Take] = []
     written: list[Written] = []
     for name, opts in takes:
         clip = _read_with(reader, src, opts)
@@ -327,17 +334,30 @@ def convert(
 
             clip = trim(clip, frames=frames, skip_rest_pose=skip_rest_pose, source=src)
         stats: CompressionStats | None = None
+        reference: metrics.Reference | None = None
         if isinstance(clip, KeyframedClip) and keep_keys and is_a_compression(clip):
             kclip = clip
         else:
-            kclip, stats = compress(clip, settings, measure=measure)
+            dense = clip.sample() if isinstance(clip, KeyframedClip) else clip
+            # Kept for the written file's measurement: the original's forward kinematics runs once for both.
+            reference = metrics.Reference(dense) if measure else None
+            kclip, stats = compress(dense, settings, measure=measure, reference=reference)
             kclip = _with_stats(kclip, stats, src)
-        done.append((name, clip, kclip, stats))
+        done.append(_Take(name, clip, kclip, stats, reference))
         written.append(_written(name, kclip, None if kclip is clip else settings.method))
     inputs = _input_files(src, reader, read_opts)
-    _, clip, kclip, stats = done[0]
-    others = tuple(k for _, _, k, _ in done[1:])
-    outputs = _write(dst, kclip, to_format, inputs, dict(write_options or {}), others)
+    write_opts = dict(write_options or {})
+    outputs = _write(dst, done[0].kclip, to_format, inputs, write_opts, tuple(t.kclip for t in done[1:]))
+    if (measure if read_back is None else read_back) and any(t.stats is not None for t in done):
+        measured = _measure_file(dst, writer.up_axis, src, done)
+        if measured is not None:  # the file again, now recording its own playback's error (same animation data)
+            try:
+                outputs = _write(dst, measured[0].kclip, to_format, inputs, write_opts,
+                                 tuple(t.kclip for t in measured[1:]))
+            except MocapError as exc:  # the first file stands, complete; only the record of its errors is missing
+                warnings.warn(f"{exc}; {dst} records the compression's stats only", UserWarning, stacklevel=2)
+            done = measured
+    clip, kclip, stats = done[0].clip, done[0].kclip, done[0].stats
     if report is not None:
         from mocapcompress.plot.report import write_report
 
@@ -345,8 +365,49 @@ def convert(
             used = str(kclip.metadata.get("compress:method", "input keys"))
             stats = metrics.measure(kclip.sample(), kclip, method=used)
         write_report(report, clip, kclip, stats)
-    animations = tuple((name, s) for name, _, _, s in done) if len(done) > 1 else ()
+    animations = tuple((t.name, t.stats) for t in done) if len(done) > 1 else ()
     return Conversion(stats, tuple(outputs), tuple(p for p in inputs if p.exists()), animations, tuple(written))
+
+
+class _Take(NamedTuple):
+    """One animation of a conversion: the clip read (trimmed), what is written, its stats and reference."""
+
+    name: str
+    clip: Clip | KeyframedClip
+    kclip: KeyframedClip
+    stats: CompressionStats | None
+    reference: metrics.Reference | None
+
+
+def _measure_file(dst: Path, up_axis: str | None, src: Path, done: list[_Take]) -> list[_Take] | None:
+    """``done`` with each measured take's stats extended by the written file's own playback (``file_*``).
+
+    The file is read back with the reader its name selects, each animation by its index, and put on
+    the original's skeleton, up axis and unit (:func:`~mocapcompress.alignment.align_to`). None, with
+    a warning, when it cannot be read back or compared: the file stands, its stats are the compression's.
+    """
+    from mocapcompress.alignment import align_to
+
+    out: list[_Take] = []
+    try:
+        reader = get_registry().reader_for(dst, None).item
+        for index, take in enumerate(done):
+            if take.stats is None or take.reference is None or (len(done) > 1 and reader.animations is None):
+                out.append(take)  # kept keys, or a reader that cannot pick the animation: nothing to compare
+                continue
+            opts = {"animation": str(index)} if len(done) > 1 else {}
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # whatever the reading says, the conversion said or wrote it
+                back = _read_with(reader, dst, opts)
+            # A writer without an up axis of its own (BVH) keeps the source's: its reader can only assume one.
+            played = align_to(back, take.reference.clip, up_axis or up_axis_of(take.kclip))
+            stats = metrics.with_file_errors(take.stats, played, take.reference)
+            out.append(take._replace(kclip=_with_stats(take.kclip, stats, src), stats=stats))
+    except (MocapError, ValueError) as exc:
+        warnings.warn(f"{dst}: could not read the written file back to measure its own playback ({exc}); "
+                      "its stats are the compression's", UserWarning, stacklevel=3)
+        return None
+    return out
 
 
 def _written(name: str, kclip: KeyframedClip, method: str | None) -> Written:
@@ -410,5 +471,5 @@ def _with_stats(kclip: KeyframedClip, stats: CompressionStats | None, src: Path)
     # Timings differ run to run, and the sizes are not known until the file is written: leaving them
     # out keeps a conversion byte-for-byte reproducible. Trimming fields are recorded only when asked.
     embedded = {k: v for k, v in stats.as_dict().items()
-                if k not in _NOT_EMBEDDED and not (k in _ONLY_WHEN_SET and v is None)}
+                if k not in _NOT_EMBEDDED and not ((k in _ONLY_WHEN_SET or k.startswith("file_")) and v is None)}
     return kclip.with_metadata(**{"source": str(src.name), "compress:stats": embedded})

@@ -15,7 +15,7 @@ takes the original to the reconstruction, in degrees, over joints that rotate
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -34,6 +34,7 @@ _CHUNK = 4096
 __all__ = [
     "CompressionStats", "ErrorProbe", "ErrorReport", "Reference", "error_report", "joint_errors", "measure",
     "position_errors", "reconstruction_errors", "reconstruction_positions", "stats_fields", "stats_rows",
+    "with_file_errors",
 ]
 
 
@@ -57,6 +58,10 @@ class CompressionStats:
     ``seconds`` (time spent selecting keys), ``bytes`` (every file of the
     output) and ``every_frame_bytes`` (the same clip with every frame a key,
     same writer and options).
+
+    ``file_*`` (:func:`with_file_errors`) are the written file's own playback, read back with its
+    format's reader, against the same original: what a writer's rounding and thinning added to the
+    compression's error shows there. Scene units; None when the file was not read back.
     """
 
     method: str
@@ -92,6 +97,10 @@ class CompressionStats:
     rest_pose: str | None = None
     bytes: int | None = None
     every_frame_bytes: int | None = None
+    file_mean_error: float | None = None
+    file_max_error: float | None = None
+    file_worst_frame: int | None = None
+    file_worst_joint: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -387,6 +396,15 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
     )
 
 
+def with_file_errors(stats: CompressionStats, played: KeyframedClip, reference: Reference) -> CompressionStats:
+    """``stats`` with its ``file_*`` fields: the world joint error of ``played`` (the written file read back,
+    on the original's skeleton, up axis and unit: :func:`mocapcompress.alignment.align_to`) at every frame."""
+    err = reconstruction_errors(played, reference)
+    f, j = np.unravel_index(int(np.argmax(err)), err.shape)
+    return replace(stats, file_mean_error=float(err.mean()), file_max_error=float(err.max()),
+                   file_worst_frame=int(f), file_worst_joint=played.skeleton.names[j])
+
+
 #: Where a unit came from, in words (``unit_source``).
 _UNIT_SOURCES = {
     "file": "stored in the file",
@@ -407,11 +425,18 @@ def stats_fields(stats: CompressionStats, name: str = "") -> dict[str, Any]:
     rest_pose_dropped unit unit_source error_unit mean_error rms_error max_error
     max_error_frame max_error_joint mean_error_pct max_error_pct
     mean_angle_error_deg max_angle_error_deg max_angle_error_joint foot_contacts
-    max_foot_slide`` (``*_pct``: percent of the body height; ``rest_pose_dropped``
-    is null when no rest pose test was asked).
+    max_foot_slide file_mean_error file_max_error file_max_error_frame
+    file_max_error_joint file_mean_error_pct file_max_error_pct`` (``*_pct``: percent
+    of the body height; ``rest_pose_dropped`` is null when no rest pose test was
+    asked; ``file_*``, the written file's own playback read back, null when it was not).
     """
     to_cm = 100.0 * stats.unit if stats.unit else None
     scale = 1.0 if to_cm is None else to_cm
+
+    def file(x: float | None, factor: float) -> float | None:
+        return None if x is None else x * factor
+
+    pct = 100.0 / stats.body_height if stats.body_height else float("nan")
     return {
         "name": name,
         "method": stats.method,
@@ -437,6 +462,12 @@ def stats_fields(stats: CompressionStats, name: str = "") -> dict[str, Any]:
         "max_angle_error_joint": stats.worst_angle_joint,
         "foot_contacts": stats.foot_contacts,
         "max_foot_slide": stats.max_foot_slide * scale,
+        "file_mean_error": file(stats.file_mean_error, scale),
+        "file_max_error": file(stats.file_max_error, scale),
+        "file_max_error_frame": stats.file_worst_frame,
+        "file_max_error_joint": stats.file_worst_joint,
+        "file_mean_error_pct": file(stats.file_mean_error, pct),
+        "file_max_error_pct": file(stats.file_max_error, pct),
     }
 
 
@@ -488,6 +519,16 @@ def stats_rows(stats: CompressionStats) -> list[tuple[str, str]]:
         ("angle error", f"mean {stats.mean_angle_error_deg:.3g} deg, max {stats.max_angle_error_deg:.3g} deg"
          + (f" (joint {stats.worst_angle_joint})" if stats.worst_angle_joint else "")),
     ]
+    if stats.file_mean_error is not None and stats.file_max_error is not None:
+        def short(x: float) -> str:
+            pct = f"{100.0 * x / stats.body_height:.3g}% of height"
+            return f"{_num(100.0 * x * stats.unit)} cm, {pct}" if stats.unit else pct
+
+        at = stats.file_worst_frame or 0
+        how = "the written file, read back" + ("; unit guessed" if guessed else "")
+        rows.append(("file error", f"mean {short(stats.file_mean_error)}; max {short(stats.file_max_error)} "
+                     f"at frame {at}" + (f" (source frame {stats.first_frame + at})" if stats.first_frame else "")
+                     + f", joint {stats.file_worst_joint} ({how})"))
     if stats.foot_contacts:
         slide = (f"{_num(stats.max_foot_slide_cm)} cm{guessed}" if stats.max_foot_slide_cm is not None
                  else f"{_num(stats.max_foot_slide, 4)} scene units")

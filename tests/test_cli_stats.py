@@ -147,6 +147,8 @@ ANIMATION_KEYS = [
     "rest_pose_dropped", "unit", "unit_source", "error_unit", "mean_error", "rms_error", "max_error",
     "max_error_frame", "max_error_joint", "mean_error_pct", "max_error_pct", "mean_angle_error_deg",
     "max_angle_error_deg", "max_angle_error_joint", "foot_contacts", "max_foot_slide",
+    "file_mean_error", "file_max_error", "file_max_error_frame", "file_max_error_joint", "file_mean_error_pct",
+    "file_max_error_pct",
 ]
 
 

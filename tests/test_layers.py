@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "mocapcompress"
 #: Lowest first. A module may import its own layer and the ones below it, never above.
 LAYERS: list[tuple[str, ...]] = [
     ("errors", "model", "rotations", "euler", "atomic", "jsonvalue", "figure", "scratch", "threads"),  # data
-    ("kinematics", "units", "contacts", "orientation", "trim"),  # math on the data
+    ("kinematics", "units", "contacts", "orientation", "trim", "alignment"),  # math on the data
     ("metrics",),  # error of a reconstruction against the original
     ("host",),  # hookspecs, options, plugin manager, registry
     ("compression",),  # settings, pipeline, stages, methods

@@ -60,6 +60,7 @@ def run_job(job: Job) -> BatchResult:
             frames=job.frames,
             skip_rest_pose=job.skip_rest_pose,
             measure=True,  # the per-file summary reports the errors (metrics measures in blocks of frames)
+            read_back=False,  # the compressions' errors: reading each output back costs 30-55% more per file
             **dict(job.compress_options),
         )
     except Exception as exc:  # noqa: BLE001 - one bad file must not stop the batch

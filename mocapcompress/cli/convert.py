@@ -76,6 +76,12 @@ object on stdout instead (nothing else goes to stdout), with stable keys:
     mean_error_pct, max_error_pct    in percent of the body height
     mean_angle_error_deg, max_angle_error_deg, max_angle_error_joint
     foot_contacts, max_foot_slide
+    file_mean_error, file_max_error, file_max_error_frame, file_max_error_joint,
+    file_mean_error_pct, file_max_error_pct
+                 the same errors of OUT itself, read back with its format's
+                 reader: what the writer's rounding and per-channel keys add
+                 (null where OUT could not be read back, or the input's own
+                 keys were kept)
 """
 
 
@@ -92,9 +98,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_trim_arguments(p)
     add_compression_arguments(p)
     p.add_argument("--stats", nargs="?", const="text", choices=("text", "json"), metavar="text|json",
-                   help="measure the compression and print its stats (even with -q): a table on stderr, or with "
-                        "'json' one JSON object on stdout (its keys are listed below); the stats are then "
-                        "recorded in OUT too")
+                   help="measure the compression and OUT as it plays (read back), and print the stats (even "
+                        "with -q): a table on stderr, or with 'json' one JSON object on stdout (its keys are "
+                        "listed below); the stats are then recorded in OUT too")
     add_report_argument(p, CONVERT_REPORTS, "saliency and error plots of this conversion")
     return p
 
