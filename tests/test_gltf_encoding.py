@@ -114,7 +114,9 @@ def test_per_channel_keys_within_tolerance(tmp_path: Path, dense: KeyframedClip)
 
 def test_per_channel_keys_spend_the_playbacks_own_error(tmp_path: Path, dense: KeyframedClip) -> None:
     """A clip whose playback is already 1% of body height off on average may drop per-channel keys that
-    cost up to that (THINNING_ERROR_SHARE of it), where the default 0.1% keeps more."""
+    cost up to that (THINNING_ERROR_SHARE of it), where the default 0.1% keeps more. Spent against a mean,
+    a rotation's bound is its descendants' mean displacement, so it drops at least what the same bound
+    held at the farthest descendant (``channel_tolerance``) drops."""
     from mocapcompress.model import MEAN_ERROR_ESTIMATE
     from mocapcompress_gltf._write import CHANNEL_TOLERANCE, THINNING_ERROR_SHARE
 
@@ -125,15 +127,17 @@ def test_per_channel_keys_spend_the_playbacks_own_error(tmp_path: Path, dense: K
     conversion.write(floor, dense)
     conversion.write(relative, dense.with_metadata(**{MEAN_ERROR_ESTIMATE: estimate}))
     conversion.write(fixed, dense, channel_tolerance=tol)  # the same bound given outright
-    # the relative bound is channel_tolerance at that value: the same thinning, the same animation data
-    assert load(relative).buffers == load(fixed).buffers
-    assert relative.stat().st_size < floor.stat().st_size
+    assert relative.stat().st_size <= fixed.stat().st_size < floor.stat().st_size
 
     def track_keys(path: Path) -> int:
         doc = _doc(path)
         return sum(doc["accessors"][s["input"]]["count"] for s in doc["animations"][0]["samplers"])
 
-    assert track_keys(relative) < track_keys(floor)
+    assert track_keys(relative) < track_keys(fixed) < track_keys(floor)
+    back = conversion.read(relative)
+    assert isinstance(back, KeyframedClip)
+    err = np.linalg.norm(_world(back) - _world(dense, 0.01), axis=-1)
+    assert err.mean() <= tol * _height(dense)  # on average no further off than the playback already is
     # channel_tolerance=0 keeps every pose key in every track whatever the estimate
     exact = tmp_path / "exact.glb"
     conversion.write(exact, dense.with_metadata(**{MEAN_ERROR_ESTIMATE: estimate}), channel_tolerance=0)

@@ -299,22 +299,29 @@ def dequantize(q: NDArray[np.int16]) -> NDArray[np.float64]:
     return np.maximum(q / 32767.0, -1.0)
 
 
-def reach(kclip: KeyframedClip, scale: float, rest_pos: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    """Per joint, the distance (metres) from its origin to its farthest descendant in the rest pose, shape (J,).
+def arms(kclip: KeyframedClip, scale: float,
+         rest_pos: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per joint, the distance (metres) from its origin to its farthest descendant in the rest pose, and
+    the mean distance to its descendants, shapes (J,) and (J,) (0 for a joint without descendants).
 
     ``rest_pos`` (J, 3): the rest pose's world positions in metres when the caller has them
     (:class:`Rig`), else computed.
     """
     pos = _rest_world(kclip, scale)[1] if rest_pos is None else rest_pos
     parents = kclip.skeleton.parents
-    out = np.zeros(len(parents))
+    farthest = np.zeros(len(parents))
+    total = np.zeros(len(parents))
+    count = np.zeros(len(parents))
     # Children follow parents: walk up from each joint, charging every ancestor with its distance.
     for j in range(len(parents)):
         a = int(parents[j])
         while a >= 0:
-            out[a] = max(out[a], float(np.linalg.norm(pos[j] - pos[a])))
+            d = float(np.linalg.norm(pos[j] - pos[a]))
+            farthest[a] = max(farthest[a], d)
+            total[a] += d
+            count[a] += 1
             a = int(parents[a])
-    return out
+    return farthest, np.divide(total, count, out=np.zeros_like(total), where=count > 0)
 
 
 def _interp(frames: NDArray[np.float64], values: NDArray[np.float64], lo: NDArray[np.int64],
@@ -596,10 +603,12 @@ _EXP_FILTER_JSON = 24
 
 #: Share of the playback's own mean error (``metadata[MEAN_ERROR_ESTIMATE]``, which the compression sets)
 #: that a dropped per-channel key may cause, where that is more than ``channel_tolerance``: no dropped key
-#: moves a point further than the playback is off on average already. On the 27 CMU clips 0.5 / 1 / 1.5
-#: gave 21 / 22 / 26 of 27 at <= 0.5x gltfpack's mean error at equal bytes (20 at the floor alone), the
-#: mean error at most 0.5% / 8.1% / 20.7% higher (05_06 at 1: 2.246 -> 2.427 cm; 08_01_daz at 1.5:
-#: 3.53 -> 4.26 cm for 100 bytes): 1 is the last share that costs no clip much.
+#: moves its track's descendants further on average than the playback is off on average already (a mean
+#: against a mean: :meth:`Levers.budgets` with ``mean=True``). On the 27 CMU clips (benchmarks/RESULTS.md):
+#: 24 of 27 at <= 0.5x gltfpack's mean error at equal bytes, the mean error at most 5.1% above the floor
+#: alone (131_03), median 0.1%. Held at the farthest descendant instead, 0.5 / 1 / 1.5 gave 21 / 22 / 26
+#: of 27 at up to 0.5% / 8.1% / 20.7% more error (08_01_daz at 1.5: 3.53 -> 4.26 cm for 100 bytes, its
+#: root translation); the mean bound at 1.5 for rotations only, 26 of 27 at up to 12.4% (131_03).
 THINNING_ERROR_SHARE = 1.0
 #: The same for the meshopt filters' rounding, which is off at every key rather than between two: 0.15
 #: takes 05_06's file 19,276 -> 18,688 bytes at 2.250 -> 2.261 cm (a uniform 2x budget instead: the same
@@ -1013,23 +1022,33 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
 
 
 class Levers(NamedTuple):
-    """What turns a tolerance into per-track budgets: body height (metres) and each joint's lever, shape (J,)."""
+    """What turns a tolerance into per-track budgets: body height (metres) and each joint's levers, shape (J,):
+    the farthest descendant (``lever``) and the mean distance to its descendants (``arm``), both at least
+    5% of body height."""
 
     height: float
     lever: NDArray[np.float64]
+    arm: NDArray[np.float64]
 
-    def budgets(self, tolerance: float) -> dict[str, NDArray[np.float64]]:
-        """:func:`track_budgets` at ``tolerance`` (a fraction of body height)."""
+    def budgets(self, tolerance: float, mean: bool = False) -> dict[str, NDArray[np.float64]]:
+        """:func:`track_budgets` at ``tolerance`` (a fraction of body height).
+
+        ``mean``: a rotation or scale error held to the tolerance as its descendants' mean displacement
+        (``arm``) rather than the farthest one's (``lever``), as a translation error is (it moves every
+        descendant by its length): for budgets spent against the playback's mean error.
+        """
         tol = tolerance * self.height
-        return {"rotation": tol / (2 * self.lever), "translation": np.full(self.lever.size, tol),
-                "scale": tol / self.lever}
+        lever = self.arm if mean else self.lever
+        return {"rotation": tol / (2 * lever), "translation": np.full(lever.size, tol), "scale": tol / lever}
 
 
 def track_levers(kclip: KeyframedClip, scale: float, rest_pos: NDArray[np.float64] | None = None) -> Levers:
     """The body height and levers :func:`track_budgets` charges: computed once for any number of tolerances."""
     height = kinematics.body_height(Clip(kclip.skeleton, kclip.fps, kclip.rotations[:1],
                                          kclip.translations[:1])) * scale
-    return Levers(height, np.maximum(reach(kclip, scale, rest_pos), _MIN_REACH * height))
+    farthest, mean = arms(kclip, scale, rest_pos)
+    least = _MIN_REACH * height
+    return Levers(height, np.maximum(farthest, least), np.maximum(mean, least))
 
 
 def track_budgets(kclip: KeyframedClip, scale: float, tolerance: float,
@@ -1274,10 +1293,10 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
         levers = track_levers(kclip, scale, rest_pos)
         budgets = levers.budgets(channel_tolerance)
 
-        def widened(share: float) -> dict[str, NDArray[np.float64]]:
+        def widened(share: float, mean: bool = False) -> dict[str, NDArray[np.float64]]:
             """The budgets from :func:`error_tolerance` at ``share`` (``budgets`` when that is the floor)."""
             tol = error_tolerance(kclip, channel_tolerance, share)
-            return budgets if tol == channel_tolerance else levers.budgets(tol)
+            return budgets if tol == channel_tolerance else levers.budgets(tol, mean)
 
         # A track held at the node's value is off at every frame: it keeps the floor.
         needed = held_tracks(values, held, budgets, joints)
@@ -1302,7 +1321,8 @@ def add_animation(blob: _Blob, kclip: KeyframedClip, scale: float, *, name: str 
             # key set of its own costs a time accessor: every track on the pose keys came out smaller
             # on all six clips tried (01_01: 25,952 against 26,012 bytes), and exact.
             elem = {"rotation": 8 if quant else 16, "translation": 12, "scale": 12}
-            kept.update(channel_keys(kclip, widened(THINNING_ERROR_SHARE), values, stored, joints, elem))
+            # A dropped key is spent against the playback's mean error: its subtree's mean displacement counts.
+            kept.update(channel_keys(kclip, widened(THINNING_ERROR_SHARE, mean=True), values, stored, joints, elem))
     if lead > 0 and not cubic and kclip.num_keys > 2 and kclip.keys[1] <= lead:
         out_values: dict[str, NDArray[Any] | None] = {"rotation": rot_stored, **vec_out}
         for path in kept:
