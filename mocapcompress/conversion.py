@@ -20,7 +20,7 @@ from mocapcompress.host.options import resolve_options
 from mocapcompress.host.registry import get_registry
 from mocapcompress.metrics import CompressionStats
 from mocapcompress.model import Clip, KeyframedClip
-from mocapcompress.orientation import reorient, up_axis_of
+from mocapcompress.orientation import reorient
 from mocapcompress.units import settle_unit
 
 __all__ = ["read", "write", "convert", "Conversion", "Written", "to_keyframed", "is_a_compression"]
@@ -349,12 +349,12 @@ def convert(
     write_opts = dict(write_options or {})
     outputs = _write(dst, done[0].kclip, to_format, inputs, write_opts, tuple(t.kclip for t in done[1:]))
     if (measure if read_back is None else read_back) and any(t.stats is not None for t in done):
-        measured = _measure_file(dst, writer.up_axis, src, done)
+        measured = _measure_file(dst, src, done)
         if measured is not None:  # the file again, now recording its own playback's error (same animation data)
             try:
                 outputs = _write(dst, measured[0].kclip, to_format, inputs, write_opts,
                                  tuple(t.kclip for t in measured[1:]))
-            except MocapError as exc:  # the first file stands, complete; only the record of its errors is missing
+            except Exception as exc:  # noqa: BLE001 - the first file stands, complete; only the record is missing
                 warnings.warn(f"{exc}; {dst} records the compression's stats only", UserWarning, stacklevel=2)
             done = measured
     clip, kclip, stats = done[0].clip, done[0].kclip, done[0].stats
@@ -379,35 +379,42 @@ class _Take(NamedTuple):
     reference: metrics.Reference | None
 
 
-def _measure_file(dst: Path, up_axis: str | None, src: Path, done: list[_Take]) -> list[_Take] | None:
+def _measure_file(dst: Path, src: Path, done: list[_Take]) -> list[_Take] | None:
     """``done`` with each measured take's stats extended by the written file's own playback (``file_*``).
 
     The file is read back with the reader its name selects, each animation by its index, and put on
-    the original's skeleton, up axis and unit (:func:`~mocapcompress.alignment.align_to`). None, with
-    a warning, when it cannot be read back or compared: the file stands, its stats are the compression's.
+    the original's skeleton, up axis and unit (:func:`~mocapcompress.alignment.align_to`). None when
+    nothing was measured: the file stands, its stats are the compression's (with a warning, except
+    for a format no installed reader reads).
     """
     from mocapcompress.alignment import align_to
 
-    out: list[_Take] = []
     try:
         reader = get_registry().reader_for(dst, None).item
+    except MocapError:  # a format no installed reader reads (a plugin's writer alone): nothing to measure with
+        return None
+    if len(done) > 1 and reader.animations is None:
+        warnings.warn(f"{dst}: its reader cannot pick each of its {len(done)} animations, so their own playback "
+                      "is not measured; the stats are the compressions'", UserWarning, stacklevel=3)
+        return None
+    out: list[_Take] = []
+    try:
         for index, take in enumerate(done):
-            if take.stats is None or take.reference is None or (len(done) > 1 and reader.animations is None):
-                out.append(take)  # kept keys, or a reader that cannot pick the animation: nothing to compare
+            if take.stats is None or take.reference is None:
+                out.append(take)  # the input's own keys, kept: nothing was compressed to compare
                 continue
             opts = {"animation": str(index)} if len(done) > 1 else {}
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # whatever the reading says, the conversion said or wrote it
                 back = _read_with(reader, dst, opts)
-            # A writer without an up axis of its own (BVH) keeps the source's: its reader can only assume one.
-            played = align_to(back, take.reference.clip, up_axis or up_axis_of(take.kclip))
+            played = align_to(back, take.reference.clip, take.reference.positions[0])
             stats = metrics.with_file_errors(take.stats, played, take.reference)
             out.append(take._replace(kclip=_with_stats(take.kclip, stats, src), stats=stats))
-    except (MocapError, ValueError) as exc:
+    except Exception as exc:  # noqa: BLE001 - a measurement on top of a finished conversion: it must not fail it
         warnings.warn(f"{dst}: could not read the written file back to measure its own playback ({exc}); "
                       "its stats are the compression's", UserWarning, stacklevel=3)
         return None
-    return out
+    return out if any(t.stats is not None and t.stats.file_mean_error is not None for t in out) else None
 
 
 def _written(name: str, kclip: KeyframedClip, method: str | None) -> Written:

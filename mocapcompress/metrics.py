@@ -101,6 +101,10 @@ class CompressionStats:
     file_max_error: float | None = None
     file_worst_frame: int | None = None
     file_worst_joint: str | None = None
+    file_mean_error_cm: float | None = None
+    file_max_error_cm: float | None = None
+    file_mean_error_pct: float | None = None
+    file_max_error_pct: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -350,7 +354,7 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
     """
     report = error_report(clip, kclip, reference)
     err = report.position
-    f, j = np.unravel_index(int(np.argmax(err)), err.shape)
+    f, j = _worst(err)
     unit = clip.metadata.get("unit")
     unit = None if unit is None else float(unit)
     height = report.body_height
@@ -396,13 +400,41 @@ def measure(clip: Clip, kclip: KeyframedClip, method: str, seconds: float | None
     )
 
 
-def with_file_errors(stats: CompressionStats, played: KeyframedClip, reference: Reference) -> CompressionStats:
-    """``stats`` with its ``file_*`` fields: the world joint error of ``played`` (the written file read back,
-    on the original's skeleton, up axis and unit: :func:`mocapcompress.alignment.align_to`) at every frame."""
-    err = reconstruction_errors(played, reference)
+def _worst(err: NDArray[np.float64]) -> tuple[int, int]:
+    """Frame and joint of the largest of ``err`` (F, J), the first on ties."""
     f, j = np.unravel_index(int(np.argmax(err)), err.shape)
-    return replace(stats, file_mean_error=float(err.mean()), file_max_error=float(err.max()),
-                   file_worst_frame=int(f), file_worst_joint=played.skeleton.names[j])
+    return int(f), int(j)
+
+
+def with_file_errors(stats: CompressionStats, played: KeyframedClip, reference: Reference) -> CompressionStats:
+    """``stats`` with its ``file_*`` fields: the written file's own playback against the original.
+
+    Parameters
+    ----------
+    stats : CompressionStats
+        The compression's, measured against ``reference`` (its unit and body height are used).
+    played : KeyframedClip
+        The written file read back, on the original's skeleton, up axis and unit
+        (:func:`mocapcompress.alignment.align_to`).
+    reference : Reference
+        The original's; its world positions are not computed again.
+
+    Returns
+    -------
+    CompressionStats
+        ``stats`` with the mean and max world joint error of ``played`` at every frame, where and on
+        which joint the max is, and their cm and percent-of-height forms.
+    """
+    err = reconstruction_errors(played, reference)
+    f, j = _worst(err)
+    mean, mx = float(err.mean()), float(err.max())
+    cm = 100.0 * stats.unit if stats.unit else None
+    return replace(stats, file_mean_error=mean, file_max_error=mx, file_worst_frame=f,
+                   file_worst_joint=played.skeleton.names[j],
+                   file_mean_error_cm=None if cm is None else mean * cm,
+                   file_max_error_cm=None if cm is None else mx * cm,
+                   file_mean_error_pct=100.0 * mean / stats.body_height,
+                   file_max_error_pct=100.0 * mx / stats.body_height)
 
 
 #: Where a unit came from, in words (``unit_source``).
@@ -433,10 +465,9 @@ def stats_fields(stats: CompressionStats, name: str = "") -> dict[str, Any]:
     to_cm = 100.0 * stats.unit if stats.unit else None
     scale = 1.0 if to_cm is None else to_cm
 
-    def file(x: float | None, factor: float) -> float | None:
-        return None if x is None else x * factor
+    def file(x: float | None) -> float | None:
+        return None if x is None else x * scale
 
-    pct = 100.0 / stats.body_height if stats.body_height else float("nan")
     return {
         "name": name,
         "method": stats.method,
@@ -462,12 +493,12 @@ def stats_fields(stats: CompressionStats, name: str = "") -> dict[str, Any]:
         "max_angle_error_joint": stats.worst_angle_joint,
         "foot_contacts": stats.foot_contacts,
         "max_foot_slide": stats.max_foot_slide * scale,
-        "file_mean_error": file(stats.file_mean_error, scale),
-        "file_max_error": file(stats.file_max_error, scale),
+        "file_mean_error": file(stats.file_mean_error),
+        "file_max_error": file(stats.file_max_error),
         "file_max_error_frame": stats.file_worst_frame,
         "file_max_error_joint": stats.file_worst_joint,
-        "file_mean_error_pct": file(stats.file_mean_error, pct),
-        "file_max_error_pct": file(stats.file_max_error, pct),
+        "file_mean_error_pct": stats.file_mean_error_pct,
+        "file_max_error_pct": stats.file_max_error_pct,
     }
 
 
@@ -519,16 +550,14 @@ def stats_rows(stats: CompressionStats) -> list[tuple[str, str]]:
         ("angle error", f"mean {stats.mean_angle_error_deg:.3g} deg, max {stats.max_angle_error_deg:.3g} deg"
          + (f" (joint {stats.worst_angle_joint})" if stats.worst_angle_joint else "")),
     ]
-    if stats.file_mean_error is not None and stats.file_max_error is not None:
-        def short(x: float) -> str:
-            pct = f"{100.0 * x / stats.body_height:.3g}% of height"
-            return f"{_num(100.0 * x * stats.unit)} cm, {pct}" if stats.unit else pct
-
+    if (stats.file_mean_error is not None and stats.file_max_error is not None
+            and stats.file_mean_error_pct is not None and stats.file_max_error_pct is not None):
         at = stats.file_worst_frame or 0
-        how = "the written file, read back" + ("; unit guessed" if guessed else "")
-        rows.append(("file error", f"mean {short(stats.file_mean_error)}; max {short(stats.file_max_error)} "
-                     f"at frame {at}" + (f" (source frame {stats.first_frame + at})" if stats.first_frame else "")
-                     + f", joint {stats.file_worst_joint} ({how})"))
+        rows.append(("file error", "mean " + dist(stats.file_mean_error, stats.file_mean_error_cm,
+                                                  stats.file_mean_error_pct)
+                     + "; max " + dist(stats.file_max_error, stats.file_max_error_cm, stats.file_max_error_pct)
+                     + f" at frame {at}" + (f" (source frame {stats.first_frame + at})" if stats.first_frame else "")
+                     + f", joint {stats.file_worst_joint} (the written file, read back)"))
     if stats.foot_contacts:
         slide = (f"{_num(stats.max_foot_slide_cm)} cm{guessed}" if stats.max_foot_slide_cm is not None
                  else f"{_num(stats.max_foot_slide, 4)} scene units")

@@ -12,6 +12,7 @@ import pytest
 
 import mocapcompress as mc
 from mocapcompress import conversion, kinematics, metrics
+from mocapcompress import rotations as rot
 from mocapcompress.alignment import align_to
 from mocapcompress.model import KeyframedClip, Skeleton
 from mocapcompress.orientation import reorient
@@ -49,60 +50,57 @@ def _reordered(clip: mc.Clip) -> np.ndarray:
     return np.lexsort((-np.arange(parents.size), depth))
 
 
-def test_align_to_undoes_joint_order_up_axis_and_unit():
-    clip = make_clip(frames=40, fps=30, seed=4).with_metadata(unit=0.01, **{"unit:source": "file"})
+@pytest.mark.parametrize("source_up,file_up", [("Y", "Z"), ("Z", "Y"), ("Y", "Y")])
+def test_align_to_undoes_joint_order_up_axis_and_unit(source_up, file_up):
+    clip = make_clip(frames=40, fps=30, seed=4).with_metadata(unit=0.01, up_axis=source_up,
+                                                             **{"unit:source": "file"})
     kclip = clip.keyframed(np.arange(0, 40, 4).tolist() + [39])
     order = _reordered(clip)
     assert not np.array_equal(order, np.arange(order.size))
-    back = _moved(kclip, order, "Z", 1.0)
-    aligned = align_to(back, clip)
-    assert aligned.skeleton.names == clip.skeleton.names
-    np.testing.assert_allclose(np.abs(np.sum(aligned.rotations * kclip.rotations, axis=-1)), 1.0, atol=1e-12)
-    np.testing.assert_allclose(aligned.translations, kclip.translations, atol=1e-9)
+    back = _moved(kclip, order, file_up, 1.0)
     ref = metrics.Reference(clip)
     expected = metrics.reconstruction_errors(kclip, ref)
-    np.testing.assert_allclose(metrics.reconstruction_errors(aligned, ref), expected, atol=1e-9)
     assert expected.max() > 0.01  # the keys drop frames: a real error to agree on
+    # What the file says of its frame is not read: a BVH reader assumes +Y and guesses a unit.
+    for told in (dict(back.metadata), {**back.metadata, "up_axis": "Y", "unit": 0.0564, "unit:source": "guess"},
+                 {**back.metadata, "up_axis": "Z", "unit": 1.0}):
+        aligned = align_to(back.with_metadata(**told), clip)
+        assert aligned.skeleton.names == clip.skeleton.names
+        np.testing.assert_allclose(np.abs(np.sum(aligned.rotations * kclip.rotations, axis=-1)), 1.0, atol=1e-12)
+        np.testing.assert_allclose(aligned.translations, kclip.translations, atol=1e-9)
+        np.testing.assert_allclose(metrics.reconstruction_errors(aligned, ref), expected, atol=1e-9)
 
 
-def test_align_to_takes_the_writers_up_axis_and_leaves_a_guessed_unit_alone():
-    clip = make_clip(frames=20, fps=30, seed=2).with_metadata(unit=0.01, up_axis="Z", **{"unit:source": "user"})
-    kclip = clip.keyframed(np.arange(20))
-    # What a BVH reader sees: the values as written, a default up axis and a unit guessed from the figure.
-    back = kclip.with_metadata(up_axis="Y", unit=0.0564, **{"unit:source": "guess"})
-    aligned = align_to(back, clip, up_axis="Z")
-    np.testing.assert_allclose(aligned.translations, kclip.translations, atol=1e-12)
-    np.testing.assert_allclose(aligned.rotations, kclip.rotations, atol=1e-12)
-    wrong = align_to(back, clip)  # trusting the reader's default turns the figure over
-    assert np.abs(wrong.rotations - kclip.rotations).max() > 0.1
-
-
-def test_align_to_matches_renamed_leaves_by_order_and_refuses_other_figures():
+def test_align_to_matches_a_renamed_leaf_under_its_parent_and_refuses_other_figures():
     clip = make_clip(frames=10, fps=30, seed=1)
     kclip = clip.keyframed(np.arange(10))
-    sk = clip.skeleton
-    leaf = int(np.nonzero(sk.is_end)[0][0])
+    order = _reordered(clip)  # not depth first: matching by position in the list would fail
+    moved = _moved(kclip, order, "Y", float(clip.metadata.get("unit", 1.0)))
+    sk = moved.skeleton
+    leaf = max(j for j in range(sk.num_joints) if j not in sk.parents)  # a joint without children
     names = list(sk.names)
     names[leaf] = names[sk.parents[leaf]] + "_end"  # BVH names a leaf joint's end site after its parent
-    renamed = KeyframedClip(Skeleton(names, sk.parents, sk.offsets), clip.fps, 10, kclip.keys, kclip.rotations,
-                            kclip.translations, metadata=dict(kclip.metadata))
-    np.testing.assert_array_equal(align_to(renamed, clip).rotations, kclip.rotations)
-    fewer = KeyframedClip(Skeleton(names[:-1], sk.parents[:-1], sk.offsets[:-1]), clip.fps, 10, kclip.keys,
-                          kclip.rotations[:, :-1], kclip.translations[:, :-1], metadata=dict(kclip.metadata))
+    renamed = KeyframedClip(Skeleton(names, sk.parents, sk.offsets), clip.fps, 10, moved.keys, moved.rotations,
+                            moved.translations, metadata=dict(moved.metadata))
+    np.testing.assert_allclose(align_to(renamed, clip).rotations, kclip.rotations, atol=1e-12)
+    keep = [j for j in range(sk.num_joints) if j != leaf]  # the leaf gone: nothing to match it with
+    fewer = KeyframedClip(Skeleton([names[j] for j in keep], np.array([keep.index(p) if p >= 0 else -1
+                                                                       for p in sk.parents[keep]]),
+                                   sk.offsets[keep]), clip.fps, 10, moved.keys, moved.rotations[:, keep],
+                          moved.translations[:, keep], metadata=dict(moved.metadata))
     with pytest.raises(ValueError, match="the file has no joint"):
         align_to(fewer, clip)
-    shorter = clip.keyframed(np.arange(10)).sample()
+    shorter = kclip.sample()
     with pytest.raises(ValueError, match="plays 9 frames"):
         align_to(mc.Clip(shorter.skeleton, shorter.fps, shorter.rotations[:9], shorter.translations[:9],
                          metadata=shorter.metadata), clip)
-    if sk.num_joints > 2:  # joint 2 hung under the root instead of its own parent
-        parents = sk.parents.copy()
-        moved = int(np.nonzero(parents > 0)[0][0])
-        parents[moved] = 0 if parents[moved] != 0 else -1
-        other = KeyframedClip(Skeleton(list(sk.names), parents, sk.offsets), clip.fps, 10, kclip.keys, kclip.rotations,
-                              kclip.translations, metadata=dict(kclip.metadata))
-        with pytest.raises(ValueError, match="another parent"):
-            align_to(other, clip)
+    parents = clip.skeleton.parents.copy()
+    hung = int(np.nonzero(parents > 0)[0][0])  # a joint hung under the root instead of its own parent
+    parents[hung] = 0
+    other = KeyframedClip(Skeleton(list(clip.skeleton.names), parents, clip.skeleton.offsets), clip.fps, 10,
+                          kclip.keys, kclip.rotations, kclip.translations, metadata=dict(kclip.metadata))
+    with pytest.raises(ValueError, match="another parent"):
+        align_to(other, clip)
 
 
 def _independent_file_error(src: Path, out: Path) -> tuple[float, float]:
@@ -267,3 +265,73 @@ def test_a_failed_second_write_leaves_the_first_file_and_says_so(tmp_path, monke
     assert done.stats is not None and done.stats.file_mean_error is not None  # measured, returned
     recorded = _glb_parts(out)[0]["asset"]["extras"]["compress:stats"]
     assert "file_mean_error" not in recorded and recorded["num_keys"] == done.stats.num_keys
+
+
+def _two_takes(tmp_path: Path) -> Path:
+    """A .glb holding two animations of one skeleton, of different lengths, written by this package."""
+    walk = mc.read(WALK)
+    first = walk.keyframed(np.arange(walk.num_frames))
+    half = mc.Clip(walk.skeleton, walk.fps, walk.rotations[: walk.num_frames // 2],
+                   walk.translations[: walk.num_frames // 2], metadata={**walk.metadata, "animation": "half"})
+    second = half.keyframed(np.arange(half.num_frames))
+    path = tmp_path / "two.glb"
+    conversion._write(path, first.with_metadata(animation="whole"), None, (), {}, (second,))
+    return path
+
+
+def test_each_animation_of_a_file_is_read_back_by_its_index(tmp_path):
+    src = _two_takes(tmp_path)
+    done = mc.convert(src, tmp_path / "out.glb", method="saliency", measure=True)
+    assert [name for name, _ in done.animations] == ["whole", "half"]
+    for _, stats in done.animations:
+        assert stats is not None and stats.file_mean_error is not None and stats.file_max_error is not None
+        assert abs(stats.file_mean_error - stats.mean_error) < 0.005 * stats.body_height
+    whole, half = (s for _, s in done.animations)
+    assert whole.num_frames != half.num_frames  # reading the first animation twice could not pass
+
+
+def test_a_reader_that_cannot_pick_each_animation_leaves_the_stats_and_says_so(tmp_path):
+    src = _two_takes(tmp_path)
+    out = tmp_path / "out.usda"
+    with pytest.warns(UserWarning, match=r"out\.usda: its reader cannot pick each of its 2 animations"):
+        done = mc.convert(src, out, method="saliency", measure=True)
+    assert out.is_file() and all(s is not None and s.file_mean_error is None for _, s in done.animations)
+
+
+@pytest.mark.parametrize("dst,options", [("w.usda", {"up_axis": "Z"}), ("w.usda", {"meters_per_unit": 0.01}),
+                                         ("w.glb", {"unit_scale": 0.01})])
+def test_write_options_that_turn_or_relabel_the_figure_do_not_fool_the_measurement(tmp_path, dst, options):
+    done = mc.convert(WALK, tmp_path / dst, measure=True, write_options=options)
+    stats = done.stats
+    assert stats is not None and stats.file_mean_error is not None and stats.file_max_error is not None
+    assert abs(stats.file_mean_error - stats.mean_error) < 0.002 * stats.body_height
+    assert abs(stats.file_max_error - stats.max_error) < 0.01 * stats.body_height
+
+
+def test_any_failure_of_the_read_back_is_a_warning_not_a_failed_conversion(tmp_path, monkeypatch):
+    def broken(*args, **kwargs):
+        raise IndexError("index 40 is out of bounds")
+
+    monkeypatch.setattr(metrics, "with_file_errors", broken)
+    out = tmp_path / "w.glb"
+    with pytest.warns(UserWarning, match=r"w\.glb: could not read the written file back .*index 40"):
+        done = mc.convert(WALK, out, measure=True)
+    assert out.is_file() and done.stats is not None and done.stats.file_mean_error is None
+
+
+def test_align_to_takes_the_scale_from_the_root_or_the_units_when_no_bone_has_a_length():
+    sk = Skeleton(["root", "tip"], np.array([-1, 0]), np.zeros((2, 3)))
+    rng = np.random.default_rng(3)
+    q = rot.normalize(rng.normal(size=(5, 2, 4)))
+    t = np.zeros((5, 2, 3))
+    t[:, 0] = rng.normal(size=(5, 3))  # the root moves; the tip sits on it (a zero-length bone)
+    like = mc.Clip(sk, 30.0, q, t, metadata={"unit": 0.01, "unit:source": "file"})
+    k = like.keyframed(np.arange(5))
+    back = KeyframedClip(sk, 30.0, 5, k.keys, q, t * 0.01, metadata={"unit": 1.0, "unit:source": "file"})
+    np.testing.assert_allclose(align_to(back, like).translations, t, atol=1e-12)  # from the root's move
+    late = t.copy()
+    late[0] = 0.0  # every joint at the origin at the first key: no length to take the scale from
+    start = mc.Clip(sk, 30.0, q, late, metadata={"unit": 0.01, "unit:source": "file"})
+    aligned = align_to(KeyframedClip(sk, 30.0, 5, k.keys, q, late * 0.01,
+                                     metadata={"unit": 1.0, "unit:source": "file"}), start)
+    np.testing.assert_allclose(aligned.translations, late, atol=1e-12)  # the units the clips record: 100

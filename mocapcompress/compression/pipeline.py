@@ -152,10 +152,10 @@ def compress(
         ``fps``, ``metadata["compress:method"]`` and ``["compress:params"]``). With
         ``contacts=true`` the result is still measured for the foot-slide warning.
     reference : Reference, optional
-        :class:`~mocapcompress.metrics.Reference` of the (dense) clip, for a caller that compares
-        something else with the same original afterwards (:func:`~mocapcompress.conversion.convert`
-        measures the written file): the stages fill it, so the original's forward kinematics
-        still runs once.
+        ``Reference(clip)`` of a dense ``clip`` (a :class:`KeyframedClip` is sampled here, so it
+        takes none), for a caller that compares something else with the same original afterwards
+        (:func:`~mocapcompress.conversion.convert` measures the written file): the stages fill it,
+        so the original's forward kinematics still runs once.
     **options
         The compressor's own options (text values are converted).
 

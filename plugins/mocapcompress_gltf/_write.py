@@ -609,6 +609,8 @@ _EXP_FILTER_JSON = 24
 #: alone (131_03), median 0.1%. Held at the farthest descendant instead, 0.5 / 1 / 1.5 gave 21 / 22 / 26
 #: of 27 at up to 0.5% / 8.1% / 20.7% more error (08_01_daz at 1.5: 3.53 -> 4.26 cm for 100 bytes, its
 #: root translation); the mean bound at 1.5 for rotations only, 26 of 27 at up to 12.4% (131_03).
+#: The floor is a farthest-descendant bound and this a mean one, so a clip whose estimate is just above
+#: ``channel_tolerance`` gets rotation budgets lever / arm (about 1-2x) looser than one just below it.
 THINNING_ERROR_SHARE = 1.0
 #: The same for the meshopt filters' rounding, which is off at every key rather than between two: 0.15
 #: takes 05_06's file 19,276 -> 18,688 bytes at 2.250 -> 2.261 cm (a uniform 2x budget instead: the same
