@@ -62,17 +62,18 @@ def align_to(back: Clip | KeyframedClip, like: Clip | KeyframedClip,
     k = _scale(kback, like, idx)
     first = first_pose if first_pose is not None else kinematics.pose_positions(
         like.skeleton, like.rotations[:1], like.translations[:1], None if like.scales is None else like.scales[:1])[0]
-    best: tuple[float, KeyframedClip] | None = None
-    for source, target in (("Y", "Y"), ("Y", "Z"), ("Z", "Y")):  # the turns a writer may have applied, undone
-        turned = reorient(kback.with_metadata(up_axis=source), target)
-        candidate = _picked(turned, like, idx, k)
-        pose = kinematics.pose_positions(like.skeleton, candidate.rotations[:1], candidate.translations[:1],
-                                         None if candidate.scales is None else candidate.scales[:1])[0]
-        misfit = float(np.linalg.norm(pose - first, axis=-1).mean())
-        if best is None or misfit < best[0]:
-            best = (misfit, candidate)
-    assert best is not None
-    return best[1]
+    # The turn is chosen on the first key alone (a one-frame clip); the whole clip is turned once.
+    key0 = Clip(kback.skeleton, kback.fps, kback.rotations[:1], kback.translations[:1],
+                None if kback.scales is None else kback.scales[:1])
+    turns = (("Y", "Y"), ("Y", "Z"), ("Z", "Y"))  # the turns a writer may have applied, undone
+    misfits = []
+    for source, target in turns:
+        turned = reorient(key0.with_metadata(up_axis=source), target)
+        pose = kinematics.pose_positions(like.skeleton, turned.rotations[:, idx], turned.translations[:, idx] * k,
+                                         None if turned.scales is None else turned.scales[:, idx])[0]
+        misfits.append(float(np.linalg.norm(pose - first, axis=-1).mean()))
+    source, target = turns[int(np.argmin(misfits))]  # the first of equals: no turn when none fits better
+    return _picked(reorient(kback.with_metadata(up_axis=source), target), like, idx, k)
 
 
 def _picked(turned: KeyframedClip, like: Clip | KeyframedClip, idx: NDArray[np.int64], k: float) -> KeyframedClip:
