@@ -5,7 +5,7 @@ source's unit, a USD stage takes the ``up_axis`` and ``meters_per_unit`` it is g
 then reports of the frame is not always what was written (a BVH has no field for either, so its
 reader assumes +Y and guesses a unit), so :func:`align_to` trusts no metadata: the scale is the
 ratio of the two skeletons' bone lengths, and the turn is whichever of the turns a writer applies
-(none, +Y up to +Z up, or back) puts the file's first pose on the original's.
+(none, +Y up to +Z up, or back) puts the file's roots at the first key where the original's are.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import overload
 import numpy as np
 from numpy.typing import NDArray
 
-from mocapcompress import kinematics
+from mocapcompress import rotations as rot
 from mocapcompress.model import Clip, KeyframedClip
 from mocapcompress.orientation import reorient
 
@@ -25,8 +25,7 @@ __all__ = ["align_to"]
 _SHORT_BONE = 1e-3
 
 
-def align_to(back: Clip | KeyframedClip, like: Clip | KeyframedClip,
-             first_pose: NDArray[np.float64] | None = None) -> KeyframedClip:
+def align_to(back: Clip | KeyframedClip, like: Clip | KeyframedClip) -> KeyframedClip:
     """``back`` on ``like``'s skeleton, up axis and unit, same timeline.
 
     Parameters
@@ -35,9 +34,6 @@ def align_to(back: Clip | KeyframedClip, like: Clip | KeyframedClip,
         The clip read from a written file.
     like : Clip or KeyframedClip
         The original the file was written from.
-    first_pose : ndarray, shape (J, 3), optional
-        ``like``'s world joint positions at frame 0, when the caller has them
-        (:attr:`mocapcompress.metrics.Reference.positions`); else computed.
 
     Returns
     -------
@@ -60,18 +56,15 @@ def align_to(back: Clip | KeyframedClip, like: Clip | KeyframedClip,
         raise ValueError(f"the file plays {kback.num_frames} frames at {kback.fps:g} fps, "
                          f"the original {like.num_frames} at {like.fps:g}")
     k = _scale(kback, like, idx)
-    first = first_pose if first_pose is not None else kinematics.pose_positions(
-        like.skeleton, like.rotations[:1], like.translations[:1], None if like.scales is None else like.scales[:1])[0]
-    # The turn is chosen on the first key alone (a one-frame clip); the whole clip is turned once.
-    key0 = Clip(kback.skeleton, kback.fps, kback.rotations[:1], kback.translations[:1],
-                None if kback.scales is None else kback.scales[:1])
+    # A turn is applied at the roots (orientation.reorient), so it shows in their rotations whatever the
+    # pose: a 90-degree difference where the right turn leaves the compression's few degrees. Positions
+    # would not tell a lone root at the origin, or a first pose on one line, from its turned self.
+    roots = np.flatnonzero(like.skeleton.parents < 0)
+    key0 = Clip(kback.skeleton, kback.fps, kback.rotations[:1], kback.translations[:1])
     turns = (("Y", "Y"), ("Y", "Z"), ("Z", "Y"))  # the turns a writer may have applied, undone
-    misfits = []
-    for source, target in turns:
-        turned = reorient(key0.with_metadata(up_axis=source), target)
-        pose = kinematics.pose_positions(like.skeleton, turned.rotations[:, idx], turned.translations[:, idx] * k,
-                                         None if turned.scales is None else turned.scales[:, idx])[0]
-        misfits.append(float(np.linalg.norm(pose - first, axis=-1).mean()))
+    misfits = [float(rot.angle_between(reorient(key0.with_metadata(up_axis=source), target).rotations[0, idx[roots]],
+                                       like.rotations[0, roots]).mean())
+               for source, target in turns]
     source, target = turns[int(np.argmin(misfits))]  # the first of equals: no turn when none fits better
     return _picked(reorient(kback.with_metadata(up_axis=source), target), like, idx, k)
 

@@ -349,7 +349,7 @@ def convert(
     write_opts = dict(write_options or {})
     outputs = _write(dst, done[0].kclip, to_format, inputs, write_opts, tuple(t.kclip for t in done[1:]))
     if (measure if read_back is None else read_back) and any(t.stats is not None for t in done):
-        measured = _measure_file(dst, src, done)
+        measured = _measure_file(dst, writer.name, src, done)
         if measured is not None:  # the file again, now recording its own playback's error (same animation data)
             try:
                 outputs = _write(dst, measured[0].kclip, to_format, inputs, write_opts,
@@ -379,18 +379,20 @@ class _Take(NamedTuple):
     reference: metrics.Reference | None
 
 
-def _measure_file(dst: Path, src: Path, done: list[_Take]) -> list[_Take] | None:
+def _measure_file(dst: Path, writer: str, src: Path, done: list[_Take]) -> list[_Take] | None:
     """``done`` with each measured take's stats extended by the written file's own playback (``file_*``).
 
-    The file is read back with the reader its name selects, each animation by its index, and put on
+    The file is read back with the reader of the ``writer``'s format (else the one its name or content
+    selects), each animation by its index, and put on
     the original's skeleton, up axis and unit (:func:`~mocapcompress.alignment.align_to`). None when
     nothing was measured: the file stands, its stats are the compression's (with a warning, except
     for a format no installed reader reads).
     """
     from mocapcompress.alignment import align_to
 
-    try:
-        reader = get_registry().reader_for(dst, None).item
+    registry = get_registry()
+    try:  # the writer's format first: with --to, the name need not say it
+        reader = registry.reader_for(dst, writer if writer in registry.readers else None).item
     except MocapError:  # a format no installed reader reads (a plugin's writer alone): nothing to measure with
         return None
     if len(done) > 1 and reader.animations is None:
@@ -407,7 +409,7 @@ def _measure_file(dst: Path, src: Path, done: list[_Take]) -> list[_Take] | None
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # whatever the reading says, the conversion said or wrote it
                 back = _read_with(reader, dst, opts)
-            played = align_to(back, take.reference.clip, take.reference.positions[0])
+            played = align_to(back, take.reference.clip)
             stats = metrics.with_file_errors(take.stats, played, take.reference)
             out.append(take._replace(kclip=_with_stats(take.kclip, stats, src), stats=stats))
     except Exception as exc:  # noqa: BLE001 - a measurement on top of a finished conversion: it must not fail it

@@ -335,3 +335,49 @@ def test_align_to_takes_the_scale_from_the_root_or_the_units_when_no_bone_has_a_
     aligned = align_to(KeyframedClip(sk, 30.0, 5, k.keys, q, late * 0.01,
                                      metadata={"unit": 1.0, "unit:source": "file"}), start)
     np.testing.assert_allclose(aligned.translations, late, atol=1e-12)  # the units the clips record: 100
+
+
+def test_align_to_finds_the_turn_of_a_figure_whose_first_pose_does_not_show_it():
+    """A lone root at the origin, or every joint on one point at the first key: the positions fit every
+    turn equally, the roots' rotations only the right one."""
+    rng = np.random.default_rng(5)
+    lone = Skeleton(["root"], np.array([-1]), np.zeros((1, 3)))
+    q = rot.normalize(rng.normal(size=(6, 1, 4)))
+    t = np.cumsum(rng.normal(size=(6, 1, 3)), axis=0)
+    t[0] = 0.0
+    clip = make_clip(frames=6, fps=30, seed=9)
+    folded = mc.Clip(clip.skeleton, 30.0, clip.rotations, np.zeros_like(clip.translations) + t[:, :1] * [[1, 1, 1]],
+                     metadata={"unit": 0.01, "unit:source": "file"})
+    for like in (mc.Clip(lone, 30.0, q, t, metadata={"unit": 0.01, "unit:source": "file"}), folded):
+        for source_up, file_up in (("Z", "Y"), ("Y", "Z")):
+            original = like.with_metadata(up_axis=source_up)
+            written = reorient(original.keyframed(np.arange(6)), file_up)
+            back = written.with_metadata(up_axis="Y", unit=0.0564, **{"unit:source": "guess"})  # a reader's guesses
+            aligned = align_to(back, original)
+            np.testing.assert_allclose(np.abs(np.sum(aligned.rotations * original.rotations, axis=-1)), 1.0,
+                                       atol=1e-12)
+            np.testing.assert_allclose(aligned.translations, original.translations, atol=1e-9)
+
+
+def test_a_root_only_z_up_clip_written_to_glb_measures_as_its_compression(tmp_path):
+    rng = np.random.default_rng(2)
+    lone = Skeleton(["root"], np.array([-1]), np.zeros((1, 3)))
+    q = rot.normalize(np.array([0.0, 0.0, 0.0, 1.0]) + 0.05 * np.cumsum(rng.normal(size=(60, 1, 4)), axis=0))
+    t = np.cumsum(rng.normal(size=(60, 1, 3)), axis=0)
+    t[0] = 0.0  # at the origin at the first frame: no position to tell the turn by
+    src = tmp_path / "lone.usda"
+    mc.write(src, mc.Clip(lone, 30.0, q, t, metadata={"unit": 0.01, "unit:source": "user", "up_axis": "Z"}))
+    done = mc.convert(src, tmp_path / "lone.glb", method="saliency", ratio=0.1, measure=True)
+    stats = done.stats
+    assert stats is not None and stats.file_mean_error is not None and stats.mean_error > 0
+    assert stats.file_mean_error == pytest.approx(stats.mean_error, rel=0.05)
+
+
+def test_the_file_is_read_back_by_the_writers_format_whatever_its_name(tmp_path):
+    out = tmp_path / "walk.bvh"  # written as USD (--to usd): the name would pick the BVH reader
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        done = mc.convert(WALK, out, to_format="usd", measure=True)
+    stats = done.stats
+    assert stats is not None and stats.file_mean_error is not None
+    assert stats.file_mean_error == pytest.approx(stats.mean_error, rel=1e-3)
