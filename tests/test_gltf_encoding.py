@@ -15,7 +15,7 @@ import pytest
 from mocapcompress import conversion, kinematics
 from mocapcompress import rotations as rot
 from mocapcompress.errors import OptionError
-from mocapcompress.model import KeyframedClip
+from mocapcompress.model import KeyframedClip, Skeleton
 from mocapcompress.testing import make_clip
 
 pytest.importorskip("pygltflib")
@@ -696,6 +696,108 @@ def test_key_set_sharing_merges_as_the_whole_count_does() -> None:
     for p in kept:
         assert np.array_equal(got[p], want[p]), p
     assert len({got[p][:, j].tobytes() for p in got for j in joints[p]}) < J  # it merged something
+
+
+@pytest.mark.parametrize("rotation", [True, False])
+def test_set_errors_are_each_sets_track_error(rotation: bool) -> None:
+    """Every track on many key sets at once, interpolating only the keys a set leaves out: the errors of
+    measuring each set on its own, every key included."""
+    from mocapcompress_gltf._write import _error, _track_error, set_errors
+
+    rng = np.random.default_rng(21)
+    K, n = 90, 6
+    frames = np.cumsum(rng.integers(1, 6, K)).astype(np.float64)
+    walk = np.cumsum(rng.normal(scale=0.05, size=(K, n, 4 if rotation else 3)), axis=0)
+    stored = rot.normalize(walk + [0, 0, 0, 2.0]) if rotation else walk
+    ref = stored + rng.normal(scale=1e-4, size=stored.shape)
+    sets = rng.random((40, K)) < rng.uniform(0.1, 0.9, (40, 1))
+    sets[:, [0, -1]] = True
+    sets[-1] = True  # every key
+    got = set_errors(frames, ref, stored, sets, rotation)
+    want = np.array([_track_error(frames, ref, stored, np.repeat(m[:, None], n, axis=1), rotation) for m in sets])
+    at_keys = _error(ref, stored, rotation).max(axis=0)  # what every set is off by at the keys it holds
+    np.testing.assert_allclose(np.maximum(got, at_keys), want, rtol=1e-8, atol=1e-15)
+    assert not got[-1].any()
+
+
+def test_a_shared_set_is_thinned_as_its_most_demanding_track_is_alone() -> None:
+    """Thinned together, a straight track (which needs two keys) and a curved one keep what the curved one
+    keeps alone; every member stays within its budget on the result, a subset of the set given."""
+    from mocapcompress_gltf._write import _track_error, thin, thin_together
+
+    K = 300
+    frames = np.arange(K, dtype=np.float64)
+    line = np.zeros((K, 2, 3))
+    line[:, 0, 0] = frames * 0.01
+    line[:, 1, 1] = np.sin(frames / 30)
+    budgets = {"translation": np.array([1e-3, 1e-3])}
+    values = {"translation": line}
+    alone = thin(frames, line, line, budgets["translation"], rotation=False)
+    both = thin_together(frames, values, values, budgets, [("translation", 0), ("translation", 1)], np.ones(K, bool))
+    assert np.array_equal(both, alone[:, 1])
+    start = alone[:, 1] | (np.arange(K) % 7 == 0)  # a union with keys neither needs
+    again = thin_together(frames, values, values, budgets, [("translation", 0), ("translation", 1)], start)
+    assert not np.any(again & ~start) and again.sum() < start.sum()
+    err = _track_error(frames, line, line, np.repeat(again[:, None], 2, axis=1), False)
+    assert np.all(err <= budgets["translation"])
+
+
+def test_key_set_choice_opens_a_set_where_it_saves_bytes_and_only_there() -> None:
+    """Three tracks that fit a 30-key set move there from the every-key set one track needs (saving 720
+    bytes of output for a 220-byte time accessor); at a byte a key the move would cost more than it saves."""
+    from mocapcompress_gltf._write import _TIME_ACCESSOR_JSON, choose_key_sets
+
+    K = 60
+    half = np.zeros(K, bool)
+    half[::2] = True
+    half[-1] = True
+    candidates = np.array([half, np.ones(K, bool)])
+    fits = np.array([[False, True], [True, True], [True, True], [True, True]])
+    start = np.array([1, 1, 1, 1])
+    assert list(choose_key_sets(candidates, fits, np.full(4, 8.0), start)) == [1, 0, 0, 0]
+    assert _TIME_ACCESSOR_JSON + 4 * half.sum() > 3 * (K - half.sum()) * 1.0
+    assert list(choose_key_sets(candidates, fits, np.full(4, 1.0), start)) == [1, 1, 1, 1]
+    # ... and closes a set whose tracks are cheaper on one already open
+    candidates = np.array([half, half | (np.arange(K) == 1), np.ones(K, bool)])
+    fits = np.array([[True, True, True], [False, True, True], [True, True, True]])
+    got = choose_key_sets(candidates, fits, np.full(3, 8.0), np.array([0, 1, 2]))
+    assert len(set(got.tolist())) == 1 and got[0] == 1
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_channel_keys_cost_less_than_greedy_sharing_and_hold_every_budget(seed: int) -> None:
+    """On tracks of many smoothness levels (one needs every key, as the pose keys' most salient joint
+    does), the chosen key sets cost less than greedy sharing alone leaves (a time accessor per set, every
+    track's keys; a track its union leaves over budget on every key), and each track stays within its
+    budget."""
+    from mocapcompress_gltf._write import _TIME_ACCESSOR_JSON, _share_key_sets, _track_error, channel_keys, thin
+
+    rng = np.random.default_rng(seed)
+    K, J, budget = 150, 20, 1e-2
+    frames = np.r_[0, np.cumsum(rng.integers(1, 8, K - 1))].astype(np.float64)
+    rough = rng.uniform(0.002, 0.03, J)[None, :, None]
+    walk = 0.2 * np.cumsum(np.cumsum(rng.normal(size=(K, J, 4)) * rough, axis=0), axis=0)
+    walk[:, 0] = rng.normal(size=(K, 4))  # needs every key
+    q = rot.normalize(walk + [0, 0, 0, 2.0])
+    skeleton = Skeleton(tuple(f"j{i}" for i in range(J)), np.arange(-1, J - 1), np.zeros((J, 3)))
+    kclip = KeyframedClip(skeleton, 30.0, int(frames[-1]) + 1, frames.astype(np.int64), q, np.zeros((K, J, 3)))
+    budgets = {"rotation": np.full(J, budget)}
+    joints = {"rotation": list(range(J))}
+    elem = {"rotation": 8}
+    got = channel_keys(kclip, budgets, {"rotation": q}, {"rotation": q}, joints, elem)["rotation"]
+    greedy = {"rotation": thin(frames, q, q, budgets["rotation"], True)}
+    assert greedy["rotation"][:, 0].all()
+    _share_key_sets(greedy, joints, elem)
+    over = _track_error(frames, q, q, greedy["rotation"], True) > budget * (1 + 1e-9)
+    greedy["rotation"][:, over] = True
+
+    def cost(kept: np.ndarray) -> int:
+        sets = {kept[:, j].tobytes(): int(kept[:, j].sum()) for j in range(J)}
+        return sum(_TIME_ACCESSOR_JSON + 4 * n for n in sets.values()) + 8 * int(kept.sum())
+
+    assert cost(got) < cost(greedy["rotation"])
+    assert np.all(_track_error(frames, q, q, got, True) <= budget * (1 + 1e-9))
+    assert got.any(axis=1).all()  # every pose key in some track
 
 
 @needs_meshopt

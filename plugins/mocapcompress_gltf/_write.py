@@ -69,6 +69,8 @@ _MIN_REACH = 0.05
 _MAX_ROUNDS = 256
 #: JSON bytes of one more key-time accessor (with its min/max), against which dropped keys are weighed.
 _TIME_ACCESSOR_JSON = 100
+#: Values (left-out keys x tracks) :func:`set_errors` interpolates at once.
+_SET_BLOCK = 1 << 16
 
 
 def _meshopt() -> Any:
@@ -414,50 +416,119 @@ def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: N
     ``cost`` (K, n) holds each kept key's cost, measured again where ``stale`` (K, n); both are updated
     in place for the next round (``stale``: the kept neighbours of the keys this round dropped).
     """
+    _update_costs(frames, ref, stored, kept, rotation, cost, stale)
+    gone = _drop_minima(kept, cost, budget)
+    kept &= ~gone
+    stale[...] = _neighbours_of(kept, gone)
+    return np.asarray(gone.any(axis=0))
+
+
+def _update_costs(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
+                  kept: NDArray[np.bool_], rotation: bool, cost: NDArray[np.float64],
+                  stale: NDArray[np.bool_]) -> None:
+    """Each kept key's cost (K, n), in place where ``stale``: the largest error, at any key between its kept
+    neighbours, of interpolating those neighbours across it (0 at a track's ends and at dropped keys)."""
     K, J = kept.shape
+    if kept.all():
+        cost[...] = _first_costs(frames, ref, stored, rotation)
+        return
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
     at_or_before, at_or_after = _kept_at_or_before(kept), _kept_at_or_after(kept)
     prev = np.vstack([np.full((1, J), -1), at_or_before[:-1]])  # kept key strictly before
     nxt = np.vstack([at_or_after[1:], np.full((1, J), K)])  # kept key strictly after
-    if kept.all():
-        cost[...] = _first_costs(frames, ref, stored, rotation)
-    else:
-        # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
-        a, b = at_or_before, at_or_after
-        lo_a, hi_b = prev[a, cols], nxt[b, cols]
-        lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
-        cost[stale] = 0.0
-        # Errors are computed only where a stale cost reads them: each value on its own, so the same bits
-        # as over the whole (K, J) grid.
-        # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
-        b_for_a = np.where(kept, nxt, b)
-        k, j = np.nonzero(lo_a_ok & (b_for_a < K) & stale[a, cols])
-        e_a = _error(ref[k, j], _interp_at(frames, stored, k, j, lo_a[k, j], b_for_a[k, j], rotation), rotation)
-        np.maximum.at(cost, (a[k, j], j), e_a)
-        # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
-        k, j = np.nonzero(~kept & hi_b_ok & stale[b, cols])
-        e_b = _error(ref[k, j], _interp_at(frames, stored, k, j, a[k, j], hi_b[k, j], rotation), rotation)
-        np.maximum.at(cost, (b[k, j], j), e_b)
+    # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
+    a, b = at_or_before, at_or_after
+    lo_a, hi_b = prev[a, cols], nxt[b, cols]
+    lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
+    cost[stale] = 0.0
+    # Errors are computed only where a stale cost reads them: each value on its own, so the same bits
+    # as over the whole (K, J) grid.
+    # the key k (dropped or kept) seen from removing a (its kept key at or before): span prev(a)..b
+    b_for_a = np.where(kept, nxt, b)
+    k, j = np.nonzero(lo_a_ok & (b_for_a < K) & stale[a, cols])
+    e_a = _error(ref[k, j], _interp_at(frames, stored, k, j, lo_a[k, j], b_for_a[k, j], rotation), rotation)
+    np.maximum.at(cost, (a[k, j], j), e_a)
+    # ... and from removing b (its kept key after, for a dropped key): span a..next(b)
+    k, j = np.nonzero(~kept & hi_b_ok & stale[b, cols])
+    e_b = _error(ref[k, j], _interp_at(frames, stored, k, j, a[k, j], hi_b[k, j], rotation), rotation)
+    np.maximum.at(cost, (b[k, j], j), e_b)
+
+
+def _drop_minima(kept: NDArray[np.bool_], cost: NDArray[np.float64], budget: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """The kept interior keys (K, n) to drop this round: those within ``budget`` (n,) whose cost is a local
+    minimum among their kept neighbours, so never two neighbours at once."""
+    K, J = kept.shape
+    cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
+    prev = np.vstack([np.full((1, J), -1), _kept_at_or_before(kept)[:-1]])
+    nxt = np.vstack([_kept_at_or_after(kept)[1:], np.full((1, J), K)])
     interior = kept & (prev >= 0) & (nxt < K)
     ok = interior & (cost <= budget[None, :]) & (budget[None, :] > 0)
     if not ok.any():
-        return np.zeros(J, bool)
-    # Remove local minima of the cost among kept neighbours. Ties go by the parity of the key's rank
-    # among the kept ones (neighbours differ in it), so a run of equal costs loses every other key.
+        return ok
+    # Ties go by the parity of the key's rank among the kept ones (neighbours differ in it), so a run of
+    # equal costs loses every other key.
     p, n = np.maximum(prev, 0), np.minimum(nxt, K - 1)
     par = np.cumsum(kept, axis=0) % 2
     beaten = np.zeros((K, J), bool)
     for q, valid in ((p, prev >= 0), (n, nxt < K)):
         cq, pq = cost[q, cols], par[q, cols]
         beaten |= ok[q, cols] & valid & ((cq < cost) | ((cq == cost) & (pq < par)))
-    gone = ok & ~beaten
-    kept &= ~gone
-    # Never two neighbours go in one round, so a dropped key's neighbours stay: their spans changed.
+    return ok & ~beaten
+
+
+def _neighbours_of(kept: NDArray[np.bool_], gone: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The kept keys (K, n) next to a key ``gone`` dropped (from ``kept``, after the drop): their spans changed."""
+    K, J = kept.shape
+    out = np.zeros((K, J), bool)
     g, gj = np.nonzero(gone)
-    stale[...] = False
-    stale[prev[g, gj], gj] = True
-    stale[nxt[g, gj], gj] = True
-    return gone.any(axis=0)
+    if g.size:
+        before = np.vstack([np.full((1, J), -1), _kept_at_or_before(kept)[:-1]])
+        after = np.vstack([_kept_at_or_after(kept)[1:], np.full((1, J), K)])
+        out[before[g, gj], gj] = True
+        out[after[g, gj], gj] = True
+    return out
+
+
+def thin_together(frames: NDArray[np.float64], values: dict[str, NDArray[np.float64]],
+                  stored: dict[str, NDArray[np.float64]], budgets: dict[str, NDArray[np.float64]],
+                  members: list[tuple[str, int]], mask: NDArray[np.bool_],
+                  pinned: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
+    """The key set ``mask`` (K,) thinned for tracks that share it, as :func:`thin` thins one track; keys
+    ``pinned`` (K,) stay.
+
+    Sharing unites key sets, and keys two tracks dropped differently come back in both, where one
+    of two neighbouring keys may do for every track of the set. A key goes when every member
+    (``(path, joint)``) stays within its budget: the set's cost is the largest ``cost / budget``.
+
+    Returns
+    -------
+    kept : ndarray of bool, shape (K,)
+        A subset of ``mask``.
+    """
+    K = len(frames)
+    kept = mask.copy()[:, None]
+    parts = []
+    for path in dict.fromkeys(p for p, _ in members):
+        idx = np.array([j for p, j in members if p == path], np.int64)
+        parts.append((path == "rotation", values[path][:, idx], stored[path][:, idx], budgets[path][idx],
+                      np.zeros((K, idx.size)), np.ones((K, idx.size), bool)))
+    for _ in range(_MAX_ROUNDS):
+        worst = np.zeros((K, 1))
+        for rotation, ref, st, budget, cost, stale in parts:
+            _update_costs(frames, ref, st, np.repeat(kept, budget.size, axis=1), rotation, cost, stale)
+            # a zero budget keeps every key that is off at all
+            ratio = np.divide(cost, budget, out=np.where(cost > 0, np.inf, 0.0), where=budget > 0)
+            np.maximum(worst, ratio.max(axis=1, keepdims=True), out=worst)
+        if pinned is not None:
+            worst[pinned] = np.inf
+        gone = _drop_minima(kept, worst, np.ones(1))
+        if not gone.any():
+            break
+        kept &= ~gone
+        moved = _neighbours_of(kept, gone)
+        for *_, stale in parts:
+            stale[...] = moved
+    return kept[:, 0]
 
 
 def _first_costs(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
@@ -974,11 +1045,12 @@ def _track_error(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: 
 
 
 def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[int]],
-                    elem_bytes: dict[str, int]) -> None:
+                    elem_bytes: dict[str, int], seen: list[NDArray[np.bool_]] | None = None) -> None:
     """Merge tracks' key sets (in place, by union) while that makes the file smaller.
 
     Each distinct key set costs a time accessor (~100 bytes of JSON and 4 bytes a key), each
     track ``elem_bytes`` per key of its set: greedily merge the two sets whose union saves most.
+    ``seen`` collects every set a merge makes (the candidates of :func:`choose_key_sets`).
     """
     members: list[list[tuple[str, int]]] = []
     masks: list[NDArray[np.bool_]] = []
@@ -1014,6 +1086,8 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
         M[a] |= M[b]
         row[a] += row[b]
         members[a] += members[b]
+        if seen is not None:
+            seen.append(M[a].copy())
         alive[b], M[b], row[b] = False, False, 0.0
         Mf[a], Mf[b] = M[a], 0.0
         common[a] = common[:, a] = Mf @ Mf[a]  # only the merged set's row and column change
@@ -1021,6 +1095,87 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
     for g in np.nonzero(alive)[0]:
         for path, j in members[int(g)]:
             kept[path][:, j] = M[g]
+
+
+def set_errors(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
+               sets: NDArray[np.bool_], rotation: bool) -> NDArray[np.float64]:
+    """Per key set and track, the largest :func:`_error` at any key a set leaves out of interpolating the
+    track's ``stored`` values (K, n, C) on that set's keys, shape (S, n), 0 for a set of every key:
+    :func:`_track_error` for every track on each of ``sets`` (S, K), each holding the first and last key.
+
+    At a key the set holds, playback is the stored value, the same on every set: only the left-out keys
+    are interpolated, in blocks of about :data:`_SET_BLOCK` values.
+    """
+    S, K = sets.shape
+    n = ref.shape[1]
+    out = np.zeros((S, n))
+    idx = np.arange(K)
+    a_all = np.maximum.accumulate(np.where(sets, idx, -1), axis=1)  # (S, K): kept key at or before
+    b_all = np.minimum.accumulate(np.where(sets, idx, K)[:, ::-1], axis=1)[:, ::-1]  # ... at or after
+    s_of, k_of = np.nonzero(~sets)  # the left-out keys, set by set
+    step = max(1, _SET_BLOCK // max(1, n))
+    for lo in range(0, s_of.size, step):
+        s, k = s_of[lo:lo + step], k_of[lo:lo + step]
+        a, b = a_all[s, k], b_all[s, k]
+        span = frames[b] - frames[a]
+        u = np.clip((frames[k] - frames[a]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+        va, vb = stored[a], stored[b]  # (P, n, C)
+        uu = np.broadcast_to(u[:, None], va.shape[:-1])
+        got = rot.slerp(va, vb, uu) if rotation else va + (vb - va) * uu[..., None]
+        np.maximum.at(out, s, _error(ref[k], got, rotation))
+    return out
+
+
+def choose_key_sets(candidates: NDArray[np.bool_], fits: NDArray[np.bool_], elem: NDArray[np.float64],
+                    start: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Which candidate key set each track uses, so the animation's bytes are fewest.
+
+    Parameters
+    ----------
+    candidates : ndarray of bool, shape (C, K)
+        Key sets; the last one is every key.
+    fits : ndarray of bool, shape (T, C)
+        Whether track t stays within its budget on set c (every track fits the last).
+    elem : ndarray, shape (T,)
+        Bytes a key of track t's output costs.
+
+    Returns
+    -------
+    choice : ndarray of int, shape (T,)
+
+    Notes
+    -----
+    A facility-location problem: a set in use costs its time accessor (JSON and 4 bytes a key), a
+    track ``elem`` bytes per key of its set. Local search from every track on its cheapest set that
+    fits alone: open the set that saves most, or close the one whose tracks move most cheaply, until
+    neither saves a byte.
+    """
+    n = candidates.sum(axis=1).astype(np.float64)
+    opening = _TIME_ACCESSOR_JSON + 4.0 * n
+    cost = np.where(fits, n[None, :] * elem[:, None], np.inf)  # (T, C)
+    is_open = np.zeros(len(n), bool)
+    is_open[start] = True
+    for _ in range(4 * len(n)):
+        open_cost = np.where(is_open[None, :], cost, np.inf)
+        best = open_cost.min(axis=1)
+        # Opening c: each track moves to c if cheaper.
+        gain_open = opening + np.minimum(0.0, cost - best[:, None]).sum(axis=0)
+        gain_open[is_open] = np.inf
+        # Closing o: its tracks move to their next cheapest open set.
+        at = np.argmin(open_cost, axis=1)
+        second = np.sort(open_cost, axis=1)[:, 1] if open_cost.shape[1] > 1 else np.full(len(best), np.inf)
+        moved = np.zeros(len(n))
+        np.add.at(moved, at, second - best)
+        gain_close = moved - opening
+        gain_close[~is_open] = np.inf
+        o, c = int(np.argmin(gain_open)), int(np.argmin(gain_close))
+        if min(gain_open[o], gain_close[c]) >= 0:
+            break
+        if gain_open[o] <= gain_close[c]:
+            is_open[o] = True
+        else:
+            is_open[c] = False
+    return np.argmin(np.where(is_open[None, :], cost, np.inf), axis=1)
 
 
 class Levers(NamedTuple):
@@ -1090,9 +1245,12 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
                  stored: dict[str, NDArray[np.float64]], joints: dict[str, list[int]],
                  elem_bytes: dict[str, int]) -> dict[str, NDArray[np.bool_]]:
     """Per path, which keys each joint's track keeps (K, J) within its ``budgets`` (path -> (J,), from
-    :func:`track_budgets`). Every pose key stays in some
-    track (so the keys read back are the pose keys): a key no track kept goes back into the first
-    animated one.
+    :func:`track_budgets`), and which tracks share a key set, for the fewest bytes.
+
+    Each track is thinned on its own (:func:`thin`); greedy sharing (:func:`_share_key_sets`) proposes
+    sets, :func:`choose_key_sets` picks among them for all tracks at once, and each chosen set is
+    thinned for the tracks that share it (:func:`thin_together`). Every pose key stays in some track
+    (so the keys read back are the pose keys).
     """
     K, J = kclip.num_keys, kclip.num_joints
     frames = kclip.keys.astype(np.float64)
@@ -1101,23 +1259,52 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
         only = np.zeros(J, bool)
         only[joints[path]] = True
         out[path] = thin(frames, ref, stored[path], np.where(only, budgets[path], 0.0), path == "rotation")
-    thinned = {path: kept.copy() for path, kept in out.items()}
-    _share_key_sets(out, joints, elem_bytes)
-    # Sharing put keys back into tracks; a track whose error rose past its budget keeps every key. Only the
-    # tracks sharing changed and left short of every key are measured: one sharing left as thinning made
-    # it is within its budget already (thinning measured it the same way), one with every key has nothing
-    # to go back to.
-    for path, kept in out.items():
-        changed = np.nonzero(np.any(kept != thinned[path], axis=0) & ~kept.all(axis=0))[0]
-        err = _track_error(frames, values[path][:, changed], stored[path][:, changed], kept[:, changed],
-                           path == "rotation")
-        kept[:, changed[err > budgets[path][changed] * (1 + 1e-9)]] = True
-    used = np.zeros(K, bool)
-    for path, kept in out.items():
-        used |= kept[:, joints[path]].any(axis=1)
-    first = next((p for p in ("rotation", "translation", "scale") if p in out and joints[p]), None)
-    if first is not None and not used.all():
-        out[first][~used, joints[first][0]] = True
+    tracks = [(p, j) for p in out for j in joints[p]]
+    if not tracks:
+        return out
+    own = np.array([out[p][:, j] for p, j in tracks])  # (T, K)
+    # Greedy sharing merges two sets at a time and never undoes a merge: once a track that needs every
+    # key has a set, every track a byte cheaper there joins it. Its merges, each track's own set and
+    # every key are the candidates a set-choice over all tracks at once picks from.
+    seen: list[NDArray[np.bool_]] = []
+    _share_key_sets(out, joints, elem_bytes, seen)
+    shared = np.array([out[p][:, j] for p, j in tracks])
+    candidates, where = np.unique(np.concatenate([own, shared, *(m[None] for m in seen), np.ones((1, K), bool)]),
+                                  axis=0, return_inverse=True)
+    start = where.reshape(-1)[len(tracks):2 * len(tracks)]
+    fits = np.zeros((len(tracks), len(candidates)), bool)
+    for path in out:
+        rows = [r for r, (p, _) in enumerate(tracks) if p == path]
+        if rows:
+            idx = np.array([tracks[r][1] for r in rows])
+            err = set_errors(frames, values[path][:, idx], stored[path][:, idx], candidates, path == "rotation")
+            fits[rows] = (err <= budgets[path][idx] * (1 + 1e-9)).T
+    fits[:, -1] = True  # every key (np.unique sorts the all-true set last): the values themselves
+    # A union can be further off than either set (interpolation across a key a track did not need): a
+    # track the greedy sharing left on a set it does not fit starts on every key.
+    start = np.where(fits[np.arange(len(tracks)), start], start, len(candidates) - 1)
+    elem = np.array([elem_bytes[p] for p, _ in tracks], np.float64)
+    choice = choose_key_sets(candidates, fits, elem, start)
+    # Each chosen set was made for other tracks than those that chose it: thinned for them (each within its
+    # budget, as it fits the set), it may lose keys, unless it is one member's own set (thinning left no
+    # key that member could lose). A key no other set holds stays, so every pose key stays in some track
+    # (the keys read back are the pose keys); the sets whose keys cost most are thinned first.
+    sets, group = np.unique(choice, return_inverse=True)
+    masks = candidates[sets].copy()
+    set_bytes = np.bincount(group, weights=elem, minlength=len(sets))  # a key's output bytes in each set
+    own_set = set(where.reshape(-1)[:len(tracks)].tolist())
+    for g in np.argsort(-set_bytes, kind="stable"):
+        if int(sets[g]) in own_set:
+            continue
+        held = np.asarray(np.delete(masks, g, axis=0).any(axis=0))
+        members = [t for t, x in zip(tracks, group, strict=True) if x == g]
+        masks[g] = thin_together(frames, values, stored, budgets, members, masks[g], pinned=~held)
+    # A pose key no chosen set holds goes into the set where it costs least.
+    missing = ~masks.any(axis=0)
+    if missing.any():
+        masks[int(np.argmin(set_bytes))] |= missing
+    for (p, j), g in zip(tracks, group, strict=True):
+        out[p][:, j] = masks[g]
     return out
 
 
