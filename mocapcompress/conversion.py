@@ -299,7 +299,8 @@ def convert(
         With the stats measured: also read the written file back with its format's reader and
         measure its own playback against the same original (the stats' ``file_*``: what the
         writer's rounding and per-channel keys add to the compression's error), then write the
-        file once more so that it records those numbers too. By default whenever the stats are
+        file once more so that it records those numbers too (a writer whose format records no stats,
+        ``Writer.records_stats`` false, is not called again). By default whenever the stats are
         measured; :func:`mocapcompress.batch` turns it off (its summaries are the compressions').
 
     Returns
@@ -350,13 +351,14 @@ def convert(
     outputs = _write(dst, done[0].kclip, to_format, inputs, write_opts, tuple(t.kclip for t in done[1:]))
     if (measure if read_back is None else read_back) and any(t.stats is not None for t in done):
         measured = _measure_file(dst, writer.name, src, done)
-        if measured is not None:  # the file again, now recording its own playback's error (same animation data)
+        if measured is not None and writer.records_stats:
+            # The file again, now recording its own playback's error (the same animation data).
             try:
                 outputs = _write(dst, measured[0].kclip, to_format, inputs, write_opts,
                                  tuple(t.kclip for t in measured[1:]))
             except Exception as exc:  # noqa: BLE001 - the first file stands, complete; only the record is missing
                 warnings.warn(f"{exc}; {dst} records the compression's stats only", UserWarning, stacklevel=2)
-            done = measured
+        done = measured or done
     clip, kclip, stats = done[0].clip, done[0].kclip, done[0].stats
     if report is not None:
         from mocapcompress.plot.report import write_report

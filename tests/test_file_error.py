@@ -381,3 +381,15 @@ def test_the_file_is_read_back_by_the_writers_format_whatever_its_name(tmp_path)
     stats = done.stats
     assert stats is not None and stats.file_mean_error is not None
     assert stats.file_mean_error == pytest.approx(stats.mean_error, rel=1e-3)
+
+
+@pytest.mark.parametrize("dst,writes", [("w.usda", 1), ("w.glb", 2), ("w.bvh", 2)])
+def test_only_a_format_that_records_stats_is_written_again(tmp_path, monkeypatch, dst, writes):
+    """USD records no stats (``records_stats=False``): its file is measured but not written twice, which
+    would give the same file; glTF and the sparse BVH's sidecar record the file's own error."""
+    calls = []
+    real = conversion._write
+    monkeypatch.setattr(conversion, "_write", lambda *a, **k: calls.append(a[0]) or real(*a, **k))
+    done = mc.convert(WALK, tmp_path / dst, measure=True)
+    assert done.stats is not None and done.stats.file_mean_error is not None
+    assert len(calls) == writes

@@ -117,6 +117,9 @@ class Writer:
     A writer that sets ``many_animations`` also gets ``others=``, a tuple of
     further :class:`~mocapcompress.model.KeyframedClip` of the same skeleton
     (each named by ``metadata["animation"]``), when the input held several.
+    ``records_stats`` says whether the file can hold ``metadata["compress:stats"]``:
+    when a conversion measures the written file's own error, only such a
+    writer is called again to record it.
     """
 
     name: str
@@ -126,6 +129,7 @@ class Writer:
     description: str = ""
     up_axis: str | None = None
     many_animations: bool = False
+    records_stats: bool = True
 
 
 @dataclass(frozen=True)

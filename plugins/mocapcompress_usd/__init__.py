@@ -77,6 +77,7 @@ def mocap_writers() -> list[Writer]:
                 "mesh": Option(bool, True, "add a simple skinned figure mesh so viewers show the motion"),
             },
             many_animations=True,  # one SkelAnimation per take, the skeleton bound to the first
+            records_stats=False,  # the stage records the method only: a second write would be the same file
             description="UsdSkel SkelRoot/Skeleton/SkelAnimation with key-frame time samples, via usd-core",
         )
     ]
