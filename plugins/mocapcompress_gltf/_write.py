@@ -676,7 +676,8 @@ _EXP_FILTER_JSON = 24
 #: that a dropped per-channel key may cause, where that is more than ``channel_tolerance``: no dropped key
 #: moves its track's descendants further on average than the playback is off on average already (a mean
 #: against a mean: :meth:`Levers.budgets` with ``mean=True``). On the 27 CMU clips (benchmarks/RESULTS.md):
-#: 24 of 27 at <= 0.5x gltfpack's mean error at equal bytes, the mean error at most 5.1% above the same
+#: 24 of 27 (25 with :func:`channel_keys`' set choice) at <= 0.5x gltfpack's mean error at equal bytes,
+#: the mean error at most 5.1% above the same
 #: share held at the farthest descendant (131_03), median 0.1%. Held there, 0.5 / 1 / 1.5 gave 21 / 22 / 26
 #: of 27 at up to 0.5% / 8.1% / 20.7% more error (08_01_daz at 1.5: 3.53 -> 4.26 cm for 100 bytes, its
 #: root translation); the mean bound at 1.5 for rotations only, 26 of 27 at up to 12.4% (131_03).
