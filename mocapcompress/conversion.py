@@ -358,7 +358,7 @@ def convert(
                                  tuple(t.kclip for t in measured[1:]))
             except Exception as exc:  # noqa: BLE001 - the first file stands, complete; only the record is missing
                 warnings.warn(f"{exc}; {dst} records the compression's stats only", UserWarning, stacklevel=2)
-        done = measured or done
+        done = done if measured is None else measured
     clip, kclip, stats = done[0].clip, done[0].kclip, done[0].stats
     if report is not None:
         from mocapcompress.plot.report import write_report

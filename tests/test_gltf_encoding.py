@@ -699,25 +699,32 @@ def test_key_set_sharing_merges_as_the_whole_count_does() -> None:
 
 
 @pytest.mark.parametrize("rotation", [True, False])
-def test_set_errors_are_each_sets_track_error(rotation: bool) -> None:
-    """Every track on many key sets at once, interpolating only the keys a set leaves out: the errors of
-    measuring each set on its own, every key included."""
-    from mocapcompress_gltf._write import _error, _track_error, set_errors
+def test_set_fits_are_each_sets_track_error_within_budget(rotation: bool) -> None:
+    """Every track on many key sets at once, interpolating only the keys a set leaves out, window by
+    window: whether each is within its budget as measuring each set on its own, every key included,
+    says; a pair left out is not a fit."""
+    from mocapcompress_gltf import _write
+    from mocapcompress_gltf._write import _error, _track_error, set_fits
 
     rng = np.random.default_rng(21)
-    K, n = 90, 6
+    K, n = 700, 6  # several windows of time
+    assert K > 2 * _write._SET_WINDOW
     frames = np.cumsum(rng.integers(1, 6, K)).astype(np.float64)
     walk = np.cumsum(rng.normal(scale=0.05, size=(K, n, 4 if rotation else 3)), axis=0)
     stored = rot.normalize(walk + [0, 0, 0, 2.0]) if rotation else walk
     ref = stored + rng.normal(scale=1e-4, size=stored.shape)
-    sets = rng.random((40, K)) < rng.uniform(0.1, 0.9, (40, 1))
+    sets = rng.random((40, K)) < rng.uniform(0.3, 0.99, (40, 1))
     sets[:, [0, -1]] = True
     sets[-1] = True  # every key
-    got = set_errors(frames, ref, stored, sets, rotation)
-    want = np.array([_track_error(frames, ref, stored, np.repeat(m[:, None], n, axis=1), rotation) for m in sets])
-    at_keys = _error(ref, stored, rotation).max(axis=0)  # what every set is off by at the keys it holds
-    np.testing.assert_allclose(np.maximum(got, at_keys), want, rtol=1e-8, atol=1e-15)
-    assert not got[-1].any()
+    err = np.array([_track_error(frames, ref, stored, np.repeat(m[:, None], n, axis=1), rotation) for m in sets])
+    budget = np.quantile(err, 0.4, axis=0)  # some sets fit each track, some do not
+    # ... above what every set is off by at the keys it holds, which set_fits does not measure
+    assert np.all(_error(ref, stored, rotation).max(axis=0) < budget)
+    got = set_fits(frames, ref, stored, sets, rotation, budget)
+    assert np.array_equal(got, err <= budget * (1 + 1e-9))
+    assert 0 < got.sum() < got.size and got[-1].all()
+    pairs = rng.random(got.shape) < 0.5
+    assert np.array_equal(set_fits(frames, ref, stored, sets, rotation, budget, pairs=pairs), got & pairs)
 
 
 def test_a_shared_set_is_thinned_as_its_most_demanding_track_is_alone() -> None:
@@ -740,6 +747,51 @@ def test_a_shared_set_is_thinned_as_its_most_demanding_track_is_alone() -> None:
     assert not np.any(again & ~start) and again.sum() < start.sum()
     err = _track_error(frames, line, line, np.repeat(again[:, None], 2, axis=1), False)
     assert np.all(err <= budgets["translation"])
+
+
+def test_a_shared_set_holds_every_path_of_its_tracks() -> None:
+    """Thinned together, a rotation track turning at constant speed (two keys do) and a curved
+    translation track keep what the translation keeps alone, and the other way round: each path's
+    tracks count."""
+    from mocapcompress_gltf._write import thin, thin_together
+
+    K = 200
+    frames = np.arange(K, dtype=np.float64)
+    angle = frames / K
+    spin = np.zeros((K, 1, 4))
+    spin[..., 0, 2], spin[..., 0, 3] = np.sin(angle / 2), np.cos(angle / 2)
+    curve = np.zeros((K, 1, 3))
+    curve[:, 0, 1] = np.sin(frames / 20)
+    values = {"rotation": spin, "translation": curve}
+    budgets = {"rotation": np.array([1e-4]), "translation": np.array([1e-3])}
+    members = [("rotation", 0), ("translation", 0)]
+    both = thin_together(frames, values, values, budgets, members, np.ones(K, bool))
+    assert np.array_equal(both, thin(frames, curve, curve, budgets["translation"], rotation=False)[:, 0])
+    # now the rotation is the curved one
+    spin[:, 0, 2], spin[:, 0, 3] = np.sin(np.sin(frames / 20) / 2), np.cos(np.sin(frames / 20) / 2)
+    curve[:, 0, 1] = frames * 0.01
+    both = thin_together(frames, values, values, budgets, members, np.ones(K, bool))
+    assert np.array_equal(both, thin(frames, spin, spin, budgets["rotation"], rotation=True)[:, 0])
+    assert 2 < both.sum() < K
+
+
+def test_pose_keys_no_track_needs_go_to_one_track_not_a_whole_set() -> None:
+    """Four joints turning at constant speed need only their first and last keys; the 28 keys between
+    stay in the file (the keys read back are the pose keys) in one track, the cheapest place, not in
+    every track of the set the four share."""
+    from mocapcompress_gltf._write import channel_keys
+
+    K, J = 30, 4
+    keys = np.arange(K) * 4
+    angle = np.linspace(0, 1.2, K)[:, None] * (1 + np.arange(J))[None, :] * 0.3
+    q = np.zeros((K, J, 4))
+    q[..., 0], q[..., 3] = np.sin(angle / 2), np.cos(angle / 2)
+    skeleton = Skeleton(tuple(f"j{i}" for i in range(J)), np.arange(-1, J - 1), np.zeros((J, 3)))
+    kclip = KeyframedClip(skeleton, 30.0, int(keys[-1]) + 1, keys, q, np.zeros((K, J, 3)))
+    got = channel_keys(kclip, {"rotation": np.full(J, 1e-3)}, {"rotation": q}, {"rotation": q},
+                       {"rotation": list(range(J))}, {"rotation": 8})["rotation"]
+    assert sorted(got.sum(axis=0).tolist()) == [2, 2, 2, K]
+    assert got.any(axis=1).all()
 
 
 def test_key_set_choice_opens_a_set_where_it_saves_bytes_and_only_there() -> None:
@@ -797,7 +849,6 @@ def test_channel_keys_cost_less_than_greedy_sharing_and_hold_every_budget(seed: 
 
     assert cost(got) < cost(greedy["rotation"])
     assert np.all(_track_error(frames, q, q, got, True) <= budget * (1 + 1e-9))
-    assert got.any(axis=1).all()  # every pose key in some track
 
 
 @needs_meshopt

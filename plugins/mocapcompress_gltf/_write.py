@@ -69,8 +69,9 @@ _MIN_REACH = 0.05
 _MAX_ROUNDS = 256
 #: JSON bytes of one more key-time accessor (with its min/max), against which dropped keys are weighed.
 _TIME_ACCESSOR_JSON = 100
-#: Values (left-out keys x tracks) :func:`set_errors` interpolates at once.
+#: Values (left-out keys x tracks) :func:`set_fits` interpolates at once, and keys per window of time.
 _SET_BLOCK = 1 << 16
+_SET_WINDOW = 256
 
 
 def _meshopt() -> Any:
@@ -416,28 +417,58 @@ def _thin_round(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: N
     ``cost`` (K, n) holds each kept key's cost, measured again where ``stale`` (K, n); both are updated
     in place for the next round (``stale``: the kept neighbours of the keys this round dropped).
     """
-    _update_costs(frames, ref, stored, kept, rotation, cost, stale)
-    gone = _drop_minima(kept, cost, budget)
+    around = _Around.of(kept)
+    _update_costs(frames, ref, stored, kept, rotation, cost, stale, around)
+    gone = _drop_minima(kept, cost, budget, around)
     kept &= ~gone
-    stale[...] = _neighbours_of(kept, gone)
+    stale[...] = around.next_to(gone)
     return np.asarray(gone.any(axis=0))
+
+
+class _Around(NamedTuple):
+    """Per key and track of a kept-key mask (K, n), shapes (K, n): the kept key at or before it (-1 if
+    none), at or after it (K if none), strictly before it and strictly after it."""
+
+    at_or_before: NDArray[np.int64]
+    at_or_after: NDArray[np.int64]
+    prev: NDArray[np.int64]
+    nxt: NDArray[np.int64]
+
+    @classmethod
+    def of(cls, kept: NDArray[np.bool_]) -> _Around:
+        K, J = kept.shape
+        before, after = _kept_at_or_before(kept), _kept_at_or_after(kept)
+        return cls(before, after, np.vstack([np.full((1, J), -1), before[:-1]]),
+                   np.vstack([after[1:], np.full((1, J), K)]))
+
+    def widened(self, n: int) -> _Around:
+        """The same for ``n`` tracks sharing one mask (this one's single column)."""
+        return _Around(*(np.repeat(a, n, axis=1) for a in self))
+
+    def next_to(self, gone: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """The kept keys (K, n) next to a key ``gone`` drops from the mask this describes: their spans
+        change. (Never two neighbours go at once, so they are still kept.)"""
+        out = np.zeros(gone.shape, bool)
+        g, gj = np.nonzero(gone)
+        out[self.prev[g, gj], gj] = True
+        out[self.nxt[g, gj], gj] = True
+        return out
 
 
 def _update_costs(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
                   kept: NDArray[np.bool_], rotation: bool, cost: NDArray[np.float64],
-                  stale: NDArray[np.bool_]) -> None:
+                  stale: NDArray[np.bool_], around: _Around) -> None:
     """Each kept key's cost (K, n), in place where ``stale``: the largest error, at any key between its kept
-    neighbours, of interpolating those neighbours across it (0 at a track's ends and at dropped keys)."""
+    neighbours, of interpolating those neighbours across it (0 at a track's ends and at dropped keys).
+    ``around`` describes ``kept``."""
     K, J = kept.shape
     if kept.all():
         cost[...] = _first_costs(frames, ref, stored, rotation)
         return
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
-    at_or_before, at_or_after = _kept_at_or_before(kept), _kept_at_or_after(kept)
-    prev = np.vstack([np.full((1, J), -1), at_or_before[:-1]])  # kept key strictly before
-    nxt = np.vstack([at_or_after[1:], np.full((1, J), K)])  # kept key strictly after
+    prev, nxt = around.prev, around.nxt
     # A kept key's removal joins its neighbours: its own error, and that of the dropped keys around it.
-    a, b = at_or_before, at_or_after
+    a, b = around.at_or_before, around.at_or_after
     lo_a, hi_b = prev[a, cols], nxt[b, cols]
     lo_a_ok, hi_b_ok = (lo_a >= 0), (hi_b < K)
     cost[stale] = 0.0
@@ -454,13 +485,14 @@ def _update_costs(frames: NDArray[np.float64], ref: NDArray[np.float64], stored:
     np.maximum.at(cost, (b[k, j], j), e_b)
 
 
-def _drop_minima(kept: NDArray[np.bool_], cost: NDArray[np.float64], budget: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """The kept interior keys (K, n) to drop this round: those within ``budget`` (n,) whose cost is a local
-    minimum among their kept neighbours, so never two neighbours at once."""
+def _drop_minima(kept: NDArray[np.bool_], cost: NDArray[np.float64], budget: NDArray[np.float64],
+                 around: _Around) -> NDArray[np.bool_]:
+    """The kept interior keys (K, n) to drop this round: those within their track's ``budget`` (n,) whose
+    cost is a local minimum among their kept neighbours, so never two neighbours at once. ``around``
+    describes ``kept``."""
     K, J = kept.shape
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
-    prev = np.vstack([np.full((1, J), -1), _kept_at_or_before(kept)[:-1]])
-    nxt = np.vstack([_kept_at_or_after(kept)[1:], np.full((1, J), K)])
+    prev, nxt = around.prev, around.nxt
     interior = kept & (prev >= 0) & (nxt < K)
     ok = interior & (cost <= budget[None, :]) & (budget[None, :] > 0)
     if not ok.any():
@@ -476,58 +508,74 @@ def _drop_minima(kept: NDArray[np.bool_], cost: NDArray[np.float64], budget: NDA
     return ok & ~beaten
 
 
-def _neighbours_of(kept: NDArray[np.bool_], gone: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """The kept keys (K, n) next to a key ``gone`` dropped (from ``kept``, after the drop): their spans changed."""
-    K, J = kept.shape
-    out = np.zeros((K, J), bool)
-    g, gj = np.nonzero(gone)
-    if g.size:
-        before = np.vstack([np.full((1, J), -1), _kept_at_or_before(kept)[:-1]])
-        after = np.vstack([_kept_at_or_after(kept)[1:], np.full((1, J), K)])
-        out[before[g, gj], gj] = True
-        out[after[g, gj], gj] = True
-    return out
+class _SharedPart(NamedTuple):
+    """The tracks of one path in a set :func:`thin_together` thins: their values (K, n, C), budgets (n,)
+    and :func:`_update_costs`' cost cache and stale marks (K, n)."""
+
+    rotation: bool
+    ref: NDArray[np.float64]
+    stored: NDArray[np.float64]
+    budget: NDArray[np.float64]
+    cost: NDArray[np.float64]
+    stale: NDArray[np.bool_]
 
 
 def thin_together(frames: NDArray[np.float64], values: dict[str, NDArray[np.float64]],
                   stored: dict[str, NDArray[np.float64]], budgets: dict[str, NDArray[np.float64]],
                   members: list[tuple[str, int]], mask: NDArray[np.bool_],
                   pinned: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
-    """The key set ``mask`` (K,) thinned for tracks that share it, as :func:`thin` thins one track; keys
-    ``pinned`` (K,) stay.
+    """A key set shared by several tracks, thinned for all of them at once as :func:`thin` thins one.
 
     Sharing unites key sets, and keys two tracks dropped differently come back in both, where one
-    of two neighbouring keys may do for every track of the set. A key goes when every member
-    (``(path, joint)``) stays within its budget: the set's cost is the largest ``cost / budget``.
+    of two neighbouring keys may do for every track of the set. A key goes when every member stays
+    within its budget: the set's cost of a key is the largest ``cost / budget`` over the members.
+
+    Parameters
+    ----------
+    frames : ndarray, shape (K,)
+        Key frames, increasing.
+    values, stored : dict of path -> ndarray, shape (K, J, C)
+        Exact and stored values, as :func:`channel_keys` has them.
+    budgets : dict of path -> ndarray, shape (J,)
+    members : list of (path, joint)
+        The tracks sharing the set; every one within its budget on ``mask``.
+    mask : ndarray of bool, shape (K,)
+        The set, holding the first and last key.
+    pinned : ndarray of bool, shape (K,), optional
+        Keys that stay whatever they cost.
 
     Returns
     -------
     kept : ndarray of bool, shape (K,)
-        A subset of ``mask``.
+        A subset of ``mask`` on which every member stays within its budget.
     """
     K = len(frames)
     kept = mask.copy()[:, None]
     parts = []
     for path in dict.fromkeys(p for p, _ in members):
         idx = np.array([j for p, j in members if p == path], np.int64)
-        parts.append((path == "rotation", values[path][:, idx], stored[path][:, idx], budgets[path][idx],
-                      np.zeros((K, idx.size)), np.ones((K, idx.size), bool)))
+        parts.append(_SharedPart(path == "rotation", values[path][:, idx], stored[path][:, idx],
+                                 budgets[path][idx], np.zeros((K, idx.size)), np.ones((K, idx.size), bool)))
     for _ in range(_MAX_ROUNDS):
         worst = np.zeros((K, 1))
-        for rotation, ref, st, budget, cost, stale in parts:
-            _update_costs(frames, ref, st, np.repeat(kept, budget.size, axis=1), rotation, cost, stale)
+        around = _Around.of(kept)
+        for part in parts:
+            n = part.budget.size
+            _update_costs(frames, part.ref, part.stored, np.repeat(kept, n, axis=1), part.rotation, part.cost,
+                          part.stale, around.widened(n))
             # a zero budget keeps every key that is off at all
-            ratio = np.divide(cost, budget, out=np.where(cost > 0, np.inf, 0.0), where=budget > 0)
+            ratio = np.divide(part.cost, part.budget, out=np.where(part.cost > 0, np.inf, 0.0),
+                              where=part.budget > 0)
             np.maximum(worst, ratio.max(axis=1, keepdims=True), out=worst)
         if pinned is not None:
             worst[pinned] = np.inf
-        gone = _drop_minima(kept, worst, np.ones(1))
+        gone = _drop_minima(kept, worst, np.ones(1), around)
         if not gone.any():
             break
         kept &= ~gone
-        moved = _neighbours_of(kept, gone)
-        for *_, stale in parts:
-            stale[...] = moved
+        moved = around.next_to(gone)
+        for part in parts:
+            part.stale[...] = moved
     return kept[:, 0]
 
 
@@ -676,8 +724,8 @@ _EXP_FILTER_JSON = 24
 #: that a dropped per-channel key may cause, where that is more than ``channel_tolerance``: no dropped key
 #: moves its track's descendants further on average than the playback is off on average already (a mean
 #: against a mean: :meth:`Levers.budgets` with ``mean=True``). On the 27 CMU clips (benchmarks/RESULTS.md):
-#: 24 of 27 (25 with :func:`channel_keys`' set choice) at <= 0.5x gltfpack's mean error at equal bytes,
-#: the mean error at most 5.1% above the same
+#: 24 of 27 at <= 0.5x gltfpack's mean error at equal bytes (measured before :func:`channel_keys` chose
+#: key sets for all tracks at once, which made it 25), the mean error at most 5.1% above the same
 #: share held at the farthest descendant (131_03), median 0.1%. Held there, 0.5 / 1 / 1.5 gave 21 / 22 / 26
 #: of 27 at up to 0.5% / 8.1% / 20.7% more error (08_01_daz at 1.5: 3.53 -> 4.26 cm for 100 bytes, its
 #: root translation); the mean bound at 1.5 for rotations only, 26 of 27 at up to 12.4% (131_03).
@@ -1098,33 +1146,64 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
             kept[path][:, j] = M[g]
 
 
-def set_errors(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
-               sets: NDArray[np.bool_], rotation: bool) -> NDArray[np.float64]:
-    """Per key set and track, the largest :func:`_error` at any key a set leaves out of interpolating the
-    track's ``stored`` values (K, n, C) on that set's keys, shape (S, n), 0 for a set of every key:
-    :func:`_track_error` for every track on each of ``sets`` (S, K), each holding the first and last key.
+def set_fits(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
+             sets: NDArray[np.bool_], rotation: bool, budget: NDArray[np.float64],
+             pairs: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
+    """Per key set and track, whether the track stays within its budget on the set: at every key the set
+    leaves out, the :func:`_error` of interpolating the track's stored values on the set's keys is at
+    most ``budget`` (:func:`_track_error` without the keys a set holds, where playback is the stored
+    value whatever the set).
 
-    At a key the set holds, playback is the stored value, the same on every set: only the left-out keys
-    are interpolated, in blocks of about :data:`_SET_BLOCK` values.
+    Parameters
+    ----------
+    frames : ndarray, shape (K,)
+        Key frames, increasing.
+    ref, stored : ndarray, shape (K, n, C)
+        Exact and stored values of ``n`` tracks.
+    sets : ndarray of bool, shape (S, K)
+        Key sets, each holding the first and last key.
+    rotation : bool
+    budget : ndarray, shape (n,)
+    pairs : ndarray of bool, shape (S, n), optional
+        The (set, track) pairs to measure (default: all); the others do not fit.
+
+    Returns
+    -------
+    fits : ndarray of bool, shape (S, n)
+
+    Notes
+    -----
+    The keys are taken in windows of time, and a pair off at one window is not measured in the next:
+    most pairs fail early, so the cost is about that of the pairs that fit. A window's values are
+    computed in blocks of at most :data:`_SET_BLOCK`.
     """
     S, K = sets.shape
     n = ref.shape[1]
-    out = np.zeros((S, n))
+    fits = np.ones((S, n), bool) if pairs is None else pairs.copy()
     idx = np.arange(K)
     a_all = np.maximum.accumulate(np.where(sets, idx, -1), axis=1)  # (S, K): kept key at or before
     b_all = np.minimum.accumulate(np.where(sets, idx, K)[:, ::-1], axis=1)[:, ::-1]  # ... at or after
-    s_of, k_of = np.nonzero(~sets)  # the left-out keys, set by set
-    step = max(1, _SET_BLOCK // max(1, n))
-    for lo in range(0, s_of.size, step):
-        s, k = s_of[lo:lo + step], k_of[lo:lo + step]
-        a, b = a_all[s, k], b_all[s, k]
-        span = frames[b] - frames[a]
-        u = np.clip((frames[k] - frames[a]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
-        va, vb = stored[a], stored[b]  # (P, n, C)
-        uu = np.broadcast_to(u[:, None], va.shape[:-1])
-        got = rot.slerp(va, vb, uu) if rotation else va + (vb - va) * uu[..., None]
-        np.maximum.at(out, s, _error(ref[k], got, rotation))
-    return out
+    limit = budget * (1 + 1e-9)
+    for w0 in range(0, K, _SET_WINDOW):
+        s_of, k_of = np.nonzero(~sets[:, w0:w0 + _SET_WINDOW])  # the left-out keys of the window
+        k_of += w0
+        live = fits[s_of].any(axis=1)
+        s_of, k_of = s_of[live], k_of[live]
+        step = max(1, _SET_BLOCK // max(1, n))
+        for lo in range(0, s_of.size, step):
+            s, k = s_of[lo:lo + step], k_of[lo:lo + step]
+            p, t = np.nonzero(fits[s])  # (left-out key, track) pairs still fitting
+            if not p.size:
+                continue
+            s, k = s[p], k[p]
+            a, b = a_all[s, k], b_all[s, k]
+            span = frames[b] - frames[a]
+            u = np.clip((frames[k] - frames[a]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+            va, vb = stored[a, t], stored[b, t]  # (P, C)
+            got = rot.slerp(va, vb, u) if rotation else va + (vb - va) * u[:, None]
+            off = _error(ref[k, t], got, rotation) > limit[t]
+            fits[s[off], t[off]] = False
+    return fits
 
 
 def choose_key_sets(candidates: NDArray[np.bool_], fits: NDArray[np.bool_], elem: NDArray[np.float64],
@@ -1139,18 +1218,23 @@ def choose_key_sets(candidates: NDArray[np.bool_], fits: NDArray[np.bool_], elem
         Whether track t stays within its budget on set c (every track fits the last).
     elem : ndarray, shape (T,)
         Bytes a key of track t's output costs.
+    start : ndarray of int, shape (T,)
+        A first choice (the greedy sharing's), each track on a set it fits.
 
     Returns
     -------
     choice : ndarray of int, shape (T,)
+        Each track's set, one it fits; in bytes never more than ``start``.
 
     Notes
     -----
     A facility-location problem: a set in use costs its time accessor (JSON and 4 bytes a key), a
-    track ``elem`` bytes per key of its set. Local search from every track on its cheapest set that
-    fits alone: open the set that saves most, or close the one whose tracks move most cheaply, until
+    track ``elem`` bytes per key of its set. Local search from ``start``, each track on its cheapest
+    set in use: open the set that saves most, or close the one whose tracks move most cheaply, until
     neither saves a byte.
     """
+    if not fits[np.arange(len(start)), start].all():
+        raise ValueError("choose_key_sets: a track starts on a key set it does not fit")
     n = candidates.sum(axis=1).astype(np.float64)
     opening = _TIME_ACCESSOR_JSON + 4.0 * n
     cost = np.where(fits, n[None, :] * elem[:, None], np.inf)  # (T, C)
@@ -1273,13 +1357,21 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
     candidates, where = np.unique(np.concatenate([own, shared, *(m[None] for m in seen), np.ones((1, K), bool)]),
                                   axis=0, return_inverse=True)
     start = where.reshape(-1)[len(tracks):2 * len(tracks)]
+    # A set that leaves out a key the track kept alone and whose removal alone (its neighbours kept)
+    # costs it more than its budget is not measured for that track: a wider span rarely does better,
+    # and "does not fit" is always safe. A key the track's own thinning dropped is no such key, so its
+    # own set and every union holding it are measured. That leaves a small share of the (set, track)
+    # pairs (the choice's cost grows with keys x tracks x sets).
+    alone = {p: _first_costs(frames, values[p], stored[p], p == "rotation") for p in out}
+    needed = own & np.array([alone[p][:, j] > budgets[p][j] * (1 + 1e-9) for p, j in tracks])  # (T, K)
+    screened = needed.astype(np.float32) @ (~candidates).astype(np.float32).T == 0  # (T, C)
     fits = np.zeros((len(tracks), len(candidates)), bool)
     for path in out:
         rows = [r for r, (p, _) in enumerate(tracks) if p == path]
         if rows:
             idx = np.array([tracks[r][1] for r in rows])
-            err = set_errors(frames, values[path][:, idx], stored[path][:, idx], candidates, path == "rotation")
-            fits[rows] = (err <= budgets[path][idx] * (1 + 1e-9)).T
+            fits[rows] = set_fits(frames, values[path][:, idx], stored[path][:, idx], candidates,
+                                  path == "rotation", budgets[path][idx], pairs=screened[rows].T).T
     fits[:, -1] = True  # every key (np.unique sorts the all-true set last): the values themselves
     # A union can be further off than either set (interpolation across a key a track did not need): a
     # track the greedy sharing left on a set it does not fit starts on every key.
@@ -1287,25 +1379,55 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
     elem = np.array([elem_bytes[p] for p, _ in tracks], np.float64)
     choice = choose_key_sets(candidates, fits, elem, start)
     # Each chosen set was made for other tracks than those that chose it: thinned for them (each within its
-    # budget, as it fits the set), it may lose keys, unless it is one member's own set (thinning left no
-    # key that member could lose). A key no other set holds stays, so every pose key stays in some track
-    # (the keys read back are the pose keys); the sets whose keys cost most are thinned first.
+    # budget, as it fits the set), it may lose keys, unless it is one of its members' own set (thinning
+    # left no key that member could lose). A key no other set holds stays, so every pose key stays in
+    # some track (the keys read back are the pose keys); the sets whose keys cost most go first.
     sets, group = np.unique(choice, return_inverse=True)
     masks = candidates[sets].copy()
     set_bytes = np.bincount(group, weights=elem, minlength=len(sets))  # a key's output bytes in each set
-    own_set = set(where.reshape(-1)[:len(tracks)].tolist())
+    own_idx = where.reshape(-1)[:len(tracks)]
     for g in np.argsort(-set_bytes, kind="stable"):
-        if int(sets[g]) in own_set:
+        if np.any(own_idx[group == g] == sets[g]):
             continue
         held = np.asarray(np.delete(masks, g, axis=0).any(axis=0))
         members = [t for t, x in zip(tracks, group, strict=True) if x == g]
         masks[g] = thin_together(frames, values, stored, budgets, members, masks[g], pinned=~held)
-    # A pose key no chosen set holds goes into the set where it costs least.
-    missing = ~masks.any(axis=0)
+    final = masks[group]  # (T, K)
+    missing = np.asarray(~final.any(axis=0))
     if missing.any():
-        masks[int(np.argmin(set_bytes))] |= missing
-    for (p, j), g in zip(tracks, group, strict=True):
-        out[p][:, j] = masks[g]
+        final = _hold_pose_keys(final, group, missing, elem)
+        # Added keys change a track's spans: one pushed past its budget keeps every key (which it fits).
+        for path in out:
+            on_path = np.array([r for r, (p, _) in enumerate(tracks) if p == path], np.int64)
+            if on_path.size:
+                idx = np.array([tracks[r][1] for r in on_path])
+                err = _track_error(frames, values[path][:, idx], stored[path][:, idx], final[on_path].T,
+                                   path == "rotation")
+                final[on_path[err > budgets[path][idx] * (1 + 1e-9)]] = True
+    for (p, j), row in zip(tracks, final, strict=True):
+        out[p][:, j] = row
+    return out
+
+
+def _hold_pose_keys(final: NDArray[np.bool_], group: NDArray[np.int64], missing: NDArray[np.bool_],
+                    elem: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Each track's key set (T, K) with the pose keys no track holds (``missing``, (K,)) added where they
+    cost fewest bytes: to every track of one shared set (``group`` (T,) numbers the sets; each key
+    costs the set's tracks' ``elem`` (T,) and 4 bytes of time), or to one track alone, which then
+    needs a time accessor of its own unless its new set is one already in use."""
+    m = int(missing.sum())
+    G = int(group.max()) + 1
+    set_bytes = np.bincount(group, weights=elem, minlength=G)
+    by_set = m * (set_bytes + 4.0)  # (G,)
+    in_use = {row.tobytes() for row in final}
+    by_track = np.array([elem[t] * m + (0.0 if (final[t] | missing).tobytes() in in_use
+                                        else _TIME_ACCESSOR_JSON + 4.0 * (final[t] | missing).sum())
+                         for t in range(len(final))])
+    out = final.copy()
+    if by_track.min() < by_set.min():
+        out[int(np.argmin(by_track))] |= missing
+    else:
+        out[group == int(np.argmin(by_set))] |= missing
     return out
 
 
