@@ -725,6 +725,11 @@ def test_set_fits_are_each_sets_track_error_within_budget(rotation: bool) -> Non
     assert 0 < got.sum() < got.size and got[-1].all()
     pairs = rng.random(got.shape) < 0.5
     assert np.array_equal(set_fits(frames, ref, stored, sets, rotation, budget, pairs=pairs), got & pairs)
+    # The screen from one-key costs marks only pairs that do not fit, and some of them.
+    from mocapcompress_gltf._write import _first_costs, surely_off
+
+    off = surely_off((_first_costs(frames, ref, stored, rotation) > budget).T, sets).T  # (S, n)
+    assert off.any() and not np.any(off & got)
 
 
 def test_a_shared_set_is_thinned_as_its_most_demanding_track_is_alone() -> None:
@@ -792,6 +797,27 @@ def test_pose_keys_no_track_needs_go_to_one_track_not_a_whole_set() -> None:
                        {"rotation": list(range(J))}, {"rotation": 8})["rotation"]
     assert sorted(got.sum(axis=0).tolist()) == [2, 2, 2, K]
     assert got.any(axis=1).all()
+
+
+def test_pose_keys_no_track_needs_go_to_the_cheapest_place_that_keeps_the_budgets() -> None:
+    """Of the places the left-over pose keys can go (one track alone, or a whole shared set), the cheapest
+    whose tracks stay within budget; with none, every key for one track."""
+    from mocapcompress_gltf._write import _hold_pose_keys
+
+    K, T = 30, 4
+    final = np.zeros((T, K), bool)
+    final[:, [0, -1]] = True
+    group = np.zeros(T, np.int64)  # all four share {first, last}
+    missing = ~final[0]
+    elem = np.full(T, 8.0)
+    got = _hold_pose_keys(final, group, missing, elem, lambda rows, new: True)
+    assert got.sum(axis=1).tolist() == [K, 2, 2, 2]  # one track alone: 444 bytes, the set: 1,008
+    got = _hold_pose_keys(final, group, missing, elem, lambda rows, new: 0 not in rows)
+    assert got.sum(axis=1).tolist() == [2, K, 2, 2]
+    got = _hold_pose_keys(final, group, missing, elem, lambda rows, new: len(rows) == T)
+    assert got.sum(axis=1).tolist() == [K, K, K, K]
+    got = _hold_pose_keys(final, group, missing, elem, lambda rows, new: False)
+    assert got.sum(axis=1).tolist() == [K, 2, 2, 2] and got.any(axis=0).all()
 
 
 def test_key_set_choice_opens_a_set_where_it_saves_bytes_and_only_there() -> None:

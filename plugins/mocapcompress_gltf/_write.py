@@ -33,6 +33,7 @@ import json
 import os
 import struct
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 from urllib.parse import quote
@@ -69,8 +70,9 @@ _MIN_REACH = 0.05
 _MAX_ROUNDS = 256
 #: JSON bytes of one more key-time accessor (with its min/max), against which dropped keys are weighed.
 _TIME_ACCESSOR_JSON = 100
-#: Values (left-out keys x tracks) :func:`set_fits` interpolates at once, and keys per window of time.
+#: Values (left-out keys x tracks) :func:`set_fits` interpolates at once.
 _SET_BLOCK = 1 << 16
+#: Keys per window of time in :func:`set_fits`: a pair off in one window is not measured in the next.
 _SET_WINDOW = 256
 
 
@@ -1201,9 +1203,23 @@ def set_fits(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDAr
             u = np.clip((frames[k] - frames[a]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
             va, vb = stored[a, t], stored[b, t]  # (P, C)
             got = rot.slerp(va, vb, u) if rotation else va + (vb - va) * u[:, None]
-            off = _error(ref[k, t], got, rotation) > limit[t]
+            off = ~(_error(ref[k, t], got, rotation) <= limit[t])  # a NaN is off too
             fits[s[off], t[off]] = False
     return fits
+
+
+def surely_off(over: NDArray[np.bool_], sets: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Which tracks surely do not fit which key sets, shape (T, S), from their one-key costs alone.
+
+    A set that leaves out a key while holding both its neighbours plays that key as their
+    interpolation, which is the key's first-round thinning cost (:func:`_first_costs`): a track for
+    which that is over budget (``over`` (T, K)) does not fit the set (``sets`` (S, K)). Exact: a
+    track marked here is off on the set, whatever the rest of it.
+    """
+    gap = ~sets
+    gap[:, 1:-1] &= sets[:, :-2] & sets[:, 2:]  # left out, both neighbours held
+    gap[:, [0, -1]] = False
+    return np.asarray(over.astype(np.float32) @ gap.astype(np.float32).T > 0)
 
 
 def choose_key_sets(candidates: NDArray[np.bool_], fits: NDArray[np.bool_], elem: NDArray[np.float64],
@@ -1357,14 +1373,11 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
     candidates, where = np.unique(np.concatenate([own, shared, *(m[None] for m in seen), np.ones((1, K), bool)]),
                                   axis=0, return_inverse=True)
     start = where.reshape(-1)[len(tracks):2 * len(tracks)]
-    # A set that leaves out a key the track kept alone and whose removal alone (its neighbours kept)
-    # costs it more than its budget is not measured for that track: a wider span rarely does better,
-    # and "does not fit" is always safe. A key the track's own thinning dropped is no such key, so its
-    # own set and every union holding it are measured. That leaves a small share of the (set, track)
-    # pairs (the choice's cost grows with keys x tracks x sets).
+    # Pairs that surely do not fit need not be measured: most of them (the choice's cost grows with
+    # keys x tracks x sets).
     alone = {p: _first_costs(frames, values[p], stored[p], p == "rotation") for p in out}
-    needed = own & np.array([alone[p][:, j] > budgets[p][j] * (1 + 1e-9) for p, j in tracks])  # (T, K)
-    screened = needed.astype(np.float32) @ (~candidates).astype(np.float32).T == 0  # (T, C)
+    over = np.array([alone[p][:, j] > budgets[p][j] * (1 + 1e-9) for p, j in tracks])  # (T, K)
+    screened = ~surely_off(over, candidates)
     fits = np.zeros((len(tracks), len(candidates)), bool)
     for path in out:
         rows = [r for r, (p, _) in enumerate(tracks) if p == path]
@@ -1395,39 +1408,72 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
     final = masks[group]  # (T, K)
     missing = np.asarray(~final.any(axis=0))
     if missing.any():
-        final = _hold_pose_keys(final, group, missing, elem)
-        # Added keys change a track's spans: one pushed past its budget keeps every key (which it fits).
-        for path in out:
-            on_path = np.array([r for r, (p, _) in enumerate(tracks) if p == path], np.int64)
-            if on_path.size:
-                idx = np.array([tracks[r][1] for r in on_path])
-                err = _track_error(frames, values[path][:, idx], stored[path][:, idx], final[on_path].T,
-                                   path == "rotation")
-                final[on_path[err > budgets[path][idx] * (1 + 1e-9)]] = True
+
+        def within(rows: NDArray[np.int64], new: NDArray[np.bool_]) -> bool:
+            """Whether tracks ``rows`` on their ``new`` sets (R, K) are no further off than their budgets
+            allow, or than they were (added keys change a track's spans)."""
+            for path in out:
+                on = rows[[tracks[r][0] == path for r in rows]]
+                if on.size:
+                    idx = np.array([tracks[r][1] for r in on])
+                    v, st, rotation = values[path][:, idx], stored[path][:, idx], path == "rotation"
+                    before = _track_error(frames, v, st, final[on].T, rotation)
+                    after = _track_error(frames, v, st, new[np.searchsorted(rows, on)].T, rotation)
+                    if np.any(after > np.maximum(budgets[path][idx] * (1 + 1e-9), before)):
+                        return False
+            return True
+
+        final = _hold_pose_keys(final, group, missing, elem, within)
     for (p, j), row in zip(tracks, final, strict=True):
         out[p][:, j] = row
     return out
 
 
 def _hold_pose_keys(final: NDArray[np.bool_], group: NDArray[np.int64], missing: NDArray[np.bool_],
-                    elem: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Each track's key set (T, K) with the pose keys no track holds (``missing``, (K,)) added where they
-    cost fewest bytes: to every track of one shared set (``group`` (T,) numbers the sets; each key
-    costs the set's tracks' ``elem`` (T,) and 4 bytes of time), or to one track alone, which then
-    needs a time accessor of its own unless its new set is one already in use."""
+                    elem: NDArray[np.float64],
+                    within: Callable[[NDArray[np.int64], NDArray[np.bool_]], bool]) -> NDArray[np.bool_]:
+    """Each track's key set with the pose keys no track holds added where they cost fewest bytes.
+
+    Parameters
+    ----------
+    final : ndarray of bool, shape (T, K)
+        Each track's key set.
+    group : ndarray of int, shape (T,)
+        Which shared set each track is on.
+    missing : ndarray of bool, shape (K,)
+        The pose keys no track holds.
+    elem : ndarray, shape (T,)
+        Bytes a key of each track's output costs.
+    within : callable
+        ``within(rows, sets)``: whether tracks ``rows`` (R,), increasing, stay within their budgets on
+        ``sets`` (R, K).
+
+    Returns
+    -------
+    final : ndarray of bool, shape (T, K)
+        A copy, the keys added to every track of one set (each costs the set's tracks' ``elem`` and 4
+        bytes of time) or to one track alone (which then needs a time accessor of its own unless its new
+        set is one in use; the accessor a track frees by leaving a set it had alone is not counted):
+        the cheapest choice that keeps its tracks within budget; failing all, every key for one track.
+    """
     m = int(missing.sum())
     G = int(group.max()) + 1
     set_bytes = np.bincount(group, weights=elem, minlength=G)
-    by_set = m * (set_bytes + 4.0)  # (G,)
     in_use = {row.tobytes() for row in final}
-    by_track = np.array([elem[t] * m + (0.0 if (final[t] | missing).tobytes() in in_use
-                                        else _TIME_ACCESSOR_JSON + 4.0 * (final[t] | missing).sum())
-                         for t in range(len(final))])
+    options: list[tuple[float, NDArray[np.int64]]] = [(m * (set_bytes[g] + 4.0), np.flatnonzero(group == g))
+                                                     for g in range(G)]
+    for t in range(len(final)):
+        grown = final[t] | missing
+        accessor = 0.0 if grown.tobytes() in in_use else _TIME_ACCESSOR_JSON + 4.0 * grown.sum()
+        options.append((elem[t] * m + accessor, np.array([t])))
+    for _, rows in sorted(options, key=lambda o: o[0]):
+        new = final[rows] | missing
+        if within(rows, new):
+            out = final.copy()
+            out[rows] = new
+            return out
     out = final.copy()
-    if by_track.min() < by_set.min():
-        out[int(np.argmin(by_track))] |= missing
-    else:
-        out[group == int(np.argmin(by_set))] |= missing
+    out[int(np.argmin(elem))] = True  # every key plays the stored values themselves
     return out
 
 
