@@ -1182,9 +1182,7 @@ def set_fits(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDAr
     S, K = sets.shape
     n = ref.shape[1]
     fits = np.ones((S, n), bool) if pairs is None else pairs.copy()
-    idx = np.arange(K)
-    a_all = np.maximum.accumulate(np.where(sets, idx, -1), axis=1)  # (S, K): kept key at or before
-    b_all = np.minimum.accumulate(np.where(sets, idx, K)[:, ::-1], axis=1)[:, ::-1]  # ... at or after
+    a_all, b_all = _kept_at_or_before(sets.T).T, _kept_at_or_after(sets.T).T  # (S, K): held key at or before, after
     limit = budget * (1 + 1e-9)
     for w0 in range(0, K, _SET_WINDOW):
         s_of, k_of = np.nonzero(~sets[:, w0:w0 + _SET_WINDOW])  # the left-out keys of the window
@@ -1372,7 +1370,7 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
     shared = np.array([out[p][:, j] for p, j in tracks])
     candidates, where = np.unique(np.concatenate([own, shared, *(m[None] for m in seen), np.ones((1, K), bool)]),
                                   axis=0, return_inverse=True)
-    start = where.reshape(-1)[len(tracks):2 * len(tracks)]
+    own_idx, start = where.reshape(-1)[:len(tracks)], where.reshape(-1)[len(tracks):2 * len(tracks)]
     # Pairs that surely do not fit need not be measured: most of them (the choice's cost grows with
     # keys x tracks x sets).
     alone = {p: _first_costs(frames, values[p], stored[p], p == "rotation") for p in out}
@@ -1398,7 +1396,6 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
     sets, group = np.unique(choice, return_inverse=True)
     masks = candidates[sets].copy()
     set_bytes = np.bincount(group, weights=elem, minlength=len(sets))  # a key's output bytes in each set
-    own_idx = where.reshape(-1)[:len(tracks)]
     for g in np.argsort(-set_bytes, kind="stable"):
         if np.any(own_idx[group == g] == sets[g]):
             continue
