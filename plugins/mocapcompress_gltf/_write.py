@@ -1103,22 +1103,23 @@ def _share_key_sets(kept: dict[str, NDArray[np.bool_]], joints: dict[str, list[i
     track ``elem_bytes`` per key of its set: greedily merge the two sets whose union saves most.
     ``seen`` collects every set a merge makes (the candidates of :func:`choose_key_sets`).
     """
-    members: list[list[tuple[str, int]]] = []
-    masks: list[NDArray[np.bool_]] = []
-    for path, k in kept.items():
-        for j in joints[path]:
-            for i, m in enumerate(masks):
-                if np.array_equal(m, k[:, j]):
-                    members[i].append((path, j))
-                    break
-            else:
-                masks.append(k[:, j].copy())
-                members.append([(path, j)])
-    if len(masks) < 2:
+    tracks = [(path, j) for path in kept for j in joints[path]]
+    if not tracks:
         return
-    M = np.array(masks)
+    # Tracks with equal key sets start as one set, numbered in the order of their first track.
+    rows, first, inverse = np.unique(np.array([kept[p][:, j] for p, j in tracks]), axis=0, return_index=True,
+                                     return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty(len(order), np.int64)
+    rank[order] = np.arange(len(order))
+    members: list[list[tuple[str, int]]] = [[] for _ in order]
+    for t, g in zip(tracks, rank[inverse.reshape(-1)], strict=True):
+        members[g].append(t)
+    if len(members) < 2:
+        return
+    M = rows[order].copy()
     row = np.array([sum(elem_bytes[p] for p, _ in g) for g in members], np.float64)
-    alive = np.ones(len(masks), bool)
+    alive = np.ones(len(members), bool)
 
     def cost(n: NDArray[Any], r: NDArray[Any]) -> NDArray[Any]:
         return n * (r + 4) + _TIME_ACCESSOR_JSON
