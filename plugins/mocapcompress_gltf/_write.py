@@ -366,7 +366,7 @@ def _error(ref: NDArray[np.float64], got: NDArray[np.float64], rotation: bool) -
 
 
 def thin(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[np.float64],
-         budget: NDArray[np.float64], rotation: bool) -> NDArray[np.bool_]:
+         budget: NDArray[np.float64], rotation: bool, first: NDArray[np.float64] | None = None) -> NDArray[np.bool_]:
     """Greedy per-joint key removal: which keys each joint's track keeps.
 
     A key goes when interpolating the track's kept neighbours (slerp or lerp of the ``stored``
@@ -383,6 +383,8 @@ def thin(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[
     budget : ndarray, shape (J,)
         Largest error per joint, in the unit of :func:`_error`; 0 keeps every key.
     rotation : bool
+    first : ndarray, shape (K, J), optional
+        :func:`_first_costs` of these values, when the caller has them: the first round's costs.
 
     Returns
     -------
@@ -398,8 +400,8 @@ def thin(frames: NDArray[np.float64], ref: NDArray[np.float64], stored: NDArray[
     # depends only on its kept neighbours and the keys between them, so a round measures again only the
     # keys next to one the last round dropped (``stale``) and keeps the others' costs.
     active = np.nonzero(budget > 0)[0]
-    cost = np.zeros((K, J))
-    stale = np.ones((K, J), bool)
+    cost = np.zeros((K, J)) if first is None else first.copy()
+    stale = np.full((K, J), first is None)
     for _ in range(_MAX_ROUNDS):
         if not len(active):
             break
@@ -465,7 +467,8 @@ def _update_costs(frames: NDArray[np.float64], ref: NDArray[np.float64], stored:
     ``around`` describes ``kept``."""
     K, J = kept.shape
     if kept.all():
-        cost[...] = _first_costs(frames, ref, stored, rotation)
+        if stale.any():  # else the caller has them (thin's ``first``)
+            cost[...] = _first_costs(frames, ref, stored, rotation)
         return
     cols = np.broadcast_to(np.arange(J)[None, :], (K, J))
     prev, nxt = around.prev, around.nxt
@@ -1355,11 +1358,14 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
     K, J = kclip.num_keys, kclip.num_joints
     frames = kclip.keys.astype(np.float64)
     out: dict[str, NDArray[np.bool_]] = {}
+    # Each track's one-key costs: thinning's first round, and the screen of the set choice below.
+    alone = {p: _first_costs(frames, values[p], stored[p], p == "rotation") for p in values}
     for path, ref in values.items():
         only = np.zeros(J, bool)
         only[joints[path]] = True
-        out[path] = thin(frames, ref, stored[path], np.where(only, budgets[path], 0.0), path == "rotation")
-    tracks = [(p, j) for p in out for j in joints[p]]
+        out[path] = thin(frames, ref, stored[path], np.where(only, budgets[path], 0.0), path == "rotation",
+                         first=alone[path])
+    tracks = [(p, j) for p in out for j in joints[p]]  # path by path: joints[p] are consecutive rows
     if not tracks:
         return out
     own = np.array([out[p][:, j] for p, j in tracks])  # (T, K)
@@ -1374,14 +1380,15 @@ def channel_keys(kclip: KeyframedClip, budgets: dict[str, NDArray[np.float64]], 
     own_idx, start = where.reshape(-1)[:len(tracks)], where.reshape(-1)[len(tracks):2 * len(tracks)]
     # Pairs that surely do not fit need not be measured: most of them (the choice's cost grows with
     # keys x tracks x sets).
-    alone = {p: _first_costs(frames, values[p], stored[p], p == "rotation") for p in out}
     over = np.array([alone[p][:, j] > budgets[p][j] * (1 + 1e-9) for p, j in tracks])  # (T, K)
     screened = ~surely_off(over, candidates)
     fits = np.zeros((len(tracks), len(candidates)), bool)
+    row = 0
     for path in out:
-        rows = [r for r, (p, _) in enumerate(tracks) if p == path]
-        if rows:
-            idx = np.array([tracks[r][1] for r in rows])
+        idx = np.asarray(joints[path], np.int64)
+        rows = slice(row, row + idx.size)
+        row += idx.size
+        if idx.size:
             fits[rows] = set_fits(frames, values[path][:, idx], stored[path][:, idx], candidates,
                                   path == "rotation", budgets[path][idx], pairs=screened[rows].T).T
     fits[:, -1] = True  # every key (np.unique sorts the all-true set last): the values themselves
