@@ -20,10 +20,10 @@ def _smooth(frames: int = 600) -> mc.Clip:
     return mc.Clip(clip.skeleton, 120.0, clip.rotations, clip.translations, metadata=clip.metadata)
 
 
-def _with_flip(clip: mc.Clip, joint: int, start: int, stop: int) -> mc.Clip:
-    """``joint`` turned 170 degrees about x from ``start`` to ``stop - 1``: two one-frame flips."""
+def _with_flip(clip: mc.Clip, joint: int, start: int, stop: int, degrees: float = 170.0) -> mc.Clip:
+    """``joint`` turned ``degrees`` about x from ``start`` to ``stop - 1``: two one-frame flips."""
     r = np.array(clip.rotations)
-    turn = rot.from_euler(np.array([170.0, 0, 0]), "xyz")
+    turn = rot.from_euler(np.array([degrees, 0, 0]), "xyz")
     r[start:stop, joint] = rot.multiply(np.broadcast_to(turn, (stop - start, 4)), r[start:stop, joint])
     return mc.Clip(clip.skeleton, clip.fps, r, clip.translations, metadata=clip.metadata)
 
@@ -68,6 +68,34 @@ def test_a_blend_out_of_the_rest_pose_keys_only_its_ends():
     frames, _ = step_frames(Reference(clip))
     assert frames.tolist()[:4] == [0, 1, 2, 3]
     assert step_keys(Reference(clip)).tolist()[:2] == [0, 4]
+
+
+def test_a_step_smaller_than_the_error_cap_is_left_to_the_cap():
+    # Joint 3 turned 20 degrees moves its chain 9% of body height in one frame: a step, but
+    # interpolating it cannot put a joint further off than the 15% cap, which holds it anyway.
+    clip = _with_flip(_smooth(), joint=3, start=200, stop=260, degrees=20.0)
+    ref = Reference(clip)
+    frames, size = step_frames(ref)
+    assert frames.tolist() == [199, 259] and np.all(size < 0.15 * ref.body_height)
+    flip = {199, 200, 259, 260}
+    assert step_keys(ref).tolist() == sorted(flip)
+    assert step_keys(ref, least=0.15 * ref.body_height).size == 0
+    kclip, stats = mc.compress(clip)
+    assert not flip <= set(kclip.keys.tolist()) and stats.max_error_pct <= 15.0
+    uncapped, _ = mc.compress(clip, error_cap="off")  # no bound to hold it: keyed both sides
+    assert flip <= set(uncapped.keys.tolist())
+    bigger = _with_flip(_smooth(), joint=3, start=200, stop=260, degrees=40.0)  # 19%: past the cap
+    assert flip <= set(mc.compress(bigger)[0].keys.tolist())
+
+
+def test_a_one_frame_spike_moves_nothing_and_needs_no_keys_under_a_bound():
+    clip = _with_flip(_smooth(), joint=1, start=300, stop=301)  # out at frame 300, back at 301
+    ref = Reference(clip)
+    frames, size = step_frames(ref)
+    assert frames.tolist() == [299, 300] and np.all(size > 0.3 * ref.body_height)
+    assert step_keys(ref).tolist() == [299, 301]  # the run's two ends
+    # Frames 299 and 301 differ only by two frames of smooth motion: under any bound above that, no keys.
+    assert step_keys(ref, least=0.02 * ref.body_height).size == 0
 
 
 def test_steps_can_be_turned_off():

@@ -234,7 +234,9 @@ def select_under_budget(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64
     (:mod:`~mocapcompress.compression.discontinuities`) are keys too, and a key budget counts
     them (a quarter of the budget at most, the largest steps first).
     Without a budget, the ``error_cap`` (default 15% of body height) is a loose tolerance
-    that adds keys only where the method's own keys leave a joint that far off. A key-count
+    that adds keys only where the method's own keys leave a joint that far off; the cap, or a
+    ``tolerance``, also holds the steps that move a joint less than itself, which are not
+    keyed (two keys each for error the bound allows). A key-count
     budget is spread: no gap between keys is longer than twice the average gap or the longest
     gap of the compressor's own keys, whichever is longer.
 
@@ -252,14 +254,17 @@ def select_under_budget(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64
     clip, settings = work.clip, work.settings
     F = clip.num_frames
     count = settings.key_count(F)
+    # Without a key budget, a tolerance or the error cap bounds every frame's error.
+    bound = None if count is not None else work.bound if settings.tolerance is not None else work.error_cap
     steps = np.zeros(0, np.int64)
     if settings.steps and F > 4:  # a jump needs neighbouring frame steps to stand out from
-        # A budget spends at most a quarter of its keys on steps, on the largest ones.
-        steps = step_keys(work.reference, most=None if count is None else (count - 2) // 4)
+        # A budget spends at most a quarter of its keys on steps, on the largest ones; a bound
+        # already holds the steps smaller than itself.
+        steps = step_keys(work.reference, most=None if count is None else (count - 2) // 4,
+                          least=0.0 if bound is None else bound)
     if count is not None:
         return _checked(work, _keys_for_count(work, count, steps))
     base = np.union1d(_checked(work, work.own_keys), steps)
-    bound = work.bound if settings.tolerance is not None else work.error_cap
     return _checked(work, base if bound is None else refine_to_tolerance(work.reference, base, bound))
 
 
