@@ -65,3 +65,28 @@ def test_compress_option_refine_on_a_walk(shared_data) -> None:
     assert moved.num_keys == plain.num_keys and s1.mean_error <= s0.mean_error
     assert s1.max_error <= s0.max_error + 1e-12
     assert moved.metadata["compress:params"]["refine"] is True
+
+
+def test_a_ceiling_lets_the_max_rise_to_it_and_no_further() -> None:
+    clip = _burst_clip()
+    keys, _, _ = select(clip, "uniform", ratio=0.05)
+    ref = Reference(clip)
+    start = reconstruction_errors(clip.keyframed(keys), ref)
+    for ceiling in (0.5 * start.max(), 2.0 * start.max()):
+        refined = refine_keys(ref, keys, ceiling=ceiling)
+        after = reconstruction_errors(clip.keyframed(refined), ref)
+        assert refined.size == keys.size and after.mean() <= start.mean()
+        # below the start's max the ceiling changes nothing: the start's max still holds
+        assert after.max() <= max(ceiling, start.max()) + 1e-12
+
+
+@pytest.mark.realdata
+def test_refine_under_the_error_cap_moves_05_06s_keys(shared_data) -> None:
+    # The steps within the cap are left to it, so 05_06's worst joint sits beside one; a swap that
+    # lowers the mean by a fifth raised it 0.1%, and a ceiling at the start's max refused every swap.
+    clip = conversion.read(shared_data / "bvh" / "05_06.bvh")
+    plain, s0 = mc.compress(clip)
+    moved, s1 = mc.compress(clip, refine=True)
+    assert moved.num_keys == plain.num_keys and not np.array_equal(moved.keys, plain.keys)
+    assert s1.mean_error < 0.9 * s0.mean_error
+    assert s1.max_error_pct <= 15.0  # the default error cap

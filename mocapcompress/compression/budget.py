@@ -254,8 +254,7 @@ def select_under_budget(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64
     clip, settings = work.clip, work.settings
     F = clip.num_frames
     count = settings.key_count(F)
-    # Without a key budget, a tolerance or the error cap bounds every frame's error.
-    bound = None if count is not None else work.bound if settings.tolerance is not None else work.error_cap
+    bound = work.bound_in_force
     steps = np.zeros(0, np.int64)
     if settings.steps and F > 4:  # a jump needs neighbouring frame steps to stand out from
         # A budget spends at most a quarter of its keys on steps, on the largest ones; a bound

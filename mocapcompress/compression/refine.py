@@ -10,11 +10,12 @@ Each round swaps ``m`` keys at once: the ``m`` interior keys whose two
 neighbouring segments carry the least error are dropped (never two
 neighbours in one round), and the ``m`` segments carrying the most error are
 split at their worst frame. The swap is kept if the objective went down
-without the largest joint error rising above the starting keys' one, and
+without the largest joint error rising above the starting keys' one (or the
+bound in force, the error cap or tolerance, if that is higher), and
 ``m`` doubles; otherwise it is undone and ``m`` halves; a failed single
 swap is followed by the next-ranked ones, a few times. It stops there or
-after ``rounds`` rounds, so the result is never worse than the
-start and has exactly as many keys. One round is one build, one playback and
+after ``rounds`` rounds, so the result's mean error is never worse than the
+start's, its max within that ceiling, and it has exactly as many keys. One round is one build, one playback and
 one forward-kinematics pass over the clip, all vectorised; there is no loop
 over frames.
 """
@@ -64,8 +65,15 @@ def _pick_drops(cost: NDArray[np.float64], m: int) -> NDArray[np.int64]:
 
 
 def refine_stage(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Stage: with ``refine=true``, :func:`refine_keys` with the settings' key values."""
-    return refine_keys(work.reference, keys, work.build) if work.settings.refine else keys
+    """Stage: with ``refine=true``, :func:`refine_keys` with the settings' key values.
+
+    A swap may raise the largest joint error up to the bound in force (the error cap or the
+    tolerance), not only to the start's: the keys were grown to that bound, and a swap that lowers the
+    mean by 7% is not refused for a worst joint 0.1% further off, still within it (05_06).
+    """
+    if not work.settings.refine:
+        return keys
+    return refine_keys(work.reference, keys, work.build, ceiling=work.bound_in_force)
 
 
 def hold_bound(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -90,8 +98,10 @@ def refine_keys(
     keys: NDArray[np.int64],
     build: Builder | None = None,
     rounds: int = 40,
+    ceiling: float | None = None,
 ) -> NDArray[np.int64]:
-    """Keys with the same count as ``keys``, and mean and max world errors no higher.
+    """Keys with the same count as ``keys``, a mean world error no higher, and a max no higher than
+    the start's or ``ceiling``.
 
     Parameters
     ----------
@@ -105,6 +115,9 @@ def refine_keys(
         (default: the original poses).
     rounds : int
         Most swap rounds to try.
+    ceiling : float, optional
+        Largest joint error a swap may reach, scene units; the start's largest when it is higher
+        or not given, so the max never rises past both.
 
     Returns
     -------
@@ -118,8 +131,9 @@ def refine_keys(
     E = reconstruction_errors(build(clip, keys), reference)
     e = E.mean(axis=1)
     best = float(e.mean())
-    # Mean error is the objective, but a swap may not push the worst joint error past the start's.
-    ceiling = float(E.max())
+    # Mean error is the objective, but a swap may not push the worst joint error past the start's
+    # (or the ceiling given, if higher).
+    ceiling = max(float(E.max()), -np.inf if ceiling is None else ceiling)
     m = max(1, keys.size // 8)
     skip = 0  # single swaps that failed: try the next-ranked pair, a few times
     for _ in range(rounds):

@@ -100,6 +100,14 @@ class Work:
         cap = self.settings.error_cap
         return None if cap is None else cap.scene_units(self.reference)
 
+    @cached_property
+    def bound_in_force(self) -> float | None:
+        """The largest joint error the keys are grown to hold, scene units: the ``tolerance``, else the
+        ``error_cap``; None under a key budget (``ratio`` / ``num_keys``), which no bound grows, or with neither."""
+        if self.settings.key_count(self.clip.num_frames) is not None:
+            return None
+        return self.bound if self.settings.tolerance is not None else self.error_cap
+
 
 #: A pipeline stage: ``stage(work, keys) -> keys``.
 Stage = Callable[[Work, NDArray[np.int64]], NDArray[np.int64]]
