@@ -143,4 +143,9 @@ def test_no_joint_is_a_quarter_of_body_height_off_at_the_defaults(shared_data, n
     kclip, stats = mc.compress(clip)
     assert stats.max_error_pct <= 25.0, f"frame {stats.worst_frame}, {stats.worst_joint}"
     if clip.fps > 100:
-        assert 3.0 <= stats.key_percent <= 6.5  # the 3-5% target is missed on three short or glitchy clips
+        assert stats.key_percent >= 3.0
+        # The 3-5% target is missed on three clips, for keys the issue asks for (RESULTS, bench_steps.py):
+        # 05_06's nine flips past the cap, and the T-pose blend of two clips 149 and 174 frames long,
+        # where its one key is 0.6% of the frames on top of the paper's 4.6-4.7%.
+        over = {"05_06.bvh": 6.0, "09_01_daz.bvh": 6.1, "02_03_daz.bvh": 5.8}
+        assert stats.key_percent <= over.get(name.split("/")[-1], 5.0)
