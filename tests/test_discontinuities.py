@@ -79,23 +79,34 @@ def test_a_step_smaller_than_the_error_cap_is_left_to_the_cap():
     assert frames.tolist() == [199, 259] and np.all(size < 0.15 * ref.body_height)
     flip = {199, 200, 259, 260}
     assert step_keys(ref).tolist() == sorted(flip)
-    assert step_keys(ref, least=0.15 * ref.body_height).size == 0
+    assert step_keys(ref, bound=0.15 * ref.body_height).size == 0
     kclip, stats = mc.compress(clip)
-    assert not flip <= set(kclip.keys.tolist()) and stats.max_error_pct <= 15.0
+    assert not flip & set(kclip.keys.tolist()) and stats.max_error_pct <= 15.0
     uncapped, _ = mc.compress(clip, error_cap="off")  # no bound to hold it: keyed both sides
     assert flip <= set(uncapped.keys.tolist())
     bigger = _with_flip(_smooth(), joint=3, start=200, stop=260, degrees=40.0)  # 19%: past the cap
     assert flip <= set(mc.compress(bigger)[0].keys.tolist())
 
 
-def test_a_one_frame_spike_moves_nothing_and_needs_no_keys_under_a_bound():
+def test_a_one_frame_spike_moves_nothing_and_is_not_keyed_as_a_step():
     clip = _with_flip(_smooth(), joint=1, start=300, stop=301)  # out at frame 300, back at 301
     ref = Reference(clip)
     frames, size = step_frames(ref)
     assert frames.tolist() == [299, 300] and np.all(size > 0.3 * ref.body_height)
-    assert step_keys(ref).tolist() == [299, 301]  # the run's two ends
-    # Frames 299 and 301 differ only by two frames of smooth motion: under any bound above that, no keys.
-    assert step_keys(ref, least=0.02 * ref.body_height).size == 0
+    # Frames 299 and 301 differ by two frames of smooth motion: keys there would not reproduce frame
+    # 300 between them, so the run is below the floor whatever the bound, under a budget too.
+    assert step_keys(ref).size == 0 and step_keys(ref, most=24).size == 0
+    # The spike frame itself is past the error cap: the cap (or the method, which finds it salient)
+    # keys it, so the default still plays it within the cap.
+    capped, stats = mc.compress(clip)
+    assert 300 in capped.keys.tolist() and stats.max_error_pct <= 15.0
+
+
+def test_cubic_values_keep_every_step_the_cap_would_leave():
+    # The cap is held on linear playback; a cubic curve across an unkeyed step overshoots it.
+    clip = _with_flip(_smooth(), joint=3, start=200, stop=260, degrees=20.0)
+    cubic, _ = mc.compress(clip, interpolation="cubic")
+    assert {199, 200, 259, 260} <= set(cubic.keys.tolist())
 
 
 def test_steps_can_be_turned_off():
@@ -145,7 +156,7 @@ def test_no_joint_is_a_quarter_of_body_height_off_at_the_defaults(shared_data, n
     if clip.fps > 100:
         assert stats.key_percent >= 3.0
         # The 3-5% target is missed on three clips, for keys the issue asks for (RESULTS, bench_steps.py):
-        # 05_06's nine flips past the cap, and the T-pose blend of two clips 149 and 174 frames long,
-        # where its one key is 0.6% of the frames on top of the paper's 4.6-4.7%.
+        # 05_06's nine flips past the cap, and two clips 149 and 174 frames long, where the T-pose blend
+        # and the cap take a key each (0.6-0.7% of the frames apiece) on top of the paper's 4.6-4.7%.
         over = {"05_06.bvh": 6.0, "09_01_daz.bvh": 6.1, "02_03_daz.bvh": 5.8}
         assert stats.key_percent <= over.get(name.split("/")[-1], 5.0)

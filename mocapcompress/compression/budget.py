@@ -257,10 +257,12 @@ def select_under_budget(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64
     bound = work.bound_in_force
     steps = np.zeros(0, np.int64)
     if settings.steps and F > 4:  # a jump needs neighbouring frame steps to stand out from
-        # A budget spends at most a quarter of its keys on steps, on the largest ones; a bound
-        # already holds the steps smaller than itself.
-        steps = step_keys(work.reference, most=None if count is None else (count - 2) // 4,
-                          least=0.0 if bound is None else bound)
+        # A budget spends at most a quarter of its keys on steps, on the largest ones. A bound
+        # already holds the steps smaller than itself for linear playback (refine_to_tolerance
+        # below); a cubic curve across an unkeyed step overshoots past it (05_06: 13.4 -> 15.3% of
+        # height with the 15% cap), so cubic values keep every step.
+        held = bound if bound is not None and settings.interpolation == "linear" else 0.0
+        steps = step_keys(work.reference, most=None if count is None else (count - 2) // 4, bound=held)
     if count is not None:
         return _checked(work, _keys_for_count(work, count, steps))
     base = np.union1d(_checked(work, work.own_keys), steps)

@@ -23,9 +23,9 @@ run of impossible steps, with no still neighbour to compare with.
 
 All tests are per joint and vectorised over all frames.
 
-Not every step needs its keys: :func:`step_keys` leaves out the runs that move a joint
-less than a bound in force (the error cap or a tolerance), which adds keys itself where
-interpolating such a run goes past it.
+Not every step needs its keys: :func:`step_keys` leaves out the runs that move a joint,
+start to end, less than the floor (a spike out and back) or than a bound in force (the
+error cap or a tolerance), which adds keys itself where interpolating such a run goes past it.
 """
 
 from __future__ import annotations
@@ -110,9 +110,9 @@ def step_frames(reference: Reference, ratio: float = STEP_RATIO, floor: float = 
     return np.concatenate(found), np.concatenate(sizes)
 
 
-def step_keys(reference: Reference, most: int | None = None, least: float = 0.0, ratio: float = STEP_RATIO,
+def step_keys(reference: Reference, *, most: int | None = None, bound: float = 0.0, ratio: float = STEP_RATIO,
               floor: float = STEP_FLOOR, speed_limit: float = SPEED_LIMIT) -> NDArray[np.int64]:
-    """Both sides of every step, shape (K,), increasing and unique.
+    """Both sides of every step that moves the figure, shape (K,), increasing and unique.
 
     A single step ``f`` gives keys ``f`` and ``f + 1``; a run of consecutive steps
     ``f0 .. f1`` (a blend out of a T-pose over a few frames) gives its two ends,
@@ -120,18 +120,19 @@ def step_keys(reference: Reference, most: int | None = None, least: float = 0.0,
 
     A run's size is how far it moves a joint, start to end (the largest over the joints of
     ``|P[f1 + 1] - P[f0]|``): left to interpolation between distant keys, that is about the
-    error it leaves. A one-frame spike out and back moves nothing and needs no keys: between
-    keys either side of it or far away, only the spike frame itself is off.
+    error it leaves. Runs smaller than ``floor`` of body height are left out, as single steps
+    that small are (:func:`step_frames`): a one-frame spike out and back moves nothing, and its
+    two ends as keys would not reproduce the spike frame between them either.
 
     Parameters
     ----------
     reference : Reference
     most : int, optional
         Keep only the largest runs whose keys fit in this many.
-    least : float
-        Leave out runs smaller than this, scene units: a tolerance or error cap in force already
-        holds what they would leave (it adds keys where interpolating one goes past it), so two
-        keys each would buy error the bound allows.
+    bound : float
+        Leave out runs smaller than this too, scene units: a tolerance or error cap in force
+        holds what they leave (it adds keys where interpolating the original poses across one
+        goes past it), so two keys each would buy error the bound allows.
     ratio, floor, speed_limit : float
         As for :func:`step_frames`.
     """
@@ -143,9 +144,8 @@ def step_keys(reference: Reference, most: int | None = None, least: float = 0.0,
     ends = f[np.r_[new_run[1:], True]] + 1
     moved = reference.positions[ends] - reference.positions[starts]  # (R, J, 3)
     size = np.sqrt(np.einsum("rjk,rjk->rj", moved, moved).max(axis=1))
-    keep = size >= least
-    if least > 0 and not keep.all():
-        starts, ends, size = starts[keep], ends[keep], size[keep]
+    keep = size >= max(bound, floor * reference.body_height)
+    starts, ends, size = starts[keep], ends[keep], size[keep]
     if most is not None and 2 * starts.size > most:
         keep = np.sort(np.argsort(-size, kind="stable")[: max(0, most) // 2])
         starts, ends = starts[keep], ends[keep]
