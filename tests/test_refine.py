@@ -9,7 +9,7 @@ import mocapcompress as mc
 from mocapcompress import conversion
 from mocapcompress.compression.cubic import fit_cubic
 from mocapcompress.compression.pipeline import select
-from mocapcompress.compression.refine import refine_keys
+from mocapcompress.compression.refine import MAX_RISE, refine_keys
 from mocapcompress.metrics import Reference, reconstruction_errors
 from mocapcompress.model import Clip
 from mocapcompress.testing import make_clip
@@ -63,27 +63,35 @@ def test_compress_option_refine_on_a_walk(shared_data) -> None:
     plain, s0 = mc.compress(clip, ratio=0.04, fit=True)
     moved, s1 = mc.compress(clip, ratio=0.04, fit=True, refine="yes")
     assert moved.num_keys == plain.num_keys and s1.mean_error <= s0.mean_error
-    assert s1.max_error <= s0.max_error + 1e-12
+    assert s1.max_error <= s0.max_error * (1 + MAX_RISE)  # a budget has no bound: only the rise
     assert moved.metadata["compress:params"]["refine"] is True
 
 
-def test_a_ceiling_lets_the_max_rise_to_it_and_no_further() -> None:
+def test_the_max_may_rise_by_max_rise_and_never_past_the_bound() -> None:
     clip = _burst_clip()
     keys, _, _ = select(clip, "uniform", ratio=0.05)
     ref = Reference(clip)
-    start = reconstruction_errors(clip.keyframed(keys), ref)
-    for ceiling in (0.5 * start.max(), 2.0 * start.max()):
-        refined = refine_keys(ref, keys, ceiling=ceiling)
-        after = reconstruction_errors(clip.keyframed(refined), ref)
-        assert refined.size == keys.size and after.mean() <= start.mean()
-        # below the start's max the ceiling changes nothing: the start's max still holds
-        assert after.max() <= max(ceiling, start.max()) + 1e-12
+
+    def errors(k: np.ndarray) -> np.ndarray:
+        return reconstruction_errors(clip.keyframed(k), ref)
+
+    start = errors(keys)
+    loose = errors(refine_keys(ref, keys, max_rise=1.0))
+    # The rise is used on this clip (the start's max alone blocks those swaps), and bounded by it.
+    assert start.max() < loose.max() <= 2.0 * start.max()
+    assert loose.mean() <= errors(refine_keys(ref, keys)).mean() <= start.mean()
+    bound = 0.5 * (start.max() + loose.max())
+    held = errors(refine_keys(ref, keys, max_rise=1.0, bound=bound))
+    assert held.max() <= bound and held.mean() <= start.mean()
+    # A bound the start is already past allows no rise at all.
+    np.testing.assert_array_equal(refine_keys(ref, keys, max_rise=1.0, bound=0.5 * start.max()),
+                                  refine_keys(ref, keys))
 
 
 @pytest.mark.realdata
 def test_refine_under_the_error_cap_moves_05_06s_keys(shared_data) -> None:
-    # The steps within the cap are left to it, so 05_06's worst joint sits beside one; a swap that
-    # lowers the mean by a fifth raised it 0.1%, and a ceiling at the start's max refused every swap.
+    # The steps within the cap are left to it, so 05_06's worst joint sits beside one: each swap tried
+    # lowered the mean by 2-22% and raised that max (the least by 0.08%), and no rise refused them all.
     clip = conversion.read(shared_data / "bvh" / "05_06.bvh")
     plain, s0 = mc.compress(clip)
     moved, s1 = mc.compress(clip, refine=True)

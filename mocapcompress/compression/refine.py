@@ -10,13 +10,13 @@ Each round swaps ``m`` keys at once: the ``m`` interior keys whose two
 neighbouring segments carry the least error are dropped (never two
 neighbours in one round), and the ``m`` segments carrying the most error are
 split at their worst frame. The swap is kept if the objective went down
-without the largest joint error rising above the starting keys' one (or the
-bound in force, the error cap or tolerance, if that is higher), and
-``m`` doubles; otherwise it is undone and ``m`` halves; a failed single
-swap is followed by the next-ranked ones, a few times. It stops there or
-after ``rounds`` rounds, so the result's mean error is never worse than the
-start's, its max within that ceiling, and it has exactly as many keys. One round is one build, one playback and
-one forward-kinematics pass over the clip, all vectorised; there is no loop
+and the largest joint error rose no more than ``max_rise`` of the starting
+keys' one, nor past ``bound``, and ``m`` doubles; otherwise it is undone and
+``m`` halves; a failed single swap is followed by the next-ranked ones, a few
+times. It stops there or after ``rounds`` rounds, so the result's mean error
+is never worse than the start's, its max within that ceiling, and it has
+exactly as many keys. One round is one build, one playback and one
+forward-kinematics pass over the clip, all vectorised; there is no loop
 over frames.
 """
 
@@ -64,16 +64,21 @@ def _pick_drops(cost: NDArray[np.float64], m: int) -> NDArray[np.int64]:
     return np.asarray(out, np.int64)
 
 
+#: How far, as a fraction of the start's largest joint error, a swap of the refine stage may raise it.
+MAX_RISE = 0.05
+
+
 def refine_stage(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
     """Stage: with ``refine=true``, :func:`refine_keys` with the settings' key values.
 
-    A swap may raise the largest joint error up to the bound in force (the error cap or the
-    tolerance), not only to the start's: the keys were grown to that bound, and a swap that lowers the
-    mean by 7% is not refused for a worst joint 0.1% further off, still within it (05_06).
+    A swap may raise the largest joint error by :data:`MAX_RISE` of the start's, never past the
+    bound in force (the error cap or the tolerance). With no rise at all, float-sized ones blocked
+    everything: on 05_06 every swap tried lowered the mean by 2-22% and raised the max, the least
+    by 0.08%, so none was kept (``docs/beyond.md``, "Error-driven placement").
     """
     if not work.settings.refine:
         return keys
-    return refine_keys(work.reference, keys, work.build, ceiling=work.bound_in_force)
+    return refine_keys(work.reference, keys, work.build, max_rise=MAX_RISE, bound=work.bound_in_force)
 
 
 def hold_bound(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -98,10 +103,12 @@ def refine_keys(
     keys: NDArray[np.int64],
     build: Builder | None = None,
     rounds: int = 40,
-    ceiling: float | None = None,
+    *,
+    max_rise: float = 0.0,
+    bound: float | None = None,
 ) -> NDArray[np.int64]:
-    """Keys with the same count as ``keys``, a mean world error no higher, and a max no higher than
-    the start's or ``ceiling``.
+    """Keys with the same count as ``keys``, a mean world error no higher, and a max at most
+    ``1 + max_rise`` times the start's and within ``bound``.
 
     Parameters
     ----------
@@ -115,9 +122,11 @@ def refine_keys(
         (default: the original poses).
     rounds : int
         Most swap rounds to try.
-    ceiling : float, optional
-        Largest joint error a swap may reach, scene units; the start's largest when it is higher
-        or not given, so the max never rises past both.
+    max_rise : float
+        How far a swap may raise the largest joint error, as a fraction of the start's.
+    bound : float, optional
+        Scene units no swap may raise the largest joint error past (unless the start's already
+        is: then it may not rise at all).
 
     Returns
     -------
@@ -131,9 +140,13 @@ def refine_keys(
     E = reconstruction_errors(build(clip, keys), reference)
     e = E.mean(axis=1)
     best = float(e.mean())
-    # Mean error is the objective, but a swap may not push the worst joint error past the start's
-    # (or the ceiling given, if higher).
-    ceiling = max(float(E.max()), -np.inf if ceiling is None else ceiling)
+    # Mean error is the objective, but a swap may not push the worst joint error much past the start's
+    # (a mean objective happily drops the key a T-pose lead-in needs), nor past the bound.
+    start_max = float(E.max())
+    ceiling = start_max * (1.0 + max_rise)
+    if bound is not None:
+        # A hair under the bound, as refine_to_tolerance holds it, against float noise at the check.
+        ceiling = max(start_max, min(ceiling, bound * (1.0 - 1e-9)))
     m = max(1, keys.size // 8)
     skip = 0  # single swaps that failed: try the next-ranked pair, a few times
     for _ in range(rounds):
