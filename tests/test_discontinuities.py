@@ -8,7 +8,7 @@ from realdata import cmu_clips  # tests/realdata.py
 
 import mocapcompress as mc
 from mocapcompress import rotations as rot
-from mocapcompress.compression.discontinuities import step_frames, step_keys
+from mocapcompress.compression.discontinuities import STEP_FLOOR, step_frames, step_keys
 from mocapcompress.compression.methods.saliency import saliency_keys
 from mocapcompress.metrics import Reference
 from mocapcompress.testing import make_clip
@@ -100,6 +100,20 @@ def test_a_one_frame_spike_moves_nothing_and_is_not_keyed_as_a_step():
     # keys it, so the default still plays it within the cap.
     capped, stats = mc.compress(clip)
     assert 300 in capped.keys.tolist() and stats.max_error_pct <= 15.0
+
+
+def test_at_240_fps_a_step_below_the_floor_but_past_the_speed_limit_is_keyed():
+    # 5% of body height in 1/240 s is past 10 heights per second (4.2% a frame): a step, and a run
+    # that moves the figure as far as a single step must, so it keeps its two keys.
+    clip = make_clip(frames=1200, fps=960, seed=4)
+    clip = mc.Clip(clip.skeleton, 240.0, clip.rotations, clip.translations, metadata=clip.metadata)
+    clip = _with_flip(clip, joint=3, start=400, stop=520, degrees=11.0)
+    ref = Reference(clip)
+    frames, size = step_frames(ref)
+    assert frames.tolist() == [399, 519] and np.all(size < STEP_FLOOR * ref.body_height)
+    assert step_keys(ref).tolist() == [399, 400, 519, 520]
+    uncapped, _ = mc.compress(clip, error_cap="off")
+    assert {399, 400, 519, 520} <= set(uncapped.keys.tolist())
 
 
 def test_cubic_values_keep_every_step_the_cap_would_leave():

@@ -83,9 +83,13 @@ def test_the_max_may_rise_by_max_rise_and_never_past_the_bound() -> None:
     bound = 0.5 * (start.max() + loose.max())
     held = errors(refine_keys(ref, keys, max_rise=1.0, bound=bound))
     assert held.max() <= bound and held.mean() <= start.mean()
+    # A bound far above holds nothing back: max_rise alone limits the rise (this clip's first kept
+    # swap wants 6%, so 5% keeps the start's max, where a rise up to the bound would not).
+    small = errors(refine_keys(ref, keys, max_rise=0.05, bound=10.0 * start.max()))
+    assert small.max() <= 1.05 * start.max()
     # A bound the start is already past allows no rise at all.
-    np.testing.assert_array_equal(refine_keys(ref, keys, max_rise=1.0, bound=0.5 * start.max()),
-                                  refine_keys(ref, keys))
+    past = errors(refine_keys(ref, keys, max_rise=1.0, bound=0.5 * start.max()))
+    assert past.max() <= start.max() + 1e-12 and past.mean() <= start.mean()
 
 
 @pytest.mark.realdata
@@ -97,4 +101,10 @@ def test_refine_under_the_error_cap_moves_05_06s_keys(shared_data) -> None:
     moved, s1 = mc.compress(clip, refine=True)
     assert moved.num_keys == plain.num_keys and not np.array_equal(moved.keys, plain.keys)
     assert s1.mean_error < 0.9 * s0.mean_error
-    assert s1.max_error_pct <= 15.0  # the default error cap
+    assert s1.max_error <= s0.max_error * (1 + MAX_RISE) and s1.max_error_pct <= 15.0  # the error cap
+
+
+def test_refine_holds_a_tolerance() -> None:
+    clip = make_clip(frames=600, fps=120, seed=3)
+    kclip, stats = mc.compress(clip, tolerance="3%", refine=True, fit=False)
+    assert stats.max_error_pct <= 3.0

@@ -230,13 +230,14 @@ def fill_to_count(reference: Reference, keys: NDArray[np.int64], count: int) -> 
 def select_under_budget(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
     """First stage: the compressor's keys under the budget the settings give (``keys`` is ignored).
 
-    With ``steps=true`` (the default) both sides of every step in the source
-    (:mod:`~mocapcompress.compression.discontinuities`) are keys too, and a key budget counts
-    them (a quarter of the budget at most, the largest steps first).
+    With ``steps=true`` (the default) both sides of every step in the source that moves the
+    figure (:func:`~mocapcompress.compression.discontinuities.step_keys`) are keys too, and a key
+    budget counts them (a quarter of the budget at most, the largest steps first).
     Without a budget, the ``error_cap`` (default 15% of body height) is a loose tolerance
-    that adds keys only where the method's own keys leave a joint that far off; the cap, or a
-    ``tolerance``, also holds the steps that move a joint less than itself, which are not
-    keyed (two keys each for error the bound allows). A key-count
+    that adds keys only where the method's own keys leave a joint that far off. For linear
+    values the cap, or a ``tolerance``, also holds the steps that move a joint less than itself,
+    which are not keyed (two keys each for error the bound allows); cubic values keep them,
+    as a cubic curve across an unkeyed step overshoots the bound. A key-count
     budget is spread: no gap between keys is longer than twice the average gap or the longest
     gap of the compressor's own keys, whichever is longer.
 

@@ -24,8 +24,9 @@ run of impossible steps, with no still neighbour to compare with.
 All tests are per joint and vectorised over all frames.
 
 Not every step needs its keys: :func:`step_keys` leaves out the runs that move a joint,
-start to end, less than the floor (a spike out and back) or than a bound in force (the
-error cap or a tolerance), which adds keys itself where interpolating such a run goes past it.
+start to end, less than a single step must (a spike out and back) or than a bound in force
+(the error cap or a tolerance), which adds keys itself where interpolating such a run goes
+past it.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from numpy.typing import NDArray
 
 from mocapcompress.metrics import Reference
 
-__all__ = ["step_frames", "step_keys", "STEP_RATIO", "STEP_FLOOR", "SPEED_LIMIT"]
+__all__ = ["step_frames", "step_keys", "smallest_step", "STEP_RATIO", "STEP_FLOOR", "SPEED_LIMIT"]
 
 #: Frame steps per block of the scan (its temporaries stay small however long the clip).
 _CHUNK = 4096
@@ -46,6 +47,13 @@ STEP_RATIO = 4.0
 STEP_FLOOR = 0.08
 #: Body heights per second no joint of a real body reaches between two frames.
 SPEED_LIMIT = 10.0
+
+
+def smallest_step(reference: Reference, floor: float = STEP_FLOOR, speed_limit: float = SPEED_LIMIT) -> float:
+    """The smallest frame step, scene units, either test of :func:`step_frames` can call a jump:
+    ``floor`` of body height, or the ``speed_limit`` move in one frame where that is less (above
+    125 fps at the defaults)."""
+    return min(floor * reference.body_height, speed_limit * reference.body_height / reference.clip.fps)
 
 
 def step_frames(reference: Reference, ratio: float = STEP_RATIO, floor: float = STEP_FLOOR,
@@ -82,7 +90,7 @@ def step_frames(reference: Reference, ratio: float = STEP_RATIO, floor: float = 
     # Both tests need a move above min(floor * height, fast): on squared distances, with a margin that
     # keeps every such move, that rules out nearly every frame step before a square root is taken, and
     # the full test runs on the few steps left (the same numbers: position_errors' sums, then sqrt).
-    least = min(floor * height, fast)
+    least = smallest_step(reference, floor, speed_limit)
     screen = (least * (1.0 - 1e-6)) ** 2 if least > 0 else -np.inf
     # Blocks of frame steps, each with one step of context either side: every test is per step and joint.
     for lo in range(0, F - 1, _CHUNK):
@@ -120,8 +128,8 @@ def step_keys(reference: Reference, *, most: int | None = None, bound: float = 0
 
     A run's size is how far it moves a joint, start to end (the largest over the joints of
     ``|P[f1 + 1] - P[f0]|``): left to interpolation between distant keys, that is about the
-    error it leaves. Runs smaller than ``floor`` of body height are left out, as single steps
-    that small are (:func:`step_frames`): a one-frame spike out and back moves nothing, and its
+    error it leaves. Runs smaller than the smallest single step :func:`step_frames` finds
+    (:func:`smallest_step`) are left out: a one-frame spike out and back moves nothing, and its
     two ends as keys would not reproduce the spike frame between them either.
 
     Parameters
@@ -144,7 +152,7 @@ def step_keys(reference: Reference, *, most: int | None = None, bound: float = 0
     ends = f[np.r_[new_run[1:], True]] + 1
     moved = reference.positions[ends] - reference.positions[starts]  # (R, J, 3)
     size = np.sqrt(np.einsum("rjk,rjk->rj", moved, moved).max(axis=1))
-    keep = size >= max(bound, floor * reference.body_height)
+    keep = size >= max(bound, smallest_step(reference, floor, speed_limit))
     starts, ends, size = starts[keep], ends[keep], size[keep]
     if most is not None and 2 * starts.size > most:
         keep = np.sort(np.argsort(-size, kind="stable")[: max(0, most) // 2])

@@ -72,7 +72,7 @@ def refine_stage(work: Work, keys: NDArray[np.int64]) -> NDArray[np.int64]:
     """Stage: with ``refine=true``, :func:`refine_keys` with the settings' key values.
 
     A swap may raise the largest joint error by :data:`MAX_RISE` of the start's, never past the
-    bound in force (the error cap or the tolerance). With no rise at all, float-sized ones blocked
+    bound in force (the error cap or the tolerance). With no rise at all, tiny ones blocked
     everything: on 05_06 every swap tried lowered the mean by 2-22% and raised the max, the least
     by 0.08%, so none was kept (``docs/beyond.md``, "Error-driven placement").
     """
@@ -108,7 +108,7 @@ def refine_keys(
     bound: float | None = None,
 ) -> NDArray[np.int64]:
     """Keys with the same count as ``keys``, a mean world error no higher, and a max at most
-    ``1 + max_rise`` times the start's and within ``bound``.
+    ``1 + max_rise`` times the start's and within ``bound`` (or the start's, if that is past it).
 
     Parameters
     ----------
